@@ -1,0 +1,19 @@
+//! cimkit-core: the pure-Rust core of cimkit (no Python here; `cimkit-py` binds it).
+
+pub mod builder;
+pub mod builtin;
+pub mod conflict;
+pub mod error;
+pub mod geometry;
+pub mod index;
+pub mod info;
+pub mod lane;
+pub mod map;
+pub mod right_of_way;
+pub mod route;
+pub mod spec;
+pub mod spline;
+
+pub use error::{MapError, QueryError};
+pub use map::Map;
+pub use spec::MapSpec;

@@ -1,0 +1,40 @@
+//! Core errors mapped onto one small family of Python exceptions under `CimkitError`.
+
+use pyo3::create_exception;
+use pyo3::exceptions::PyException;
+use pyo3::prelude::*;
+
+create_exception!(
+    _core,
+    CimkitError,
+    PyException,
+    "Base class of every error cimkit raises on purpose."
+);
+create_exception!(
+    _core,
+    MapError,
+    CimkitError,
+    "A map file or map description is invalid."
+);
+create_exception!(
+    _core,
+    QueryError,
+    CimkitError,
+    "A query names something unknown or passes a non-finite value."
+);
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    let py = m.py();
+    m.add("CimkitError", py.get_type::<CimkitError>())?;
+    m.add("MapError", py.get_type::<MapError>())?;
+    m.add("QueryError", py.get_type::<QueryError>())?;
+    Ok(())
+}
+
+pub fn map_err(e: cimkit_core::MapError) -> PyErr {
+    MapError::new_err(e.to_string())
+}
+
+pub fn query_err(e: cimkit_core::QueryError) -> PyErr {
+    QueryError::new_err(e.to_string())
+}

@@ -1,0 +1,15 @@
+//! `cimkit._core`: the PyO3 binding of cimkit-core. Conversion and error mapping only; every
+//! function here forwards to a core function that Rust tests and benchmarks call directly.
+
+use pyo3::prelude::*;
+
+mod errors;
+mod map;
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    errors::register(m)?;
+    map::register(m)?;
+    Ok(())
+}

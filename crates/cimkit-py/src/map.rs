@@ -1,0 +1,231 @@
+//! Binding of the junction map: construction, summary, route sampling and pose projection.
+
+use numpy::{IntoPyArray, PyReadonlyArray1};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use cimkit_core::builder::JunctionParams;
+use cimkit_core::builtin;
+use cimkit_core::info::{MapInfo, RouteSamples};
+
+use crate::errors::{map_err, query_err, MapError, QueryError};
+
+#[pyclass(name = "Map", module = "cimkit._core", frozen)]
+pub struct PyMap {
+    pub inner: cimkit_core::Map,
+}
+
+fn samples_dict<'py>(py: Python<'py>, s: RouteSamples) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("s", s.s.into_pyarray(py))?;
+    d.set_item("x", s.x.into_pyarray(py))?;
+    d.set_item("y", s.y.into_pyarray(py))?;
+    d.set_item("heading", s.heading.into_pyarray(py))?;
+    d.set_item("curvature", s.curvature.into_pyarray(py))?;
+    d.set_item("speed_limit", s.speed_limit.into_pyarray(py))?;
+    d.set_item("width_left", s.width_left.into_pyarray(py))?;
+    d.set_item("width_right", s.width_right.into_pyarray(py))?;
+    Ok(d)
+}
+
+#[pymethods]
+impl PyMap {
+    #[staticmethod]
+    fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
+        let text = text.to_owned();
+        py.allow_threads(|| cimkit_core::Map::from_json(&text))
+            .map(|inner| Self { inner })
+            .map_err(map_err)
+    }
+
+    #[staticmethod]
+    fn builtin(py: Python<'_>, name: &str) -> PyResult<Self> {
+        py.allow_threads(|| builtin::builtin_map(name))
+            .map(|inner| Self { inner })
+            .map_err(map_err)
+    }
+
+    #[staticmethod]
+    fn builtin_names() -> Vec<&'static str> {
+        builtin::builtin_names()
+    }
+
+    /// Builds a parametric junction from the JSON form of `JunctionParams`.
+    #[staticmethod]
+    fn junction(py: Python<'_>, params_json: &str) -> PyResult<Self> {
+        let params: JunctionParams = serde_json::from_str(params_json)
+            .map_err(|e| MapError::new_err(format!("junction parameters: {e}")))?;
+        let spec = params.build_spec().map_err(map_err)?;
+        py.allow_threads(|| cimkit_core::Map::build(spec))
+            .map(|inner| Self { inner })
+            .map_err(map_err)
+    }
+
+    #[getter]
+    fn name(&self) -> &str {
+        self.inner.name()
+    }
+
+    fn to_json(&self) -> String {
+        self.inner.to_json()
+    }
+
+    fn info_json(&self) -> String {
+        MapInfo::of(&self.inner).to_json()
+    }
+
+    /// Route attributes every `step` metres (s = 0 at the intersection entry).
+    fn sample_route<'py>(
+        &self,
+        py: Python<'py>,
+        route: &str,
+        step: f64,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        if !(step.is_finite() && step > 0.0) {
+            return Err(QueryError::new_err(format!(
+                "step must be > 0 m, got {step}"
+            )));
+        }
+        let r = self.inner.route_index(route).map_err(query_err)?;
+        let out = py.allow_threads(|| RouteSamples::along(&self.inner, r, step));
+        samples_dict(py, out)
+    }
+
+    /// Route attributes at the given arc lengths.
+    fn route_points<'py>(
+        &self,
+        py: Python<'py>,
+        route: &str,
+        s: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let r = self.inner.route_index(route).map_err(query_err)?;
+        let s = s.as_slice()?;
+        if let Some(bad) = s.iter().find(|v| !v.is_finite()) {
+            return Err(QueryError::new_err(format!("non-finite arc length: {bad}")));
+        }
+        let out = py.allow_threads(|| RouteSamples::at(&self.inner, r, s));
+        samples_dict(py, out)
+    }
+
+    /// Projects world poses onto the nearest lanes; heading may be NaN for "unknown".
+    fn project<'py>(
+        &self,
+        py: Python<'py>,
+        x: PyReadonlyArray1<'py, f64>,
+        y: PyReadonlyArray1<'py, f64>,
+        heading: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (x, y, h) = (x.as_slice()?, y.as_slice()?, heading.as_slice()?);
+        if x.len() != y.len() || x.len() != h.len() {
+            return Err(QueryError::new_err(format!(
+                "x, y and heading differ in length: {}, {}, {}",
+                x.len(),
+                y.len(),
+                h.len()
+            )));
+        }
+        let res: Result<Vec<_>, _> = py.allow_threads(|| {
+            (0..x.len())
+                .map(|i| {
+                    self.inner
+                        .project(x[i], y[i], (!h[i].is_nan()).then_some(h[i]))
+                })
+                .collect()
+        });
+        let res = res.map_err(query_err)?;
+        let d = PyDict::new(py);
+        let lanes: Vec<String> = res
+            .iter()
+            .map(|p| self.inner.lanes[p.lane].id.clone())
+            .collect();
+        d.set_item("lane", lanes)?;
+        d.set_item(
+            "s",
+            res.iter().map(|p| p.s).collect::<Vec<_>>().into_pyarray(py),
+        )?;
+        d.set_item(
+            "offset",
+            res.iter()
+                .map(|p| p.offset)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        d.set_item(
+            "distance",
+            res.iter()
+                .map(|p| p.distance)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        d.set_item(
+            "heading_error",
+            res.iter()
+                .map(|p| p.heading_error)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        Ok(d)
+    }
+
+    /// Projects world poses onto one route, in route arc length.
+    fn project_on_route<'py>(
+        &self,
+        py: Python<'py>,
+        route: &str,
+        x: PyReadonlyArray1<'py, f64>,
+        y: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let r = self.inner.route_index(route).map_err(query_err)?;
+        let (x, y) = (x.as_slice()?, y.as_slice()?);
+        if x.len() != y.len() {
+            return Err(QueryError::new_err(format!(
+                "x and y differ in length: {}, {}",
+                x.len(),
+                y.len()
+            )));
+        }
+        let res: Result<Vec<_>, _> = py.allow_threads(|| {
+            (0..x.len())
+                .map(|i| self.inner.project_on_route(r, x[i], y[i], None))
+                .collect()
+        });
+        let res = res.map_err(query_err)?;
+        let d = PyDict::new(py);
+        d.set_item(
+            "s",
+            res.iter().map(|p| p.s).collect::<Vec<_>>().into_pyarray(py),
+        )?;
+        d.set_item(
+            "offset",
+            res.iter()
+                .map(|p| p.offset)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        d.set_item(
+            "distance",
+            res.iter()
+                .map(|p| p.distance)
+                .collect::<Vec<_>>()
+                .into_pyarray(py),
+        )?;
+        Ok(d)
+    }
+
+    /// Centerline samples of one lane, for drawing: (x, y, heading) arrays.
+    fn lane_centerline<'py>(&self, py: Python<'py>, lane: &str) -> PyResult<Bound<'py, PyDict>> {
+        let l = &self.inner.lanes[self.inner.lane_index(lane).map_err(query_err)?];
+        let s = l.samples();
+        let d = PyDict::new(py);
+        d.set_item("s", s.s.clone().into_pyarray(py))?;
+        d.set_item("x", s.x.clone().into_pyarray(py))?;
+        d.set_item("y", s.y.clone().into_pyarray(py))?;
+        d.set_item("heading", s.heading.clone().into_pyarray(py))?;
+        Ok(d)
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyMap>()?;
+    Ok(())
+}

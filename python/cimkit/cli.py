@@ -1,0 +1,166 @@
+"""The `cimkit` command line: one subcommand group per topic, errors as one line and exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from cimkit import __version__
+from cimkit.errors import CimkitError, MapError
+from cimkit.map import DEFAULT_MAP, Arm, JunctionParams, Map
+
+
+def _load_map(spec: str) -> Map:
+    """A built-in map by name, else a map file by path."""
+    if spec in Map.builtin_names():
+        return Map.builtin(spec)
+    return Map.load(spec)
+
+
+def _map_info(args: argparse.Namespace) -> None:
+    m = _load_map(args.map)
+    info = m.info()
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return
+    print(f"map {info['name']}: {len(info['lanes'])} lanes, {len(info['routes'])} routes")
+    print("arms:")
+    for a in info["arms"]:
+        print(f"  {a['id']:<4} {a['rank']:<6} speed limit {a['speed_limit']:.2f} m/s  {a.get('name') or ''}")
+    print("routes (s = 0 at the intersection entry):")
+    for r in info["routes"]:
+        print(
+            f"  {r['id']:<8} {r['turn']:<17} s in [{r['s_min']:7.1f}, {r['s_max']:6.1f}] m,"
+            f" exit at {r['exit_s']:5.1f} m"
+        )
+    print("conflicts (zones in each route's arc length):")
+    for c in info["conflicts"]:
+        (za, zb) = c["zones"]
+        print(
+            f"  {c['routes'][0]} x {c['routes'][1]}: {c['kind']:<8}"
+            f" [{za['s'][0]:5.1f}, {za['s'][1]:5.1f}] / [{zb['s'][0]:5.1f}, {zb['s'][1]:5.1f}] m,"
+            f" {c['yielding']} yields ({c['rule']})"
+        )
+
+
+def _map_show(args: argparse.Namespace) -> None:
+    from cimkit.plotting.map_plot import plot_map
+
+    m = _load_map(args.map)
+    out = plot_map(m, args.output or f"{m.name}.png")
+    print(f"wrote {out}")
+
+
+def _map_sample(args: argparse.Namespace) -> None:
+    if not (np.isfinite(args.step) and args.step > 0):
+        raise MapError(f"--step must be > 0 m, got {args.step}")
+    m = _load_map(args.map)
+    fields = ["route", "s", "x", "y", "heading", "curvature", "speed_limit"]
+    writer = csv.writer(sys.stdout, lineterminator="\n", delimiter="," if args.csv else "\t")
+    writer.writerow(fields)
+    for route in m.route_ids:
+        p = m.sample_route(route, args.step)
+        for i in range(len(p["s"])):
+            writer.writerow([route] + [f"{p[k][i]:.4f}" for k in fields[1:]])
+
+
+def _parse_arm(text: str) -> Arm:
+    parts = text.split(":")
+    if len(parts) not in (4, 5):
+        raise MapError(f"--arm '{text}': expected ID:ANGLE_DEG:major|minor:SPEED_LIMIT[:BEND_DEG]")
+    rank: Literal["major", "minor"]
+    if parts[2] == "major":
+        rank = "major"
+    elif parts[2] == "minor":
+        rank = "minor"
+    else:
+        raise MapError(f"--arm '{text}': rank must be major or minor, got '{parts[2]}'")
+    try:
+        nums = [float(v) for v in [parts[1], parts[3], *parts[4:]]]
+    except ValueError:
+        raise MapError(f"--arm '{text}': angle, speed limit and bend must be numbers") from None
+    return Arm(
+        id=parts[0],
+        angle_deg=nums[0],
+        rank=rank,
+        speed_limit=nums[1],
+        bend_deg=nums[2] if len(nums) > 2 else 0.0,
+    )
+
+
+def _map_generate(args: argparse.Namespace) -> None:
+    params = JunctionParams(
+        arms=[_parse_arm(a) for a in args.arm],
+        name=args.name,
+        lane_width=args.lane_width,
+        junction_radius=args.junction_radius,
+        arm_length=args.arm_length,
+    )
+    m = Map.junction(params)
+    m.save(args.output)
+    print(f"wrote {args.output}: {m!r}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="cimkit", description="Cooperative intersection management toolkit")
+    p.add_argument("--version", action="version", version=f"cimkit {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    mp = sub.add_parser("map", help="inspect, draw, sample and generate junction maps")
+    msub = mp.add_subparsers(dest="map_command", required=True)
+    map_help = f"built-in map name or map file (default: {DEFAULT_MAP})"
+
+    show = msub.add_parser("show", help="draw the junction to a PNG")
+    show.add_argument("--map", default=DEFAULT_MAP, help=map_help)
+    show.add_argument("-o", "--output", type=Path, help="PNG to write (default: MAPNAME.png)")
+    show.set_defaults(func=_map_show)
+
+    info = msub.add_parser("info", help="routes, conflicts, right of way and speed limits")
+    info.add_argument("--map", default=DEFAULT_MAP, help=map_help)
+    info.add_argument("--json", action="store_true", help="print JSON")
+    info.set_defaults(func=_map_info)
+
+    sample = msub.add_parser("sample", help="every route's centerline sampled along its arc")
+    sample.add_argument("--map", default=DEFAULT_MAP, help=map_help)
+    sample.add_argument("--step", type=float, default=0.5, help="sample spacing [m] (default 0.5)")
+    sample.add_argument("--csv", action="store_true", help="comma-separated (default: tab-separated)")
+    sample.set_defaults(func=_map_sample)
+
+    gen = msub.add_parser("generate", help="write a parametric junction as a map file")
+    gen.add_argument(
+        "--arm",
+        action="append",
+        required=True,
+        metavar="ID:ANGLE:RANK:LIMIT[:BEND]",
+        help="one per arm, e.g. N:90:major:13.9 (angle [deg] from east, limit [m/s], bend [deg])",
+    )
+    gen.add_argument("--name", default="generated")
+    gen.add_argument("--lane-width", type=float, default=3.5, help="[m]")
+    gen.add_argument("--junction-radius", type=float, default=10.0, help="[m]")
+    gen.add_argument("--arm-length", type=float, default=150.0, help="[m]")
+    gen.add_argument("-o", "--output", type=Path, required=True)
+    gen.set_defaults(func=_map_generate)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        args.func(args)
+    except CimkitError as e:
+        print(f"cimkit: error: {e}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        sys.stderr.close()  # output piped into e.g. `head`: not an error
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

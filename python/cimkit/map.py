@@ -1,0 +1,165 @@
+"""Junction maps: load, build, save and query lanes, routes, conflict zones and right of way.
+
+Route coordinates: arc length s [m] along a route, 0 at its intersection entry (its stop line),
+negative before it. Positions are in a local east/north frame [m], headings in radians from east.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import numpy.typing as npt
+
+from cimkit import _core
+from cimkit.errors import MapError
+
+DEFAULT_MAP = "ulm-lehr"
+
+FloatArray = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Arm:
+    """One arm of a parametric junction."""
+
+    id: str
+    angle_deg: float
+    """Direction from the centre out along the arm [deg], counter-clockwise from east."""
+    rank: Literal["major", "minor"]
+    speed_limit: float
+    """[m/s]"""
+    bend_deg: float = 0.0
+    """How far the arm turns after `bend_at` metres, over `bend_length` metres [deg], > 0 left."""
+    bend_at: float = 40.0
+    bend_length: float = 40.0
+
+
+@dataclass(frozen=True)
+class JunctionParams:
+    """A parametric junction: T, four-way or up to six arms, one lane per direction."""
+
+    arms: Sequence[Arm]
+    name: str = "generated"
+    lane_width: float = 3.5
+    """[m]"""
+    junction_radius: float = 10.0
+    """Distance from the centre where approach lanes end [m]."""
+    arm_length: float = 150.0
+    """[m]"""
+
+    def to_json(self) -> str:
+        return json.dumps({**asdict(self), "arms": [asdict(a) for a in self.arms]})
+
+
+class Map:
+    """A junction map. Build with `Map.builtin`, `Map.load`, `Map.from_json` or `Map.junction`."""
+
+    def __init__(self, inner: _core.Map) -> None:
+        self._inner = inner
+        self._info: dict[str, Any] = json.loads(inner.info_json())
+
+    # -- construction ---------------------------------------------------------------------
+    @classmethod
+    def builtin(cls, name: str = DEFAULT_MAP) -> Map:
+        return cls(_core.Map.builtin(name))
+
+    @staticmethod
+    def builtin_names() -> list[str]:
+        return _core.Map.builtin_names()
+
+    @classmethod
+    def from_json(cls, text: str) -> Map:
+        return cls(_core.Map.from_json(text))
+
+    @classmethod
+    def load(cls, path: str | Path) -> Map:
+        """Loads a `cimkit-map` file; problems raise `MapError` naming the file and the fault."""
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except OSError as e:
+            raise MapError(f"{p}: cannot read map file: {e.strerror}") from None
+        except UnicodeDecodeError:
+            raise MapError(f"{p}: map file is not UTF-8 text") from None
+        try:
+            return cls.from_json(text)
+        except MapError as e:
+            raise MapError(f"{p}: {e}") from None
+
+    @classmethod
+    def junction(cls, params: JunctionParams) -> Map:
+        return cls(_core.Map.junction(params.to_json()))
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(self.to_json() + "\n", encoding="utf-8")
+
+    def to_json(self) -> str:
+        return self._inner.to_json()
+
+    # -- summary --------------------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return self._inner.name
+
+    def info(self) -> dict[str, Any]:
+        """Arms, lanes, routes (entry, exit, stop line, turn, speed limits), conflicts (pair,
+        type, zone on each route, who yields and by which rule) and shared approaches."""
+        copy: dict[str, Any] = json.loads(json.dumps(self._info))
+        return copy
+
+    @property
+    def route_ids(self) -> list[str]:
+        return [r["id"] for r in self._info["routes"]]
+
+    @property
+    def lane_ids(self) -> list[str]:
+        return [lane["id"] for lane in self._info["lanes"]]
+
+    def route(self, route_id: str) -> dict[str, Any]:
+        for r in self._info["routes"]:
+            if r["id"] == route_id:
+                return dict(r)
+        raise _core.QueryError(f"unknown route '{route_id}'")
+
+    @property
+    def conflicts(self) -> list[dict[str, Any]]:
+        return list(self._info["conflicts"])
+
+    # -- queries --------------------------------------------------------------------------
+    def sample_route(self, route_id: str, step: float = 0.5) -> dict[str, FloatArray]:
+        """Route attributes every `step` metres: s, x, y, heading, curvature, speed_limit, widths."""
+        return self._inner.sample_route(route_id, step)
+
+    def route_points(self, route_id: str, s: npt.ArrayLike) -> dict[str, FloatArray]:
+        return self._inner.route_points(route_id, np.ascontiguousarray(s, dtype=np.float64).ravel())
+
+    def project(
+        self, x: npt.ArrayLike, y: npt.ArrayLike, heading: npt.ArrayLike | None = None
+    ) -> dict[str, Any]:
+        """Nearest lane, arc length, signed lateral offset (> 0 left) of world poses."""
+        xa = np.ascontiguousarray(x, dtype=np.float64).ravel()
+        ya = np.ascontiguousarray(y, dtype=np.float64).ravel()
+        ha = (
+            np.full_like(xa, np.nan)
+            if heading is None
+            else np.ascontiguousarray(heading, dtype=np.float64).ravel()
+        )
+        return self._inner.project(xa, ya, ha)
+
+    def project_on_route(self, route_id: str, x: npt.ArrayLike, y: npt.ArrayLike) -> dict[str, FloatArray]:
+        xa = np.ascontiguousarray(x, dtype=np.float64).ravel()
+        ya = np.ascontiguousarray(y, dtype=np.float64).ravel()
+        return self._inner.project_on_route(route_id, xa, ya)
+
+    def lane_centerline(self, lane_id: str) -> dict[str, FloatArray]:
+        return self._inner.lane_centerline(lane_id)
+
+    def __repr__(self) -> str:
+        i = self._info
+        counts = f"{len(i['lanes'])} lanes, {len(i['routes'])} routes, {len(i['conflicts'])} conflicts"
+        return f"Map({self.name!r}: {counts})"

@@ -1,0 +1,1 @@
+"""Figures: maps now; runs and reports as the simulator and evaluation grow."""

@@ -1,11 +1,9 @@
 //! Uniform grid over lane centerline segments: projecting a pose costs O(1) on average.
 
-use std::collections::HashMap;
-
 use crate::geometry::{point_segment, wrap_angle, Vec2};
 use crate::lane::Lane;
 
-const CELL: f64 = 4.0;
+const CELL: f64 = 2.0;
 
 /// Where a pose lands on a lane.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,37 +19,64 @@ pub struct LaneProjection {
     pub heading_error: f64,
 }
 
+/// A dense grid over the map's bounding box; each cell lists (lane, segment) pairs touching it.
 #[derive(Debug, Clone, Default)]
 pub struct SegmentIndex {
-    cells: HashMap<(i64, i64), Vec<(u32, u32)>>,
+    origin: Vec2,
+    nx: i64,
+    ny: i64,
+    cells: Vec<Vec<(u32, u32)>>,
 }
 
-fn cell_of(p: Vec2) -> (i64, i64) {
-    ((p.x / CELL).floor() as i64, (p.y / CELL).floor() as i64)
+impl SegmentIndex {
+    fn cell_of(&self, p: Vec2) -> (i64, i64) {
+        (
+            ((p.x - self.origin.x) / CELL).floor() as i64,
+            ((p.y - self.origin.y) / CELL).floor() as i64,
+        )
+    }
+
+    fn cell(&self, c: (i64, i64)) -> Option<&Vec<(u32, u32)>> {
+        (c.0 >= 0 && c.1 >= 0 && c.0 < self.nx && c.1 < self.ny)
+            .then(|| &self.cells[(c.1 * self.nx + c.0) as usize])
+    }
 }
 
 impl SegmentIndex {
     pub fn build(lanes: &[Lane]) -> Self {
-        let mut cells: HashMap<(i64, i64), Vec<(u32, u32)>> = HashMap::new();
+        let (mut lo, mut hi) = (
+            Vec2::new(f64::INFINITY, f64::INFINITY),
+            Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
+        );
+        for l in lanes {
+            let s = l.samples();
+            for i in 0..s.s.len() {
+                lo = Vec2::new(lo.x.min(s.x[i]), lo.y.min(s.y[i]));
+                hi = Vec2::new(hi.x.max(s.x[i]), hi.y.max(s.y[i]));
+            }
+        }
+        let mut index = Self {
+            origin: lo,
+            nx: ((hi.x - lo.x) / CELL).floor() as i64 + 1,
+            ny: ((hi.y - lo.y) / CELL).floor() as i64 + 1,
+            cells: Vec::new(),
+        };
+        index.cells = vec![Vec::new(); (index.nx * index.ny) as usize];
         for (li, lane) in lanes.iter().enumerate() {
             let l = lane.samples();
             for i in 0..l.s.len() - 1 {
                 let (a, b) = (Vec2::new(l.x[i], l.y[i]), Vec2::new(l.x[i + 1], l.y[i + 1]));
-                let (c0, c1) = (
-                    cell_of(Vec2::new(a.x.min(b.x), a.y.min(b.y))),
-                    cell_of(Vec2::new(a.x.max(b.x), a.y.max(b.y))),
-                );
+                let c0 = index.cell_of(Vec2::new(a.x.min(b.x), a.y.min(b.y)));
+                let c1 = index.cell_of(Vec2::new(a.x.max(b.x), a.y.max(b.y)));
                 for cx in c0.0..=c1.0 {
                     for cy in c0.1..=c1.1 {
-                        cells
-                            .entry((cx, cy))
-                            .or_default()
-                            .push((li as u32, i as u32));
+                        let k = (cy * index.nx + cx) as usize;
+                        index.cells[k].push((li as u32, i as u32));
                     }
                 }
             }
         }
-        Self { cells }
+        index
     }
 
     /// Nearest centerline point to `p` within `max_radius`, among lanes accepted by `keep`.
@@ -64,7 +89,7 @@ impl SegmentIndex {
         max_radius: f64,
         keep: impl Fn(usize) -> bool,
     ) -> Option<LaneProjection> {
-        let center = cell_of(p);
+        let center = self.cell_of(p);
         let max_ring = (max_radius / CELL).ceil() as i64 + 1;
         let mut best: Option<(bool, LaneProjection)> = None;
         for ring in 0..=max_ring {
@@ -79,7 +104,7 @@ impl SegmentIndex {
                     if (cx - center.0).abs() != ring && (cy - center.1).abs() != ring {
                         continue;
                     }
-                    let Some(segs) = self.cells.get(&(cx, cy)) else {
+                    let Some(segs) = self.cell((cx, cy)) else {
                         continue;
                     };
                     for &(li, si) in segs {

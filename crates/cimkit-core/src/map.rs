@@ -626,3 +626,96 @@ fn assign_right_of_way(conflicts: &mut [Conflict], routes: &[Route], lanes: &[La
         c.rule = rule;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::builtin::BUILTIN_MAPS;
+
+    fn spec() -> MapSpec {
+        MapSpec::from_json(BUILTIN_MAPS[0].1).unwrap()
+    }
+
+    fn error_of(edit: impl FnOnce(&mut MapSpec)) -> String {
+        let mut s = spec();
+        edit(&mut s);
+        Map::build(s).unwrap_err().to_string()
+    }
+
+    #[test]
+    fn every_broken_spec_names_its_problem() {
+        assert!(error_of(|s| s.lanes[2].points[1][0] = f64::NAN)
+            .contains("point 1 has a non-finite coordinate"));
+        assert!(error_of(|s| s.lanes[0].speed_limit = -1.0).contains("speed limit must be > 0"));
+        assert!(error_of(|s| s.lanes[0].width_left = f64::INFINITY).contains("width_left"));
+        assert!(error_of(|s| s.lanes[0].points.truncate(1)).contains("at least 2 points"));
+        assert!(error_of(|s| s.routes[1].lanes[0] = "X".into()).contains("unknown lane 'X'"));
+        assert!(
+            error_of(|s| s.routes[1].lanes.reverse()).contains("must start on an approach lane")
+        );
+        assert!(error_of(|s| s.lanes[0].arm = Some("Q".into())).contains("unknown arm 'Q'"));
+        assert!(error_of(|s| s.routes.clear()).contains("no routes"));
+        assert!(error_of(|s| s.arms.push(s.arms[0].clone())).contains("defined twice"));
+        assert!(error_of(|s| s.conflict_footprint.width = 0.0).contains("conflict_footprint"));
+    }
+
+    #[test]
+    fn queries_refuse_non_finite_input_and_unknown_ids() {
+        let map = Map::build(spec()).unwrap();
+        assert_eq!(
+            map.route_index("nope"),
+            Err(QueryError::UnknownRoute("nope".into()))
+        );
+        assert!(matches!(
+            map.project(f64::NAN, 0.0, None),
+            Err(QueryError::NonFinite { what: "x", .. })
+        ));
+        assert!(matches!(
+            map.project(0.0, 0.0, Some(f64::INFINITY)),
+            Err(QueryError::NonFinite {
+                what: "heading",
+                ..
+            })
+        ));
+        assert!(matches!(
+            map.project(1e5, 0.0, None),
+            Err(QueryError::OffMap { .. })
+        ));
+    }
+
+    #[test]
+    fn projection_agrees_with_a_brute_force_search_over_all_samples() {
+        let map = Map::build(spec()).unwrap();
+        let mut checked = 0;
+        for gx in -30..30 {
+            for gy in -30..30 {
+                let (x, y) = (gx as f64 * 1.3 + 0.17, gy as f64 * 1.3 - 0.11);
+                let Ok(p) = map.project(x, y, None) else {
+                    continue;
+                };
+                let brute = map
+                    .lanes
+                    .iter()
+                    .flat_map(|l| {
+                        let s = l.samples();
+                        (0..s.s.len() - 1).map(move |i| {
+                            crate::geometry::point_segment(
+                                Vec2::new(x, y),
+                                Vec2::new(s.x[i], s.y[i]),
+                                Vec2::new(s.x[i + 1], s.y[i + 1]),
+                            )
+                            .0
+                        })
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                assert!(
+                    (p.distance - brute).abs() < 1e-9,
+                    "({x}, {y}): grid {} vs brute {brute}",
+                    p.distance
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked > 1000);
+    }
+}

@@ -108,6 +108,25 @@ def _map_generate(args: argparse.Namespace) -> None:
     print(f"wrote {args.output}: {m!r}")
 
 
+def _scenarios_list(args: argparse.Namespace) -> None:
+    from cimkit import scenarios
+
+    items = [*scenarios.paper_set(), scenarios.pilot_site()]
+    if args.traffic:
+        items = [s.with_traffic(args.traffic) for s in items]
+    if args.json:
+        print(
+            json.dumps({"version": scenarios.SCENARIO_SET_VERSION, "scenarios": [s.to_dict() for s in items]})
+        )
+        return
+    print(f"scenario set {scenarios.SCENARIO_SET_VERSION}: {len(items)} scenarios")
+    for s in items:
+        routes = " ".join(
+            f"{v.route}@{-v.s:.0f}m" + (f"[{v.kind.value}]" if args.traffic else "") for v in s.vehicles
+        )
+        print(f"  {s.id:<12} {len(s.vehicles)} vehicles: {routes}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cimkit", description="Cooperative intersection management toolkit")
     p.add_argument("--version", action="version", version=f"cimkit {__version__}")
@@ -147,6 +166,15 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--arm-length", type=float, default=150.0, help="[m]")
     gen.add_argument("-o", "--output", type=Path, required=True)
     gen.set_defaults(func=_map_generate)
+
+    sp = sub.add_parser("scenarios", help="the paper's scenario set")
+    ssub = sp.add_subparsers(dest="scenarios_command", required=True)
+    sl = ssub.add_parser("list", help="the 480 scenarios of the paper and the pilot-site maneuver")
+    sl.add_argument("--json", action="store_true", help="print JSON")
+    sl.add_argument(
+        "--traffic", choices=["hdv", "full", "mixed"], help="assign vehicle kinds for a traffic mode"
+    )
+    sl.set_defaults(func=_scenarios_list)
     return p
 
 

@@ -1,0 +1,233 @@
+"""The paper's scenario set (section IV-D): who starts where, on which route, HDV or CAV.
+
+Scenarios are versioned data: `SCENARIO_SET_VERSION` changes whenever a generated scenario would
+change. Vehicles start at slots on their approach, the first `first_slot` metres before the
+intersection entry and the next every `slot_spacing` metres, filled from the junction outwards,
+all at the same initial speed.
+
+- 280 enumerated scenarios: per approach nothing, one vehicle (either route) or two (front and
+  back slot, each either route), keeping the combinations with at least one conflicting pair of
+  vehicles from different approaches (342 non-empty combinations, 280 of them conflicting).
+- 200 random scenarios (seeded): 1-4 vehicles per approach, random routes, at most 8 vehicles in
+  all, at least one conflicting pair (our choice: a scenario without one has nothing to plan).
+- Traffic modes: `hdv` (all human), `full` (all CAVs), `mixed` (50 % CAVs: vehicles shuffled
+  with a per-scenario seed, the first half CAVs, the second HDVs, the odd one drawn at random).
+- `pilot-site`: the real-world maneuver of section VI, CAVs nu_1 E->W, nu_2 W->E, nu_3 N->E.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import random
+from collections.abc import Iterable, Iterator
+from dataclasses import asdict, dataclass, field, replace
+from enum import StrEnum
+from typing import Any
+
+from cimkit.errors import CimkitError
+from cimkit.map import Map
+
+SCENARIO_SET_VERSION = "paper-v1"
+
+
+class ScenarioError(CimkitError):
+    """A scenario or scenario set parameter is invalid."""
+
+
+class VehicleKind(StrEnum):
+    HDV = "hdv"
+    CAV = "cav"
+
+
+class Traffic(StrEnum):
+    HDV = "hdv"
+    FULL = "full"
+    MIXED = "mixed"
+
+
+@dataclass(frozen=True)
+class SlotLayout:
+    """Where vehicles start on each approach [m before the intersection entry], and how fast."""
+
+    first_slot: float = 65.0
+    slot_spacing: float = 15.0
+    initial_speed: float = 8.0
+    """[m/s]"""
+
+    def __post_init__(self) -> None:
+        if not (self.first_slot > 0 and self.slot_spacing > 0 and self.initial_speed >= 0):
+            raise ScenarioError(f"slot layout needs first_slot, slot_spacing > 0 and speed >= 0: {self}")
+
+    def s(self, slot: int) -> float:
+        """Route arc length of a slot (0 at the intersection entry) [m]."""
+        return -(self.first_slot + slot * self.slot_spacing)
+
+
+@dataclass(frozen=True)
+class VehicleSpawn:
+    id: int
+    route: str
+    slot: int
+    """0 is closest to the junction."""
+    s: float
+    """Initial route arc length [m] (0 at the intersection entry)."""
+    speed: float
+    """[m/s]"""
+    kind: VehicleKind = VehicleKind.CAV
+
+
+@dataclass(frozen=True)
+class Scenario:
+    id: str
+    """`enum-NNN`, `rand-NNN` or `pilot-site`."""
+    vehicles: tuple[VehicleSpawn, ...]
+    seed: int = 0
+    """Seeds the mixed-traffic split and anything random in the run."""
+    version: str = SCENARIO_SET_VERSION
+    meta: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    def with_traffic(self, traffic: Traffic | str) -> Scenario:
+        """The same scenario with vehicle kinds set for a traffic mode."""
+        t = Traffic(traffic)
+        n = len(self.vehicles)
+        if t is not Traffic.MIXED:
+            kind = VehicleKind.HDV if t is Traffic.HDV else VehicleKind.CAV
+            kinds = [kind] * n
+        else:
+            rng = random.Random(f"{self.version}/{self.id}/mixed/{self.seed}")
+            order = list(range(n))
+            rng.shuffle(order)
+            kinds = [VehicleKind.HDV] * n
+            for i in order[: n // 2]:
+                kinds[i] = VehicleKind.CAV
+            if n % 2:
+                kinds[order[-1]] = rng.choice([VehicleKind.CAV, VehicleKind.HDV])
+        return replace(
+            self, vehicles=tuple(replace(v, kind=k) for v, k in zip(self.vehicles, kinds, strict=True))
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        for v in d["vehicles"]:
+            v["kind"] = v["kind"].value
+        return d
+
+
+def _approaches(map_: Map) -> dict[str, list[str]]:
+    """Routes per approach arm, in map order."""
+    out: dict[str, list[str]] = {}
+    for r in map_.info()["routes"]:
+        out.setdefault(r["from_arm"], []).append(r["id"])
+    return out
+
+
+def _conflicting_pairs(map_: Map) -> set[frozenset[str]]:
+    return {frozenset(c["routes"]) for c in map_.conflicts}
+
+
+def has_conflict(routes: Iterable[str], conflicts: set[frozenset[str]]) -> bool:
+    rs = list(routes)
+    return any(frozenset((a, b)) in conflicts for a, b in itertools.combinations(rs, 2))
+
+
+def _spawns(per_approach: Iterable[tuple[str, ...]], layout: SlotLayout) -> tuple[VehicleSpawn, ...]:
+    vehicles: list[VehicleSpawn] = []
+    for routes in per_approach:
+        for slot, route in enumerate(routes):
+            vehicles.append(VehicleSpawn(len(vehicles), route, slot, layout.s(slot), layout.initial_speed))
+    return tuple(vehicles)
+
+
+def enumerated(map_: Map | None = None, layout: SlotLayout | None = None) -> list[Scenario]:
+    """All combinations of nothing, one or two vehicles per approach with a conflicting pair."""
+    map_ = map_ or Map.builtin()
+    layout = layout or SlotLayout()
+    approaches = _approaches(map_)
+    conflicts = _conflicting_pairs(map_)
+    options = {
+        arm: [(), *((r,) for r in rs), *itertools.product(rs, repeat=2)] for arm, rs in approaches.items()
+    }
+    out: list[Scenario] = []
+    for combo in itertools.product(*options.values()):
+        routes = [r for per in combo for r in per]
+        if routes and has_conflict(routes, conflicts):
+            out.append(Scenario(f"enum-{len(out):03d}", _spawns(combo, layout), seed=len(out)))
+    return out
+
+
+def random_set(
+    count: int = 200,
+    seed: int = 2024,
+    map_: Map | None = None,
+    layout: SlotLayout | None = None,
+    max_per_approach: int = 4,
+    max_vehicles: int = 8,
+) -> list[Scenario]:
+    """Seeded random scenarios: up to `max_per_approach` per approach, `max_vehicles` in all."""
+    if count < 0 or max_per_approach < 1 or max_vehicles < 2:
+        raise ScenarioError("count >= 0, max_per_approach >= 1 and max_vehicles >= 2 are required")
+    map_ = map_ or Map.builtin()
+    layout = layout or SlotLayout()
+    approaches = _approaches(map_)
+    conflicts = _conflicting_pairs(map_)
+    rng = random.Random(f"{SCENARIO_SET_VERSION}/random/{seed}")
+    out: list[Scenario] = []
+    while len(out) < count:
+        counts = [rng.randint(0, max_per_approach) for _ in approaches]
+        if not 2 <= sum(counts) <= max_vehicles:
+            continue
+        combo = [
+            tuple(rng.choice(rs) for _ in range(k)) for rs, k in zip(approaches.values(), counts, strict=True)
+        ]
+        if not has_conflict([r for per in combo for r in per], conflicts):
+            continue
+        out.append(Scenario(f"rand-{len(out):03d}", _spawns(combo, layout), seed=10_000 + len(out)))
+    return out
+
+
+def paper_set(map_: Map | None = None, layout: SlotLayout | None = None) -> list[Scenario]:
+    """The paper's 480 scenarios: 280 enumerated, then 200 random."""
+    map_ = map_ or Map.builtin()
+    return enumerated(map_, layout) + random_set(map_=map_, layout=layout)
+
+
+def pilot_site(variation: int | None = None, layout: SlotLayout | None = None) -> Scenario:
+    """The real-world maneuver (section VI): nu_1 E->W, nu_2 W->E, nu_3 N->E, all CAVs.
+
+    `variation` (a seed) shifts each start by up to +-5 m and its speed by up to +-1 m/s, as the
+    real drives differed in initial timing and speed; None gives the nominal start.
+    """
+    layout = layout or SlotLayout()
+    rng = random.Random(f"{SCENARIO_SET_VERSION}/pilot/{variation}") if variation is not None else None
+    vehicles = []
+    for i, route in enumerate(("E_to_W", "W_to_E", "N_to_E")):
+        ds = rng.uniform(-5.0, 5.0) if rng else 0.0
+        dv = rng.uniform(-1.0, 1.0) if rng else 0.0
+        vehicles.append(VehicleSpawn(i, route, 0, layout.s(0) + ds, layout.initial_speed + dv))
+    name = "pilot-site" if variation is None else f"pilot-site-{variation}"
+    return Scenario(
+        name, tuple(vehicles), seed=variation or 0, meta={"nu": {"nu_1": 0, "nu_2": 1, "nu_3": 2}}
+    )
+
+
+def by_id(scenario_id: str) -> Scenario:
+    """A scenario of the paper set, or the pilot-site maneuver, by id."""
+    if scenario_id == "pilot-site":
+        return pilot_site()
+    if scenario_id.startswith("pilot-site-"):
+        try:
+            return pilot_site(int(scenario_id.removeprefix("pilot-site-")))
+        except ValueError:
+            pass
+    for s in paper_set():
+        if s.id == scenario_id:
+            return s
+    raise ScenarioError(
+        f"unknown scenario '{scenario_id}' (enum-000..enum-279, rand-000..rand-199, pilot-site[-N])"
+    )
+
+
+def iter_json(scenarios: Iterable[Scenario]) -> Iterator[str]:
+    for s in scenarios:
+        yield json.dumps(s.to_dict())

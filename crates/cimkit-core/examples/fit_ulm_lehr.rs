@@ -10,9 +10,7 @@
 use std::collections::BTreeMap;
 
 use cimkit_core::geometry::{point_segment, Vec2};
-use cimkit_core::spec::{
-    ArmSpec, Georeference, LaneKind, LaneSpec, MapSpec, Rank, RouteSpec, VehicleFootprint,
-};
+use cimkit_core::spec::{ArmSpec, Georeference, LaneKind, LaneSpec, MapSpec, Rank, RouteSpec, VehicleFootprint};
 use cimkit_core::Map;
 
 const TOLERANCE: f64 = 0.07;
@@ -40,10 +38,7 @@ fn split(a: &Line, b: &Line, leaving: bool) -> usize {
     let d: Vec<f64> = a.iter().map(|p| dist_to(*p, b).0).collect();
     if leaving {
         // One route may start further out than the other: look after they first coincide.
-        let close = d
-            .iter()
-            .position(|&x| x <= 0.25)
-            .expect("routes share an approach");
+        let close = d.iter().position(|&x| x <= 0.25).expect("routes share an approach");
         let far = (close..d.len()).find(|&i| d[i] > 1.0).expect("routes part");
         (close..far).rev().find(|&i| d[i] <= 0.25).unwrap()
     } else {
@@ -67,30 +62,15 @@ fn main() {
         e.0.push(f[1].parse().unwrap());
         e.1.push(Vec2::new(f[2].parse().unwrap(), f[3].parse().unwrap()));
     }
-    let arms = [
-        ("N", "north arm", 8.3333),
-        ("E", "east arm", 11.1111),
-        ("W", "west arm (minor road)", 11.1111),
-    ];
+    let arms = [("N", "north arm", 8.3333), ("E", "east arm", 11.1111), ("W", "west arm (minor road)", 11.1111)];
     let limit = |arm: &str| arms.iter().find(|a| a.0 == arm).unwrap().2;
     let routes = ["N_to_E", "N_to_W", "E_to_N", "E_to_W", "W_to_E", "W_to_N"];
     let line = |r: &str| refs[r].1.clone();
     // Cut points per route: (end of approach lane, start of exit lane) as indices into its samples.
     let mut cut: BTreeMap<&str, (usize, usize)> = BTreeMap::new();
-    let partner_same_approach = |r: &str| {
-        routes
-            .iter()
-            .copied()
-            .find(|o| *o != r && o[..1] == r[..1])
-            .unwrap()
-    };
-    let partner_same_exit = |r: &str| {
-        routes
-            .iter()
-            .copied()
-            .find(|o| *o != r && o[o.len() - 1..] == r[r.len() - 1..])
-            .unwrap()
-    };
+    let partner_same_approach = |r: &str| routes.iter().copied().find(|o| *o != r && o[..1] == r[..1]).unwrap();
+    let partner_same_exit =
+        |r: &str| routes.iter().copied().find(|o| *o != r && o[o.len() - 1..] == r[r.len() - 1..]).unwrap();
     for r in routes {
         let a = split(&line(r), &line(partner_same_approach(r)), true);
         let e = split(&line(r), &line(partner_same_exit(r)), false);
@@ -100,60 +80,27 @@ fn main() {
     let mut targets: Vec<(String, LaneKind, Option<String>, f64, Line)> = Vec::new();
     for arm in ["N", "E", "W"] {
         let (r1, r2) = {
-            let v: Vec<&str> = routes
-                .iter()
-                .copied()
-                .filter(|r| r.starts_with(arm))
-                .collect();
+            let v: Vec<&str> = routes.iter().copied().filter(|r| r.starts_with(arm)).collect();
             (v[0], v[1])
         };
-        let first = line(r1)
-            .iter()
-            .position(|p| dist_to(*p, &line(r2)).0 <= 0.25)
-            .unwrap();
+        let first = line(r1).iter().position(|p| dist_to(*p, &line(r2)).0 <= 0.25).unwrap();
         let a = &line(r1)[first..=cut[r1].0];
-        targets.push((
-            format!("{arm}_in"),
-            LaneKind::Approach,
-            Some(arm.into()),
-            limit(arm),
-            midline(a, &line(r2)),
-        ));
+        targets.push((format!("{arm}_in"), LaneKind::Approach, Some(arm.into()), limit(arm), midline(a, &line(r2))));
         let (x1, x2) = {
-            let v: Vec<&str> = routes
-                .iter()
-                .copied()
-                .filter(|r| r.ends_with(arm))
-                .collect();
+            let v: Vec<&str> = routes.iter().copied().filter(|r| r.ends_with(arm)).collect();
             (v[0], v[1])
         };
         // The exit lane runs as far as both routes do.
         let mut e: Line = line(x1)[cut[x1].1..].to_vec();
         let other = line(x2);
-        while dist_to(*e.last().unwrap(), &other)
-            .1
-            .dist(*other.last().unwrap())
-            < 1e-9
-        {
+        while dist_to(*e.last().unwrap(), &other).1.dist(*other.last().unwrap()) < 1e-9 {
             e.pop();
         }
-        targets.push((
-            format!("{arm}_out"),
-            LaneKind::Exit,
-            Some(arm.into()),
-            limit(arm),
-            midline(&e, &other),
-        ));
+        targets.push((format!("{arm}_out"), LaneKind::Exit, Some(arm.into()), limit(arm), midline(&e, &other)));
     }
     for r in routes {
         let (from, to) = (&r[..1], &r[r.len() - 1..]);
-        targets.push((
-            format!("{from}{to}"),
-            LaneKind::Junction,
-            None,
-            limit(from).min(limit(to)),
-            Vec::new(),
-        ));
+        targets.push((format!("{from}{to}"), LaneKind::Junction, None, limit(from).min(limit(to)), Vec::new()));
     }
     // Junction lanes join the ends of their approach and exit lanes along the route's own line.
     let end_of = |t: &[(String, LaneKind, Option<String>, f64, Line)], id: &str, last: bool| {
@@ -183,11 +130,7 @@ fn main() {
                 *p + d0 * (1.0 - d / BLEND).max(0.0) + d1 * (1.0 - (total - d) / BLEND).max(0.0)
             })
             .collect();
-        targets
-            .iter_mut()
-            .find(|x| x.0 == format!("{from}{to}"))
-            .unwrap()
-            .4 = l;
+        targets.iter_mut().find(|x| x.0 == format!("{from}{to}")).unwrap().4 = l;
     }
     // Control points: the target's sample indices; start sparse, refine where the fit is worst.
     let mut chosen: Vec<Vec<usize>> = targets

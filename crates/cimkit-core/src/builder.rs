@@ -5,9 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::MapError;
 use crate::geometry::Vec2;
-use crate::spec::{
-    ArmSpec, LaneKind, LaneSpec, MapSpec, Rank, RouteSpec, VehicleFootprint, FORMAT, VERSION,
-};
+use crate::spec::{ArmSpec, LaneKind, LaneSpec, MapSpec, Rank, RouteSpec, VehicleFootprint, FORMAT, VERSION};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -25,6 +23,21 @@ pub struct ArmParams {
     pub bend_at: f64,
     #[serde(default = "default_bend_length")]
     pub bend_length: f64,
+}
+
+impl ArmParams {
+    /// A straight arm.
+    pub fn new(id: &str, angle_deg: f64, rank: Rank, speed_limit: f64) -> Self {
+        Self {
+            id: id.into(),
+            angle_deg,
+            rank,
+            speed_limit,
+            bend_deg: 0.0,
+            bend_at: default_bend_at(),
+            bend_length: default_bend_length(),
+        }
+    }
 }
 
 fn default_bend_at() -> f64 {
@@ -62,56 +75,40 @@ fn default_arm_length() -> f64 {
 
 impl JunctionParams {
     /// A T-junction: arms 0 and 1 form the main road, arm 2 is the minor road.
-    pub fn t_junction(angles_deg: [f64; 3], speed_limits: [f64; 3]) -> Self {
-        let ids = ["A", "B", "C"];
+    fn with_arms(name: &str, arms: Vec<ArmParams>) -> Self {
         Self {
-            name: "t-junction".into(),
-            arms: (0..3)
-                .map(|i| ArmParams {
-                    id: ids[i].into(),
-                    angle_deg: angles_deg[i],
-                    rank: if i < 2 { Rank::Major } else { Rank::Minor },
-                    speed_limit: speed_limits[i],
-                    bend_deg: 0.0,
-                    bend_at: default_bend_at(),
-                    bend_length: default_bend_length(),
-                })
-                .collect(),
+            name: name.into(),
+            arms,
             lane_width: default_lane_width(),
             junction_radius: default_junction_radius(),
             arm_length: default_arm_length(),
         }
     }
 
+    /// A T-junction: arms 0 and 1 form the main road, arm 2 is the minor road.
+    pub fn t_junction(angles_deg: [f64; 3], speed_limits: [f64; 3]) -> Self {
+        let rank = |i: usize| if i < 2 { Rank::Major } else { Rank::Minor };
+        let arms = ["A", "B", "C"]
+            .iter()
+            .enumerate()
+            .map(|(i, id)| ArmParams::new(id, angles_deg[i], rank(i), speed_limits[i]));
+        Self::with_arms("t-junction", arms.collect())
+    }
+
     /// A four-way junction: arms 0 and 2 (opposite) are the main road.
     pub fn four_way(angles_deg: [f64; 4], speed_limit: f64) -> Self {
-        let ids = ["A", "B", "C", "D"];
-        Self {
-            name: "four-way".into(),
-            arms: (0..4)
-                .map(|i| ArmParams {
-                    id: ids[i].into(),
-                    angle_deg: angles_deg[i],
-                    rank: if i % 2 == 0 { Rank::Major } else { Rank::Minor },
-                    speed_limit,
-                    bend_deg: 0.0,
-                    bend_at: default_bend_at(),
-                    bend_length: default_bend_length(),
-                })
-                .collect(),
-            lane_width: default_lane_width(),
-            junction_radius: default_junction_radius(),
-            arm_length: default_arm_length(),
-        }
+        let rank = |i: usize| if i == 0 || i == 2 { Rank::Major } else { Rank::Minor };
+        let arms = ["A", "B", "C", "D"]
+            .iter()
+            .enumerate()
+            .map(|(i, id)| ArmParams::new(id, angles_deg[i], rank(i), speed_limit));
+        Self::with_arms("four-way", arms.collect())
     }
 
     fn validate(&self) -> Result<(), MapError> {
         let bad = |m: String| Err(MapError::Invalid(m));
         if self.arms.len() < 3 || self.arms.len() > 6 {
-            return bad(format!(
-                "a junction needs 3 to 6 arms, got {}",
-                self.arms.len()
-            ));
+            return bad(format!("a junction needs 3 to 6 arms, got {}", self.arms.len()));
         }
         for (what, v) in [
             ("lane_width", self.lane_width),
@@ -130,28 +127,15 @@ impl JunctionParams {
         }
         for a in &self.arms {
             if !(a.speed_limit.is_finite() && a.speed_limit > 0.0) {
-                return bad(format!(
-                    "arm '{}': speed limit must be > 0 m/s, got {}",
-                    a.id, a.speed_limit
-                ));
+                return bad(format!("arm '{}': speed limit must be > 0 m/s, got {}", a.id, a.speed_limit));
             }
             if !(a.angle_deg.is_finite() && a.bend_deg.is_finite() && a.bend_deg.abs() < 120.0) {
-                return bad(format!(
-                    "arm '{}': angle and bend must be finite, bend below 120 deg",
-                    a.id
-                ));
+                return bad(format!("arm '{}': angle and bend must be finite, bend below 120 deg", a.id));
             }
         }
-        let mut angles: Vec<f64> = self
-            .arms
-            .iter()
-            .map(|a| a.angle_deg.rem_euclid(360.0))
-            .collect();
+        let mut angles: Vec<f64> = self.arms.iter().map(|a| a.angle_deg.rem_euclid(360.0)).collect();
         angles.sort_by(f64::total_cmp);
-        let gaps = angles
-            .windows(2)
-            .map(|w| w[1] - w[0])
-            .chain([angles[0] + 360.0 - angles[angles.len() - 1]]);
+        let gaps = angles.windows(2).map(|w| w[1] - w[0]).chain([angles[0] + 360.0 - angles[angles.len() - 1]]);
         if gaps.fold(f64::INFINITY, f64::min) < 30.0 {
             return bad("arms must be at least 30 degrees apart".into());
         }
@@ -170,26 +154,11 @@ impl JunctionParams {
                 let (p, h) = axis[k];
                 p + Vec2::from_angle(h).perp() * (side * half)
             };
-            let inbound: Vec<[f64; 2]> = (0..axis.len())
-                .rev()
-                .map(|k| offset(k, 1.0))
-                .map(|p| [p.x, p.y])
-                .collect();
-            let outbound: Vec<[f64; 2]> = (0..axis.len())
-                .map(|k| offset(k, -1.0))
-                .map(|p| [p.x, p.y])
-                .collect();
+            let inbound: Vec<[f64; 2]> = (0..axis.len()).rev().map(|k| offset(k, 1.0)).map(|p| [p.x, p.y]).collect();
+            let outbound: Vec<[f64; 2]> = (0..axis.len()).map(|k| offset(k, -1.0)).map(|p| [p.x, p.y]).collect();
             let h0 = axis[0].1;
-            ends.push((
-                offset(0, 1.0),
-                h0 + std::f64::consts::PI,
-                offset(0, -1.0),
-                h0,
-            ));
-            for (suffix, kind, pts) in [
-                ("in", LaneKind::Approach, inbound),
-                ("out", LaneKind::Exit, outbound),
-            ] {
+            ends.push((offset(0, 1.0), h0 + std::f64::consts::PI, offset(0, -1.0), h0));
+            for (suffix, kind, pts) in [("in", LaneKind::Approach, inbound), ("out", LaneKind::Exit, outbound)] {
                 lanes.push(LaneSpec {
                     id: format!("{}_{suffix}", a.id),
                     kind,
@@ -219,11 +188,7 @@ impl JunctionParams {
                 });
                 routes.push(RouteSpec {
                     id,
-                    lanes: vec![
-                        format!("{}_in", from.id),
-                        format!("{}{}", from.id, to.id),
-                        format!("{}_out", to.id),
-                    ],
+                    lanes: vec![format!("{}_in", from.id), format!("{}{}", from.id, to.id), format!("{}_out", to.id)],
                 });
             }
         }
@@ -234,15 +199,7 @@ impl JunctionParams {
             description: Some(format!("Generated {}-arm junction", self.arms.len())),
             georeference: None,
             conflict_footprint: VehicleFootprint::default(),
-            arms: self
-                .arms
-                .iter()
-                .map(|a| ArmSpec {
-                    id: a.id.clone(),
-                    rank: a.rank,
-                    name: None,
-                })
-                .collect(),
+            arms: self.arms.iter().map(|a| ArmSpec { id: a.id.clone(), rank: a.rank, name: None }).collect(),
             lanes,
             routes,
         })
@@ -254,8 +211,7 @@ fn arm_axis(a: &ArmParams, r0: f64, length: f64) -> Vec<(Vec2, f64)> {
     const STEP: f64 = 10.0;
     let theta = a.angle_deg.to_radians();
     let bend = a.bend_deg.to_radians();
-    let heading_at =
-        |r: f64| theta + bend * ((r - a.bend_at) / a.bend_length.max(1e-6)).clamp(0.0, 1.0);
+    let heading_at = |r: f64| theta + bend * ((r - a.bend_at) / a.bend_length.max(1e-6)).clamp(0.0, 1.0);
     let mut p = Vec2::from_angle(theta) * r0;
     let mut out = vec![(p, theta)];
     let mut r = r0;
@@ -281,8 +237,7 @@ fn connector(p: Vec2, hp: f64, q: Vec2, hq: f64) -> Vec<[f64; 2]> {
         .iter()
         .map(|&t: &f64| {
             let u = 1.0 - t;
-            let b =
-                p * (u * u * u) + c1 * (3.0 * u * u * t) + c2 * (3.0 * u * t * t) + q * (t * t * t);
+            let b = p * (u * u * u) + c1 * (3.0 * u * u * t) + c2 * (3.0 * u * t * t) + q * (t * t * t);
             [b.x, b.y]
         })
         .collect()
@@ -315,12 +270,8 @@ mod tests {
     #[test]
     fn a_right_angled_t_has_the_six_conflicts_of_a_t_junction() {
         // Main road west-east (A east, B west), minor road from the south (C).
-        let map = Map::build(
-            JunctionParams::t_junction([0.0, 180.0, 270.0], [13.9, 13.9, 8.3])
-                .build_spec()
-                .unwrap(),
-        )
-        .unwrap();
+        let map = Map::build(JunctionParams::t_junction([0.0, 180.0, 270.0], [13.9, 13.9, 8.3]).build_spec().unwrap())
+            .unwrap();
         assert_eq!(map.conflicts.len(), 6, "{:?}", conflicts(&map));
         let turn = |id: &str| map.routes[map.route_index(id).unwrap()].turn;
         assert_eq!(turn("A_to_B"), Turn::FollowMainRoad);
@@ -350,27 +301,12 @@ mod tests {
 
     #[test]
     fn a_four_way_crossing_has_straight_crossings_and_right_before_left_on_equal_minor_arms() {
-        let map = Map::build(
-            JunctionParams::four_way([0.0, 90.0, 180.0, 270.0], 13.9)
-                .build_spec()
-                .unwrap(),
-        )
-        .unwrap();
-        let c = map
-            .conflict_between(
-                map.route_index("B_to_D").unwrap(),
-                map.route_index("A_to_C").unwrap(),
-            )
-            .unwrap();
+        let map = Map::build(JunctionParams::four_way([0.0, 90.0, 180.0, 270.0], 13.9).build_spec().unwrap()).unwrap();
+        let c = map.conflict_between(map.route_index("B_to_D").unwrap(), map.route_index("A_to_C").unwrap()).unwrap();
         assert_eq!(c.kind, ConflictKind::Crossing);
         assert_eq!(map.routes[c.yielding].id, "B_to_D", "the minor road yields");
         // Opposite right turns never meet.
-        assert!(map
-            .conflict_between(
-                map.route_index("A_to_D").unwrap(),
-                map.route_index("C_to_B").unwrap()
-            )
-            .is_none());
+        assert!(map.conflict_between(map.route_index("A_to_D").unwrap(), map.route_index("C_to_B").unwrap()).is_none());
         assert!(map.routes.iter().all(|r| r.exit_s > 0.0));
     }
 
@@ -384,11 +320,7 @@ mod tests {
         for (r, route) in map.routes.iter().enumerate() {
             let mut s = route.s_min;
             while s < route.s_max {
-                assert!(
-                    map.route_point(r, s).curvature.abs() < 0.3,
-                    "{} at {s}",
-                    route.id
-                );
+                assert!(map.route_point(r, s).curvature.abs() < 0.3, "{} at {s}", route.id);
                 s += 0.5;
             }
         }
@@ -396,9 +328,7 @@ mod tests {
 
     #[test]
     fn arms_closer_than_30_degrees_are_refused_with_a_reason() {
-        let err = JunctionParams::t_junction([0.0, 20.0, 180.0], [10.0; 3])
-            .build_spec()
-            .unwrap_err();
+        let err = JunctionParams::t_junction([0.0, 20.0, 180.0], [10.0; 3]).build_spec().unwrap_err();
         assert!(err.to_string().contains("30 degrees"), "{err}");
     }
 }

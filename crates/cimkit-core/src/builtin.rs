@@ -13,15 +13,9 @@ pub fn builtin_names() -> Vec<&'static str> {
 }
 
 pub fn builtin_map(name: &str) -> Result<Map, MapError> {
-    let (_, text) = BUILTIN_MAPS
-        .iter()
-        .find(|(n, _)| *n == name)
-        .ok_or_else(|| {
-            MapError::Invalid(format!(
-                "no built-in map '{name}' (built-in: {})",
-                builtin_names().join(", ")
-            ))
-        })?;
+    let (_, text) = BUILTIN_MAPS.iter().find(|(n, _)| *n == name).ok_or_else(|| {
+        MapError::Invalid(format!("no built-in map '{name}' (built-in: {})", builtin_names().join(", ")))
+    })?;
     Map::from_json(text)
 }
 

@@ -68,11 +68,7 @@ pub struct Footprints {
 
 impl Footprints {
     pub fn new(poses: impl Iterator<Item = (f64, Vec2, f64)>, fp: VehicleFootprint) -> Self {
-        Self {
-            items: poses
-                .map(|(s, c, h)| (s, OrientedBox::new(c, h, fp.length, fp.width)))
-                .collect(),
-        }
+        Self { items: poses.map(|(s, c, h)| (s, OrientedBox::new(c, h, fp.length, fp.width))).collect() }
     }
 }
 
@@ -85,10 +81,7 @@ pub fn overlap_zones(a: &Footprints, b: &Footprints) -> Option<([f64; 2], [f64; 
     for (j, (_, bx)) in b.items.iter().enumerate() {
         grid.entry(key(bx.center)).or_default().push(j);
     }
-    let (mut za, mut zb) = (
-        [f64::INFINITY, f64::NEG_INFINITY],
-        [f64::INFINITY, f64::NEG_INFINITY],
-    );
+    let (mut za, mut zb) = ([f64::INFINITY, f64::NEG_INFINITY], [f64::INFINITY, f64::NEG_INFINITY]);
     for (sa, ba) in &a.items {
         let (cx, cy) = key(ba.center);
         for dx in -1..=1 {

@@ -93,11 +93,7 @@ pub fn lerp_angle(a: f64, b: f64, t: f64) -> f64 {
 pub fn point_segment(p: Vec2, a: Vec2, b: Vec2) -> (f64, f64) {
     let d = b - a;
     let len2 = d.dot(d);
-    let t = if len2 > 0.0 {
-        ((p - a).dot(d) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    let t = if len2 > 0.0 { ((p - a).dot(d) / len2).clamp(0.0, 1.0) } else { 0.0 };
     ((a + d * t).dist(p), t)
 }
 
@@ -115,12 +111,7 @@ pub struct OrientedBox {
 
 impl OrientedBox {
     pub fn new(center: Vec2, heading: f64, length: f64, width: f64) -> Self {
-        Self {
-            center,
-            heading,
-            length,
-            width,
-        }
+        Self { center, heading, length, width }
     }
 
     /// Corners counter-clockwise, starting front-left.
@@ -159,12 +150,10 @@ impl OrientedBox {
 }
 
 fn project(corners: &[Vec2; 4], axis: Vec2) -> (f64, f64) {
-    corners
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
-            let p = c.dot(axis);
-            (lo.min(p), hi.max(p))
-        })
+    corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), c| {
+        let p = c.dot(axis);
+        (lo.min(p), hi.max(p))
+    })
 }
 
 #[cfg(test)]

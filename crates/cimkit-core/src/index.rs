@@ -30,24 +30,18 @@ pub struct SegmentIndex {
 
 impl SegmentIndex {
     fn cell_of(&self, p: Vec2) -> (i64, i64) {
-        (
-            ((p.x - self.origin.x) / CELL).floor() as i64,
-            ((p.y - self.origin.y) / CELL).floor() as i64,
-        )
+        (((p.x - self.origin.x) / CELL).floor() as i64, ((p.y - self.origin.y) / CELL).floor() as i64)
     }
 
     fn cell(&self, c: (i64, i64)) -> Option<&Vec<(u32, u32)>> {
-        (c.0 >= 0 && c.1 >= 0 && c.0 < self.nx && c.1 < self.ny)
-            .then(|| &self.cells[(c.1 * self.nx + c.0) as usize])
+        (c.0 >= 0 && c.1 >= 0 && c.0 < self.nx && c.1 < self.ny).then(|| &self.cells[(c.1 * self.nx + c.0) as usize])
     }
 }
 
 impl SegmentIndex {
     pub fn build(lanes: &[Lane]) -> Self {
-        let (mut lo, mut hi) = (
-            Vec2::new(f64::INFINITY, f64::INFINITY),
-            Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY),
-        );
+        let (mut lo, mut hi) =
+            (Vec2::new(f64::INFINITY, f64::INFINITY), Vec2::new(f64::NEG_INFINITY, f64::NEG_INFINITY));
         for l in lanes {
             let s = l.samples();
             for i in 0..s.s.len() {
@@ -120,8 +114,7 @@ impl SegmentIndex {
                         let better = match &best {
                             None => true,
                             Some((b_aligned, b)) => {
-                                (aligned && !b_aligned)
-                                    || (aligned == *b_aligned && cand.distance < b.distance)
+                                (aligned && !b_aligned) || (aligned == *b_aligned && cand.distance < b.distance)
                             }
                         };
                         if better {
@@ -135,18 +128,9 @@ impl SegmentIndex {
     }
 }
 
-fn project_on_segment(
-    lane: &Lane,
-    li: usize,
-    si: usize,
-    p: Vec2,
-    heading: Option<f64>,
-) -> LaneProjection {
+fn project_on_segment(lane: &Lane, li: usize, si: usize, p: Vec2, heading: Option<f64>) -> LaneProjection {
     let l = lane.samples();
-    let (a, b) = (
-        Vec2::new(l.x[si], l.y[si]),
-        Vec2::new(l.x[si + 1], l.y[si + 1]),
-    );
+    let (a, b) = (Vec2::new(l.x[si], l.y[si]), Vec2::new(l.x[si + 1], l.y[si + 1]));
     let (distance, t) = point_segment(p, a, b);
     let s = l.s[si] + (l.s[si + 1] - l.s[si]) * t;
     let side = (b - a).cross(p - a);

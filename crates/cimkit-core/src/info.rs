@@ -141,25 +141,15 @@ impl MapInfo {
                     routes: [rid(c.route_a), rid(c.route_b)],
                     kind: c.kind,
                     zones: [
-                        ZoneInfo {
-                            route: rid(c.route_a),
-                            s: c.zone_a,
-                        },
-                        ZoneInfo {
-                            route: rid(c.route_b),
-                            s: c.zone_b,
-                        },
+                        ZoneInfo { route: rid(c.route_a), s: c.zone_a },
+                        ZoneInfo { route: rid(c.route_b), s: c.zone_b },
                     ],
                     priority: rid(c.other(c.yielding).expect("yielding is one of the pair")),
                     yielding: rid(c.yielding),
                     rule: c.rule,
                 })
                 .collect(),
-            shared_approach: map
-                .shared_approach
-                .iter()
-                .map(|&(a, b)| [rid(a), rid(b)])
-                .collect(),
+            shared_approach: map.shared_approach.iter().map(|&(a, b)| [rid(a), rid(b)]).collect(),
         }
     }
 

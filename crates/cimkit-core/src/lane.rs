@@ -69,10 +69,7 @@ impl Lane {
         let i = ((s / LANE_SAMPLE_STEP) as usize).min(n - 2);
         let t = (s - l.s[i]) / (l.s[i + 1] - l.s[i]);
         CenterlinePoint {
-            position: Vec2::new(
-                l.x[i] + (l.x[i + 1] - l.x[i]) * t,
-                l.y[i] + (l.y[i + 1] - l.y[i]) * t,
-            ),
+            position: Vec2::new(l.x[i] + (l.x[i + 1] - l.x[i]) * t, l.y[i] + (l.y[i + 1] - l.y[i]) * t),
             heading: lerp_angle(l.heading[i], l.heading[i + 1], t),
             curvature: l.curvature[i] + (l.curvature[i + 1] - l.curvature[i]) * t,
         }

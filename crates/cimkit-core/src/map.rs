@@ -63,11 +63,7 @@ impl Map {
     /// Validates the spec and derives everything else from it.
     pub fn build(spec: MapSpec) -> Result<Self, MapError> {
         let arms = build_arms(&spec)?;
-        let arm_by_id: HashMap<&str, usize> = arms
-            .iter()
-            .enumerate()
-            .map(|(i, a)| (a.id.as_str(), i))
-            .collect();
+        let arm_by_id: HashMap<&str, usize> = arms.iter().enumerate().map(|(i, a)| (a.id.as_str(), i)).collect();
         let lane_by_id = validate_lanes(&spec, &arm_by_id)?;
         let route_lanes = validate_routes(&spec, &lane_by_id)?;
         let fp = spec.conflict_footprint;
@@ -78,12 +74,8 @@ impl Map {
             )));
         }
         let lanes = sample_lanes(&spec, &arm_by_id, &route_lanes);
-        let mut routes: Vec<Route> = spec
-            .routes
-            .iter()
-            .zip(&route_lanes)
-            .map(|(r, ls)| raw_route(&r.id, ls, &lanes))
-            .collect();
+        let mut routes: Vec<Route> =
+            spec.routes.iter().zip(&route_lanes).map(|(r, ls)| raw_route(&r.id, ls, &lanes)).collect();
         let mut conflicts = find_conflicts(&routes, &lanes, fp);
         let shared_approach = shared_approach_pairs(&routes);
         place_entries_and_exits(&mut routes, &mut conflicts);
@@ -95,11 +87,7 @@ impl Map {
             conflicts_of[c.route_b].push(i);
         }
         let index = SegmentIndex::build(&lanes);
-        let route_by_id = routes
-            .iter()
-            .enumerate()
-            .map(|(i, r)| (r.id.clone(), i))
-            .collect();
+        let route_by_id = routes.iter().enumerate().map(|(i, r)| (r.id.clone(), i)).collect();
         Ok(Self {
             spec,
             arms,
@@ -124,17 +112,11 @@ impl Map {
     }
 
     pub fn route_index(&self, id: &str) -> Result<usize, QueryError> {
-        self.route_by_id
-            .get(id)
-            .copied()
-            .ok_or_else(|| QueryError::UnknownRoute(id.to_string()))
+        self.route_by_id.get(id).copied().ok_or_else(|| QueryError::UnknownRoute(id.to_string()))
     }
 
     pub fn lane_index(&self, id: &str) -> Result<usize, QueryError> {
-        self.lane_by_id
-            .get(id)
-            .copied()
-            .ok_or_else(|| QueryError::UnknownLane(id.to_string()))
+        self.lane_by_id.get(id).copied().ok_or_else(|| QueryError::UnknownLane(id.to_string()))
     }
 
     pub fn route(&self, r: usize) -> &Route {
@@ -143,9 +125,7 @@ impl Map {
 
     /// Conflicts involving route `r`.
     pub fn conflicts_of(&self, r: usize) -> impl Iterator<Item = &Conflict> {
-        self.conflicts_of[r]
-            .iter()
-            .map(move |&i| &self.conflicts[i])
+        self.conflicts_of[r].iter().map(move |&i| &self.conflicts[i])
     }
 
     /// The conflict between two routes, if any.
@@ -163,30 +143,15 @@ impl Map {
     }
 
     /// Nearest lane to a world pose; `heading` (if given) breaks ties between opposing lanes.
-    pub fn project(
-        &self,
-        x: f64,
-        y: f64,
-        heading: Option<f64>,
-    ) -> Result<LaneProjection, QueryError> {
+    pub fn project(&self, x: f64, y: f64, heading: Option<f64>) -> Result<LaneProjection, QueryError> {
         check_finite("x", x)?;
         check_finite("y", y)?;
         if let Some(h) = heading {
             check_finite("heading", h)?;
         }
         self.index
-            .project(
-                &self.lanes,
-                Vec2::new(x, y),
-                heading,
-                PROJECTION_RADIUS,
-                |_| true,
-            )
-            .ok_or(QueryError::OffMap {
-                x,
-                y,
-                radius: PROJECTION_RADIUS,
-            })
+            .project(&self.lanes, Vec2::new(x, y), heading, PROJECTION_RADIUS, |_| true)
+            .ok_or(QueryError::OffMap { x, y, radius: PROJECTION_RADIUS })
     }
 
     /// Projection of a world pose onto one route, in route arc length.
@@ -203,18 +168,8 @@ impl Map {
         let slot_of = |lane: usize| route.lanes.iter().position(|&l| l == lane);
         let p = self
             .index
-            .project(
-                &self.lanes,
-                Vec2::new(x, y),
-                heading,
-                PROJECTION_RADIUS,
-                |l| slot_of(l).is_some(),
-            )
-            .ok_or(QueryError::OffMap {
-                x,
-                y,
-                radius: PROJECTION_RADIUS,
-            })?;
+            .project(&self.lanes, Vec2::new(x, y), heading, PROJECTION_RADIUS, |l| slot_of(l).is_some())
+            .ok_or(QueryError::OffMap { x, y, radius: PROJECTION_RADIUS })?;
         let slot = slot_of(p.lane).expect("filtered to the route's lanes");
         Ok(RouteProjection {
             s: route.lane_start[slot] + p.s,
@@ -240,21 +195,10 @@ fn build_arms(spec: &MapSpec) -> Result<Vec<Arm>, MapError> {
             return Err(invalid(format!("arm '{}' is defined twice", a.id)));
         }
     }
-    Ok(spec
-        .arms
-        .iter()
-        .map(|a| Arm {
-            id: a.id.clone(),
-            rank: a.rank,
-            name: a.name.clone(),
-        })
-        .collect())
+    Ok(spec.arms.iter().map(|a| Arm { id: a.id.clone(), rank: a.rank, name: a.name.clone() }).collect())
 }
 
-fn validate_lanes(
-    spec: &MapSpec,
-    arm_by_id: &HashMap<&str, usize>,
-) -> Result<HashMap<String, usize>, MapError> {
+fn validate_lanes(spec: &MapSpec, arm_by_id: &HashMap<&str, usize>) -> Result<HashMap<String, usize>, MapError> {
     let mut by_id = HashMap::new();
     for (i, l) in spec.lanes.iter().enumerate() {
         if by_id.insert(l.id.clone(), i).is_some() {
@@ -262,9 +206,7 @@ fn validate_lanes(
         }
         match (&l.arm, l.kind) {
             (None, LaneKind::Approach | LaneKind::Exit) => {
-                return Err(invalid(
-                    format!("lane '{}': an {:?} lane needs an arm", l.id, l.kind).to_lowercase(),
-                ));
+                return Err(invalid(format!("lane '{}': an {:?} lane needs an arm", l.id, l.kind).to_lowercase()));
             }
             (Some(a), _) if !arm_by_id.contains_key(a.as_str()) => {
                 return Err(invalid(format!("lane '{}': unknown arm '{}'", l.id, a)));
@@ -272,25 +214,15 @@ fn validate_lanes(
             _ => {}
         }
         if !(l.speed_limit.is_finite() && l.speed_limit > 0.0) {
-            return Err(invalid(format!(
-                "lane '{}': speed limit must be > 0 m/s, got {}",
-                l.id, l.speed_limit
-            )));
+            return Err(invalid(format!("lane '{}': speed limit must be > 0 m/s, got {}", l.id, l.speed_limit)));
         }
         for (what, w) in [("width_left", l.width_left), ("width_right", l.width_right)] {
             if !(w.is_finite() && w >= 0.0) {
-                return Err(invalid(format!(
-                    "lane '{}': {what} must be >= 0 m, got {w}",
-                    l.id
-                )));
+                return Err(invalid(format!("lane '{}': {what} must be >= 0 m, got {w}", l.id)));
             }
         }
         if l.points.len() < 2 {
-            return Err(invalid(format!(
-                "lane '{}' needs at least 2 points, has {}",
-                l.id,
-                l.points.len()
-            )));
+            return Err(invalid(format!("lane '{}' needs at least 2 points, has {}", l.id, l.points.len())));
         }
         for (k, p) in l.points.iter().enumerate() {
             if !(p[0].is_finite() && p[1].is_finite()) {
@@ -300,33 +232,21 @@ fn validate_lanes(
                 )));
             }
         }
-        let length: f64 = l
-            .points
-            .windows(2)
-            .map(|w| Vec2::new(w[0][0], w[0][1]).dist(Vec2::new(w[1][0], w[1][1])))
-            .sum();
+        let length: f64 =
+            l.points.windows(2).map(|w| Vec2::new(w[0][0], w[0][1]).dist(Vec2::new(w[1][0], w[1][1]))).sum();
         if length < 1e-6 {
             return Err(invalid(format!("lane '{}' has zero length", l.id)));
         }
-        if let Some(k) = l
-            .points
-            .windows(2)
-            .position(|w| Vec2::new(w[0][0], w[0][1]).dist(Vec2::new(w[1][0], w[1][1])) < 1e-6)
+        if let Some(k) =
+            l.points.windows(2).position(|w| Vec2::new(w[0][0], w[0][1]).dist(Vec2::new(w[1][0], w[1][1])) < 1e-6)
         {
-            return Err(invalid(format!(
-                "lane '{}': points {k} and {} coincide",
-                l.id,
-                k + 1
-            )));
+            return Err(invalid(format!("lane '{}': points {k} and {} coincide", l.id, k + 1)));
         }
     }
     Ok(by_id)
 }
 
-fn validate_routes(
-    spec: &MapSpec,
-    lane_by_id: &HashMap<String, usize>,
-) -> Result<Vec<Vec<usize>>, MapError> {
+fn validate_routes(spec: &MapSpec, lane_by_id: &HashMap<String, usize>) -> Result<Vec<Vec<usize>>, MapError> {
     if spec.routes.is_empty() {
         return Err(invalid("map has no routes".to_string()));
     }
@@ -341,23 +261,15 @@ fn validate_routes(
         }
         let mut ls = Vec::new();
         for id in &r.lanes {
-            let li = *lane_by_id
-                .get(id)
-                .ok_or_else(|| invalid(format!("route '{}': unknown lane '{}'", r.id, id)))?;
+            let li = *lane_by_id.get(id).ok_or_else(|| invalid(format!("route '{}': unknown lane '{}'", r.id, id)))?;
             ls.push(li);
         }
         let (first, last) = (&spec.lanes[ls[0]], &spec.lanes[*ls.last().unwrap()]);
         if first.kind != LaneKind::Approach {
-            return Err(invalid(format!(
-                "route '{}' must start on an approach lane, '{}' is not one",
-                r.id, first.id
-            )));
+            return Err(invalid(format!("route '{}' must start on an approach lane, '{}' is not one", r.id, first.id)));
         }
         if last.kind != LaneKind::Exit {
-            return Err(invalid(format!(
-                "route '{}' must end on an exit lane, '{}' is not one",
-                r.id, last.id
-            )));
+            return Err(invalid(format!("route '{}' must end on an exit lane, '{}' is not one", r.id, last.id)));
         }
         for w in ls.windows(2) {
             let (a, b) = (&spec.lanes[w[0]], &spec.lanes[w[1]]);
@@ -378,17 +290,10 @@ fn validate_routes(
 
 /// Samples every lane; lanes that meet in some route share one tangent at their joint node, so
 /// every route is C1 (no heading jumps) across lane boundaries.
-fn sample_lanes(
-    spec: &MapSpec,
-    arm_by_id: &HashMap<&str, usize>,
-    route_lanes: &[Vec<usize>],
-) -> Vec<Lane> {
+fn sample_lanes(spec: &MapSpec, arm_by_id: &HashMap<&str, usize>, route_lanes: &[Vec<usize>]) -> Vec<Lane> {
     let n = spec.lanes.len();
-    let pts: Vec<Vec<Vec2>> = spec
-        .lanes
-        .iter()
-        .map(|l| l.points.iter().map(|p| Vec2::new(p[0], p[1])).collect())
-        .collect();
+    let pts: Vec<Vec<Vec2>> =
+        spec.lanes.iter().map(|l| l.points.iter().map(|p| Vec2::new(p[0], p[1])).collect()).collect();
     // Union-find over lane ends: handle 2i = start of lane i, 2i + 1 = its end.
     let mut parent: Vec<usize> = (0..2 * n).collect();
     fn find(p: &mut [usize], mut x: usize) -> usize {
@@ -411,19 +316,15 @@ fn sample_lanes(
         let end_dir = (p[k - 1] - p[k - 2]).normalized();
         for (handle, dir) in [(2 * i, start_dir), (2 * i + 1, end_dir)] {
             let root = find(&mut parent, handle);
-            *node_dir.entry(root).or_default() =
-                *node_dir.get(&root).unwrap_or(&Vec2::default()) + dir;
+            *node_dir.entry(root).or_default() = *node_dir.get(&root).unwrap_or(&Vec2::default()) + dir;
         }
     }
     let mut lanes = Vec::with_capacity(n);
     for (i, l) in spec.lanes.iter().enumerate() {
         let start = node_dir[&find(&mut parent, 2 * i)];
         let end = node_dir[&find(&mut parent, 2 * i + 1)];
-        let tangents = bessel_tangents(
-            &pts[i],
-            (start.norm() > 1e-9).then_some(start),
-            (end.norm() > 1e-9).then_some(end),
-        );
+        let tangents =
+            bessel_tangents(&pts[i], (start.norm() > 1e-9).then_some(start), (end.norm() > 1e-9).then_some(end));
         lanes.push(Lane {
             id: l.id.clone(),
             kind: l.kind,
@@ -447,12 +348,8 @@ fn raw_route(id: &str, ls: &[usize], lanes: &[Lane]) -> Route {
     }
     Route {
         id: id.to_string(),
-        from_arm: lanes[ls[0]]
-            .arm
-            .expect("validated: approach lanes have an arm"),
-        to_arm: lanes[*ls.last().unwrap()]
-            .arm
-            .expect("validated: exit lanes have an arm"),
+        from_arm: lanes[ls[0]].arm.expect("validated: approach lanes have an arm"),
+        to_arm: lanes[*ls.last().unwrap()].arm.expect("validated: exit lanes have an arm"),
         lanes: ls.to_vec(),
         lane_start,
         s_min: 0.0,
@@ -489,23 +386,13 @@ fn find_conflicts(routes: &[Route], lanes: &[Lane], fp: VehicleFootprint) -> Vec
             if ra.lanes[0] == rb.lanes[0] {
                 continue; // same approach lane: leader and follower, not a conflict
             }
-            let shared: Vec<usize> = ra
-                .lanes
-                .iter()
-                .copied()
-                .filter(|l| rb.lanes.contains(l))
-                .collect();
-            let Some((zone_a, zone_b)) = overlap_zones(
-                &footprints(ra, &shared, lanes, fp),
-                &footprints(rb, &shared, lanes, fp),
-            ) else {
+            let shared: Vec<usize> = ra.lanes.iter().copied().filter(|l| rb.lanes.contains(l)).collect();
+            let Some((zone_a, zone_b)) =
+                overlap_zones(&footprints(ra, &shared, lanes, fp), &footprints(rb, &shared, lanes, fp))
+            else {
                 continue;
             };
-            let kind = if shares_lane(ra, rb) {
-                ConflictKind::Merging
-            } else {
-                ConflictKind::Crossing
-            };
+            let kind = if shares_lane(ra, rb) { ConflictKind::Merging } else { ConflictKind::Crossing };
             out.push(Conflict {
                 route_a: a,
                 route_b: b,
@@ -540,11 +427,7 @@ fn place_entries_and_exits(routes: &mut [Route], conflicts: &mut [Conflict]) {
     for (r, route) in routes.iter().enumerate() {
         let junction_start = route.lane_start.get(1).copied().unwrap_or(route.s_max);
         let last = route.lanes.len() - 1;
-        let junction_end = if route.lanes.len() > 1 {
-            route.lane_start[last]
-        } else {
-            route.s_max
-        };
+        let junction_end = if route.lanes.len() > 1 { route.lane_start[last] } else { route.s_max };
         let zones = conflicts.iter().filter_map(|c| c.zone_on(r));
         let (mut start, mut end) = (junction_start, junction_end);
         for z in zones {
@@ -574,18 +457,12 @@ fn place_entries_and_exits(routes: &mut [Route], conflicts: &mut [Conflict]) {
 fn entry_exit_headings(route: &Route, lanes: &[Lane]) -> (f64, f64) {
     let first = &lanes[route.lanes[0]];
     let last_start = *route.lane_start.last().unwrap();
-    (
-        first.point_at(first.length()).heading,
-        route.point_at(lanes, last_start).heading,
-    )
+    (first.point_at(first.length()).heading, route.point_at(lanes, last_start).heading)
 }
 
 fn classify_turns(routes: &mut [Route], lanes: &[Lane], arms: &[Arm]) {
     let major = |a: usize| arms[a].rank == Rank::Major;
-    let headings: Vec<(f64, f64)> = routes
-        .iter()
-        .map(|r| entry_exit_headings(r, lanes))
-        .collect();
+    let headings: Vec<(f64, f64)> = routes.iter().map(|r| entry_exit_headings(r, lanes)).collect();
     let turns: Vec<Turn> = routes
         .iter()
         .enumerate()
@@ -595,13 +472,7 @@ fn classify_turns(routes: &mut [Route], lanes: &[Lane], arms: &[Arm]) {
                 .enumerate()
                 .find(|(_, o)| o.lanes[0] == r.lanes[0] && major(o.from_arm) && major(o.to_arm))
                 .map(|(j, _)| headings[j].1);
-            classify_turn(
-                major(r.from_arm),
-                major(r.to_arm),
-                headings[i].0,
-                headings[i].1,
-                main_exit,
-            )
+            classify_turn(major(r.from_arm), major(r.to_arm), headings[i].0, headings[i].1, main_exit)
         })
         .collect();
     for (r, t) in routes.iter_mut().zip(turns) {
@@ -644,15 +515,12 @@ mod tests {
 
     #[test]
     fn every_broken_spec_names_its_problem() {
-        assert!(error_of(|s| s.lanes[2].points[1][0] = f64::NAN)
-            .contains("point 1 has a non-finite coordinate"));
+        assert!(error_of(|s| s.lanes[2].points[1][0] = f64::NAN).contains("point 1 has a non-finite coordinate"));
         assert!(error_of(|s| s.lanes[0].speed_limit = -1.0).contains("speed limit must be > 0"));
         assert!(error_of(|s| s.lanes[0].width_left = f64::INFINITY).contains("width_left"));
         assert!(error_of(|s| s.lanes[0].points.truncate(1)).contains("at least 2 points"));
         assert!(error_of(|s| s.routes[1].lanes[0] = "X".into()).contains("unknown lane 'X'"));
-        assert!(
-            error_of(|s| s.routes[1].lanes.reverse()).contains("must start on an approach lane")
-        );
+        assert!(error_of(|s| s.routes[1].lanes.reverse()).contains("must start on an approach lane"));
         assert!(error_of(|s| s.lanes[0].arm = Some("Q".into())).contains("unknown arm 'Q'"));
         assert!(error_of(|s| s.routes.clear()).contains("no routes"));
         assert!(error_of(|s| s.arms.push(s.arms[0].clone())).contains("defined twice"));
@@ -662,25 +530,13 @@ mod tests {
     #[test]
     fn queries_refuse_non_finite_input_and_unknown_ids() {
         let map = Map::build(spec()).unwrap();
-        assert_eq!(
-            map.route_index("nope"),
-            Err(QueryError::UnknownRoute("nope".into()))
-        );
-        assert!(matches!(
-            map.project(f64::NAN, 0.0, None),
-            Err(QueryError::NonFinite { what: "x", .. })
-        ));
+        assert_eq!(map.route_index("nope"), Err(QueryError::UnknownRoute("nope".into())));
+        assert!(matches!(map.project(f64::NAN, 0.0, None), Err(QueryError::NonFinite { what: "x", .. })));
         assert!(matches!(
             map.project(0.0, 0.0, Some(f64::INFINITY)),
-            Err(QueryError::NonFinite {
-                what: "heading",
-                ..
-            })
+            Err(QueryError::NonFinite { what: "heading", .. })
         ));
-        assert!(matches!(
-            map.project(1e5, 0.0, None),
-            Err(QueryError::OffMap { .. })
-        ));
+        assert!(matches!(map.project(1e5, 0.0, None), Err(QueryError::OffMap { .. })));
     }
 
     #[test]
@@ -708,11 +564,7 @@ mod tests {
                         })
                     })
                     .fold(f64::INFINITY, f64::min);
-                assert!(
-                    (p.distance - brute).abs() < 1e-9,
-                    "({x}, {y}): grid {} vs brute {brute}",
-                    p.distance
-                );
+                assert!((p.distance - brute).abs() < 1e-9, "({x}, {y}): grid {} vs brute {brute}", p.distance);
                 checked += 1;
             }
         }

@@ -46,11 +46,7 @@ pub fn classify_turn(
         return Turn::FollowMainRoad;
     }
     if let (true, Some(main)) = (from_major, main_road_exit_heading) {
-        return if wrap_angle(exit_heading - main) > 0.0 {
-            Turn::Left
-        } else {
-            Turn::Right
-        };
+        return if wrap_angle(exit_heading - main) > 0.0 { Turn::Left } else { Turn::Right };
     }
     let delta = wrap_angle(exit_heading - entry_heading);
     if delta.abs() < STRAIGHT_TOLERANCE {
@@ -92,36 +88,22 @@ mod tests {
     use std::f64::consts::{FRAC_PI_2, PI};
 
     fn at(x: f64, y: f64, heading: f64, major: bool, turn: Turn) -> Approaching {
-        Approaching {
-            major,
-            turn,
-            entry: Vec2::new(x, y),
-            entry_heading: heading,
-        }
+        Approaching { major, turn, entry: Vec2::new(x, y), entry_heading: heading }
     }
 
     #[test]
     fn the_minor_road_yields_whatever_it_does() {
         let minor = at(-5.0, -2.0, 0.0, false, Turn::Right);
         let major = at(2.0, 5.0, -FRAC_PI_2, true, Turn::Left);
-        assert_eq!(
-            priority(&major, &minor),
-            (true, PriorityRule::MinorYieldsToMajor)
-        );
-        assert_eq!(
-            priority(&minor, &major),
-            (false, PriorityRule::MinorYieldsToMajor)
-        );
+        assert_eq!(priority(&major, &minor), (true, PriorityRule::MinorYieldsToMajor));
+        assert_eq!(priority(&minor, &major), (false, PriorityRule::MinorYieldsToMajor));
     }
 
     #[test]
     fn a_left_turn_off_the_main_road_yields_to_the_oncoming_arm() {
         let east_left = at(5.0, 2.0, PI, true, Turn::Left);
         let north_through = at(-2.0, 5.0, -FRAC_PI_2, true, Turn::FollowMainRoad);
-        assert_eq!(
-            priority(&north_through, &east_left),
-            (true, PriorityRule::LeftTurnYieldsToOncoming)
-        );
+        assert_eq!(priority(&north_through, &east_left), (true, PriorityRule::LeftTurnYieldsToOncoming));
     }
 
     #[test]
@@ -129,27 +111,15 @@ mod tests {
         // Driving north from the south; the other comes from the east (our right), driving west.
         let south = at(1.0, -5.0, FRAC_PI_2, false, Turn::Straight);
         let east = at(5.0, 1.0, PI, false, Turn::Straight);
-        assert_eq!(
-            priority(&east, &south),
-            (true, PriorityRule::RightBeforeLeft)
-        );
-        assert_eq!(
-            priority(&south, &east),
-            (false, PriorityRule::RightBeforeLeft)
-        );
+        assert_eq!(priority(&east, &south), (true, PriorityRule::RightBeforeLeft));
+        assert_eq!(priority(&south, &east), (false, PriorityRule::RightBeforeLeft));
     }
 
     #[test]
     fn turns_are_classified_against_the_main_road_when_leaving_it() {
-        assert_eq!(
-            classify_turn(true, true, 0.0, 2.0, None),
-            Turn::FollowMainRoad
-        );
+        assert_eq!(classify_turn(true, true, 0.0, 2.0, None), Turn::FollowMainRoad);
         // Nearly straight geometrically, but left of the main road that bends right.
-        assert_eq!(
-            classify_turn(true, false, PI - 0.4, -PI + 0.2, Some(FRAC_PI_2)),
-            Turn::Left
-        );
+        assert_eq!(classify_turn(true, false, PI - 0.4, -PI + 0.2, Some(FRAC_PI_2)), Turn::Left);
         assert_eq!(classify_turn(false, true, 0.2, FRAC_PI_2, None), Turn::Left);
         assert_eq!(classify_turn(false, true, 0.2, -0.6, None), Turn::Right);
         assert_eq!(classify_turn(false, false, 0.0, 0.1, None), Turn::Straight);

@@ -48,19 +48,13 @@ impl Route {
     /// Index into `self.lanes` of the lane holding arc length `s` (clamped to the route).
     /// Routes have a handful of lanes, so a binary search over their starts is O(log k).
     pub fn lane_slot(&self, s: f64) -> usize {
-        self.lane_start
-            .partition_point(|&start| start <= s)
-            .saturating_sub(1)
+        self.lane_start.partition_point(|&start| start <= s).saturating_sub(1)
     }
 
     pub fn point_at(&self, lanes: &[Lane], s: f64) -> RoutePoint {
         let slot = self.lane_slot(s);
         let lane = &lanes[self.lanes[slot]];
-        let CenterlinePoint {
-            position,
-            heading,
-            curvature,
-        } = lane.point_at(s - self.lane_start[slot]);
+        let CenterlinePoint { position, heading, curvature } = lane.point_at(s - self.lane_start[slot]);
         RoutePoint {
             x: position.x,
             y: position.y,

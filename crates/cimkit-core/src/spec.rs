@@ -73,10 +73,7 @@ pub struct VehicleFootprint {
 impl Default for VehicleFootprint {
     /// The research vehicle of REFERENCE.md section 3.
     fn default() -> Self {
-        Self {
-            length: 5.1,
-            width: 1.89,
-        }
+        Self { length: 5.1, width: 1.89 }
     }
 }
 
@@ -109,23 +106,14 @@ impl MapSpec {
     /// Parses a map file, checking format and version before the body so that a file of the
     /// wrong kind says so instead of listing missing fields.
     pub fn from_json(text: &str) -> Result<Self, MapError> {
-        let value: serde_json::Value =
-            serde_json::from_str(text).map_err(|e| MapError::Syntax(e.to_string()))?;
-        let format = value
-            .get("format")
-            .and_then(|f| f.as_str())
-            .unwrap_or("<missing>");
+        let value: serde_json::Value = serde_json::from_str(text).map_err(|e| MapError::Syntax(e.to_string()))?;
+        let format = value.get("format").and_then(|f| f.as_str()).unwrap_or("<missing>");
         if format != FORMAT {
-            return Err(MapError::Format {
-                found: format.to_string(),
-            });
+            return Err(MapError::Format { found: format.to_string() });
         }
         let version = value.get("version").and_then(|v| v.as_u64()).unwrap_or(0) as u32;
         if version != VERSION {
-            return Err(MapError::Version {
-                found: version,
-                supported: VERSION,
-            });
+            return Err(MapError::Version { found: version, supported: VERSION });
         }
         serde_json::from_value(value).map_err(|e| MapError::Invalid(format!("map file: {e}")))
     }

@@ -39,18 +39,13 @@ fn hermite(p0: Vec2, p1: Vec2, m0: Vec2, m1: Vec2, u: f64) -> (Vec2, Vec2, Vec2)
     let h = p0.dist(p1);
     let (m0, m1) = (m0 * h, m1 * h);
     let (u2, u3) = (u * u, u * u * u);
-    let pos = p0 * (2.0 * u3 - 3.0 * u2 + 1.0)
-        + m0 * (u3 - 2.0 * u2 + u)
-        + p1 * (-2.0 * u3 + 3.0 * u2)
-        + m1 * (u3 - u2);
+    let pos =
+        p0 * (2.0 * u3 - 3.0 * u2 + 1.0) + m0 * (u3 - 2.0 * u2 + u) + p1 * (-2.0 * u3 + 3.0 * u2) + m1 * (u3 - u2);
     let d1 = p0 * (6.0 * u2 - 6.0 * u)
         + m0 * (3.0 * u2 - 4.0 * u + 1.0)
         + p1 * (-6.0 * u2 + 6.0 * u)
         + m1 * (3.0 * u2 - 2.0 * u);
-    let d2 = p0 * (12.0 * u - 6.0)
-        + m0 * (6.0 * u - 4.0)
-        + p1 * (-12.0 * u + 6.0)
-        + m1 * (6.0 * u - 2.0);
+    let d2 = p0 * (12.0 * u - 6.0) + m0 * (6.0 * u - 4.0) + p1 * (-12.0 * u + 6.0) + m1 * (6.0 * u - 2.0);
     (pos, d1, d2)
 }
 
@@ -91,29 +86,15 @@ pub fn sample_curve(points: &[Vec2], tangents: &[Vec2], ds: f64) -> Sampled {
         let (s0, seg0, u0) = table[*j];
         let (s1, seg1, u1) = table[*j + 1];
         let u0 = if seg0 == seg1 { u0 } else { 0.0 };
-        let w = if s1 > s0 {
-            ((target - s0) / (s1 - s0)).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
+        let w = if s1 > s0 { ((target - s0) / (s1 - s0)).clamp(0.0, 1.0) } else { 0.0 };
         let u = u0 + (u1 - u0) * w;
-        let (p, d1, d2) = hermite(
-            points[seg1],
-            points[seg1 + 1],
-            tangents[seg1],
-            tangents[seg1 + 1],
-            u,
-        );
+        let (p, d1, d2) = hermite(points[seg1], points[seg1 + 1], tangents[seg1], tangents[seg1 + 1], u);
         let speed = d1.norm();
         out.s.push(target);
         out.x.push(p.x);
         out.y.push(p.y);
         out.heading.push(d1.angle());
-        out.curvature.push(if speed > 0.0 {
-            d1.cross(d2) / speed.powi(3)
-        } else {
-            0.0
-        });
+        out.curvature.push(if speed > 0.0 { d1.cross(d2) / speed.powi(3) } else { 0.0 });
     };
     for k in 0..n {
         push(k as f64 * ds, &mut out, &mut j);
@@ -146,28 +127,17 @@ mod tests {
         let tan = bessel_tangents(&pts, Some(Vec2::new(0.0, 1.0)), Some(Vec2::new(-1.0, 0.0)));
         let c = sample_curve(&pts, &tan, 0.25);
         let len = *c.s.last().unwrap();
-        assert!(
-            (len - r * std::f64::consts::FRAC_PI_2).abs() < 0.01,
-            "length {len}"
-        );
+        assert!((len - r * std::f64::consts::FRAC_PI_2).abs() < 0.01, "length {len}");
         for i in 0..c.s.len() {
             let rad = c.x[i].hypot(c.y[i]);
             assert!((rad - r).abs() < 0.01, "off the circle by {}", rad - r);
-            assert!(
-                (c.curvature[i] - 0.1).abs() < 0.01,
-                "curvature {}",
-                c.curvature[i]
-            );
+            assert!((c.curvature[i] - 0.1).abs() < 0.01, "curvature {}", c.curvature[i]);
         }
     }
 
     #[test]
     fn a_straight_line_is_sampled_uniformly_with_zero_curvature() {
-        let pts = [
-            Vec2::new(0.0, 0.0),
-            Vec2::new(10.0, 0.0),
-            Vec2::new(20.3, 0.0),
-        ];
+        let pts = [Vec2::new(0.0, 0.0), Vec2::new(10.0, 0.0), Vec2::new(20.3, 0.0)];
         let tan = bessel_tangents(&pts, None, None);
         let c = sample_curve(&pts, &tan, 0.5);
         assert_eq!(c.s.len(), 42);

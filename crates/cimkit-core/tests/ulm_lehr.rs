@@ -12,11 +12,7 @@ fn conflict_table(map: &Map) -> Vec<(String, String, ConflictKind, String)> {
         .iter()
         .map(|c| {
             let (a, b) = (&map.routes[c.route_a].id, &map.routes[c.route_b].id);
-            let (a, b) = if a < b {
-                (a.clone(), b.clone())
-            } else {
-                (b.clone(), a.clone())
-            };
+            let (a, b) = if a < b { (a.clone(), b.clone()) } else { (b.clone(), a.clone()) };
             (a, b, c.kind, map.routes[c.yielding].id.clone())
         })
         .collect();
@@ -36,10 +32,8 @@ fn the_conflict_set_is_the_six_pairs_of_the_reference_with_their_types_and_yield
         ("N_to_E", "W_to_N", Crossing, "W_to_N"),
     ];
     let got = conflict_table(&ulm_lehr());
-    let got: Vec<(&str, &str, ConflictKind, &str)> = got
-        .iter()
-        .map(|(a, b, k, y)| (a.as_str(), b.as_str(), *k, y.as_str()))
-        .collect();
+    let got: Vec<(&str, &str, ConflictKind, &str)> =
+        got.iter().map(|(a, b, k, y)| (a.as_str(), b.as_str(), *k, y.as_str())).collect();
     assert_eq!(got, expected);
 }
 
@@ -53,17 +47,11 @@ fn turns_and_speed_limits_are_those_of_the_paper() {
     assert_eq!(turn("E_to_W"), Turn::Left);
     assert_eq!(turn("W_to_N"), Turn::Left);
     assert_eq!(turn("W_to_E"), Turn::Right);
-    for (route, s, limit) in [
-        ("N_to_E", -50.0, 8.3333),
-        ("E_to_N", -50.0, 11.1111),
-        ("W_to_N", -50.0, 11.1111),
-        ("N_to_W", 60.0, 11.1111),
-    ] {
+    for (route, s, limit) in
+        [("N_to_E", -50.0, 8.3333), ("E_to_N", -50.0, 11.1111), ("W_to_N", -50.0, 11.1111), ("N_to_W", 60.0, 11.1111)]
+    {
         let r = map.route_index(route).unwrap();
-        assert!(
-            (map.route_point(r, s).speed_limit - limit).abs() < 1e-3,
-            "{route} at {s}"
-        );
+        assert!((map.route_point(r, s).speed_limit - limit).abs() < 1e-3, "{route} at {s}");
     }
 }
 
@@ -72,16 +60,9 @@ fn routes_have_no_heading_step_at_lane_joints_and_no_curve_tighter_than_4_m() {
     let map = ulm_lehr();
     for (r, route) in map.routes.iter().enumerate() {
         for &joint in &route.lane_start[1..] {
-            let (before, after) = (
-                map.route_point(r, joint - 0.01),
-                map.route_point(r, joint + 0.01),
-            );
+            let (before, after) = (map.route_point(r, joint - 0.01), map.route_point(r, joint + 0.01));
             let step = cimkit_core::geometry::wrap_angle(after.heading - before.heading).abs();
-            assert!(
-                step < 0.005,
-                "{}: heading steps by {step} rad at the lane joint s = {joint}",
-                route.id
-            );
+            assert!(step < 0.005, "{}: heading steps by {step} rad at the lane joint s = {joint}", route.id);
         }
         let mut s = route.s_min;
         while s < route.s_max {
@@ -96,51 +77,33 @@ fn routes_have_no_heading_step_at_lane_joints_and_no_curve_tighter_than_4_m() {
 fn conflict_zones_lie_between_the_intersection_entry_and_exit() {
     let map = ulm_lehr();
     for (r, route) in map.routes.iter().enumerate() {
-        assert!(
-            route.exit_s > 5.0 && route.exit_s < 60.0,
-            "{} exit at {}",
-            route.id,
-            route.exit_s
-        );
+        assert!(route.exit_s > 5.0 && route.exit_s < 60.0, "{} exit at {}", route.id, route.exit_s);
         assert_eq!(route.stop_line_s, route.entry_s());
         for c in map.conflicts_of(r) {
             let z = c.zone_on(r).unwrap();
             assert!(z[0] < z[1], "{}: empty zone {z:?}", route.id);
-            assert!(
-                z[0] >= route.entry_s() - 1e-9 && z[1] <= route.exit_s + 1e-9,
-                "{}: zone {z:?}",
-                route.id
-            );
+            assert!(z[0] >= route.entry_s() - 1e-9 && z[1] <= route.exit_s + 1e-9, "{}: zone {z:?}", route.id);
         }
     }
 }
 
 /// Reference centerlines, when the shared data folder sits beside the checkout.
 fn reference() -> Option<Vec<(String, f64, Vec2)>> {
-    let path = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/ulm-lehr/routes.csv"
-    );
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/ulm-lehr/routes.csv");
     let text = std::fs::read_to_string(path).ok()?;
     Some(
         text.lines()
             .skip(1)
             .map(|l| {
                 let f: Vec<&str> = l.split(',').collect();
-                (
-                    f[0].to_string(),
-                    f[1].parse().unwrap(),
-                    Vec2::new(f[2].parse().unwrap(), f[3].parse().unwrap()),
-                )
+                (f[0].to_string(), f[1].parse().unwrap(), Vec2::new(f[2].parse().unwrap(), f[3].parse().unwrap()))
             })
             .collect(),
     )
 }
 
 fn distance_to(p: Vec2, line: &[Vec2]) -> f64 {
-    line.windows(2)
-        .map(|w| point_segment(p, w[0], w[1]).0)
-        .fold(f64::INFINITY, f64::min)
+    line.windows(2).map(|w| point_segment(p, w[0], w[1]).0).fold(f64::INFINITY, f64::min)
 }
 
 #[test]
@@ -157,43 +120,19 @@ fn the_map_reproduces_the_reference_centerlines_within_30_cm() {
                 Vec2::new(p.x, p.y)
             })
             .collect();
-        let theirs: Vec<(f64, Vec2)> = reference
-            .iter()
-            .filter(|(id, _, _)| *id == route.id)
-            .map(|(_, s, p)| (*s, *p))
-            .collect();
-        let window: Vec<Vec2> = theirs
-            .iter()
-            .filter(|(s, _)| (-200.0..=100.0).contains(s))
-            .map(|(_, p)| *p)
-            .collect();
-        let worst = window
-            .iter()
-            .map(|p| distance_to(*p, &ours))
-            .fold(0.0, f64::max);
-        assert!(
-            worst <= 0.3,
-            "{}: reference point {worst:.3} m from our centerline",
-            route.id
-        );
+        let theirs: Vec<(f64, Vec2)> =
+            reference.iter().filter(|(id, _, _)| *id == route.id).map(|(_, s, p)| (*s, *p)).collect();
+        let window: Vec<Vec2> = theirs.iter().filter(|(s, _)| (-200.0..=100.0).contains(s)).map(|(_, p)| *p).collect();
+        let worst = window.iter().map(|p| distance_to(*p, &ours)).fold(0.0, f64::max);
+        assert!(worst <= 0.3, "{}: reference point {worst:.3} m from our centerline", route.id);
         // And the other way: our centerline alongside that window stays on the reference.
         let full: Vec<Vec2> = theirs.iter().map(|(_, p)| *p).collect();
         let (first, last) = (window[0], *window.last().unwrap());
         let near = |q: Vec2, p: Vec2| q.dist(p) < 0.5;
         let i0 = ours.iter().position(|q| near(*q, first)).unwrap_or(0);
-        let i1 = ours
-            .iter()
-            .rposition(|q| near(*q, last))
-            .unwrap_or(ours.len() - 1);
-        let back = ours[i0..=i1]
-            .iter()
-            .map(|q| distance_to(*q, &full))
-            .fold(0.0, f64::max);
-        assert!(
-            back <= 0.3,
-            "{}: our centerline {back:.3} m from the reference",
-            route.id
-        );
+        let i1 = ours.iter().rposition(|q| near(*q, last)).unwrap_or(ours.len() - 1);
+        let back = ours[i0..=i1].iter().map(|q| distance_to(*q, &full)).fold(0.0, f64::max);
+        assert!(back <= 0.3, "{}: our centerline {back:.3} m from the reference", route.id);
         eprintln!("{}: {worst:.3} m / {back:.3} m", route.id);
     }
 }

@@ -4,24 +4,9 @@ use pyo3::create_exception;
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
 
-create_exception!(
-    _core,
-    CimkitError,
-    PyException,
-    "Base class of every error cimkit raises on purpose."
-);
-create_exception!(
-    _core,
-    MapError,
-    CimkitError,
-    "A map file or map description is invalid."
-);
-create_exception!(
-    _core,
-    QueryError,
-    CimkitError,
-    "A query names something unknown or passes a non-finite value."
-);
+create_exception!(_core, CimkitError, PyException, "Base class of every error cimkit raises on purpose.");
+create_exception!(_core, MapError, CimkitError, "A map file or map description is invalid.");
+create_exception!(_core, QueryError, CimkitError, "A query names something unknown or passes a non-finite value.");
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     let py = m.py();

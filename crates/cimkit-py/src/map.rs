@@ -1,6 +1,6 @@
 //! Binding of the junction map: construction, summary, route sampling and pose projection.
 
-use numpy::{IntoPyArray, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -13,6 +13,11 @@ use crate::errors::{map_err, query_err, MapError, QueryError};
 #[pyclass(name = "Map", module = "cimkit._core", frozen)]
 pub struct PyMap {
     pub inner: cimkit_core::Map,
+}
+
+/// One field of many results as a numpy array.
+fn column<'py, T>(py: Python<'py>, items: &[T], field: impl Fn(&T) -> f64) -> Bound<'py, PyArray1<f64>> {
+    items.iter().map(field).collect::<Vec<_>>().into_pyarray(py)
 }
 
 fn samples_dict<'py>(py: Python<'py>, s: RouteSamples) -> PyResult<Bound<'py, PyDict>> {
@@ -33,16 +38,12 @@ impl PyMap {
     #[staticmethod]
     fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
         let text = text.to_owned();
-        py.allow_threads(|| cimkit_core::Map::from_json(&text))
-            .map(|inner| Self { inner })
-            .map_err(map_err)
+        py.allow_threads(|| cimkit_core::Map::from_json(&text)).map(|inner| Self { inner }).map_err(map_err)
     }
 
     #[staticmethod]
     fn builtin(py: Python<'_>, name: &str) -> PyResult<Self> {
-        py.allow_threads(|| builtin::builtin_map(name))
-            .map(|inner| Self { inner })
-            .map_err(map_err)
+        py.allow_threads(|| builtin::builtin_map(name)).map(|inner| Self { inner }).map_err(map_err)
     }
 
     #[staticmethod]
@@ -53,12 +54,10 @@ impl PyMap {
     /// Builds a parametric junction from the JSON form of `JunctionParams`.
     #[staticmethod]
     fn junction(py: Python<'_>, params_json: &str) -> PyResult<Self> {
-        let params: JunctionParams = serde_json::from_str(params_json)
-            .map_err(|e| MapError::new_err(format!("junction parameters: {e}")))?;
+        let params: JunctionParams =
+            serde_json::from_str(params_json).map_err(|e| MapError::new_err(format!("junction parameters: {e}")))?;
         let spec = params.build_spec().map_err(map_err)?;
-        py.allow_threads(|| cimkit_core::Map::build(spec))
-            .map(|inner| Self { inner })
-            .map_err(map_err)
+        py.allow_threads(|| cimkit_core::Map::build(spec)).map(|inner| Self { inner }).map_err(map_err)
     }
 
     #[getter]
@@ -75,16 +74,9 @@ impl PyMap {
     }
 
     /// Route attributes every `step` metres (s = 0 at the intersection entry).
-    fn sample_route<'py>(
-        &self,
-        py: Python<'py>,
-        route: &str,
-        step: f64,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    fn sample_route<'py>(&self, py: Python<'py>, route: &str, step: f64) -> PyResult<Bound<'py, PyDict>> {
         if !(step.is_finite() && step > 0.0) {
-            return Err(QueryError::new_err(format!(
-                "step must be > 0 m, got {step}"
-            )));
+            return Err(QueryError::new_err(format!("step must be > 0 m, got {step}")));
         }
         let r = self.inner.route_index(route).map_err(query_err)?;
         let out = py.allow_threads(|| RouteSamples::along(&self.inner, r, step));
@@ -125,45 +117,16 @@ impl PyMap {
             )));
         }
         let res: Result<Vec<_>, _> = py.allow_threads(|| {
-            (0..x.len())
-                .map(|i| {
-                    self.inner
-                        .project(x[i], y[i], (!h[i].is_nan()).then_some(h[i]))
-                })
-                .collect()
+            (0..x.len()).map(|i| self.inner.project(x[i], y[i], (!h[i].is_nan()).then_some(h[i]))).collect()
         });
         let res = res.map_err(query_err)?;
         let d = PyDict::new(py);
-        let lanes: Vec<String> = res
-            .iter()
-            .map(|p| self.inner.lanes[p.lane].id.clone())
-            .collect();
+        let lanes: Vec<String> = res.iter().map(|p| self.inner.lanes[p.lane].id.clone()).collect();
         d.set_item("lane", lanes)?;
-        d.set_item(
-            "s",
-            res.iter().map(|p| p.s).collect::<Vec<_>>().into_pyarray(py),
-        )?;
-        d.set_item(
-            "offset",
-            res.iter()
-                .map(|p| p.offset)
-                .collect::<Vec<_>>()
-                .into_pyarray(py),
-        )?;
-        d.set_item(
-            "distance",
-            res.iter()
-                .map(|p| p.distance)
-                .collect::<Vec<_>>()
-                .into_pyarray(py),
-        )?;
-        d.set_item(
-            "heading_error",
-            res.iter()
-                .map(|p| p.heading_error)
-                .collect::<Vec<_>>()
-                .into_pyarray(py),
-        )?;
+        d.set_item("s", column(py, &res, |p| p.s))?;
+        d.set_item("offset", column(py, &res, |p| p.offset))?;
+        d.set_item("distance", column(py, &res, |p| p.distance))?;
+        d.set_item("heading_error", column(py, &res, |p| p.heading_error))?;
         Ok(d)
     }
 
@@ -178,37 +141,15 @@ impl PyMap {
         let r = self.inner.route_index(route).map_err(query_err)?;
         let (x, y) = (x.as_slice()?, y.as_slice()?);
         if x.len() != y.len() {
-            return Err(QueryError::new_err(format!(
-                "x and y differ in length: {}, {}",
-                x.len(),
-                y.len()
-            )));
+            return Err(QueryError::new_err(format!("x and y differ in length: {}, {}", x.len(), y.len())));
         }
-        let res: Result<Vec<_>, _> = py.allow_threads(|| {
-            (0..x.len())
-                .map(|i| self.inner.project_on_route(r, x[i], y[i], None))
-                .collect()
-        });
+        let res: Result<Vec<_>, _> =
+            py.allow_threads(|| (0..x.len()).map(|i| self.inner.project_on_route(r, x[i], y[i], None)).collect());
         let res = res.map_err(query_err)?;
         let d = PyDict::new(py);
-        d.set_item(
-            "s",
-            res.iter().map(|p| p.s).collect::<Vec<_>>().into_pyarray(py),
-        )?;
-        d.set_item(
-            "offset",
-            res.iter()
-                .map(|p| p.offset)
-                .collect::<Vec<_>>()
-                .into_pyarray(py),
-        )?;
-        d.set_item(
-            "distance",
-            res.iter()
-                .map(|p| p.distance)
-                .collect::<Vec<_>>()
-                .into_pyarray(py),
-        )?;
+        d.set_item("s", column(py, &res, |p| p.s))?;
+        d.set_item("offset", column(py, &res, |p| p.offset))?;
+        d.set_item("distance", column(py, &res, |p| p.distance))?;
         Ok(d)
     }
 

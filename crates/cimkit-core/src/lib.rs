@@ -11,6 +11,7 @@ pub mod lane;
 pub mod map;
 pub mod right_of_way;
 pub mod route;
+pub mod sim;
 pub mod spec;
 pub mod spline;
 

@@ -133,6 +133,17 @@ impl Map {
         self.conflicts_of(a).find(|c| c.other(a) == Some(b))
     }
 
+    /// For two routes leaving from one approach lane: the arc length on route `a` up to which a
+    /// vehicle on it, having turned off, can still touch a vehicle on `b` (at least where they part).
+    pub fn divergence_clearance(&self, a: usize, b: usize) -> f64 {
+        let (ra, rb) = (&self.routes[a], &self.routes[b]);
+        let shared: Vec<usize> = ra.lanes.iter().copied().filter(|l| rb.lanes.contains(l)).collect();
+        let part = ra.lane_start.get(1).copied().unwrap_or(ra.s_max);
+        let fa = footprints(ra, &shared, &self.lanes, self.footprint);
+        let fb = footprints(rb, &[], &self.lanes, self.footprint);
+        overlap_zones(&fa, &fb).map_or(part, |(za, _)| za[1].max(part))
+    }
+
     pub fn is_major(&self, r: usize) -> bool {
         self.arms[self.routes[r].from_arm].rank == Rank::Major
     }
@@ -364,7 +375,7 @@ fn shares_lane(a: &Route, b: &Route) -> bool {
     a.lanes.iter().any(|l| b.lanes.contains(l))
 }
 
-fn footprints(route: &Route, skip: &[usize], lanes: &[Lane], fp: VehicleFootprint) -> Footprints {
+pub(crate) fn footprints(route: &Route, skip: &[usize], lanes: &[Lane], fp: VehicleFootprint) -> Footprints {
     let n = (route.length() / CONFLICT_SAMPLE_STEP) as usize;
     Footprints::new(
         (0..=n)

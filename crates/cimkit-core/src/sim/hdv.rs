@@ -1,0 +1,101 @@
+//! The human driver: IDM acceleration from a delayed, extrapolated and noisy stimulus (the Human
+//! Driver Model), speed adapted to curves, a slow approach on the minor road until it can see.
+//!
+//! a(t) = IDM(v(t - T'), v0, s~, v_l(t - T')) with the delayed gap extrapolated over the reaction
+//! time, s~ = (s(t - T') + T' (v_l - v)(t - T')) exp(V_s w(t)), w an Ornstein-Uhlenbeck process
+//! with correlation time tau. Emergencies (braking beyond b needed now) and stop points of its
+//! own yielding decisions are answered at once.
+
+use super::interaction::{Obstacle, VIEW_DISTANCE};
+use super::params::{idm, HdvParams, DT};
+use super::profile::RouteTable;
+use super::rng::Rng;
+
+/// Speed at which an occluded minor-road driver reaches the point where it can see [m/s].
+pub const CRAWL_SPEED: f64 = 2.5;
+
+#[derive(Debug, Clone)]
+pub struct HdvState {
+    pub params: HdvParams,
+    profile: Vec<f64>,
+    /// Stimulus of past steps: (gap, leader speed, own speed, desired speed), newest first.
+    history: Vec<(f64, f64, f64, f64)>,
+    error: f64,
+    rng: Rng,
+    /// Time spent held at a stop point [s] (impatience).
+    pub waited: f64,
+}
+
+impl HdvState {
+    pub fn new(params: HdvParams, table: &RouteTable, rng: Rng) -> Self {
+        let delay_steps = (params.reaction_time / DT).round().max(0.0) as usize;
+        Self {
+            profile: table.speed_profile(params.speed_factor, params.lateral_accel, params.decel),
+            params,
+            history: Vec::with_capacity(delay_steps + 1),
+            error: 0.0,
+            rng,
+            waited: 0.0,
+        }
+    }
+
+    /// Current critical gap, shrinking with the time spent waiting.
+    pub fn critical_gap(&self) -> f64 {
+        (self.params.critical_gap - self.params.impatience * self.waited).max(self.params.min_critical_gap)
+    }
+
+    fn desired_speed(&self, table: &RouteTable, s: f64, length: f64, occluded: bool) -> f64 {
+        let mut v0 = self.profile[table.index(s)];
+        if occluded {
+            // Creep so that the view point is reached at crawl speed.
+            let d = (-VIEW_DISTANCE - (s + 0.5 * length)).max(0.0);
+            v0 = v0.min((CRAWL_SPEED * CRAWL_SPEED + 2.0 * self.params.decel * d).sqrt());
+        }
+        v0
+    }
+
+    /// Acceleration [m/s^2] for this step.
+    pub fn accel(
+        &mut self,
+        table: &RouteTable,
+        s: f64,
+        v: f64,
+        length: f64,
+        occluded: bool,
+        obstacles: &[Obstacle],
+    ) -> f64 {
+        let p = self.params;
+        let v0 = self.desired_speed(table, s, length, occluded);
+        let idm_of =
+            |gap: f64, vl: f64, v: f64, v0: f64| idm(v, v0, gap, vl, p.accel, p.decel, p.time_headway, p.min_gap);
+        // The most restrictive obstacle now.
+        let (mut gap, mut vl, mut a_now) = (f64::INFINITY, v, idm_of(f64::INFINITY, v, v, v0));
+        for o in obstacles {
+            let a = idm_of(o.gap + if o.stop { p.min_gap } else { 0.0 }, o.v, v, v0);
+            if a < a_now {
+                (gap, vl, a_now) = (o.gap + if o.stop { p.min_gap } else { 0.0 }, o.v, a);
+            }
+        }
+        let delay = (p.reaction_time / DT).round() as usize;
+        self.history.insert(0, (gap, vl, v, v0));
+        self.history.truncate(delay + 1);
+        let (g_old, vl_old, v_old, v0_old) = *self.history.last().unwrap();
+        // Ornstein-Uhlenbeck estimation error on the gap.
+        let decay = (-DT / p.error_correlation).exp();
+        self.error = self.error * decay + (1.0 - decay * decay).sqrt() * self.rng.normal();
+        let delayed = if g_old.is_finite() {
+            let g = (g_old + p.reaction_time * (vl_old - v_old)).max(0.1) * (p.gap_error * self.error).exp();
+            idm_of(g, vl_old, v_old, v0_old)
+        } else {
+            idm_of(f64::INFINITY, vl_old, v_old, v0_old)
+        };
+        // Stop points are the driver's own decisions, acted on at once; so are emergencies.
+        let a_stop = obstacles
+            .iter()
+            .filter(|o| o.stop)
+            .map(|o| idm_of(o.gap + p.min_gap, 0.0, v, v0))
+            .fold(f64::INFINITY, f64::min);
+        let a = if a_now < -p.decel { delayed.min(a_now) } else { delayed }.min(a_stop);
+        a.clamp(-9.0, p.accel)
+    }
+}

@@ -1,0 +1,242 @@
+//! What one vehicle must respect this step, from a snapshot of all: vehicles ahead on its path
+//! (same lane, a sibling that has just turned off, a merging vehicle closer to the join) and stop
+//! points from the right of way. Shared by HDVs and CAVs; they differ in what they see and how
+//! they judge gaps.
+//!
+//! Right of way at a conflict zone where `i` must yield to `j`:
+//! - `j` has left its zone: nothing to do.
+//! - `j` is inside its zone: `i` waits.
+//! - otherwise `i` may go if it clears its zone before `j` can arrive (with a safety time, and for
+//!   humans a critical gap that shrinks with waiting), or if `j` will have cleared before `i`
+//!   arrives. Otherwise `i` waits at its wait point: the stop line on a minor road, just before
+//!   its first conflict zone on the main road.
+//!
+//! Everyone, also with priority, waits before a zone that a conflicting vehicle occupies, when it
+//! can still stop. Routes of others are unknown until they leave their approach lane: until then
+//! every route of that approach is assumed (the most conflicting one counts).
+
+use super::params::VehicleKind;
+use super::setup::SimMap;
+use super::world::Vehicles;
+
+/// Hardest braking a driver uses to honour a stop point [m/s^2]; beyond it, it goes on.
+pub const HARD_BRAKE: f64 = 6.0;
+/// Distance kept before a zone when waiting for it [m].
+pub const ZONE_MARGIN: f64 = 0.5;
+/// Conflict zones are widened by this much at both ends in every decision [m]: a margin for
+/// path-tracking error and for vehicles other than the map's reference footprint.
+pub const ZONE_PAD: f64 = 1.0;
+/// Humans on the minor road see the junction only from this far before the entry [m].
+pub const VIEW_DISTANCE: f64 = 2.0;
+
+/// Something to keep behind: bumper gap [m] and its speed along our path [m/s].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Obstacle {
+    pub gap: f64,
+    pub v: f64,
+    /// A stop point (v = 0), not a vehicle.
+    pub stop: bool,
+}
+
+/// How one vehicle judges gaps.
+#[derive(Debug, Clone, Copy)]
+pub struct GapJudgement {
+    /// Acceleration it assumes for itself while crossing [m/s^2].
+    pub accel: f64,
+    /// Time kept between clearing the zone and the other arriving [s].
+    pub safety_time: f64,
+    /// Human critical gap, already reduced by impatience [s] (0 for CAVs).
+    pub critical_gap: f64,
+    /// Vehicles it must let go first / it goes before, by maneuver (CAVs only).
+    pub must_follow: [Option<u32>; 2],
+    pub goes_before: [Option<u32>; 2],
+}
+
+/// Per-vehicle memory of accepted gaps, so a decision is not dropped for a hair.
+#[derive(Debug, Clone, Default)]
+pub struct YieldMemory {
+    pub accepted: Vec<u32>,
+    /// Whether the vehicle is held at a stop point this step (for impatience).
+    pub waiting: bool,
+}
+
+/// Time to cover `d` metres from speed `v` with acceleration `a` up to `v_cap` [s].
+pub fn travel_time(d: f64, v: f64, a: f64, v_cap: f64) -> f64 {
+    if d <= 0.0 {
+        return 0.0;
+    }
+    let v_cap = v_cap.max(v).max(0.1);
+    if a <= 1e-9 {
+        return if v > 1e-6 { d / v } else { f64::INFINITY };
+    }
+    let t1 = (v_cap - v) / a;
+    let d1 = 0.5 * (v + v_cap) * t1;
+    if d1 >= d {
+        (-v + (v * v + 2.0 * a * d).sqrt()) / a
+    } else {
+        t1 + (d - d1) / v_cap
+    }
+}
+
+/// Per-step view of where each vehicle is on its route's lanes.
+pub struct Placement {
+    pub slot: Vec<usize>,
+    pub lane: Vec<usize>,
+    pub lane_s: Vec<f64>,
+}
+
+impl Placement {
+    pub fn of(map: &SimMap, veh: &Vehicles) -> Self {
+        let n = veh.len();
+        let mut p = Self { slot: Vec::with_capacity(n), lane: Vec::with_capacity(n), lane_s: Vec::with_capacity(n) };
+        for i in 0..n {
+            let route = map.map.route(veh.route[i]);
+            let k = route.lane_slot(veh.s[i]);
+            p.slot.push(k);
+            p.lane.push(route.lanes[k]);
+            p.lane_s.push(veh.s[i] - route.lane_start[k]);
+        }
+        p
+    }
+}
+
+/// Collects the obstacles of vehicle `i` into `out`, updating its gap memory.
+pub fn perceive(
+    map: &SimMap,
+    veh: &Vehicles,
+    place: &Placement,
+    i: usize,
+    judge: &GapJudgement,
+    memory: &mut YieldMemory,
+    out: &mut Vec<Obstacle>,
+) {
+    out.clear();
+    let ri = veh.route[i];
+    let route_i = map.map.route(ri);
+    let (si, vi, li) = (veh.s[i], veh.v[i], veh.length[i]);
+    let occluded = veh.kind[i] == VehicleKind::Hdv && !map.major[ri] && si + 0.5 * li < -VIEW_DISTANCE;
+    let mut hold: Option<f64> = None; // stop point (centre arc length) from the right of way
+    let mut still_accepted: Vec<u32> = Vec::new();
+    // Can it still stop at `stop_s`? A car creeping just past the point can hold where it is.
+    let stoppable = |stop_s: f64| {
+        let d = stop_s - si;
+        (d > 0.0 && vi * vi <= 2.0 * HARD_BRAKE * d) || (vi < 1.0 && d > -1.0)
+    };
+    let wait_point = {
+        let zone = map.first_zone[ri] - ZONE_PAD - ZONE_MARGIN;
+        if map.major[ri] {
+            zone
+        } else {
+            zone.min(route_i.stop_line_s - 0.5 * li - 0.3)
+        }
+    };
+    for j in 0..veh.len() {
+        if j == i {
+            continue;
+        }
+        let rj = veh.route[j];
+        let half = 0.5 * (li + veh.length[j]);
+        // Following on shared lanes: j's lane is one of ours, ahead of us.
+        if let Some(k) = route_i.lanes.iter().position(|&l| l == place.lane[j]) {
+            let sj = route_i.lane_start[k] + place.lane_s[j];
+            if sj > si {
+                out.push(Obstacle { gap: sj - si - half, v: veh.v[j], stop: false });
+            }
+            continue; // on our path: a leader or behind us, never a conflict
+        }
+        // A sibling that turned off our path but may still stick into it.
+        if rj != ri
+            && map.siblings[ri].contains(&rj)
+            && place.slot[j] > 0
+            && veh.s[j] > si
+            && veh.s[j] <= map.diverge_clear[rj][ri]
+        {
+            out.push(Obstacle { gap: veh.s[j] - si - half, v: veh.v[j], stop: false });
+            continue;
+        }
+        if occluded {
+            continue;
+        }
+        // Conflicts, with every route j may still take.
+        let candidates: &[usize] =
+            if place.slot[j] == 0 { &map.siblings[rj] } else { std::slice::from_ref(&veh.route[j]) };
+        for &rc in candidates {
+            let Some(ci) = map.conflict[ri][rc] else { continue };
+            let c = &map.map.conflicts[ci];
+            let pad = |z: [f64; 2]| [z[0] - ZONE_PAD, z[1] + ZONE_PAD];
+            let (zi, zj) = (pad(c.zone_on(ri).unwrap()), pad(c.zone_on(rc).unwrap()));
+            let sj = veh.s[j];
+            if si > zi[1] || sj > zj[1] {
+                continue; // one of us is through
+            }
+            let j_inside = sj >= zj[0];
+            let merging = c.kind == crate::conflict::ConflictKind::Merging;
+            if merging && j_inside && zj[1] - sj < zi[1] - si {
+                // j joins first: follow it by distance to the join.
+                out.push(Obstacle { gap: (zi[1] - si) - (zj[1] - sj) - half, v: veh.v[j], stop: false });
+                continue;
+            }
+            let id_j = veh.id[j];
+            let static_yield = c.yielding == ri;
+            let i_yields = if judge.must_follow.contains(&Some(id_j)) {
+                true
+            } else if judge.goes_before.contains(&Some(id_j)) {
+                false
+            } else {
+                static_yield
+            };
+            if j_inside {
+                if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
+                    hold = Some(hold.map_or(zi[0] - ZONE_MARGIN, |h: f64| h.min(zi[0] - ZONE_MARGIN)));
+                }
+                continue;
+            }
+            if !i_yields {
+                continue;
+            }
+            // Past the wait point it may still stop before the zone itself; else it is committed.
+            let stop_at = if si <= wait_point { wait_point } else { zi[0] - ZONE_MARGIN };
+            if !stoppable(stop_at) && memory.accepted.contains(&id_j) {
+                still_accepted.push(id_j);
+                continue;
+            }
+            let (aj, vj) = (veh.a[j].max(0.0) + 0.5, veh.v[j]);
+            let limit_j = map.tables[rc].speed_limit[map.tables[rc].index(sj)];
+            let t_arrive_j = travel_time(zj[0] - sj, vj, aj.min(1.5), limit_j);
+            let limit_i = map.tables[ri].speed_limit[map.tables[ri].index(zi[1])];
+            let t_clear_i = travel_time(zi[1] - si, vi, judge.accel, limit_i);
+            let was_accepted = memory.accepted.contains(&id_j);
+            let margin = if was_accepted { 0.5 } else { judge.safety_time };
+            let ahead_ok = t_arrive_j >= t_clear_i + margin && (was_accepted || t_arrive_j >= judge.critical_gap);
+            // j gone before we can get there (it keeps its speed, we speed up as we would).
+            let t_clear_j = travel_time(zj[1] - sj, vj.max(0.5), 0.0, limit_j);
+            let t_arrive_i = travel_time(zi[0] - si, vi, judge.accel, limit_i);
+            let behind_ok = t_clear_j + judge.safety_time <= t_arrive_i;
+            if ahead_ok {
+                still_accepted.push(id_j);
+            } else if !behind_ok && stoppable(stop_at) {
+                hold = Some(hold.map_or(stop_at, |h: f64| h.min(stop_at)));
+            }
+        }
+    }
+    memory.accepted = still_accepted;
+    memory.waiting = hold.is_some();
+    if let Some(h) = hold {
+        out.push(Obstacle { gap: h - si, v: 0.0, stop: true });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn travel_time_matches_kinematics() {
+        assert!((travel_time(10.0, 5.0, 0.0, 10.0) - 2.0).abs() < 1e-12);
+        // From rest at 2 m/s^2 over 4 m: t = sqrt(2 d / a) = 2 s.
+        assert!((travel_time(4.0, 0.0, 2.0, 50.0) - 2.0).abs() < 1e-12);
+        // Accelerate to the cap (1 s, 1 m), then cruise 9 m at 2 m/s.
+        assert!((travel_time(10.0, 0.0, 2.0, 2.0) - 5.5).abs() < 1e-12);
+        assert_eq!(travel_time(5.0, 0.0, 0.0, 5.0), f64::INFINITY);
+    }
+}

@@ -1,0 +1,57 @@
+//! Cooperative maneuvers as the planner sends them to a CAV (the paper's eq. 1, and the
+//! MCM-like fields of REFERENCE.md section 4): at most two waypoints per CAV.
+
+/// mu = (p, t_min, t_max, preceding, following): cross route arc length `s` (the point p)
+/// within [t_min, t_max] (simulation time [s]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Waypoint {
+    /// Arc length of p on the CAV's route [m].
+    pub s: f64,
+    pub t_min: f64,
+    pub t_max: f64,
+    /// The vehicle to pass p after, and the one to pass it before (vehicle ids).
+    pub preceding: Option<u32>,
+    pub following: Option<u32>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Maneuver {
+    /// Receiving CAV (vehicle id).
+    pub vehicle: u32,
+    pub maneuver_id: u32,
+    /// Grows with every revision of the same maneuver.
+    pub update_id: u32,
+    pub waypoints: Vec<Waypoint>,
+}
+
+pub const MAX_WAYPOINTS: usize = 2;
+
+impl Maneuver {
+    pub fn validate(&self) -> Result<(), String> {
+        if self.waypoints.is_empty() || self.waypoints.len() > MAX_WAYPOINTS {
+            return Err(format!(
+                "maneuver {} for vehicle {}: needs 1 or 2 waypoints, has {}",
+                self.maneuver_id,
+                self.vehicle,
+                self.waypoints.len()
+            ));
+        }
+        for w in &self.waypoints {
+            if !(w.s.is_finite() && w.t_min.is_finite() && w.t_max.is_finite() && w.t_min <= w.t_max) {
+                return Err(format!(
+                    "maneuver {} for vehicle {}: waypoint needs finite s and t_min <= t_max",
+                    self.maneuver_id, self.vehicle
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Vehicles this CAV must let go first, and those it goes before.
+    pub fn preceding(&self) -> impl Iterator<Item = u32> + '_ {
+        self.waypoints.iter().filter_map(|w| w.preceding)
+    }
+    pub fn following(&self) -> impl Iterator<Item = u32> + '_ {
+        self.waypoints.iter().filter_map(|w| w.following)
+    }
+}

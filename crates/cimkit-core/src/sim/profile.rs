@@ -1,0 +1,84 @@
+//! Per-route tables for the simulator: map attributes every 0.5 m in route coordinates, and the
+//! highest speed a driver may have at each point given speed limits and curves ahead.
+
+use crate::map::Map;
+
+pub const PROFILE_STEP: f64 = 0.5;
+
+#[derive(Debug, Clone)]
+pub struct RouteTable {
+    pub s_min: f64,
+    pub s_max: f64,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub heading: Vec<f64>,
+    pub curvature: Vec<f64>,
+    pub speed_limit: Vec<f64>,
+}
+
+impl RouteTable {
+    pub fn new(map: &Map, r: usize) -> Self {
+        let route = map.route(r);
+        let n = (route.length() / PROFILE_STEP).ceil() as usize + 1;
+        let mut t = Self {
+            s_min: route.s_min,
+            s_max: route.s_max,
+            x: Vec::with_capacity(n),
+            y: Vec::with_capacity(n),
+            heading: Vec::with_capacity(n),
+            curvature: Vec::with_capacity(n),
+            speed_limit: Vec::with_capacity(n),
+        };
+        for k in 0..n {
+            let p = map.route_point(r, route.s_min + k as f64 * PROFILE_STEP);
+            t.x.push(p.x);
+            t.y.push(p.y);
+            t.heading.push(p.heading);
+            t.curvature.push(p.curvature);
+            t.speed_limit.push(p.speed_limit);
+        }
+        t
+    }
+
+    #[inline]
+    pub fn index(&self, s: f64) -> usize {
+        (((s - self.s_min) / PROFILE_STEP).round().max(0.0) as usize).min(self.x.len() - 1)
+    }
+
+    /// Pose on the centerline [m, m, rad], interpolated; straight beyond the ends.
+    #[inline]
+    pub fn pose(&self, s: f64) -> (f64, f64, f64) {
+        let f = (s - self.s_min) / PROFILE_STEP;
+        let n = self.x.len();
+        if f <= 0.0 || f >= (n - 1) as f64 {
+            let i = if f <= 0.0 { 0 } else { n - 1 };
+            let d = s - (self.s_min + i as f64 * PROFILE_STEP);
+            let h = self.heading[i];
+            return (self.x[i] + h.cos() * d, self.y[i] + h.sin() * d, h);
+        }
+        let i = f as usize;
+        let t = f - i as f64;
+        let dh = crate::geometry::wrap_angle(self.heading[i + 1] - self.heading[i]);
+        (
+            self.x[i] + (self.x[i + 1] - self.x[i]) * t,
+            self.y[i] + (self.y[i + 1] - self.y[i]) * t,
+            crate::geometry::wrap_angle(self.heading[i] + dh * t),
+        )
+    }
+
+    /// Highest speed at each sample for a driver with `speed_factor`, `lateral_accel` and braking
+    /// `decel`: min(limit, curve speed) propagated backwards so curves are entered slowly enough.
+    pub fn speed_profile(&self, speed_factor: f64, lateral_accel: f64, decel: f64) -> Vec<f64> {
+        let n = self.x.len();
+        let mut v: Vec<f64> = (0..n)
+            .map(|k| {
+                let curve = (lateral_accel / self.curvature[k].abs().max(1e-6)).sqrt();
+                (self.speed_limit[k] * speed_factor).min(curve)
+            })
+            .collect();
+        for k in (0..n - 1).rev() {
+            v[k] = v[k].min((v[k + 1] * v[k + 1] + 2.0 * decel * PROFILE_STEP).sqrt());
+        }
+        v
+    }
+}

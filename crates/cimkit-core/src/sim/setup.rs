@@ -1,0 +1,56 @@
+//! What the simulator precomputes from a map once: route tables, a route-pair conflict matrix,
+//! the routes a vehicle on an approach lane may still take, and where a yielding vehicle waits.
+
+use crate::map::Map;
+use crate::spec::LaneKind;
+
+use super::profile::RouteTable;
+
+#[derive(Debug, Clone)]
+pub struct SimMap {
+    pub map: Map,
+    pub tables: Vec<RouteTable>,
+    /// conflict[a][b]: index into map.conflicts.
+    pub conflict: Vec<Vec<Option<usize>>>,
+    /// Routes that start with the same approach lane as route r (r included).
+    pub siblings: Vec<Vec<usize>>,
+    /// diverge_clear[a][b]: see `Map::divergence_clearance` (only for siblings).
+    pub diverge_clear: Vec<Vec<f64>>,
+    /// Earliest conflict zone start on each route [m] (infinity without conflicts).
+    pub first_zone: Vec<f64>,
+    pub major: Vec<bool>,
+    /// Where each route leaves the world [m]: well past the exit, before the end of the map.
+    pub leave_s: Vec<f64>,
+}
+
+/// Vehicles leave the world this far past the intersection exit [m].
+pub const LEAVE_AFTER_EXIT: f64 = 45.0;
+
+impl SimMap {
+    pub fn new(map: Map) -> Self {
+        let n = map.routes.len();
+        let tables = (0..n).map(|r| RouteTable::new(&map, r)).collect();
+        let mut conflict = vec![vec![None; n]; n];
+        for (k, c) in map.conflicts.iter().enumerate() {
+            conflict[c.route_a][c.route_b] = Some(k);
+            conflict[c.route_b][c.route_a] = Some(k);
+        }
+        let siblings: Vec<Vec<usize>> =
+            (0..n).map(|r| (0..n).filter(|&o| map.routes[o].lanes[0] == map.routes[r].lanes[0]).collect()).collect();
+        let mut diverge_clear = vec![vec![f64::NEG_INFINITY; n]; n];
+        for a in 0..n {
+            for &b in &siblings[a] {
+                if a != b {
+                    diverge_clear[a][b] = map.divergence_clearance(a, b);
+                }
+            }
+        }
+        let first_zone = (0..n)
+            .map(|r| map.conflicts_of(r).map(|c| c.zone_on(r).unwrap()[0]).fold(f64::INFINITY, f64::min))
+            .collect();
+        let major = (0..n).map(|r| map.is_major(r)).collect();
+        let leave_s = map.routes.iter().map(|r| (r.exit_s + LEAVE_AFTER_EXIT).min(r.s_max - 1.0)).collect();
+        debug_assert!(map.routes.iter().all(|r| map.lanes[r.lanes[0]].kind == LaneKind::Approach));
+        Self { map, tables, conflict, siblings, diverge_clear, first_zone, major, leave_s }
+    }
+}

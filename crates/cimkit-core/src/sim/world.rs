@@ -1,0 +1,496 @@
+//! The world: vehicles as one array per field, a fixed 50 ms step, spawning and leaving,
+//! collision events between oriented boxes, maneuvers delivered after a latency, and a record of
+//! every step. Deterministic: same map, spawns, config and seed give bit-identical runs.
+
+use crate::geometry::{OrientedBox, Vec2};
+
+use super::cav::CavState;
+use super::hdv::HdvState;
+use super::interaction::{perceive, GapJudgement, Obstacle, Placement, YieldMemory, VIEW_DISTANCE};
+use super::maneuver::Maneuver;
+use super::params::{CavParams, HdvParams, VehicleKind, DT};
+use super::rng::Rng;
+use super::setup::SimMap;
+use super::vehicle_model::{control, SingleTrack};
+
+/// Human-driven cars: a mid-size car [m].
+pub const HDV_LENGTH: f64 = 4.8;
+pub const HDV_WIDTH: f64 = 1.85;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct VehicleSpawn {
+    pub id: u32,
+    pub route: usize,
+    /// Initial arc length [m] (0 at the intersection entry) and speed [m/s].
+    pub s: f64,
+    pub speed: f64,
+    pub kind: VehicleKind,
+    /// When it enters [s]; it waits if its start is occupied.
+    pub t_spawn: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimConfig {
+    pub seed: u64,
+    /// Simulated time after which a run is cut off as a timeout [s].
+    pub t_max: f64,
+    pub cav: CavParams,
+    /// Time from a planner's snapshot to the maneuver reaching the CAV [s]: planning latency
+    /// plus the 15 ms of the pilot site's 5G link.
+    pub maneuver_latency: f64,
+    pub record: bool,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self { seed: 0, t_max: 120.0, cav: CavParams::default(), maneuver_latency: 0.015, record: true }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum EventKind {
+    Spawned,
+    Left,
+    Collision { other: u32 },
+    ManeuverReceived { maneuver_id: u32, update_id: u32 },
+    ManeuverRejected { maneuver_id: u32, reason: String },
+    ManeuverInfeasible { maneuver_id: u32 },
+    Timeout,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Event {
+    pub t: f64,
+    pub vehicle: u32,
+    pub kind: EventKind,
+}
+
+/// Vehicle state, one array per field.
+#[derive(Debug, Clone, Default)]
+pub struct Vehicles {
+    pub id: Vec<u32>,
+    pub kind: Vec<VehicleKind>,
+    pub route: Vec<usize>,
+    /// Route arc length [m], speed [m/s], acceleration [m/s^2].
+    pub s: Vec<f64>,
+    pub v: Vec<f64>,
+    pub a: Vec<f64>,
+    /// Pose of the box centre [m, m, rad].
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub heading: Vec<f64>,
+    pub length: Vec<f64>,
+    pub width: Vec<f64>,
+    pub collided: Vec<bool>,
+}
+
+impl Vehicles {
+    pub fn len(&self) -> usize {
+        self.id.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.id.is_empty()
+    }
+    fn remove(&mut self, i: usize) {
+        macro_rules! rm { ($($f:ident),*) => { $( self.$f.remove(i); )* } }
+        rm!(id, kind, route, s, v, a, x, y, heading, length, width, collided);
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Model {
+    Hdv(Box<HdvState>),
+    Cav(Box<CavState>),
+}
+
+/// Every recorded step of every vehicle, one array per field.
+#[derive(Debug, Clone, Default)]
+pub struct Record {
+    pub t: Vec<f64>,
+    pub id: Vec<u32>,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub heading: Vec<f64>,
+    pub speed: Vec<f64>,
+    pub accel: Vec<f64>,
+    pub route: Vec<u32>,
+    pub s: Vec<f64>,
+    pub kind: Vec<VehicleKind>,
+}
+
+/// Why a run ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Outcome {
+    Running,
+    /// Every vehicle entered and left.
+    Completed,
+    TimedOut,
+}
+
+pub struct World {
+    pub map: SimMap,
+    pub config: SimConfig,
+    pub t: f64,
+    pub steps: u64,
+    pub vehicles: Vehicles,
+    models: Vec<Model>,
+    memory: Vec<YieldMemory>,
+    pending: Vec<VehicleSpawn>,
+    maneuvers_in_flight: Vec<(f64, Maneuver)>,
+    pub events: Vec<Event>,
+    pub record: Record,
+    colliding: Vec<(u32, u32)>,
+    obstacles: Vec<Obstacle>,
+    pub outcome: Outcome,
+}
+
+impl World {
+    pub fn new(map: SimMap, config: SimConfig, spawns: Vec<VehicleSpawn>) -> Result<Self, String> {
+        let mut ids: Vec<u32> = spawns.iter().map(|v| v.id).collect();
+        ids.sort_unstable();
+        if ids.windows(2).any(|w| w[0] == w[1]) {
+            return Err("vehicle ids must be unique".into());
+        }
+        for v in &spawns {
+            let route =
+                map.map.routes.get(v.route).ok_or(format!("vehicle {}: unknown route index {}", v.route, v.id))?;
+            if !(v.s.is_finite() && v.speed.is_finite() && v.t_spawn.is_finite()) {
+                return Err(format!("vehicle {}: non-finite start", v.id));
+            }
+            if v.speed < 0.0 {
+                return Err(format!("vehicle {}: negative speed {}", v.id, v.speed));
+            }
+            if v.s < route.s_min + 3.0 || v.s > map.leave_s[v.route] {
+                return Err(format!(
+                    "vehicle {}: start s = {} m is outside route {} [{:.1}, {:.1}]",
+                    v.id,
+                    v.s,
+                    route.id,
+                    route.s_min + 3.0,
+                    map.leave_s[v.route]
+                ));
+            }
+        }
+        let mut pending = spawns;
+        pending.sort_by(|a, b| a.t_spawn.total_cmp(&b.t_spawn).then(a.id.cmp(&b.id)));
+        let mut w = Self {
+            map,
+            config,
+            t: 0.0,
+            steps: 0,
+            vehicles: Vehicles::default(),
+            models: Vec::new(),
+            memory: Vec::new(),
+            pending,
+            maneuvers_in_flight: Vec::new(),
+            events: Vec::new(),
+            record: Record::default(),
+            colliding: Vec::new(),
+            obstacles: Vec::new(),
+            outcome: Outcome::Running,
+        };
+        w.spawn_due();
+        Ok(w)
+    }
+
+    fn spawn_due(&mut self) {
+        let mut k = 0;
+        while k < self.pending.len() {
+            let sp = &self.pending[k];
+            if sp.t_spawn > self.t + 1e-9 {
+                break;
+            }
+            let (len, wid) = match sp.kind {
+                VehicleKind::Hdv => (HDV_LENGTH, HDV_WIDTH),
+                VehicleKind::Cav => (self.config.cav.length, self.config.cav.width),
+            };
+            let table = &self.map.tables[sp.route];
+            let (x, y, h) = table.pose(sp.s);
+            let spot = OrientedBox::new(Vec2::new(x, y), h, len + 2.0, wid);
+            let blocked = (0..self.vehicles.len()).any(|j| spot.overlaps(&self.box_of(j)));
+            if blocked && sp.t_spawn > 0.0 {
+                k += 1; // continuous traffic: wait until the start is free
+                continue;
+            }
+            let sp = self.pending.remove(k);
+            let rng = Rng::derive(self.config.seed, u64::from(sp.id));
+            let route = self.map.map.route(sp.route);
+            let model = match sp.kind {
+                VehicleKind::Hdv => {
+                    let mut r = rng.clone();
+                    let params = HdvParams::sample(&mut r, self.map.major[sp.route], route.turn);
+                    Model::Hdv(Box::new(HdvState::new(params, table, r)))
+                }
+                VehicleKind::Cav => Model::Cav(Box::new(CavState::new(
+                    SingleTrack::new(x, y, h, sp.speed, &self.config.cav),
+                    table,
+                    &self.config.cav,
+                ))),
+            };
+            let v = &mut self.vehicles;
+            v.id.push(sp.id);
+            v.kind.push(sp.kind);
+            v.route.push(sp.route);
+            v.s.push(sp.s);
+            v.v.push(sp.speed);
+            v.a.push(0.0);
+            v.x.push(x);
+            v.y.push(y);
+            v.heading.push(h);
+            v.length.push(len);
+            v.width.push(wid);
+            v.collided.push(false);
+            self.models.push(model);
+            self.memory.push(YieldMemory::default());
+            self.events.push(Event { t: self.t, vehicle: sp.id, kind: EventKind::Spawned });
+        }
+    }
+
+    pub fn box_of(&self, i: usize) -> OrientedBox {
+        let v = &self.vehicles;
+        OrientedBox::new(Vec2::new(v.x[i], v.y[i]), v.heading[i], v.length[i], v.width[i])
+    }
+
+    pub fn index_of(&self, id: u32) -> Option<usize> {
+        self.vehicles.id.iter().position(|&v| v == id)
+    }
+
+    /// Hands maneuvers to the link; each reaches its CAV after `maneuver_latency`.
+    pub fn submit_maneuvers(&mut self, maneuvers: Vec<Maneuver>, extra_latency: f64) {
+        let at = self.t + self.config.maneuver_latency + extra_latency.max(0.0);
+        self.maneuvers_in_flight.extend(maneuvers.into_iter().map(|m| (at, m)));
+    }
+
+    fn deliver_maneuvers(&mut self) {
+        let now = self.t + 1e-9;
+        let (due, later): (Vec<_>, Vec<_>) =
+            std::mem::take(&mut self.maneuvers_in_flight).into_iter().partition(|(at, _)| *at <= now);
+        self.maneuvers_in_flight = later;
+        for (_, m) in due {
+            let reject = |reason: String| EventKind::ManeuverRejected { maneuver_id: m.maneuver_id, reason };
+            let verdict = match self.index_of(m.vehicle) {
+                None => Err(reject(format!("unknown vehicle {}", m.vehicle))),
+                Some(i) if self.vehicles.kind[i] != VehicleKind::Cav => {
+                    Err(reject(format!("vehicle {} is not a CAV", m.vehicle)))
+                }
+                Some(i) => m.validate().map_err(reject).and_then(|_| {
+                    for other in m.following() {
+                        match self.index_of(other) {
+                            Some(j) if self.vehicles.kind[j] == VehicleKind::Hdv => {
+                                return Err(reject(format!("a CAV may not take priority over HDV {other}")))
+                            }
+                            _ => {}
+                        }
+                    }
+                    Ok(i)
+                }),
+            };
+            match verdict {
+                Ok(i) => {
+                    self.events.push(Event {
+                        t: self.t,
+                        vehicle: m.vehicle,
+                        kind: EventKind::ManeuverReceived { maneuver_id: m.maneuver_id, update_id: m.update_id },
+                    });
+                    if let Model::Cav(c) = &mut self.models[i] {
+                        let newer = c
+                            .maneuver
+                            .as_ref()
+                            .is_none_or(|old| old.maneuver_id != m.maneuver_id || old.update_id <= m.update_id);
+                        if newer {
+                            c.maneuver = Some(m);
+                            c.next_plan = self.t; // replan now
+                        }
+                    }
+                }
+                Err(kind) => self.events.push(Event { t: self.t, vehicle: m.vehicle, kind }),
+            }
+        }
+    }
+
+    /// Advances one step of `DT`.
+    pub fn step(&mut self) {
+        if self.outcome != Outcome::Running {
+            return;
+        }
+        self.deliver_maneuvers();
+        let n = self.vehicles.len();
+        let place = Placement::of(&self.map, &self.vehicles);
+        let mut accel = vec![0.0; n];
+        let mut steer = vec![0.0; n];
+        let cav_params = self.config.cav;
+        for i in 0..n {
+            let judge = match &self.models[i] {
+                Model::Hdv(h) => GapJudgement {
+                    accel: h.params.accel,
+                    safety_time: 1.0,
+                    critical_gap: h.critical_gap(),
+                    must_follow: [None; 2],
+                    goes_before: [None; 2],
+                },
+                Model::Cav(c) => {
+                    let (mut pre, mut fol) = ([None; 2], [None; 2]);
+                    if let Some(m) = &c.maneuver {
+                        for (k, id) in m.preceding().take(2).enumerate() {
+                            pre[k] = Some(id);
+                        }
+                        for (k, id) in m.following().take(2).enumerate() {
+                            fol[k] = Some(id);
+                        }
+                    }
+                    GapJudgement {
+                        accel: 1.0,
+                        safety_time: cav_params.safety_time,
+                        critical_gap: 0.0,
+                        must_follow: pre,
+                        goes_before: fol,
+                    }
+                }
+            };
+            perceive(&self.map, &self.vehicles, &place, i, &judge, &mut self.memory[i], &mut self.obstacles);
+            let route = self.vehicles.route[i];
+            let table = &self.map.tables[route];
+            let (s, v) = (self.vehicles.s[i], self.vehicles.v[i]);
+            match &mut self.models[i] {
+                Model::Hdv(h) => {
+                    let occluded = !self.map.major[route] && s + 0.5 * self.vehicles.length[i] < -VIEW_DISTANCE;
+                    h.waited = if self.memory[i].waiting && v < 0.5 { h.waited + DT } else { h.waited };
+                    accel[i] = h.accel(table, s, v, self.vehicles.length[i], occluded, &self.obstacles);
+                }
+                Model::Cav(c) => {
+                    if !c.replan(table, self.t, s, &self.obstacles, &cav_params) {
+                        let id = c.maneuver.take().map_or(0, |m| m.maneuver_id);
+                        self.events.push(Event {
+                            t: self.t,
+                            vehicle: self.vehicles.id[i],
+                            kind: EventKind::ManeuverInfeasible { maneuver_id: id },
+                        });
+                        c.replan(table, self.t, s, &self.obstacles, &cav_params);
+                    }
+                    let (a_plan, v_plan) = c.plan.at(self.t);
+                    (accel[i], steer[i]) = control(&c.car, s, a_plan, v_plan, table, &cav_params);
+                }
+            }
+        }
+        self.integrate(&accel, &steer);
+        self.t = (self.steps + 1) as f64 * DT;
+        self.steps += 1;
+        self.detect_collisions();
+        if self.config.record {
+            self.record_step();
+        }
+        self.remove_departed();
+        self.spawn_due();
+        if self.vehicles.is_empty() && self.pending.is_empty() {
+            self.outcome = Outcome::Completed;
+        } else if self.t >= self.config.t_max - 1e-9 {
+            self.outcome = Outcome::TimedOut;
+            for &id in &self.vehicles.id {
+                self.events.push(Event { t: self.t, vehicle: id, kind: EventKind::Timeout });
+            }
+        }
+    }
+
+    fn integrate(&mut self, accel: &[f64], steer: &[f64]) {
+        let cav_params = self.config.cav;
+        for i in 0..self.vehicles.len() {
+            let table = &self.map.tables[self.vehicles.route[i]];
+            let v = &mut self.vehicles;
+            match &mut self.models[i] {
+                Model::Hdv(_) => {
+                    let a = accel[i];
+                    let dv = (a * DT).max(-v.v[i]);
+                    v.s[i] += (v.v[i] + 0.5 * dv) * DT;
+                    v.v[i] += dv;
+                    v.a[i] = dv / DT;
+                    (v.x[i], v.y[i], v.heading[i]) = table.pose(v.s[i]);
+                }
+                Model::Cav(c) => {
+                    c.car.step(accel[i], steer[i], &cav_params);
+                    // Arc length by projecting the new pose onto the route near the old one.
+                    let mut s = v.s[i] + c.car.v * DT;
+                    for _ in 0..2 {
+                        let (px, py, ph) = table.pose(s);
+                        s += (c.car.x - px) * ph.cos() + (c.car.y - py) * ph.sin();
+                    }
+                    v.s[i] = s;
+                    v.v[i] = c.car.v;
+                    v.a[i] = c.car.a;
+                    (v.x[i], v.y[i], v.heading[i]) = (c.car.x, c.car.y, c.car.heading);
+                }
+            }
+        }
+    }
+
+    fn detect_collisions(&mut self) {
+        let n = self.vehicles.len();
+        let boxes: Vec<OrientedBox> = (0..n).map(|i| self.box_of(i)).collect();
+        let mut now = Vec::new();
+        for i in 0..n {
+            for j in i + 1..n {
+                if boxes[i].overlaps(&boxes[j]) {
+                    let (a, b) = (self.vehicles.id[i], self.vehicles.id[j]);
+                    let pair = (a.min(b), a.max(b));
+                    now.push(pair);
+                    if !self.colliding.contains(&pair) {
+                        self.vehicles.collided[i] = true;
+                        self.vehicles.collided[j] = true;
+                        self.events.push(Event {
+                            t: self.t,
+                            vehicle: pair.0,
+                            kind: EventKind::Collision { other: pair.1 },
+                        });
+                    }
+                }
+            }
+        }
+        self.colliding = now;
+    }
+
+    fn record_step(&mut self) {
+        let (v, r) = (&self.vehicles, &mut self.record);
+        for i in 0..v.len() {
+            r.t.push(self.t);
+            r.id.push(v.id[i]);
+            r.x.push(v.x[i]);
+            r.y.push(v.y[i]);
+            r.heading.push(v.heading[i]);
+            r.speed.push(v.v[i]);
+            r.accel.push(v.a[i]);
+            r.route.push(v.route[i] as u32);
+            r.s.push(v.s[i]);
+            r.kind.push(v.kind[i]);
+        }
+    }
+
+    fn remove_departed(&mut self) {
+        let mut i = 0;
+        while i < self.vehicles.len() {
+            if self.vehicles.s[i] >= self.map.leave_s[self.vehicles.route[i]] {
+                self.events.push(Event { t: self.t, vehicle: self.vehicles.id[i], kind: EventKind::Left });
+                self.vehicles.remove(i);
+                self.models.remove(i);
+                self.memory.remove(i);
+            } else {
+                i += 1;
+            }
+        }
+    }
+
+    /// Steps until the run ends or `t_until` is reached.
+    pub fn run_until(&mut self, t_until: f64) -> Outcome {
+        while self.outcome == Outcome::Running && self.t < t_until - 1e-9 {
+            self.step();
+        }
+        self.outcome
+    }
+
+    pub fn run(&mut self) -> Outcome {
+        self.run_until(f64::INFINITY)
+    }
+
+    /// Vehicles still waiting to enter.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+}

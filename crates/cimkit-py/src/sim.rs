@@ -1,0 +1,217 @@
+//! Binding of the simulator: a steppable `World` (for planners in the loop) and `simulate` (one
+//! whole run, the GIL released), with records as numpy arrays and events as tuples.
+
+use numpy::{IntoPyArray, PyReadonlyArray1};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use cimkit_core::sim::maneuver::{Maneuver, Waypoint};
+use cimkit_core::sim::{EventKind, Outcome, SimConfig, SimMap, VehicleKind, VehicleSpawn, World};
+
+use crate::errors::{CimkitError, QueryError};
+use crate::map::PyMap;
+
+#[derive(FromPyObject)]
+pub struct SpawnArrays<'py> {
+    #[pyo3(item)]
+    id: PyReadonlyArray1<'py, u32>,
+    #[pyo3(item)]
+    route: PyReadonlyArray1<'py, u32>,
+    #[pyo3(item)]
+    s: PyReadonlyArray1<'py, f64>,
+    #[pyo3(item)]
+    speed: PyReadonlyArray1<'py, f64>,
+    #[pyo3(item)]
+    is_cav: PyReadonlyArray1<'py, bool>,
+    #[pyo3(item)]
+    t_spawn: PyReadonlyArray1<'py, f64>,
+}
+
+fn spawns(a: &SpawnArrays<'_>) -> PyResult<Vec<VehicleSpawn>> {
+    let (id, route, s, speed, cav, t) = (
+        a.id.as_slice()?,
+        a.route.as_slice()?,
+        a.s.as_slice()?,
+        a.speed.as_slice()?,
+        a.is_cav.as_slice()?,
+        a.t_spawn.as_slice()?,
+    );
+    let n = id.len();
+    if [route.len(), s.len(), speed.len(), cav.len(), t.len()].iter().any(|&l| l != n) {
+        return Err(QueryError::new_err("spawn arrays differ in length"));
+    }
+    Ok((0..n)
+        .map(|i| VehicleSpawn {
+            id: id[i],
+            route: route[i] as usize,
+            s: s[i],
+            speed: speed[i],
+            kind: if cav[i] { VehicleKind::Cav } else { VehicleKind::Hdv },
+            t_spawn: t[i],
+        })
+        .collect())
+}
+
+fn config(seed: u64, t_max: f64, maneuver_latency: f64, record: bool) -> PyResult<SimConfig> {
+    if !(t_max.is_finite() && t_max > 0.0 && maneuver_latency.is_finite() && maneuver_latency >= 0.0) {
+        return Err(QueryError::new_err("t_max must be > 0 s and maneuver_latency >= 0 s"));
+    }
+    Ok(SimConfig { seed, t_max, maneuver_latency, record, ..SimConfig::default() })
+}
+
+fn outcome_str(o: Outcome) -> &'static str {
+    match o {
+        Outcome::Running => "running",
+        Outcome::Completed => "completed",
+        Outcome::TimedOut => "timeout",
+    }
+}
+
+fn result_dict<'py>(py: Python<'py>, w: &World) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let r = &w.record;
+    let rec = PyDict::new(py);
+    rec.set_item("t", r.t.clone().into_pyarray(py))?;
+    rec.set_item("id", r.id.clone().into_pyarray(py))?;
+    rec.set_item("x", r.x.clone().into_pyarray(py))?;
+    rec.set_item("y", r.y.clone().into_pyarray(py))?;
+    rec.set_item("heading", r.heading.clone().into_pyarray(py))?;
+    rec.set_item("speed", r.speed.clone().into_pyarray(py))?;
+    rec.set_item("accel", r.accel.clone().into_pyarray(py))?;
+    rec.set_item("route", r.route.clone().into_pyarray(py))?;
+    rec.set_item("s", r.s.clone().into_pyarray(py))?;
+    rec.set_item("is_cav", r.kind.iter().map(|k| *k == VehicleKind::Cav).collect::<Vec<_>>().into_pyarray(py))?;
+    d.set_item("record", rec)?;
+    let events = PyList::empty(py);
+    for e in &w.events {
+        let (kind, other, detail): (&str, Option<u32>, String) = match &e.kind {
+            EventKind::Spawned => ("spawned", None, String::new()),
+            EventKind::Left => ("left", None, String::new()),
+            EventKind::Collision { other } => ("collision", Some(*other), String::new()),
+            EventKind::ManeuverReceived { maneuver_id, update_id } => {
+                ("maneuver_received", None, format!("{maneuver_id}.{update_id}"))
+            }
+            EventKind::ManeuverRejected { maneuver_id, reason } => {
+                ("maneuver_rejected", None, format!("{maneuver_id}: {reason}"))
+            }
+            EventKind::ManeuverInfeasible { maneuver_id } => ("maneuver_infeasible", None, format!("{maneuver_id}")),
+            EventKind::Timeout => ("timeout", None, String::new()),
+        };
+        events.append((e.t, e.vehicle, kind, other, detail))?;
+    }
+    d.set_item("events", events)?;
+    d.set_item("outcome", outcome_str(w.outcome))?;
+    d.set_item("t", w.t)?;
+    d.set_item("steps", w.steps)?;
+    Ok(d)
+}
+
+fn new_world(map: &PyMap, sp: Vec<VehicleSpawn>, cfg: SimConfig) -> PyResult<World> {
+    World::new(SimMap::new(map.inner.clone()), cfg, sp).map_err(CimkitError::new_err)
+}
+
+/// Runs one scenario to its end (all vehicles left, or t_max).
+#[pyfunction]
+#[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true))]
+pub fn simulate<'py>(
+    py: Python<'py>,
+    map: &PyMap,
+    spawn: SpawnArrays<'py>,
+    seed: u64,
+    t_max: f64,
+    maneuver_latency: f64,
+    record: bool,
+) -> PyResult<Bound<'py, PyDict>> {
+    let mut w = new_world(map, spawns(&spawn)?, config(seed, t_max, maneuver_latency, record)?)?;
+    py.allow_threads(|| w.run());
+    result_dict(py, &w)
+}
+
+#[pyclass(name = "World", module = "cimkit._core", unsendable)]
+pub struct PyWorld {
+    inner: World,
+}
+
+#[pymethods]
+impl PyWorld {
+    #[new]
+    #[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true))]
+    fn new(
+        map: &PyMap,
+        spawn: SpawnArrays<'_>,
+        seed: u64,
+        t_max: f64,
+        maneuver_latency: f64,
+        record: bool,
+    ) -> PyResult<Self> {
+        Ok(Self { inner: new_world(map, spawns(&spawn)?, config(seed, t_max, maneuver_latency, record)?)? })
+    }
+
+    #[getter]
+    fn t(&self) -> f64 {
+        self.inner.t
+    }
+
+    #[getter]
+    fn outcome(&self) -> &'static str {
+        outcome_str(self.inner.outcome)
+    }
+
+    /// Steps until time `t` [s] or the end of the run; returns the outcome.
+    fn run_until(&mut self, py: Python<'_>, t: f64) -> &'static str {
+        let w = &mut self.inner;
+        outcome_str(py.allow_threads(|| w.run_until(t)))
+    }
+
+    /// The environment model an edge server would see now, one array per field.
+    fn snapshot<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let v = &self.inner.vehicles;
+        let d = PyDict::new(py);
+        d.set_item("t", self.inner.t)?;
+        d.set_item("id", v.id.clone().into_pyarray(py))?;
+        d.set_item("x", v.x.clone().into_pyarray(py))?;
+        d.set_item("y", v.y.clone().into_pyarray(py))?;
+        d.set_item("heading", v.heading.clone().into_pyarray(py))?;
+        d.set_item("speed", v.v.clone().into_pyarray(py))?;
+        d.set_item("accel", v.a.clone().into_pyarray(py))?;
+        d.set_item("length", v.length.clone().into_pyarray(py))?;
+        d.set_item("width", v.width.clone().into_pyarray(py))?;
+        d.set_item("route", v.route.iter().map(|&r| r as u32).collect::<Vec<_>>().into_pyarray(py))?;
+        d.set_item("s", v.s.clone().into_pyarray(py))?;
+        d.set_item("is_cav", v.kind.iter().map(|k| *k == VehicleKind::Cav).collect::<Vec<_>>().into_pyarray(py))?;
+        Ok(d)
+    }
+
+    /// Sends maneuvers: (vehicle, maneuver_id, update_id, [(s, t_min, t_max, preceding, following)]).
+    #[pyo3(signature = (maneuvers, extra_latency=0.0))]
+    #[allow(clippy::type_complexity)]
+    fn submit_maneuvers(
+        &mut self,
+        maneuvers: Vec<(u32, u32, u32, Vec<(f64, f64, f64, Option<u32>, Option<u32>)>)>,
+        extra_latency: f64,
+    ) {
+        let ms = maneuvers
+            .into_iter()
+            .map(|(vehicle, maneuver_id, update_id, wps)| Maneuver {
+                vehicle,
+                maneuver_id,
+                update_id,
+                waypoints: wps
+                    .into_iter()
+                    .map(|(s, t_min, t_max, preceding, following)| Waypoint { s, t_min, t_max, preceding, following })
+                    .collect(),
+            })
+            .collect();
+        self.inner.submit_maneuvers(ms, extra_latency);
+    }
+
+    fn result<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        result_dict(py, &self.inner)
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_class::<PyWorld>()?;
+    Ok(())
+}

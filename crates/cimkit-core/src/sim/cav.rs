@@ -1,7 +1,9 @@
-//! The CAV's longitudinal planner: IDM-sampling. Every replanning period it rolls out IDM with
-//! several desired speeds (and, for a waypoint it must not reach early, a virtual stop released
-//! at different times) over the horizon, drops candidates that break a waypoint window, and runs
-//! the one that makes most progress with least jerk. A maneuver no candidate can meet is reported.
+//! The CAV's longitudinal planner: IDM-sampling. Every replanning period it rolls out IDM over
+//! the horizon with several desired speeds; for a stop point predicted to release, with a phantom
+//! leader that passes it at the release time (so it arrives rolling); for a waypoint it must not
+//! reach early, with a virtual stop released at different times. Candidates that pass a hold
+//! point before its release or miss a waypoint window lose to any that do not; among the rest,
+//! most progress with least jerk wins. A maneuver no candidate can meet is reported.
 
 use super::interaction::Obstacle;
 use super::maneuver::{Maneuver, Waypoint};
@@ -10,7 +12,11 @@ use super::profile::RouteTable;
 use super::vehicle_model::SingleTrack;
 
 const SPEED_FACTORS: [f64; 6] = [1.0, 0.8, 0.6, 0.45, 0.3, 0.15];
+/// Speeds, as shares of the speed profile there, at which a phantom leader passes a hold point.
+const PHANTOM_FACTORS: [f64; 3] = [1.0, 0.7, 0.45];
 const RELEASE_OFFSETS: [f64; 5] = [0.0, 0.5, 1.0, 1.5, 2.5];
+/// Time over which the speed at the end of the horizon still counts as progress [s].
+const TERMINAL_LOOKAHEAD: f64 = 3.0;
 
 #[derive(Debug, Clone, Default)]
 pub struct Plan {
@@ -42,13 +48,44 @@ pub struct CavState {
     profile: Vec<f64>,
 }
 
-/// One rollout: feasibility against the waypoints, and its cost.
+/// How a candidate treats the stop points and waypoints it knows of.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    /// Share of the speed profile it wants to drive.
+    factor: f64,
+    /// Speed of phantom leaders at hold points that release within the horizon.
+    phantom: Option<f64>,
+    /// A virtual stop at arc length s until time t (for a waypoint's t_min).
+    hold: Option<(f64, f64)>,
+}
+
 struct Rollout {
     a: Vec<f64>,
     v: Vec<f64>,
     progress: f64,
     jerk2: f64,
     meets_waypoints: bool,
+    passes_hold: bool,
+}
+
+impl Rollout {
+    fn cost(&self) -> f64 {
+        let penalty = if self.passes_hold { 1e7 } else { 0.0 } + if self.meets_waypoints { 0.0 } else { 1e6 };
+        // Progress plus what the end speed is worth beyond the horizon: arriving rolling beats
+        // running up to a stop point and waiting there.
+        let v_end = self.v.last().copied().unwrap_or(0.0) + self.a.last().copied().unwrap_or(0.0) * 0.2;
+        -(self.progress + TERMINAL_LOOKAHEAD * v_end.max(0.0)) + 0.02 * self.jerk2 + penalty
+    }
+}
+
+struct Situation<'a> {
+    table: &'a RouteTable,
+    t: f64,
+    s: f64,
+    v: f64,
+    a0: f64,
+    obstacles: &'a [Obstacle],
+    waypoints: &'a [Waypoint],
 }
 
 impl CavState {
@@ -62,50 +99,39 @@ impl CavState {
         }
     }
 
-    #[allow(clippy::too_many_arguments)]
-    fn rollout(
-        &self,
-        table: &RouteTable,
-        t: f64,
-        s: f64,
-        v: f64,
-        a0: f64,
-        obstacles: &[Obstacle],
-        factor: f64,
-        hold: Option<(f64, f64)>,
-        waypoints: &[Waypoint],
-        p: &CavParams,
-    ) -> Rollout {
+    fn rollout(&self, sit: &Situation<'_>, c: Candidate, p: &CavParams) -> Rollout {
         let n = (p.horizon / p.plan_dt).round() as usize;
-        let (mut x, mut v, mut a_prev) = (0.0, v, a0);
+        let (s, t) = (sit.s, sit.t);
+        let (mut x, mut v, mut a_prev) = (0.0, sit.v, sit.a0);
         let mut out = Rollout {
             a: Vec::with_capacity(n),
             v: Vec::with_capacity(n),
             progress: 0.0,
             jerk2: 0.0,
             meets_waypoints: true,
+            passes_hold: false,
         };
-        let mut reached: Vec<Option<f64>> = vec![None; waypoints.len()];
+        let mut reached: Vec<Option<f64>> = vec![None; sit.waypoints.len()];
+        let idm_to =
+            |v: f64, v0: f64, gap: f64, vl: f64| idm(v, v0, gap, vl, p.accel_max, p.decel, p.time_headway, p.min_gap);
         for k in 0..n {
             let tk = k as f64 * p.plan_dt;
-            let v0 = self.profile[table.index(s + x)] * factor;
-            let mut a = idm(v, v0, f64::INFINITY, v, p.accel_max, p.decel, p.time_headway, p.min_gap);
-            for o in obstacles {
-                let gap = o.gap + o.v * tk - x + if o.stop { p.min_gap } else { 0.0 };
-                a = a.min(idm(v, v0, gap, o.v, p.accel_max, p.decel, p.time_headway, p.min_gap));
+            let v0 = self.profile[sit.table.index(s + x)] * c.factor;
+            let mut a = idm_to(v, v0, f64::INFINITY, v);
+            for o in sit.obstacles {
+                if o.stop && tk >= o.release {
+                    continue; // predicted to be free by then
+                }
+                a = a.min(match c.phantom {
+                    Some(vp) if o.stop && o.release.is_finite() => {
+                        idm_to(v, v0, o.gap - vp * (o.release - tk) - x + p.min_gap, vp)
+                    }
+                    _ => idm_to(v, v0, o.gap + o.v * tk - x + if o.stop { p.min_gap } else { 0.0 }, o.v),
+                });
             }
-            if let Some((hold_s, release)) = hold {
+            if let Some((hold_s, release)) = c.hold {
                 if t + tk < release {
-                    a = a.min(idm(
-                        v,
-                        v0,
-                        hold_s - s - x + p.min_gap,
-                        0.0,
-                        p.accel_max,
-                        p.decel,
-                        p.time_headway,
-                        p.min_gap,
-                    ));
+                    a = a.min(idm_to(v, v0, hold_s - s - x + p.min_gap, 0.0));
                 }
             }
             // Comfort bounds; harder braking only when IDM asks for it (safety first).
@@ -118,11 +144,13 @@ impl CavState {
             out.jerk2 += ((a - a_prev) / p.plan_dt).powi(2);
             let dv = (a * p.plan_dt).max(-v);
             let x_next = x + (v + 0.5 * dv) * p.plan_dt;
-            for (w, r) in waypoints.iter().zip(reached.iter_mut()) {
+            for (w, r) in sit.waypoints.iter().zip(reached.iter_mut()) {
                 if r.is_none() && s + x < w.s && s + x_next >= w.s {
-                    let frac = (w.s - s - x) / (x_next - x).max(1e-9);
-                    *r = Some(t + tk + frac * p.plan_dt);
+                    *r = Some(t + tk + (w.s - s - x) / (x_next - x).max(1e-9) * p.plan_dt);
                 }
+            }
+            if sit.obstacles.iter().any(|o| o.stop && tk < o.release && x_next > o.gap + 0.3) {
+                out.passes_hold = true;
             }
             out.a.push(dv / p.plan_dt);
             out.v.push(v);
@@ -132,12 +160,12 @@ impl CavState {
         }
         out.progress = x;
         let t_end = t + p.horizon;
-        for (w, r) in waypoints.iter().zip(&reached) {
+        for (w, r) in sit.waypoints.iter().zip(&reached) {
             let ok = match r {
                 Some(tr) => *tr >= w.t_min - 0.2 && *tr <= w.t_max + 0.2,
-                None => w.t_max > t_end || s + x >= w.s, // not due within the horizon
+                None => w.t_max > t_end, // not due within the horizon
             };
-            out.meets_waypoints &= ok || w.s <= s;
+            out.meets_waypoints &= ok;
         }
         out
     }
@@ -148,29 +176,32 @@ impl CavState {
             return true;
         }
         self.next_plan = t + p.replan_period;
-        // Continue from the acceleration planned for now (the wheels lag it by the dead time).
-        let (v, a0) = (self.car.v, self.plan.at(t).0);
         let waypoints: Vec<Waypoint> =
             self.maneuver.as_ref().map_or_else(Vec::new, |m| m.waypoints.iter().copied().filter(|w| w.s > s).collect());
-        let mut best: Option<Rollout> = None;
-        let consider = |r: Rollout, best: &mut Option<Rollout>| {
-            let cost = |r: &Rollout| -r.progress + 0.02 * r.jerk2 + if r.meets_waypoints { 0.0 } else { 1e6 };
-            if best.as_ref().is_none_or(|b| cost(&r) < cost(b)) {
-                *best = Some(r);
-            }
-        };
-        for &f in &SPEED_FACTORS {
-            consider(self.rollout(table, t, s, v, a0, obstacles, f, None, &waypoints, p), &mut best);
+        // Continue from the acceleration planned for now (the wheels lag it by the dead time).
+        let sit = Situation { table, t, s, v: self.car.v, a0: self.plan.at(t).0, obstacles, waypoints: &waypoints };
+        let mut candidates: Vec<Candidate> =
+            SPEED_FACTORS.iter().map(|&factor| Candidate { factor, phantom: None, hold: None }).collect();
+        if let Some(o) = obstacles.iter().find(|o| o.stop && o.release.is_finite() && o.release < p.horizon + 4.0) {
+            let v_pass = self.profile[table.index(s + o.gap)];
+            candidates.extend(PHANTOM_FACTORS.iter().map(|&f| Candidate {
+                factor: 1.0,
+                phantom: Some(f * v_pass),
+                hold: None,
+            }));
         }
         if let Some(w) = waypoints.iter().find(|w| w.t_min > t) {
-            for &off in &RELEASE_OFFSETS {
-                consider(
-                    self.rollout(table, t, s, v, a0, obstacles, 1.0, Some((w.s, w.t_min - off)), &waypoints, p),
-                    &mut best,
-                );
-            }
+            candidates.extend(RELEASE_OFFSETS.iter().map(|&off| Candidate {
+                factor: 1.0,
+                phantom: None,
+                hold: Some((w.s, w.t_min - off)),
+            }));
         }
-        let best = best.expect("at least one candidate");
+        let best = candidates
+            .into_iter()
+            .map(|c| self.rollout(&sit, c, p))
+            .min_by(|a, b| a.cost().total_cmp(&b.cost()))
+            .expect("at least one candidate");
         let met = best.meets_waypoints;
         self.plan = Plan { t0: t, dt: p.plan_dt, a: best.a, v: best.v };
         met || waypoints.is_empty()

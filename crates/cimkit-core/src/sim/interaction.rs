@@ -36,6 +36,15 @@ pub struct Obstacle {
     pub v: f64,
     /// A stop point (v = 0), not a vehicle.
     pub stop: bool,
+    /// For a stop point: how long it is predicted to hold [s] (infinity: until further notice).
+    /// Humans treat every stop point as holding; CAVs plan with the prediction.
+    pub release: f64,
+}
+
+impl Obstacle {
+    pub fn vehicle(gap: f64, v: f64) -> Self {
+        Self { gap, v, stop: false, release: f64::INFINITY }
+    }
 }
 
 /// How one vehicle judges gaps.
@@ -115,7 +124,7 @@ pub fn perceive(
     let route_i = map.map.route(ri);
     let (si, vi, li) = (veh.s[i], veh.v[i], veh.length[i]);
     let occluded = veh.kind[i] == VehicleKind::Hdv && !map.major[ri] && si + 0.5 * li < -VIEW_DISTANCE;
-    let mut hold: Option<f64> = None; // stop point (centre arc length) from the right of way
+    let mut holds: Vec<(f64, f64)> = Vec::new(); // (stop point [m], predicted release [s])
     let mut still_accepted: Vec<u32> = Vec::new();
     // Can it still stop at `stop_s`? A car creeping just past the point can hold where it is.
     let stoppable = |stop_s: f64| {
@@ -140,7 +149,7 @@ pub fn perceive(
         if let Some(k) = route_i.lanes.iter().position(|&l| l == place.lane[j]) {
             let sj = route_i.lane_start[k] + place.lane_s[j];
             if sj > si {
-                out.push(Obstacle { gap: sj - si - half, v: veh.v[j], stop: false });
+                out.push(Obstacle::vehicle(sj - si - half, veh.v[j]));
             }
             continue; // on our path: a leader or behind us, never a conflict
         }
@@ -151,7 +160,7 @@ pub fn perceive(
             && veh.s[j] > si
             && veh.s[j] <= map.diverge_clear[rj][ri]
         {
-            out.push(Obstacle { gap: veh.s[j] - si - half, v: veh.v[j], stop: false });
+            out.push(Obstacle::vehicle(veh.s[j] - si - half, veh.v[j]));
             continue;
         }
         if occluded {
@@ -173,7 +182,7 @@ pub fn perceive(
             let merging = c.kind == crate::conflict::ConflictKind::Merging;
             if merging && j_inside && zj[1] - sj < zi[1] - si {
                 // j joins first: follow it by distance to the join.
-                out.push(Obstacle { gap: (zi[1] - si) - (zj[1] - sj) - half, v: veh.v[j], stop: false });
+                out.push(Obstacle::vehicle((zi[1] - si) - (zj[1] - sj) - half, veh.v[j]));
                 continue;
             }
             let id_j = veh.id[j];
@@ -185,9 +194,12 @@ pub fn perceive(
             } else {
                 static_yield
             };
+            let limit_j = map.tables[rc].speed_limit[map.tables[rc].index(sj)];
+            // When j will have left its zone.
+            let t_clear_j = map.time_to(rc, sj, veh.v[j], zj[1]);
             if j_inside {
                 if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
-                    hold = Some(hold.map_or(zi[0] - ZONE_MARGIN, |h: f64| h.min(zi[0] - ZONE_MARGIN)));
+                    holds.push((zi[0] - ZONE_MARGIN, t_clear_j + judge.safety_time));
                 }
                 continue;
             }
@@ -201,28 +213,35 @@ pub fn perceive(
                 continue;
             }
             let (aj, vj) = (veh.a[j].max(0.0) + 0.5, veh.v[j]);
-            let limit_j = map.tables[rc].speed_limit[map.tables[rc].index(sj)];
             let t_arrive_j = travel_time(zj[0] - sj, vj, aj.min(1.5), limit_j);
             let limit_i = map.tables[ri].speed_limit[map.tables[ri].index(zi[1])];
             let t_clear_i = travel_time(zi[1] - si, vi, judge.accel, limit_i);
             let was_accepted = memory.accepted.contains(&id_j);
             let margin = if was_accepted { 0.5 } else { judge.safety_time };
             let ahead_ok = t_arrive_j >= t_clear_i + margin && (was_accepted || t_arrive_j >= judge.critical_gap);
-            // j gone before we can get there (it keeps its speed, we speed up as we would).
-            let t_clear_j = travel_time(zj[1] - sj, vj.max(0.5), 0.0, limit_j);
+            // j gone before we can get there (we speed up as we would).
             let t_arrive_i = travel_time(zi[0] - si, vi, judge.accel, limit_i);
             let behind_ok = t_clear_j + judge.safety_time <= t_arrive_i;
             if ahead_ok {
                 still_accepted.push(id_j);
             } else if !behind_ok && stoppable(stop_at) {
-                hold = Some(hold.map_or(stop_at, |h: f64| h.min(stop_at)));
+                holds.push((stop_at, t_clear_j + judge.safety_time));
             }
         }
     }
     memory.accepted = still_accepted;
-    memory.waiting = hold.is_some();
-    if let Some(h) = hold {
-        out.push(Obstacle { gap: h - si, v: 0.0, stop: true });
+    memory.waiting = !holds.is_empty();
+    // One stop point per place, holding as long as its longest reason.
+    holds.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut k = 0;
+    while k < holds.len() {
+        let (at, mut release) = holds[k];
+        while k + 1 < holds.len() && holds[k + 1].0 <= at + 1e-6 {
+            k += 1;
+            release = release.max(holds[k].1);
+        }
+        out.push(Obstacle { gap: at - si, v: 0.0, stop: true, release });
+        k += 1;
     }
 }
 

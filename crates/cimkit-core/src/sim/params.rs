@@ -104,6 +104,8 @@ pub struct CavParams {
     pub lateral_accel: f64,
     /// Time gap kept to a priority vehicle when crossing ahead of it [s].
     pub safety_time: f64,
+    /// Acceleration it counts on for itself when judging whether it clears a zone in time [m/s^2].
+    pub crossing_accel: f64,
 }
 
 impl Default for CavParams {
@@ -125,7 +127,8 @@ impl Default for CavParams {
             min_gap: 1.5,
             decel: 1.5,
             lateral_accel: 2.0,
-            safety_time: 1.5,
+            safety_time: 1.0,
+            crossing_accel: 1.5,
         }
     }
 }

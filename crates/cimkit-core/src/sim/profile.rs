@@ -4,6 +4,8 @@
 use crate::map::Map;
 
 pub const PROFILE_STEP: f64 = 0.5;
+/// Half-width of the window over which curvature is averaged for speed choice [m].
+pub const CURVATURE_WINDOW: f64 = 3.0;
 
 #[derive(Debug, Clone)]
 pub struct RouteTable {
@@ -70,9 +72,10 @@ impl RouteTable {
     /// `decel`: min(limit, curve speed) propagated backwards so curves are entered slowly enough.
     pub fn speed_profile(&self, speed_factor: f64, lateral_accel: f64, decel: f64) -> Vec<f64> {
         let n = self.x.len();
+        let kappa = self.smoothed_curvature();
         let mut v: Vec<f64> = (0..n)
             .map(|k| {
-                let curve = (lateral_accel / self.curvature[k].abs().max(1e-6)).sqrt();
+                let curve = (lateral_accel / kappa[k].abs().max(1e-6)).sqrt();
                 (self.speed_limit[k] * speed_factor).min(curve)
             })
             .collect();
@@ -80,5 +83,22 @@ impl RouteTable {
             v[k] = v[k].min((v[k + 1] * v[k + 1] + 2.0 * decel * PROFILE_STEP).sqrt());
         }
         v
+    }
+
+    /// Curvature averaged over +-CURVATURE_WINDOW: what a driver's speed choice responds to, and
+    /// robust against short wiggles of surveyed centerlines.
+    pub fn smoothed_curvature(&self) -> Vec<f64> {
+        let n = self.curvature.len();
+        let w = (CURVATURE_WINDOW / PROFILE_STEP).round() as usize;
+        let mut prefix = vec![0.0; n + 1];
+        for k in 0..n {
+            prefix[k + 1] = prefix[k] + self.curvature[k];
+        }
+        (0..n)
+            .map(|k| {
+                let (lo, hi) = (k.saturating_sub(w), (k + w + 1).min(n));
+                (prefix[hi] - prefix[lo]) / (hi - lo) as f64
+            })
+            .collect()
     }
 }

@@ -21,7 +21,14 @@ pub struct SimMap {
     pub major: Vec<bool>,
     /// Where each route leaves the world [m]: well past the exit, before the end of the map.
     pub leave_s: Vec<f64>,
+    /// Time to reach each route table sample from the route start at the reference speed profile
+    /// (limits and curves, 2 m/s^2 lateral) [s]: predicts how long others take to get somewhere.
+    pub ref_time: Vec<Vec<f64>>,
 }
+
+/// Lateral acceleration and braking of the reference speed profile [m/s^2].
+pub const REF_LATERAL_ACCEL: f64 = 2.0;
+pub const REF_DECEL: f64 = 1.5;
 
 /// Vehicles leave the world this far past the intersection exit [m].
 pub const LEAVE_AFTER_EXIT: f64 = 45.0;
@@ -29,7 +36,7 @@ pub const LEAVE_AFTER_EXIT: f64 = 45.0;
 impl SimMap {
     pub fn new(map: Map) -> Self {
         let n = map.routes.len();
-        let tables = (0..n).map(|r| RouteTable::new(&map, r)).collect();
+        let tables: Vec<RouteTable> = (0..n).map(|r| RouteTable::new(&map, r)).collect();
         let mut conflict = vec![vec![None; n]; n];
         for (k, c) in map.conflicts.iter().enumerate() {
             conflict[c.route_a][c.route_b] = Some(k);
@@ -51,6 +58,28 @@ impl SimMap {
         let major = (0..n).map(|r| map.is_major(r)).collect();
         let leave_s = map.routes.iter().map(|r| (r.exit_s + LEAVE_AFTER_EXIT).min(r.s_max - 1.0)).collect();
         debug_assert!(map.routes.iter().all(|r| map.lanes[r.lanes[0]].kind == LaneKind::Approach));
-        Self { map, tables, conflict, siblings, diverge_clear, first_zone, major, leave_s }
+        let ref_time = tables
+            .iter()
+            .map(|t: &RouteTable| {
+                let v = t.speed_profile(1.0, REF_LATERAL_ACCEL, REF_DECEL);
+                let mut acc = vec![0.0; v.len()];
+                for k in 1..v.len() {
+                    acc[k] = acc[k - 1] + super::profile::PROFILE_STEP / (0.5 * (v[k] + v[k - 1])).max(0.1);
+                }
+                acc
+            })
+            .collect();
+        Self { map, tables, conflict, siblings, diverge_clear, first_zone, major, leave_s, ref_time }
+    }
+
+    /// Predicted time for a vehicle at `s` on route `r` with speed `v` to reach `target` [s]: not
+    /// faster than the reference profile, nor than its current speed (at least 0.5 m/s) allows.
+    pub fn time_to(&self, r: usize, s: f64, v: f64, target: f64) -> f64 {
+        if target <= s {
+            return 0.0;
+        }
+        let t = &self.tables[r];
+        let by_profile = self.ref_time[r][t.index(target)] - self.ref_time[r][t.index(s)];
+        by_profile.max((target - s) / v.max(0.5))
     }
 }

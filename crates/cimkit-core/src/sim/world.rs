@@ -339,7 +339,7 @@ impl World {
                         }
                     }
                     GapJudgement {
-                        accel: 1.0,
+                        accel: cav_params.crossing_accel,
                         safety_time: cav_params.safety_time,
                         critical_gap: 0.0,
                         must_follow: pre,

@@ -8,7 +8,7 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -108,6 +108,13 @@ def _map_generate(args: argparse.Namespace) -> None:
     print(f"wrote {args.output}: {m!r}")
 
 
+def _scenarios_dump(args: argparse.Namespace) -> None:
+    from cimkit import scenario_file, scenarios
+
+    args.output.write_text(scenario_file.dump(scenarios.by_id(args.scenario)) + "\n")
+    print(f"wrote {args.output}")
+
+
 def _scenarios_list(args: argparse.Namespace) -> None:
     from cimkit import scenarios
 
@@ -125,6 +132,37 @@ def _scenarios_list(args: argparse.Namespace) -> None:
             f"{v.route}@{-v.s:.0f}m" + (f"[{v.kind.value}]" if args.traffic else "") for v in s.vehicles
         )
         print(f"  {s.id:<12} {len(s.vehicles)} vehicles: {routes}")
+
+
+def _resolve_scenario(spec: str) -> Any:
+    from cimkit import scenario_file, scenarios
+
+    if spec.endswith(".json") or Path(spec).exists():
+        return scenario_file.load(spec)
+    return scenarios.by_id(spec)
+
+
+def _simulate(args: argparse.Namespace) -> None:
+    from cimkit import simulation
+    from cimkit.plotting.run_plot import animate_run, plot_run
+
+    m = _load_map(args.map)
+    scenario = _resolve_scenario(args.scenario)
+    factory = simulation.PLANNERS[args.planner]
+    planner = factory(m) if factory else None
+    cfg = simulation.SimConfig(t_max=args.t_max, measured_latency=args.measured_latency)
+    result = simulation.simulate(scenario, args.traffic, m, planner, cfg)
+    out = Path(args.output or f"runs/{scenario.id}-{args.traffic}-{args.planner}")
+    result.save(out)
+    plot_run(result, m, out / "run.png")
+    if args.animate:
+        animate_run(result, m, out / "run.gif")
+    left = sum(1 for e in result.events if e[2] == "left")
+    print(
+        f"{scenario.id}: {args.traffic} traffic, planner {args.planner}: {result.outcome}"
+        f" at t = {result.t_end:.1f} s, {left}/{len(scenario.vehicles)} vehicles left,"
+        f" {len(result.collisions)} collisions -> {out}/"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -175,6 +213,27 @@ def build_parser() -> argparse.ArgumentParser:
         "--traffic", choices=["hdv", "full", "mixed"], help="assign vehicle kinds for a traffic mode"
     )
     sl.set_defaults(func=_scenarios_list)
+    sd = ssub.add_parser("dump", help="write one scenario as a scenario file (to edit and run)")
+    sd.add_argument("scenario", help="scenario id, e.g. enum-000, rand-017, pilot-site")
+    sd.add_argument("-o", "--output", type=Path, required=True)
+    sd.set_defaults(func=_scenarios_dump)
+
+    from cimkit.simulation import PLANNERS
+
+    sim = sub.add_parser("simulate", help="run one scenario; writes trajectories, events and a picture")
+    sim.add_argument(
+        "--scenario", required=True, help="scenario id (see 'cimkit scenarios list') or scenario file"
+    )
+    sim.add_argument("--traffic", choices=["hdv", "full", "mixed"], default="full")
+    sim.add_argument("--planner", choices=sorted(PLANNERS), default="none", help="none: non-cooperative CAVs")
+    sim.add_argument("--map", default=DEFAULT_MAP, help=map_help)
+    sim.add_argument("--t-max", type=float, default=120.0, help="timeout [s] of simulated time")
+    sim.add_argument(
+        "--measured-latency", action="store_true", help="add the planner's compute time to its latency"
+    )
+    sim.add_argument("--animate", action="store_true", help="also write run.gif")
+    sim.add_argument("-o", "--output", type=Path, help="directory (default runs/SCENARIO-TRAFFIC-PLANNER)")
+    sim.set_defaults(func=_simulate)
     return p
 
 

@@ -4,7 +4,7 @@
 //! a(t) = IDM(v(t - T'), v0, s~, v_l(t - T')) with the delayed gap extrapolated over the reaction
 //! time, s~ = (s(t - T') + T' (v_l - v)(t - T')) exp(V_s w(t)), w an Ornstein-Uhlenbeck process
 //! with correlation time tau. Emergencies (braking beyond b needed now) and stop points of its
-//! own yielding decisions are answered at once.
+//! own decisions (yielding, the crawl towards an occluded junction) are answered at once.
 
 use super::interaction::{Obstacle, VIEW_DISTANCE};
 use super::params::{idm, HdvParams, DT};
@@ -13,6 +13,8 @@ use super::rng::Rng;
 
 /// Speed at which an occluded minor-road driver reaches the point where it can see [m/s].
 pub const CRAWL_SPEED: f64 = 2.5;
+/// How quickly it brings its speed down to the crawl profile [s].
+const CRAWL_RESPONSE: f64 = 0.5;
 
 #[derive(Debug, Clone)]
 pub struct HdvState {
@@ -45,13 +47,18 @@ impl HdvState {
     }
 
     fn desired_speed(&self, table: &RouteTable, s: f64, length: f64, occluded: bool) -> f64 {
-        let mut v0 = self.profile[table.index(s)];
+        let v0 = self.profile[table.index(s)];
         if occluded {
-            // Creep so that the view point is reached at crawl speed.
-            let d = (-VIEW_DISTANCE - (s + 0.5 * length)).max(0.0);
-            v0 = v0.min((CRAWL_SPEED * CRAWL_SPEED + 2.0 * self.params.decel * d).sqrt());
+            v0.min(Self::crawl_cap(s, length, self.params.decel))
+        } else {
+            v0
         }
-        v0
+    }
+
+    /// Highest speed at `s` from which the view point is reached at crawl speed [m/s].
+    fn crawl_cap(s: f64, length: f64, decel: f64) -> f64 {
+        let d = (-VIEW_DISTANCE - (s + 0.5 * length)).max(0.0);
+        (CRAWL_SPEED * CRAWL_SPEED + 2.0 * decel * d).sqrt()
     }
 
     /// Acceleration [m/s^2] for this step.
@@ -95,7 +102,14 @@ impl HdvState {
             .filter(|o| o.stop)
             .map(|o| idm_of(o.gap + p.min_gap, 0.0, v, v0))
             .fold(f64::INFINITY, f64::min);
-        let a = if a_now < -p.decel { delayed.min(a_now) } else { delayed }.min(a_stop);
+        // So is the crawl towards an occluded junction.
+        // Tracks the cap one response time ahead, so it does not lag behind it.
+        let a_crawl = if occluded {
+            (Self::crawl_cap(s + v * CRAWL_RESPONSE, length, p.decel) - v) / CRAWL_RESPONSE
+        } else {
+            f64::INFINITY
+        };
+        let a = if a_now < -p.decel { delayed.min(a_now) } else { delayed }.min(a_stop).min(a_crawl);
         a.clamp(-9.0, p.accel)
     }
 }

@@ -1,0 +1,125 @@
+"""Scenario files (`cimkit-scenario`, version 1): one scenario as JSON, validated on load.
+
+```json
+{"format": "cimkit-scenario", "version": 1, "id": "my-case", "map": "ulm-lehr", "seed": 3,
+ "vehicles": [{"id": 0, "route": "W_to_N", "s": -65.0, "speed": 8.0, "kind": "cav"},
+              {"id": 1, "route": "N_to_E", "slot": 1, "speed": 8.0, "kind": "hdv"}]}
+```
+
+A vehicle gives either its start `s` [m before (negative) the intersection entry] or a `slot`
+(0 is 65 m before the entry, then every 15 m). `kind` is `cav` or `hdv` (default `cav`; a traffic
+mode given at run time overrides it).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from cimkit.map import Map
+from cimkit.scenarios import Scenario, ScenarioError, SlotLayout, VehicleKind, VehicleSpawn
+
+FORMAT = "cimkit-scenario"
+VERSION = 1
+KNOWN_FIELDS = {"id", "route", "s", "slot", "speed", "kind"}
+
+
+def _vehicle(raw: Any, k: int, map_: Map, layout: SlotLayout) -> VehicleSpawn:
+    where = f"vehicle {k}"
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{where}: expected an object")
+    unknown = set(raw) - KNOWN_FIELDS
+    if unknown:
+        raise ScenarioError(f"{where}: unknown field(s) {', '.join(sorted(unknown))}")
+    vid = raw.get("id", k)
+    if not isinstance(vid, int) or vid < 0:
+        raise ScenarioError(f"{where}: id must be a non-negative integer")
+    where = f"vehicle {vid}"
+    route = raw.get("route")
+    if route not in map_.route_ids:
+        raise ScenarioError(
+            f"{where}: unknown route {route!r} (map {map_.name} has {', '.join(map_.route_ids)})"
+        )
+    if ("s" in raw) == ("slot" in raw):
+        raise ScenarioError(f"{where}: give exactly one of 's' and 'slot'")
+    slot = raw.get("slot", -1)
+    if "slot" in raw and (not isinstance(slot, int) or slot < 0):
+        raise ScenarioError(f"{where}: slot must be a non-negative integer")
+    s = float(raw["s"]) if "s" in raw else layout.s(slot)
+    speed = float(raw.get("speed", layout.initial_speed))
+    if not (s == s and speed == speed) or abs(s) == float("inf") or abs(speed) == float("inf"):
+        raise ScenarioError(f"{where}: s and speed must be finite numbers")
+    if speed < 0:
+        raise ScenarioError(f"{where}: negative speed {speed} m/s")
+    r = map_.route(route)
+    if not r["s_min"] + 3.0 <= s <= r["exit_s"]:
+        what = f"slot {slot}" if slot >= 0 else f"s = {s} m"
+        raise ScenarioError(
+            f"{where}: {what} does not fit on route {route} (starts {-r['s_min']:.0f} m before the entry): "
+            "too many vehicles for the slots of its approach"
+        )
+    kind = raw.get("kind", "cav")
+    if kind not in ("cav", "hdv"):
+        raise ScenarioError(f"{where}: kind must be 'cav' or 'hdv', got {kind!r}")
+    return VehicleSpawn(vid, route, max(slot, 0), s, speed, VehicleKind(kind))
+
+
+def check_spawns(vehicles: tuple[VehicleSpawn, ...], map_: Map, min_distance: float = 6.0) -> None:
+    """Refuses duplicate ids and vehicles that start closer than `min_distance` on one approach."""
+    ids = [v.id for v in vehicles]
+    if len(set(ids)) != len(ids):
+        raise ScenarioError("vehicle ids must be unique")
+    first_lane = {r: map_.route(r)["lanes"][0] for r in map_.route_ids}
+    for i, a in enumerate(vehicles):
+        for b in vehicles[i + 1 :]:
+            same_lane = first_lane[a.route] == first_lane[b.route] and a.s < 0 and b.s < 0
+            if same_lane and abs(a.s - b.s) < min_distance:
+                gap = abs(a.s - b.s)
+                raise ScenarioError(
+                    f"vehicles {a.id} and {b.id} overlap: they start {gap:.1f} m apart on one approach"
+                )
+
+
+def parse(text: str, map_: Map | None = None, name: str = "scenario") -> Scenario:
+    try:
+        raw = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ScenarioError(f"{name}: not valid JSON: {e}") from None
+    if not isinstance(raw, dict) or raw.get("format") != FORMAT:
+        raise ScenarioError(f"{name}: not a {FORMAT} file")
+    if raw.get("version") != VERSION:
+        raise ScenarioError(
+            f"{name}: version {raw.get('version')} is not supported (this cimkit reads {VERSION})"
+        )
+    map_ = map_ or Map.builtin(raw.get("map", "ulm-lehr"))
+    vehicles = raw.get("vehicles")
+    if not isinstance(vehicles, list) or not vehicles:
+        raise ScenarioError(f"{name}: 'vehicles' must be a non-empty list")
+    try:
+        spawns = tuple(_vehicle(v, k, map_, SlotLayout()) for k, v in enumerate(vehicles))
+        check_spawns(spawns, map_)
+    except ScenarioError as e:
+        raise ScenarioError(f"{name}: {e}") from None
+    seed = raw.get("seed", 0)
+    if not isinstance(seed, int):
+        raise ScenarioError(f"{name}: seed must be an integer")
+    return Scenario(str(raw.get("id", Path(name).stem)), spawns, seed=seed)
+
+
+def load(path: str | Path, map_: Map | None = None) -> Scenario:
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise ScenarioError(f"{p}: cannot read scenario file: {e.strerror}") from None
+    return parse(text, map_, str(p))
+
+
+def dump(scenario: Scenario, map_name: str = "ulm-lehr") -> str:
+    vehicles = [
+        {"id": v.id, "route": v.route, "s": v.s, "speed": v.speed, "kind": v.kind.value}
+        for v in scenario.vehicles
+    ]
+    doc = {"format": FORMAT, "version": VERSION, "id": scenario.id, "map": map_name, "seed": scenario.seed}
+    return json.dumps({**doc, "vehicles": vehicles}, indent=2)

@@ -1,0 +1,209 @@
+"""The simulator on the paper's scenarios, as the paper describes the traffic (section IV)."""
+
+import numpy as np
+import pytest
+
+import cimkit
+from cimkit import scenario_file
+from cimkit import scenarios as S
+from cimkit import simulation as sim
+
+STOP_SPEED = 0.5
+
+
+@pytest.fixture(scope="module")
+def paper():
+    return S.paper_set()
+
+
+@pytest.fixture(scope="module")
+def runs(paper, ulm_lehr):
+    return {t: [sim.simulate(s, t, ulm_lehr) for s in paper] for t in ("hdv", "full", "mixed")}
+
+
+def segment(r, v, m):
+    """Rows of vehicle v inside the evaluation segment (60 m before the entry to 15 m after the exit)."""
+    d = r.of(v)
+    k = (d["s"] >= -60.0) & (d["s"] <= m.route(r.route_of(v))["exit_s"] + 15.0)
+    return {key: a[k] for key, a in d.items()}
+
+
+@pytest.mark.parametrize("traffic", ["hdv", "full", "mixed"])
+def test_all_480_scenarios_finish_without_collision_and_every_vehicle_leaves(runs, paper, traffic):
+    for s, r in zip(paper, runs[traffic], strict=True):
+        assert r.collisions == [], (s.id, r.collisions)
+        assert r.outcome == "completed", s.id
+        left = {v for _, v, kind, _, _ in r.events if kind == "left"}
+        assert left == {v.id for v in s.vehicles}, s.id
+
+
+def test_runs_are_bit_identical(paper, ulm_lehr):
+    for s in paper[::37]:
+        a, b = sim.simulate(s, "mixed", ulm_lehr), sim.simulate(s, "mixed", ulm_lehr)
+        for k in a.record:
+            assert np.array_equal(a.record[k], b.record[k]), (s.id, k)
+
+
+def entry_times(r, m):
+    return {v: float(r.of(v)["t"][np.argmax(r.of(v)["s"] >= 0.0)]) for v in r.vehicles}
+
+
+def test_in_nc_traffic_the_minor_road_yields_to_the_main_road(ulm_lehr):
+    sc = S.Scenario(
+        "x", (S.VehicleSpawn(0, "W_to_N", 0, -65.0, 8.0), S.VehicleSpawn(1, "N_to_E", 0, -65.0, 8.0))
+    )
+    r = sim.simulate(sc, "full", ulm_lehr)
+    t = entry_times(r, ulm_lehr)
+    assert t[1] < t[0], "the main-road vehicle enters first"
+    # ...and the minor-road vehicle enters only once the main-road one has left their conflict zone.
+    zone = next(c for c in ulm_lehr.conflicts if set(c["routes"]) == {"W_to_N", "N_to_E"})
+    z_major = next(z["s"] for z in zone["zones"] if z["route"] == "N_to_E")
+    z_minor = next(z["s"] for z in zone["zones"] if z["route"] == "W_to_N")
+    minor, major = r.of(0), r.of(1)
+    t_minor_in = minor["t"][np.argmax(minor["s"] >= z_minor[0])]
+    t_major_out = major["t"][np.argmax(major["s"] >= z_major[1])]
+    assert t_minor_in > t_major_out
+
+
+def test_in_nc_traffic_the_left_turn_from_the_east_yields_to_the_north_arm(ulm_lehr):
+    sc = S.Scenario(
+        "x", (S.VehicleSpawn(0, "E_to_W", 0, -65.0, 8.0), S.VehicleSpawn(1, "N_to_W", 0, -65.0, 8.0))
+    )
+    t = entry_times(sim.simulate(sc, "full", ulm_lehr), ulm_lehr)
+    assert t[1] < t[0]
+
+
+def test_the_pilot_site_pair_turns_past_each_other_without_yielding(ulm_lehr):
+    sc = S.Scenario(
+        "x", (S.VehicleSpawn(0, "E_to_W", 0, -65.0, 8.0), S.VehicleSpawn(1, "W_to_E", 0, -65.0, 8.0))
+    )
+    r = sim.simulate(sc, "full", ulm_lehr)
+    for v in (0, 1):
+        assert segment(r, v, ulm_lehr)["speed"].min() > 2.0, "no conflict between E->W and W->E"
+
+
+def stats(rs, m):
+    durations, stops = [], []
+    for r in rs:
+        for v in r.vehicles:
+            d = segment(r, v, m)
+            durations.append(d["t"][-1] - d["t"][0])
+            stops.append(bool((d["speed"] < STOP_SPEED).any()))
+    return float(np.mean(durations)), float(np.mean(stops))
+
+
+def test_pure_hdv_traffic_stops_more_and_takes_longer_than_nc_traffic(runs, ulm_lehr):
+    hdv, nc = stats(runs["hdv"], ulm_lehr), stats(runs["full"], ulm_lehr)
+    assert hdv[0] > nc[0] + 0.5, f"mean duration HDV {hdv[0]:.2f} s vs NC {nc[0]:.2f} s"
+    assert hdv[1] > nc[1] + 0.05, f"share stopped HDV {hdv[1]:.2f} vs NC {nc[1]:.2f}"
+
+
+def test_an_hdv_on_the_minor_road_crawls_until_2_m_before_the_intersection(ulm_lehr):
+    alone = S.Scenario("x", (S.VehicleSpawn(0, "W_to_E", 0, -65.0, 8.0),))
+    hdv = sim.simulate(alone, "hdv", ulm_lehr).of(0)
+    cav = sim.simulate(alone, "full", ulm_lehr).of(0)
+    front = hdv["s"] + 4.8 / 2
+    crawl = hdv["speed"][(front > -4.0) & (front < -2.0)]
+    assert crawl.max() < 3.5, "slow in the last metres before it can see"
+    assert hdv["speed"][(front > 5.0) & (front < 20.0)].max() > crawl.max() + 1.0, "then it speeds up"
+    cav_front = cav["s"] + 5.1 / 2
+    assert cav["speed"][(cav_front > -4.0) & (cav_front < -2.0)].min() > crawl.max(), (
+        "a CAV sees the junction"
+    )
+
+
+def test_results_round_trip_through_parquet(tmp_path, ulm_lehr):
+    r = sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr)
+    r.save(tmp_path / "run")
+    back = sim.SimResult.load(tmp_path / "run")
+    assert back.outcome == r.outcome and back.events == [tuple(e) for e in r.events]
+    for k in r.record:
+        assert np.array_equal(back.record[k], r.record[k]), k
+
+
+class HoldBack:
+    """A planner that asks CAV 2 (N->E) to pass the junction entry only after t = 12 s."""
+
+    name, period, latency = "hold-back", 0.2, 0.05
+
+    def plan(self, em):
+        if 2 not in em.id:
+            return []
+        return [sim.Maneuver(2, 1, 0, (sim.Waypoint(s=0.0, t_min=12.0, t_max=30.0),))]
+
+
+def test_a_cav_honours_a_maneuver_time_window(ulm_lehr):
+    base = sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr)
+    held = sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr, planner=HoldBack())
+    received = [e for e in held.events if e[2] == "maneuver_received"]
+    assert received and received[0][0] == pytest.approx(0.05 + 0.015, abs=0.051), (
+        "delivered after the latencies"
+    )
+    t_base, t_held = entry_times(base, ulm_lehr)[2], entry_times(held, ulm_lehr)[2]
+    assert t_base < 12.0 <= t_held + 0.2, (t_base, t_held)
+    assert held.collisions == []
+
+
+class Bogus:
+    name, period, latency = "bogus", 1.0, 0.0
+
+    def plan(self, em):
+        return [sim.Maneuver(99, 1, 0, (sim.Waypoint(0.0, 1.0, 2.0),)), sim.Maneuver(0, 2, 0, ())]
+
+
+def test_garbage_maneuvers_are_rejected_with_a_reason_and_the_run_goes_on(ulm_lehr):
+    r = sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr, planner=Bogus())
+    reasons = {e[4] for e in r.events if e[2] == "maneuver_rejected"}
+    assert any("unknown vehicle 99" in x for x in reasons) and any("1 or 2 waypoints" in x for x in reasons)
+    assert r.outcome == "completed"
+
+
+class GreedyOverHdv:
+    name, period, latency = "greedy", 0.5, 0.0
+
+    def plan(self, em):
+        hdv = [int(i) for i, c in zip(em.id, em.is_cav, strict=True) if not c]
+        cav = [int(i) for i, c in zip(em.id, em.is_cav, strict=True) if c]
+        if not (hdv and cav):
+            return []
+        return [sim.Maneuver(cav[0], 7, 0, (sim.Waypoint(0.0, 0.0, 60.0, following=hdv[0]),))]
+
+
+def test_a_maneuver_giving_a_cav_priority_over_an_hdv_is_refused(ulm_lehr):
+    sc = S.Scenario(
+        "x",
+        (
+            S.VehicleSpawn(0, "W_to_N", 0, -65.0, 8.0, S.VehicleKind.CAV),
+            S.VehicleSpawn(1, "N_to_E", 0, -65.0, 8.0, S.VehicleKind.HDV),
+        ),
+    )
+    r = sim.simulate(sc, "mixed", ulm_lehr, planner=GreedyOverHdv())
+    assert any("may not take priority over HDV" in e[4] for e in r.events if e[2] == "maneuver_rejected")
+
+
+@pytest.mark.parametrize(
+    ("vehicles", "message"),
+    [
+        ([{"route": "S_to_N", "slot": 0}], "unknown route 'S_to_N'"),
+        ([{"route": "W_to_N", "slot": 0}, {"id": 1, "route": "W_to_E", "s": -63.0}], "overlap"),
+        ([{"route": "W_to_N", "slot": 0, "speed": -1}], "negative speed"),
+        ([{"route": "W_to_N", "slot": 20}], "too many vehicles for the slots"),
+        ([{"route": "W_to_N"}], "exactly one of 's' and 'slot'"),
+        ([{"route": "W_to_N", "slot": 0, "colour": "red"}], "unknown field"),
+    ],
+)
+def test_bad_scenario_files_name_the_problem(vehicles, message):
+    text = scenario_file.dump(S.pilot_site())
+    doc = __import__("json").loads(text)
+    doc["vehicles"] = vehicles
+    with pytest.raises(cimkit.CimkitError, match=message):
+        scenario_file.parse(__import__("json").dumps(doc))
+
+
+def test_a_dumped_scenario_file_runs_like_the_original(tmp_path, ulm_lehr):
+    sc = S.by_id("rand-017")
+    path = tmp_path / "s.json"
+    path.write_text(scenario_file.dump(sc))
+    a = sim.simulate(sc, "mixed", ulm_lehr)
+    b = sim.simulate(scenario_file.load(path), "mixed", ulm_lehr)
+    assert np.array_equal(a.record["x"], b.record["x"])

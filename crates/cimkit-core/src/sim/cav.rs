@@ -46,7 +46,12 @@ pub struct CavState {
     pub next_plan: f64,
     pub maneuver: Option<Maneuver>,
     profile: Vec<f64>,
+    /// Curvature for steering feedforward, averaged over +-FEEDFORWARD_WINDOW.
+    pub kappa_ff: Vec<f64>,
 }
+
+/// Half-width of the curvature average used for steering feedforward [m].
+pub const FEEDFORWARD_WINDOW: f64 = 1.5;
 
 /// How a candidate treats the stop points and waypoints it knows of.
 #[derive(Debug, Clone, Copy)]
@@ -96,6 +101,7 @@ impl CavState {
             next_plan: 0.0,
             maneuver: None,
             profile: table.speed_profile(1.0, p.lateral_accel, p.decel),
+            kappa_ff: table.smoothed_curvature(FEEDFORWARD_WINDOW),
         }
     }
 

@@ -11,6 +11,6 @@ pub mod setup;
 pub mod vehicle_model;
 pub mod world;
 
-pub use params::{VehicleKind, DT};
+pub use params::{CavParams, VehicleKind, DT};
 pub use setup::SimMap;
 pub use world::{Event, EventKind, Outcome, SimConfig, VehicleSpawn, World};

@@ -83,8 +83,9 @@ pub struct CavParams {
     pub length: f64,
     pub width: f64,
     pub wheel_base: f64,
-    /// [rad]
+    /// [rad], and the steering actuator's rate limit [rad/s] (road wheels; our choice)
     pub max_steer: f64,
+    pub max_steer_rate: f64,
     /// Actuator dead time of acceleration and steering [s].
     pub dead_time: f64,
     /// Tyre-road friction coefficient [-].
@@ -106,6 +107,9 @@ pub struct CavParams {
     pub safety_time: f64,
     /// Acceleration it counts on for itself when judging whether it clears a zone in time [m/s^2].
     pub crossing_accel: f64,
+    /// Path tracking: feedback on heading error [-] and on lateral offset [1/s] (Stanley gain).
+    pub steer_heading_gain: f64,
+    pub steer_offset_gain: f64,
 }
 
 impl Default for CavParams {
@@ -115,6 +119,7 @@ impl Default for CavParams {
             width: 1.89,
             wheel_base: 3.165,
             max_steer: 0.715,
+            max_steer_rate: 0.6,
             dead_time: 0.18,
             friction: 0.8,
             horizon: 8.0,
@@ -129,6 +134,8 @@ impl Default for CavParams {
             lateral_accel: 2.0,
             safety_time: 1.0,
             crossing_accel: 1.5,
+            steer_heading_gain: 1.0,
+            steer_offset_gain: 8.0,
         }
     }
 }

@@ -72,7 +72,7 @@ impl RouteTable {
     /// `decel`: min(limit, curve speed) propagated backwards so curves are entered slowly enough.
     pub fn speed_profile(&self, speed_factor: f64, lateral_accel: f64, decel: f64) -> Vec<f64> {
         let n = self.x.len();
-        let kappa = self.smoothed_curvature();
+        let kappa = self.smoothed_curvature(CURVATURE_WINDOW);
         let mut v: Vec<f64> = (0..n)
             .map(|k| {
                 let curve = (lateral_accel / kappa[k].abs().max(1e-6)).sqrt();
@@ -85,11 +85,11 @@ impl RouteTable {
         v
     }
 
-    /// Curvature averaged over +-CURVATURE_WINDOW: what a driver's speed choice responds to, and
-    /// robust against short wiggles of surveyed centerlines.
-    pub fn smoothed_curvature(&self) -> Vec<f64> {
+    /// Curvature averaged over +-`window` metres: what speed choice and steering feedforward
+    /// respond to, robust against short wiggles of surveyed centerlines.
+    pub fn smoothed_curvature(&self, window: f64) -> Vec<f64> {
         let n = self.curvature.len();
-        let w = (CURVATURE_WINDOW / PROFILE_STEP).round() as usize;
+        let w = (window / PROFILE_STEP).round() as usize;
         let mut prefix = vec![0.0; n + 1];
         for k in 0..n {
             prefix[k + 1] = prefix[k] + self.curvature[k];

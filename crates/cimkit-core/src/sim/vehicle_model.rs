@@ -5,7 +5,7 @@
 //! the wheels after the dead time tau. With slip angle beta = atan(tan(delta) / 2):
 //! x' = v cos(psi + beta), y' = v sin(psi + beta), psi' = v cos(beta) tan(delta) / l, v' = a,
 //! where the lateral acceleration v^2 tan(delta) / l and the total acceleration stay within
-//! mu g (the tyre friction circle).
+//! mu g (the tyre friction circle), and the steering angle moves at a limited rate.
 
 use super::params::{CavParams, DT, G};
 use super::profile::RouteTable;
@@ -42,7 +42,28 @@ impl SingleTrack {
     pub fn step(&mut self, accel_cmd: f64, steer_cmd: f64, p: &CavParams) {
         self.queue.rotate_right(1);
         self.queue[0] = (accel_cmd, steer_cmd.clamp(-p.max_steer, p.max_steer));
-        let (mut a, mut delta) = self.delayed(p);
+        let (a, delta) = self.delayed(p);
+        self.advance(a, delta, p);
+    }
+
+    /// Where the car will be one dead time from now: the commands already sent, rolled forward
+    /// (a Smith predictor), so the controller steers for the pose its new command will meet.
+    pub fn predicted(&self, p: &CavParams) -> SingleTrack {
+        let mut car = self.clone();
+        let steps = (p.dead_time / DT).round() as usize;
+        for _ in 0..steps {
+            car.queue.rotate_right(1);
+            car.queue[0] = car.queue[1];
+            let (a, delta) = car.delayed(p);
+            car.advance(a, delta, p);
+        }
+        car
+    }
+
+    fn advance(&mut self, a: f64, delta: f64, p: &CavParams) {
+        let (mut a, mut delta) = (a, delta);
+        let rate = p.max_steer_rate * DT;
+        delta = delta.clamp(self.steer - rate, self.steer + rate);
         let grip = p.friction * G;
         // Friction circle: lateral first (keeps the car on its path), the rest for a.
         let lat_max = 0.95 * grip;
@@ -68,19 +89,30 @@ impl SingleTrack {
 /// Path tracking on the pose predicted one dead time ahead: curvature feedforward plus heading
 /// and lateral feedback (Stanley-like), and a speed loop around the planned acceleration.
 /// Returns (acceleration, steering) commands.
-pub fn control(car: &SingleTrack, s: f64, a_plan: f64, v_plan: f64, route: &RouteTable, p: &CavParams) -> (f64, f64) {
-    let tau = p.dead_time;
-    let yaw_rate = car.v * car.steer.tan() / p.wheel_base;
-    let h = car.heading + yaw_rate * tau;
-    let mid = car.heading + 0.5 * yaw_rate * tau;
-    let (px, py) = (car.x + car.v * mid.cos() * tau, car.y + car.v * mid.sin() * tau);
-    let s_ahead = s + car.v * tau;
+/// `kappa_ff` is the route's curvature for feedforward (smoothed, per route table sample).
+pub fn control(
+    car: &SingleTrack,
+    s: f64,
+    a_plan: f64,
+    v_plan: f64,
+    route: &RouteTable,
+    kappa_ff: &[f64],
+    p: &CavParams,
+) -> (f64, f64) {
+    let ahead = car.predicted(p);
+    // Arc length of the predicted pose, by projection near where it will be.
+    let mut s_ahead = s + car.v * p.dead_time;
+    for _ in 0..2 {
+        let (rx, ry, rh) = route.pose(s_ahead);
+        s_ahead += (ahead.x - rx) * rh.cos() + (ahead.y - ry) * rh.sin();
+    }
     let (rx, ry, rh) = route.pose(s_ahead);
-    let kappa = route.curvature[route.index(s_ahead + 0.5 * car.v * tau)];
+    let kappa = kappa_ff[route.index(s_ahead)];
     // Lateral offset (> 0 left of the path) and heading error of the predicted pose.
-    let e = -(px - rx) * rh.sin() + (py - ry) * rh.cos();
-    let dpsi = crate::geometry::wrap_angle(rh - h);
-    let steer = (p.wheel_base * kappa).atan() + dpsi - (1.2 * e / (car.v + 1.0)).atan();
+    let e = -(ahead.x - rx) * rh.sin() + (ahead.y - ry) * rh.cos();
+    let dpsi = crate::geometry::wrap_angle(rh - ahead.heading);
+    let steer = (p.wheel_base * kappa).atan() + p.steer_heading_gain * dpsi
+        - (p.steer_offset_gain * e / (ahead.v + 1.0)).atan();
     let accel = a_plan + 0.8 * (v_plan - car.v);
     (accel.clamp(p.accel_min * 2.5, p.accel_max), steer)
 }

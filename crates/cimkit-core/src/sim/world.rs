@@ -368,7 +368,7 @@ impl World {
                         c.replan(table, self.t, s, &self.obstacles, &cav_params);
                     }
                     let (a_plan, v_plan) = c.plan.at(self.t);
-                    (accel[i], steer[i]) = control(&c.car, s, a_plan, v_plan, table, &cav_params);
+                    (accel[i], steer[i]) = control(&c.car, s, a_plan, v_plan, table, &c.kappa_ff, &cav_params);
                 }
             }
         }

@@ -20,8 +20,11 @@ const CRAWL_RESPONSE: f64 = 0.5;
 pub struct HdvState {
     pub params: HdvParams,
     profile: Vec<f64>,
-    /// Stimulus of past steps: (gap, leader speed, own speed, desired speed), newest first.
+    /// Stimulus of the last steps: (gap, leader speed, own speed, desired speed), a ring buffer
+    /// whose capacity is the reaction time in steps plus one; `next` is the slot written next.
     history: Vec<(f64, f64, f64, f64)>,
+    history_len: usize,
+    next: usize,
     error: f64,
     rng: Rng,
     /// Time spent held at a stop point [s] (impatience).
@@ -35,6 +38,8 @@ impl HdvState {
             profile: table.speed_profile(params.speed_factor, params.lateral_accel, params.decel),
             params,
             history: Vec::with_capacity(delay_steps + 1),
+            history_len: delay_steps + 1,
+            next: 0,
             error: 0.0,
             rng,
             waited: 0.0,
@@ -83,10 +88,16 @@ impl HdvState {
                 (gap, vl, a_now) = (o.gap + if o.stop { p.min_gap } else { 0.0 }, o.v, a);
             }
         }
-        let delay = (p.reaction_time / DT).round() as usize;
-        self.history.insert(0, (gap, vl, v, v0));
-        self.history.truncate(delay + 1);
-        let (g_old, vl_old, v_old, v0_old) = *self.history.last().unwrap();
+        // Ring buffer of the last delay + 1 stimuli; the oldest is the one acted on.
+        let len = self.history_len;
+        if self.history.len() < len {
+            self.history.push((gap, vl, v, v0));
+        } else {
+            self.history[self.next] = (gap, vl, v, v0);
+            self.next = (self.next + 1) % len;
+        }
+        let oldest = if self.history.len() < len { 0 } else { self.next };
+        let (g_old, vl_old, v_old, v0_old) = self.history[oldest];
         // Ornstein-Uhlenbeck estimation error on the gap.
         let decay = (-DT / p.error_correlation).exp();
         self.error = self.error * decay + (1.0 - decay * decay).sqrt() * self.rng.normal();

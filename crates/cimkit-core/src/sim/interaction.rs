@@ -26,6 +26,9 @@ pub const ZONE_MARGIN: f64 = 0.5;
 /// Conflict zones are widened by this much at both ends in every decision [m]: a margin for
 /// path-tracking error and for vehicles other than the map's reference footprint.
 pub const ZONE_PAD: f64 = 1.0;
+/// Vehicles further apart than this do not interact [m]: at urban speeds the IDM term of a
+/// leader this far ahead is about 1 % of the acceleration, and no conflict is that close in time.
+pub const INTERACTION_RANGE: f64 = 250.0;
 /// Humans on the minor road see the junction only from this far before the entry [m].
 pub const VIEW_DISTANCE: f64 = 2.0;
 
@@ -67,6 +70,8 @@ pub struct YieldMemory {
     pub accepted: Vec<u32>,
     /// Whether the vehicle is held at a stop point this step (for impatience).
     pub waiting: bool,
+    scratch: Vec<u32>,
+    holds: Vec<(f64, f64)>,
 }
 
 /// Time to cover `d` metres from speed `v` with acceleration `a` up to `v_cap` [s].
@@ -124,8 +129,11 @@ pub fn perceive(
     let route_i = map.map.route(ri);
     let (si, vi, li) = (veh.s[i], veh.v[i], veh.length[i]);
     let occluded = veh.kind[i] == VehicleKind::Hdv && !map.major[ri] && si + 0.5 * li < -VIEW_DISTANCE;
-    let mut holds: Vec<(f64, f64)> = Vec::new(); // (stop point [m], predicted release [s])
-    let mut still_accepted: Vec<u32> = Vec::new();
+    // (stop point [m], predicted release [s]); reused buffers keep the step free of allocation.
+    let mut holds = std::mem::take(&mut memory.holds);
+    holds.clear();
+    let mut still_accepted = std::mem::take(&mut memory.scratch);
+    still_accepted.clear();
     // Can it still stop at `stop_s`? A car creeping just past the point can hold where it is.
     let stoppable = |stop_s: f64| {
         let d = stop_s - si;
@@ -140,7 +148,8 @@ pub fn perceive(
         }
     };
     for j in 0..veh.len() {
-        if j == i {
+        let (dx, dy) = (veh.x[j] - veh.x[i], veh.y[j] - veh.y[i]);
+        if j == i || dx * dx + dy * dy > INTERACTION_RANGE * INTERACTION_RANGE {
             continue;
         }
         let rj = veh.route[j];
@@ -229,7 +238,7 @@ pub fn perceive(
             }
         }
     }
-    memory.accepted = still_accepted;
+    memory.scratch = std::mem::replace(&mut memory.accepted, still_accepted);
     memory.waiting = !holds.is_empty();
     // One stop point per place, holding as long as its longest reason.
     holds.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -243,6 +252,7 @@ pub fn perceive(
         out.push(Obstacle { gap: at - si, v: 0.0, stop: true, release });
         k += 1;
     }
+    memory.holds = holds;
 }
 
 #[cfg(test)]

@@ -1,0 +1,106 @@
+"""SUMO side by side: the same Ulm-Lehr junction (built from cimkit's map), the same step of
+50 ms, through libsumo on this machine; prints steps/s and vehicle-steps/s.
+
+Run through benchmarks/sumo_compare.sh, which makes a separate environment with SUMO 1.28.
+The network: one SUMO edge per cimkit approach and exit lane (its centerline as the shape), the
+junction's internal lanes left to netconvert, main road priority 2 and minor road 1. Loads: the
+8-vehicle start of the paper's scenarios, and flows holding about 28 vehicles in the network (REFERENCE.md section 6).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cimkit import Map
+
+
+def write_network(m: Map, d: Path) -> Path:
+    info = m.info()
+    rank = {a["id"]: a["rank"] for a in info["arms"]}
+    entries = np.array([[m.route_points(r["id"], [0.0])[k][0] for k in ("x", "y")] for r in info["routes"]])
+    cx, cy = entries.mean(axis=0)
+    nodes = [f'<node id="C" x="{cx:.2f}" y="{cy:.2f}" type="priority"/>']
+    edges = []
+    for lane in info["lanes"]:
+        if lane["kind"] == "junction":
+            continue
+        c = m.lane_centerline(lane["id"])
+        pts = list(zip(c["x"][::8], c["y"][::8], strict=True)) + [(c["x"][-1], c["y"][-1])]
+        end = pts[0] if lane["kind"] == "approach" else pts[-1]
+        node = f"{lane['arm']}_{lane['kind']}"
+        nodes.append(f'<node id="{node}" x="{end[0]:.2f}" y="{end[1]:.2f}" type="dead_end"/>')
+        frm, to = (node, "C") if lane["kind"] == "approach" else ("C", node)
+        shape = " ".join(f"{x:.2f},{y:.2f}" for x, y in pts)
+        prio = 2 if rank[lane["arm"]] == "major" else 1
+        edges.append(
+            f'<edge id="{lane["id"]}" from="{frm}" to="{to}" priority="{prio}" numLanes="1" '
+            f'speed="{lane["speed_limit"]:.2f}" shape="{shape}" spreadType="center"/>'
+        )
+    (d / "j.nod.xml").write_text("<nodes>\n" + "\n".join(nodes) + "\n</nodes>\n")
+    (d / "j.edg.xml").write_text("<edges>\n" + "\n".join(edges) + "\n</edges>\n")
+    net = d / "j.net.xml"
+    subprocess.run(
+        ["netconvert", "-n", str(d / "j.nod.xml"), "-e", str(d / "j.edg.xml"), "-o", str(net), "--no-warnings",
+         "--no-turnarounds"],
+        check=True,
+    )
+    return net
+
+
+def write_routes(m: Map, d: Path, load: str) -> Path:
+    info = {r["id"]: r for r in m.info()["routes"]}
+    lanes = {r: i["lanes"] for r, i in info.items()}
+    routes = [f'<route id="{r}" edges="{ls[0]} {ls[-1]}"/>' for r, ls in lanes.items()]
+    vtype = '<vType id="car" length="4.8" width="1.85" accel="1.4" decel="1.8" tau="1.3" minGap="2.0" carFollowModel="IDM"/>'
+    if load == "8":
+        # The paper's start: vehicles 65 m and 80 m before the junction at 8 m/s, on every arm.
+        picks = [("N_to_E", 0), ("N_to_W", 1), ("N_to_E", 2), ("E_to_W", 0), ("E_to_N", 1), ("E_to_W", 2),
+                 ("W_to_N", 0), ("W_to_E", 1)]
+        body = [
+            f'<vehicle id="v{k}" type="car" route="{r}" depart="0" '
+            f'departPos="{-info[r]["s_min"] - 65 - 15 * slot:.1f}" departSpeed="8"/>'
+            for k, (r, slot) in enumerate(picks)
+        ]
+    else:
+        body = [f'<flow id="f_{r}" type="car" route="{r}" begin="0" end="600" period="16" departSpeed="max"/>' for r in lanes]
+    (d / "j.rou.xml").write_text("<routes>\n" + "\n".join([vtype, *routes, *body]) + "\n</routes>\n")
+    return d / "j.rou.xml"
+
+
+def run(net: Path, routes: Path, steps: int) -> tuple[float, float, int]:
+    import libsumo
+
+    libsumo.start(["sumo", "-n", str(net), "-r", str(routes), "--step-length", "0.05", "--no-step-log",
+                   "--no-warnings", "--collision.action", "none"])
+    vehicle_steps, started = 0, time.perf_counter()
+    for _ in range(steps):
+        libsumo.simulationStep()
+        vehicle_steps += libsumo.vehicle.getIDCount()
+    dt = time.perf_counter() - started
+    libsumo.close()
+    return steps / dt, vehicle_steps / dt, round(vehicle_steps / steps)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--steps", type=int, default=4000)
+    args = ap.parse_args()
+    m = Map.builtin()
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        net = write_network(m, d)
+        for load, steps in (("8", 200), ("flows", args.steps)):
+            rate, vrate, mean = run(net, write_routes(m, d, load), steps)
+            print(f"SUMO {os.environ.get('SUMO_VERSION', '')} libsumo, load {load:>5}: {steps} steps, "
+                  f"mean {mean} vehicles: {rate:,.0f} steps/s, {vrate:,.0f} vehicle-steps/s")
+
+
+if __name__ == "__main__":
+    main()

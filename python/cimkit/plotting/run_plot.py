@@ -100,23 +100,30 @@ def animate_run(result: SimResult, map_: Map, out: str | Path, fps: int = 10, ev
     fig, ax = plt.subplots(figsize=(7, 7))
     _background(ax, map_)
     _junction_window(ax, result, radius=60.0)
-    patches: list[Polygon] = []
+    artists: list[Any] = []
     title = ax.set_title("")
+    for cav in (True, False):
+        ax.plot([], [], "s", color=KIND_COLOR[cav], label=KIND_LABEL[cav])
+    ax.legend(loc="upper left")
 
     def draw(t: float) -> list[Any]:
-        for p in patches:
-            p.remove()
-        patches.clear()
+        for a in artists:
+            a.remove()
+        artists.clear()
         m = r["t"] == t
-        for x, y, h, cav in zip(r["x"][m], r["y"][m], r["heading"][m], r["is_cav"][m], strict=True):
+        rows = zip(r["x"][m], r["y"][m], r["heading"][m], r["is_cav"][m], r["id"][m], strict=True)
+        for x, y, h, cav, vid in rows:
             length, width = (5.1, 1.89) if cav else (4.8, 1.85)
             patch = Polygon(
                 _box(x, y, h, length, width), closed=True, fc=KIND_COLOR[bool(cav)], ec="k", lw=0.6
             )
             ax.add_patch(patch)
-            patches.append(patch)
-        title.set_text(f"{result.scenario} ({result.traffic}, {result.planner})  t = {t:5.1f} s")
-        return [*patches, title]
+            artists.append(patch)
+            artists.append(
+                ax.annotate(str(vid), (x, y), xytext=(4, 4), textcoords="offset points", fontsize=8)
+            )
+        title.set_text(f"{result.scenario} ({result.traffic}, planner {result.planner})  t = {t:5.1f} s")
+        return [*artists, title]
 
     anim = FuncAnimation(fig, draw, frames=frames, blit=False)
     out = Path(out)

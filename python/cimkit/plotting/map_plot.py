@@ -5,13 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
 from cimkit.map import Map
+from cimkit.plotting import save_figure
 
 ROUTE_COLORS = [f"C{i}" for i in range(10)]
 
@@ -111,9 +109,4 @@ def plot_map(map_: Map, out: str | Path, zoom_radius: float = 45.0) -> Path:
         r = next(r for r in info["routes"] if r["from_arm"] == a["id"])
         p = map_.route_points(r["id"], np.array([max(r["s_min"], -25.0)]))
         ax_zoom.annotate(label, (p["x"][0], p["y"][0]), fontsize=8, xytext=(6, 6), textcoords="offset points")
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=130)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=130)

@@ -6,15 +6,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.animation import FuncAnimation, PillowWriter
 from matplotlib.patches import Polygon
 
 from cimkit.map import Map
+from cimkit.plotting import save_figure
 from cimkit.simulation import SimResult
 
 KIND_COLOR = {True: "tab:orange", False: "tab:blue"}
@@ -77,12 +75,7 @@ def plot_run(result: SimResult, map_: Map, out: str | Path) -> Path:
         axr.grid(alpha=0.3)
         if k == len(routes) - 1:
             axr.set_xlabel("t [s]  (shaded: inside the junction)")
-    fig.tight_layout()
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return save_figure(fig, out, dpi=110)
 
 
 def _box(x: float, y: float, h: float, length: float, width: float) -> np.ndarray:

@@ -63,3 +63,25 @@ class World:
         extra_latency: float = 0.0,
     ) -> None: ...
     def result(self) -> dict[str, Any]: ...
+
+TTC_OVERLAPPING: float
+
+def ttc_2d(
+    x_i: FloatArray,
+    y_i: FloatArray,
+    vx_i: FloatArray,
+    vy_i: FloatArray,
+    hx_i: FloatArray,
+    hy_i: FloatArray,
+    length_i: FloatArray,
+    width_i: FloatArray,
+    x_j: FloatArray,
+    y_j: FloatArray,
+    vx_j: FloatArray,
+    vy_j: FloatArray,
+    hx_j: FloatArray,
+    hy_j: FloatArray,
+    length_j: FloatArray,
+    width_j: FloatArray,
+) -> FloatArray: ...
+def criticality(map: Map, record: dict[str, Any]) -> dict[str, Any]: ...

@@ -165,6 +165,26 @@ def _simulate(args: argparse.Namespace) -> None:
     )
 
 
+def _evaluate(args: argparse.Namespace) -> None:
+    from cimkit.evaluation import EvalConfig, evaluate
+
+    cfg = EvalConfig(
+        traffic=tuple(args.traffic),
+        planners=tuple(args.planner),
+        scenarios=tuple(args.scenario),
+        map=args.map,
+        t_max=args.t_max,
+    )
+    path = evaluate(cfg, args.output, workers=args.workers, executor=args.executor, address=args.address)
+    print(f"wrote {path}")
+
+
+def _report(args: argparse.Namespace) -> None:
+    from cimkit.report import report
+
+    print(f"wrote {report(args.results, args.output)}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cimkit", description="Cooperative intersection management toolkit")
     p.add_argument("--version", action="version", version=f"cimkit {__version__}")
@@ -234,6 +254,31 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--animate", action="store_true", help="also write run.gif")
     sim.add_argument("-o", "--output", type=Path, help="directory (default runs/SCENARIO-TRAFFIC-PLANNER)")
     sim.set_defaults(func=_simulate)
+
+    ev = sub.add_parser("evaluate", help="run traffic modes x planners x scenarios; resumable")
+    ev.add_argument("-o", "--output", type=Path, default=Path("results/evaluation"), help="results folder")
+    ev.add_argument(
+        "--traffic", nargs="+", default=["hdv", "full", "mixed"], choices=["hdv", "full", "mixed"]
+    )
+    ev.add_argument(
+        "--planner", nargs="+", default=["none"], help="planners for automated traffic (none: NC)"
+    )
+    ev.add_argument("--scenario", nargs="*", default=[], help="scenario ids (default: the paper's 480)")
+    ev.add_argument("--map", default=DEFAULT_MAP, help=map_help)
+    ev.add_argument("--t-max", type=float, default=120.0, help="timeout per run [s] of simulated time")
+    ev.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    ev.add_argument("--executor", choices=["local", "ray"], default="local")
+    ev.add_argument("--address", help="Ray cluster address (with --executor ray)")
+    ev.set_defaults(func=_evaluate)
+
+    rp = sub.add_parser(
+        "report", help="write the report (figures 5/6 panels, tables II/III) of an evaluation"
+    )
+    rp.add_argument("results", type=Path, help="results folder or results.parquet")
+    rp.add_argument(
+        "-o", "--output", type=Path, help="folder for report.md and figures (default: beside results)"
+    )
+    rp.set_defaults(func=_report)
     return p
 
 

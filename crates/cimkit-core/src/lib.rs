@@ -9,6 +9,7 @@ pub mod index;
 pub mod info;
 pub mod lane;
 pub mod map;
+pub mod metrics;
 pub mod right_of_way;
 pub mod route;
 pub mod sim;

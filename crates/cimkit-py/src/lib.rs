@@ -5,6 +5,7 @@ use pyo3::prelude::*;
 
 mod errors;
 mod map;
+mod metrics;
 mod sim;
 
 #[pymodule]
@@ -13,5 +14,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     errors::register(m)?;
     map::register(m)?;
     sim::register(m)?;
+    metrics::register(m)?;
     Ok(())
 }

@@ -215,8 +215,9 @@ pub fn perceive(
             if !i_yields {
                 continue;
             }
-            // Past the wait point it may still stop before the zone itself; else it is committed.
-            let stop_at = if si <= wait_point { wait_point } else { zi[0] - ZONE_MARGIN };
+            // It waits at its wait point while it can still stop there; just past it, before the
+            // zone itself; else it is committed.
+            let stop_at = if stoppable(wait_point) { wait_point } else { zi[0] - ZONE_MARGIN };
             if !stoppable(stop_at) && memory.accepted.contains(&id_j) {
                 still_accepted.push(id_j);
                 continue;

@@ -1,0 +1,314 @@
+//! Criticality metrics over a run's trajectories: two-dimensional TTC, DRAC and PET (the paper's
+//! section V-B). Per scenario the most critical value over all vehicles and steps is reported
+//! (lowest TTC and PET, highest DRAC), with the thresholds of the paper.
+
+pub mod ttc;
+
+use crate::geometry::Vec2;
+use crate::map::Map;
+use crate::sim::params::CavParams;
+use crate::sim::world::{HDV_LENGTH, HDV_WIDTH};
+use ttc::{ttc_2d, MovingBox, OVERLAPPING};
+
+/// Deceleration the others are assumed to brake with (DRAC) [m/s^2], and the critical levels.
+pub const DRAC_BRAKE: f64 = 3.4;
+pub const TTC_CRITICAL: f64 = 1.5;
+pub const DRAC_CRITICAL: f64 = 3.4;
+pub const PET_CRITICAL: f64 = 1.0;
+/// Pairs further apart are not examined for TTC [m] (no contact within any relevant time).
+pub const TTC_RANGE: f64 = 60.0;
+
+/// One run's trajectories, one slice per field, rows grouped by time step in time order.
+pub struct Trajectories<'a> {
+    pub t: &'a [f64],
+    pub id: &'a [u32],
+    pub route: &'a [u32],
+    pub s: &'a [f64],
+    pub speed: &'a [f64],
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub heading: &'a [f64],
+    pub is_cav: &'a [bool],
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Criticality {
+    /// Lowest TTC over encountering pairs and steps [s] (0 when boxes overlapped; infinity: never
+    /// on a collision course).
+    pub ttc_min: f64,
+    /// Highest DRAC over vehicles and steps [m/s^2].
+    pub drac_max: f64,
+    /// Lowest PET over conflicting pairs [s] (infinity: no pair used a shared zone).
+    pub pet_min: f64,
+    /// Every PET measured: (vehicle first through, vehicle second, PET [s]).
+    pub pets: Vec<(u32, u32, f64)>,
+}
+
+fn size(is_cav: bool) -> (f64, f64) {
+    if is_cav {
+        let p = CavParams::default();
+        (p.length, p.width)
+    } else {
+        (HDV_LENGTH, HDV_WIDTH)
+    }
+}
+
+/// Where one vehicle is along its route at a step.
+#[derive(Debug, Clone, Copy)]
+struct OnRoute {
+    route: usize,
+    s: f64,
+    v: f64,
+    length: f64,
+}
+
+/// Deceleration `i` needs to avoid `j` if `j` brakes at DRAC_BRAKE to a stop and stays there.
+fn drac_pair(map: &Map, i: OnRoute, j: OnRoute) -> f64 {
+    if i.v <= 0.0 {
+        return 0.0;
+    }
+    let (route, other) = (map.route(i.route), map.route(j.route));
+    // j ahead on our lanes: stop behind where it stops.
+    let slot_j = other.lane_slot(j.s);
+    if let Some(k) = route.lanes.iter().position(|&l| l == other.lanes[slot_j]) {
+        let sj_here = route.lane_start[k] + (j.s - other.lane_start[slot_j]);
+        let gap = sj_here - i.s - 0.5 * (i.length + j.length);
+        return if sj_here > i.s && gap > 0.0 {
+            i.v * i.v / (2.0 * (gap + j.v * j.v / (2.0 * DRAC_BRAKE)))
+        } else {
+            0.0
+        };
+    }
+    // A conflict zone: j's braking path reaches into its zone, so we must stop before ours.
+    let Some(c) = map.conflict_between(i.route, j.route) else { return 0.0 };
+    let (zi, zj) = (c.zone_on(i.route).unwrap(), c.zone_on(j.route).unwrap());
+    let j_stop = j.s + j.v * j.v / (2.0 * DRAC_BRAKE);
+    if i.s < zi[0] && j.s <= zj[1] && j_stop >= zj[0] {
+        i.v * i.v / (2.0 * (zi[0] - i.s))
+    } else {
+        0.0
+    }
+}
+
+/// Time at which `s` (sampled at `t`) first reaches `target`, linearly interpolated.
+fn crossing_time(t: &[f64], s: &[f64], target: f64) -> Option<f64> {
+    let k = s.iter().position(|&v| v >= target)?;
+    if k == 0 {
+        return Some(t[0]);
+    }
+    let f = (target - s[k - 1]) / (s[k] - s[k - 1]).max(1e-12);
+    Some(t[k - 1] + f * (t[k] - t[k - 1]))
+}
+
+pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Criticality {
+    let n = tr.t.len();
+    let (mut ttc_min, mut drac_max) = (f64::INFINITY, 0.0f64);
+    // TTC only between vehicles in an encounter (as SUMO's SSM device does): one drives on a
+    // lane of the other's route (following, diverging), or their routes share a conflict zone
+    // neither has passed. Constant-velocity rays of a car in a curve would otherwise "hit" cars
+    // on lanes it never enters.
+    let encounter = |a: usize, b: usize| {
+        let (ra, rb) = (tr.route[a] as usize, tr.route[b] as usize);
+        let (route_a, route_b) = (map.route(ra), map.route(rb));
+        let lane_a = route_a.lanes[route_a.lane_slot(tr.s[a])];
+        let lane_b = route_b.lanes[route_b.lane_slot(tr.s[b])];
+        if route_a.lanes.contains(&lane_b) || route_b.lanes.contains(&lane_a) {
+            return true;
+        }
+        map.conflict_between(ra, rb)
+            .is_some_and(|c| tr.s[a] <= c.zone_on(ra).unwrap()[1] && tr.s[b] <= c.zone_on(rb).unwrap()[1])
+    };
+    let mut start = 0;
+    while start < n {
+        let mut end = start;
+        while end < n && tr.t[end] == tr.t[start] {
+            end += 1;
+        }
+        for a in start..end {
+            let (la, wa) = size(tr.is_cav[a]);
+            let ha = Vec2::from_angle(tr.heading[a]);
+            let box_a = MovingBox {
+                center: Vec2::new(tr.x[a], tr.y[a]),
+                velocity: ha * tr.speed[a],
+                heading: ha,
+                length: la,
+                width: wa,
+            };
+            for b in start..end {
+                if a == b {
+                    continue;
+                }
+                let (lb, wb) = size(tr.is_cav[b]);
+                let on_route =
+                    |k: usize, length: f64| OnRoute { route: tr.route[k] as usize, s: tr.s[k], v: tr.speed[k], length };
+                let d = drac_pair(map, on_route(a, la), on_route(b, lb));
+                drac_max = drac_max.max(d);
+                if b < a || (tr.x[a] - tr.x[b]).hypot(tr.y[a] - tr.y[b]) > TTC_RANGE || !encounter(a, b) {
+                    continue;
+                }
+                let hb = Vec2::from_angle(tr.heading[b]);
+                let box_b = MovingBox {
+                    center: Vec2::new(tr.x[b], tr.y[b]),
+                    velocity: hb * tr.speed[b],
+                    heading: hb,
+                    length: lb,
+                    width: wb,
+                };
+                let t = ttc_2d(&box_a, &box_b);
+                ttc_min = ttc_min.min(if t == OVERLAPPING { 0.0 } else { t });
+            }
+        }
+        start = end;
+    }
+    let pets = post_encroachment_times(map, tr);
+    let pet_min = pets.iter().map(|p| p.2).fold(f64::INFINITY, f64::min);
+    Criticality { ttc_min, drac_max, pet_min, pets }
+}
+
+/// PET per pair of vehicles on conflicting routes: from the first leaving the shared zone to the
+/// second entering it (0 if both were inside at once).
+pub fn post_encroachment_times(map: &Map, tr: &Trajectories<'_>) -> Vec<(u32, u32, f64)> {
+    let mut ids: Vec<u32> = tr.id.to_vec();
+    ids.sort_unstable();
+    ids.dedup();
+    let track = |id: u32| {
+        let rows: Vec<usize> = (0..tr.t.len()).filter(|&k| tr.id[k] == id).collect();
+        (
+            tr.route[rows[0]] as usize,
+            rows.iter().map(|&k| tr.t[k]).collect::<Vec<_>>(),
+            rows.iter().map(|&k| tr.s[k]).collect::<Vec<_>>(),
+        )
+    };
+    let tracks: Vec<_> = ids.iter().map(|&id| track(id)).collect();
+    let mut out = Vec::new();
+    for a in 0..ids.len() {
+        for b in a + 1..ids.len() {
+            let ((ra, ta, sa), (rb, tb, sb)) = (&tracks[a], &tracks[b]);
+            let Some(c) = map.conflict_between(*ra, *rb) else { continue };
+            let (za, zb) = (c.zone_on(*ra).unwrap(), c.zone_on(*rb).unwrap());
+            let (Some(a_in), Some(a_out), Some(b_in), Some(b_out)) = (
+                crossing_time(ta, sa, za[0]),
+                crossing_time(ta, sa, za[1]),
+                crossing_time(tb, sb, zb[0]),
+                crossing_time(tb, sb, zb[1]),
+            ) else {
+                continue;
+            };
+            let (first, second, pet) = if a_out <= b_in {
+                (ids[a], ids[b], b_in - a_out)
+            } else if b_out <= a_in {
+                (ids[b], ids[a], a_in - b_out)
+            } else {
+                let (f, s) = if a_in <= b_in { (ids[a], ids[b]) } else { (ids[b], ids[a]) };
+                (f, s, 0.0)
+            };
+            out.push((first, second, pet));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::builtin::ulm_lehr;
+
+    #[derive(Default)]
+    struct Owned {
+        t: Vec<f64>,
+        id: Vec<u32>,
+        route: Vec<u32>,
+        s: Vec<f64>,
+        speed: Vec<f64>,
+        x: Vec<f64>,
+        y: Vec<f64>,
+        heading: Vec<f64>,
+        is_cav: Vec<bool>,
+    }
+
+    /// Vehicles driving at constant speed along their routes, sampled every 50 ms.
+    fn run(map: &Map, cars: &[(u32, &str, f64, f64)], steps: usize) -> Criticality {
+        let mut o = Owned::default();
+        for k in 0..steps {
+            let t = k as f64 * 0.05;
+            for &(id, route, s0, v) in cars {
+                let r = map.route_index(route).unwrap();
+                let s = s0 + v * t;
+                let p = map.route_point(r, s);
+                o.t.push(t);
+                o.id.push(id);
+                o.route.push(r as u32);
+                o.s.push(s);
+                o.speed.push(v);
+                o.x.push(p.x);
+                o.y.push(p.y);
+                o.heading.push(p.heading);
+                o.is_cav.push(true);
+            }
+        }
+        let tr = Trajectories {
+            t: &o.t,
+            id: &o.id,
+            route: &o.route,
+            s: &o.s,
+            speed: &o.speed,
+            x: &o.x,
+            y: &o.y,
+            heading: &o.heading,
+            is_cav: &o.is_cav,
+        };
+        criticality(map, &tr)
+    }
+
+    #[test]
+    fn pet_of_a_known_crossing_is_the_gap_between_leaving_and_entering() {
+        let map = ulm_lehr();
+        let c = map
+            .conflict_between(map.route_index("N_to_E").unwrap(), map.route_index("W_to_N").unwrap())
+            .unwrap()
+            .clone();
+        let zone = |r: &str| c.zone_on(map.route_index(r).unwrap()).unwrap();
+        // N_to_E at 10 m/s leaves its zone at t_out; W_to_N at 5 m/s enters 2 s later.
+        let (zn, zw) = (zone("N_to_E"), zone("W_to_N"));
+        let s_n0 = -30.0;
+        let t_out = (zn[1] - s_n0) / 10.0;
+        let s_w0 = zw[0] - 5.0 * (t_out + 2.0);
+        let crit = run(&map, &[(0, "N_to_E", s_n0, 10.0), (1, "W_to_N", s_w0, 5.0)], 400);
+        assert_eq!(crit.pets.len(), 1);
+        let (first, second, pet) = crit.pets[0];
+        assert_eq!((first, second), (0, 1));
+        assert!((pet - 2.0).abs() < 1e-6, "PET {pet}");
+    }
+
+    #[test]
+    fn drac_behind_a_slower_leader_is_the_stop_and_stay_form() {
+        let map = ulm_lehr();
+        // Follower at 10 m/s, leader at 5 m/s, 20 m bumper gap (centres 25.1 m apart, both 5.1 m).
+        let crit = run(&map, &[(0, "W_to_E", -150.0, 10.0), (1, "W_to_E", -150.0 + 25.1, 5.0)], 1);
+        let expected = 100.0 / (2.0 * (20.0 + 25.0 / 6.8));
+        assert!((crit.drac_max - expected).abs() < 1e-9, "{} vs {expected}", crit.drac_max);
+        // Rear-end TTC: 20 m at 5 m/s closing (the west arm bends gently, hence the tolerance).
+        assert!((crit.ttc_min - 4.0).abs() < 0.05, "{}", crit.ttc_min);
+    }
+
+    #[test]
+    fn drac_at_a_crossing_is_zero_when_the_other_stops_short_of_its_zone() {
+        let map = ulm_lehr();
+        // W_to_N 60 m out at 5 m/s stops within 3.7 m: no meeting; N_to_E needs no braking.
+        let crit = run(&map, &[(0, "N_to_E", -20.0, 8.0), (1, "W_to_N", -60.0, 5.0)], 1);
+        assert_eq!(crit.drac_max, 0.0);
+        // Now W_to_N at 10 m/s only 10 m before its zone: it would stop inside it.
+        let zw = map
+            .conflict_between(map.route_index("N_to_E").unwrap(), map.route_index("W_to_N").unwrap())
+            .unwrap()
+            .zone_on(map.route_index("W_to_N").unwrap())
+            .unwrap();
+        let zn = map
+            .conflict_between(map.route_index("N_to_E").unwrap(), map.route_index("W_to_N").unwrap())
+            .unwrap()
+            .zone_on(map.route_index("N_to_E").unwrap())
+            .unwrap();
+        let crit = run(&map, &[(0, "N_to_E", zn[0] - 20.0, 8.0), (1, "W_to_N", zw[0] - 10.0, 10.0)], 1);
+        assert!((crit.drac_max - 64.0 / 40.0).abs() < 1e-9, "{}", crit.drac_max);
+    }
+}

@@ -1,0 +1,305 @@
+"""The experiment runner: a grid of traffic modes x planners x scenarios, run in parallel,
+resumable, written as one results table.
+
+Each finished run is appended at once to `journal.jsonl` in the output folder (one JSON line,
+flushed and synced), so a killed evaluation loses nothing it finished: started again with the
+same configuration it skips what the journal holds. At the end the journal becomes
+`results.parquet` (one row per run, vehicle-level metrics as list columns) next to
+`config.json` (the resolved configuration and the software versions).
+
+Runs that fail (an exception, a timeout, a collision is *not* a failure but a result) are kept
+with their reason; the report leaves their scenarios out of every configuration of that traffic
+mode alike, as the paper does.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cimkit import __version__
+from cimkit.errors import CimkitError
+from cimkit.map import DEFAULT_MAP, Map
+from cimkit.metrics import criticality, crossing_order, efficiency
+from cimkit.scenarios import SCENARIO_SET_VERSION, paper_set
+from cimkit.simulation import PLANNERS, SimConfig, simulate
+
+TRAFFIC_MODES = ("hdv", "full", "mixed")
+JOURNAL = "journal.jsonl"
+RESULTS = "results.parquet"
+CONFIG = "config.json"
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    traffic: tuple[str, ...] = TRAFFIC_MODES
+    planners: tuple[str, ...] = ("none",)
+    """Planners for the automated modes; `none` is the NC baseline. HDV traffic has no planner."""
+    scenarios: tuple[str, ...] = ()
+    """Scenario ids; empty means the paper's 480."""
+    map: str = DEFAULT_MAP
+    t_max: float = 120.0
+    scenario_set: str = SCENARIO_SET_VERSION
+    cimkit: str = __version__
+
+    def __post_init__(self) -> None:
+        bad = [t for t in self.traffic if t not in TRAFFIC_MODES]
+        if bad:
+            raise CimkitError(f"unknown traffic mode(s) {', '.join(bad)} (known: {', '.join(TRAFFIC_MODES)})")
+        unknown = [p for p in self.planners if p not in PLANNERS]
+        if unknown:
+            raise CimkitError(
+                f"unknown planner(s) {', '.join(unknown)} (available: {', '.join(sorted(PLANNERS))})"
+            )
+
+    def scenario_ids(self) -> list[str]:
+        return list(self.scenarios) or [s.id for s in paper_set()]
+
+    def tasks(self) -> list[tuple[str, str, str]]:
+        """(traffic, planner, scenario) for every run of the grid."""
+        out = []
+        for traffic in self.traffic:
+            planners = ("none",) if traffic == "hdv" else self.planners
+            out += [(traffic, p, s) for p in planners for s in self.scenario_ids()]
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=2, sort_keys=True)
+
+
+@dataclass
+class _Worker:
+    """Per-process state: the map and scenarios are built once per worker, not per run."""
+
+    config: EvalConfig
+    map: Map | None = None
+    scenarios: dict[str, Any] = field(default_factory=dict)
+
+    def run(self, task: tuple[str, str, str]) -> dict[str, Any]:
+        traffic, planner_name, scenario_id = task
+        row: dict[str, Any] = {"traffic": traffic, "planner": planner_name, "scenario": scenario_id}
+        try:
+            if self.map is None:
+                from cimkit import scenarios as S
+
+                self.map = (
+                    Map.builtin(self.config.map)
+                    if self.config.map in Map.builtin_names()
+                    else Map.load(self.config.map)
+                )
+                self.scenarios = {s.id: s for s in S.paper_set()} | {"pilot-site": S.pilot_site()}
+            m = self.map
+            scenario = self.scenarios.get(scenario_id)
+            if scenario is None:
+                from cimkit.scenarios import by_id
+
+                scenario = by_id(scenario_id)
+            factory = PLANNERS[planner_name]
+            planner = factory(m) if factory else None
+            started = time.perf_counter()
+            r = simulate(scenario, traffic, m, planner, SimConfig(t_max=self.config.t_max))
+            effs = efficiency(r, m)
+            crit = criticality(r, m)
+            row.update(
+                status="ok" if r.outcome == "completed" else "failed",
+                reason="" if r.outcome == "completed" else f"timeout after {self.config.t_max:.0f} s",
+                seconds=time.perf_counter() - started,
+                t_end=r.t_end,
+                n_vehicles=len(scenario.vehicles),
+                collisions=len(r.collisions),
+                ttc_min=crit["ttc_min"],
+                drac_max=crit["drac_max"],
+                pet_min=crit["pet_min"],
+                order=list(crossing_order(effs)),
+                vehicle=[e.vehicle for e in effs],
+                route=[e.route for e in effs],
+                road=[e.road for e in effs],
+                kind=[e.kind for e in effs],
+                duration=[e.duration for e in effs],
+                stopped=[e.stopped for e in effs],
+                avg_speed=[e.avg_speed for e in effs],
+                maneuvers=sum(1 for e in r.events if e[2] == "maneuver_received"),
+            )
+        except Exception as e:  # a failed run is a result to record, not a crash of the evaluation
+            row.update(status="failed", reason=f"{type(e).__name__}: {e}")
+        return row
+
+
+_WORKER: _Worker | None = None
+
+
+def _init_worker(config_json: str) -> None:
+    global _WORKER
+    _WORKER = _Worker(EvalConfig(**_tuples(json.loads(config_json))))
+
+
+def _run_in_worker(task: tuple[str, str, str]) -> dict[str, Any]:
+    assert _WORKER is not None
+    return _WORKER.run(task)
+
+
+def _tuples(d: dict[str, Any]) -> dict[str, Any]:
+    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+
+
+def _read_journal(path: Path) -> list[dict[str, Any]]:
+    rows = []
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                break  # a line cut off by a kill: that run is simply redone
+    return rows
+
+
+class Progress:
+    """One updating line on stderr: done/total, rate, time left."""
+
+    def __init__(self, total: int, already: int) -> None:
+        self.total, self.done, self.started, self.first = total, already, time.perf_counter(), already
+        self.tty = sys.stderr.isatty()
+        self.shown = 0.0
+
+    def tick(self) -> None:
+        self.done += 1
+        elapsed = time.perf_counter() - self.started
+        # A terminal gets a redrawn line twice a second; a log a line per tenth of the runs.
+        step = max(1, self.total // 10)
+        due = elapsed - self.shown >= 0.5 if self.tty else self.done % step == 0
+        if not due and self.done != self.total:
+            return
+        self.shown = elapsed
+        rate = (self.done - self.first) / max(elapsed, 1e-9)
+        left = (self.total - self.done) / rate if rate > 0 else float("inf")
+        width = 30
+        bar = "=" * int(width * self.done / max(self.total, 1))
+        line = f"evaluate [{bar:<{width}}] {self.done}/{self.total} {rate:5.1f} runs/s"
+        line += f", {elapsed:5.0f} s, {left:4.0f} s left"
+        sys.stderr.write(f"\r{line}" if self.tty else f"{line}\n")
+        if self.done == self.total and self.tty:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _local(config: EvalConfig, tasks: list[tuple[str, str, str]], workers: int) -> Iterator[dict[str, Any]]:
+    if workers <= 1:
+        w = _Worker(config)
+        yield from (w.run(t) for t in tasks)
+        return
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, initializer=_init_worker, initargs=(config.to_json(),)) as pool:
+        yield from pool.imap_unordered(_run_in_worker, tasks, chunksize=4)
+
+
+def _ray(
+    config: EvalConfig, tasks: list[tuple[str, str, str]], address: str | None
+) -> Iterator[dict[str, Any]]:
+    try:
+        import ray
+    except ImportError:
+        raise CimkitError("the ray executor needs Ray: pip install 'cimkit[ray]'") from None
+    ray.init(address=address, ignore_reinit_error=True)
+
+    @ray.remote  # type: ignore[untyped-decorator]
+    def run_batch(config_json: str, batch: list[tuple[str, str, str]]) -> list[dict[str, Any]]:
+        w = _Worker(EvalConfig(**_tuples(json.loads(config_json))))
+        return [w.run(t) for t in batch]
+
+    batches = [tasks[k : k + 16] for k in range(0, len(tasks), 16)]
+    pending = [run_batch.remote(config.to_json(), b) for b in batches]
+    while pending:
+        ready, pending = ray.wait(pending, num_returns=1)
+        for rows in ray.get(ready):
+            yield from rows
+
+
+def evaluate(
+    config: EvalConfig,
+    out: str | Path,
+    workers: int | None = None,
+    executor: str = "local",
+    address: str | None = None,
+    progress: bool = True,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+) -> Path:
+    """Runs the grid into `out`, continuing an interrupted run of the same configuration."""
+    d = Path(out)
+    d.mkdir(parents=True, exist_ok=True)
+    cfg_path = d / CONFIG
+    if cfg_path.exists():
+        try:
+            old = json.loads(cfg_path.read_text())
+        except json.JSONDecodeError:
+            raise CimkitError(f"{cfg_path}: not valid JSON; remove the folder to start afresh") from None
+        if old != json.loads(config.to_json()):
+            raise CimkitError(f"{d} holds results of another configuration; use another folder or remove it")
+    else:
+        cfg_path.write_text(config.to_json() + "\n")
+    journal = d / JOURNAL
+    done_rows = _read_journal(journal)
+    done = {(r["traffic"], r["planner"], r["scenario"]) for r in done_rows}
+    # Rewrite the journal without a cut-off last line before appending to it.
+    journal.write_text("".join(json.dumps(r) + "\n" for r in done_rows))
+    todo = [t for t in config.tasks() if t not in done]
+    bar = Progress(len(config.tasks()), len(done)) if progress else None
+    if todo:
+        if executor == "local":
+            rows: Iterable[dict[str, Any]] = _local(config, todo, workers or os.cpu_count() or 1)
+        elif executor == "ray":
+            rows = _ray(config, todo, address)
+        else:
+            raise CimkitError(f"unknown executor '{executor}' (local, ray)")
+        with journal.open("a") as f:
+            for row in rows:
+                f.write(json.dumps(row) + "\n")
+                f.flush()
+                os.fsync(f.fileno())
+                if bar:
+                    bar.tick()
+                if on_row:
+                    on_row(row)
+    write_results(d)
+    return d / RESULTS
+
+
+def write_results(d: Path) -> Path:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    rows = _read_journal(d / JOURNAL)
+    keys = [
+        "traffic",
+        "planner",
+        "scenario",
+        "status",
+        "reason",
+        "seconds",
+        "t_end",
+        "n_vehicles",
+        "collisions",
+        "ttc_min",
+        "drac_max",
+        "pet_min",
+        "maneuvers",
+        "order",
+        "vehicle",
+        "route",
+        "road",
+        "kind",
+        "duration",
+        "stopped",
+        "avg_speed",
+    ]
+    lists = {"order", "vehicle", "route", "road", "kind", "duration", "stopped", "avg_speed"}
+    cols = {k: [r.get(k, [] if k in lists else None) for r in rows] for k in keys}
+    pq.write_table(pa.table(cols), d / RESULTS)
+    return d / RESULTS

@@ -1,0 +1,160 @@
+"""Efficiency and criticality metrics of runs (the paper's section V).
+
+Efficiency, per vehicle, over its evaluation segment from `SEGMENT_BEFORE` metres before its
+route's intersection entry to `SEGMENT_AFTER` metres after the intersection exit: the time to
+traverse it (maneuver duration), whether it stopped inside it (speed below `STOP_SPEED`), its
+road type (major or minor, by its approach) and its average speed. Per scenario: the crossing
+order (order of entering the intersection).
+
+Criticality (computed in the Rust core): the lowest two-dimensional TTC over all vehicle pairs
+and steps, the highest DRAC (others braking at 3.4 m/s^2 to a stop), the lowest PET over pairs
+of vehicles sharing a conflict zone. Over scenarios: the median m and the share p of critical
+scenarios (TTC < 1.5 s, DRAC > 3.4 m/s^2, PET < 1 s).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from cimkit import _core
+from cimkit.map import Map
+from cimkit.simulation import SimResult
+
+STOP_SPEED = 0.5
+"""A vehicle slower than this counts as stopped [m/s]."""
+SEGMENT_BEFORE = 60.0
+"""The evaluation segment starts this far before the intersection entry [m]..."""
+SEGMENT_AFTER = 15.0
+"""...and ends this far after the intersection exit [m]."""
+
+TTC_CRITICAL = 1.5
+DRAC_CRITICAL = 3.4
+PET_CRITICAL = 1.0
+TTC_OVERLAPPING: float = _core.TTC_OVERLAPPING
+"""What `ttc_2d` returns for boxes that already overlap [s]."""
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def ttc_2d(
+    x_i: npt.ArrayLike,
+    y_i: npt.ArrayLike,
+    vx_i: npt.ArrayLike,
+    vy_i: npt.ArrayLike,
+    hx_i: npt.ArrayLike,
+    hy_i: npt.ArrayLike,
+    length_i: npt.ArrayLike,
+    width_i: npt.ArrayLike,
+    x_j: npt.ArrayLike,
+    y_j: npt.ArrayLike,
+    vx_j: npt.ArrayLike,
+    vy_j: npt.ArrayLike,
+    hx_j: npt.ArrayLike,
+    hy_j: npt.ArrayLike,
+    length_j: npt.ArrayLike,
+    width_j: npt.ArrayLike,
+) -> FloatArray:
+    """Two-dimensional time-to-collision [s] of box pairs at constant velocity (Jiao et al. 2023),
+    with the reference tool's column names: position [m], velocity [m/s], heading direction
+    (hx, hy), length and width [m] of each box. Returns infinity where the boxes never meet and
+    `TTC_OVERLAPPING` (-1) where they already overlap. Scalars broadcast against arrays."""
+    cols = np.broadcast_arrays(
+        *(
+            np.asarray(c, dtype=np.float64)
+            for c in (
+                x_i,
+                y_i,
+                vx_i,
+                vy_i,
+                hx_i,
+                hy_i,
+                length_i,
+                width_i,
+                x_j,
+                y_j,
+                vx_j,
+                vy_j,
+                hx_j,
+                hy_j,
+                length_j,
+                width_j,
+            )
+        )
+    )
+    shape = cols[0].shape
+    flat = [np.ascontiguousarray(c).ravel() for c in cols]
+    out: FloatArray = _core.ttc_2d(*flat).reshape(shape)
+    return out
+
+
+@dataclass(frozen=True)
+class VehicleEfficiency:
+    vehicle: int
+    route: str
+    road: str
+    """`major` or `minor`, by the vehicle's approach."""
+    kind: str
+    duration: float
+    """Time to traverse the evaluation segment [s]."""
+    stopped: bool
+    avg_speed: float
+    """[m/s]"""
+    t_entry: float
+    """When it entered the intersection [s]."""
+
+
+def efficiency(result: SimResult, map_: Map) -> list[VehicleEfficiency]:
+    """Per-vehicle efficiency over the evaluation segment (vehicles that never covered it whole
+    are left out: they cannot be compared)."""
+    info = {r["id"]: r for r in map_.info()["routes"]}
+    ranks = {a["id"]: a["rank"] for a in map_.info()["arms"]}
+    out = []
+    for v in result.vehicles:
+        d = result.of(v)
+        route = result.routes[int(d["route"][0])]
+        r = info[route]
+        start, end = r["entry_s"] - SEGMENT_BEFORE, r["exit_s"] + SEGMENT_AFTER
+        s, t = d["s"], d["t"]
+        if s[0] > start or s[-1] < end:
+            continue
+        t0, t1, te = (float(np.interp(x, s, t)) for x in (start, end, r["entry_s"]))
+        inside = (s >= start) & (s <= end)
+        out.append(
+            VehicleEfficiency(
+                vehicle=v,
+                route=route,
+                road=ranks[r["from_arm"]],
+                kind="cav" if d["is_cav"][0] else "hdv",
+                duration=t1 - t0,
+                stopped=bool((d["speed"][inside] < STOP_SPEED).any()),
+                avg_speed=(end - start) / (t1 - t0),
+                t_entry=te,
+            )
+        )
+    return out
+
+
+def crossing_order(effs: Sequence[VehicleEfficiency]) -> tuple[int, ...]:
+    """Vehicle ids in the order they entered the intersection."""
+    return tuple(e.vehicle for e in sorted(effs, key=lambda e: (e.t_entry, e.vehicle)))
+
+
+def criticality(result: SimResult, map_: Map) -> dict[str, Any]:
+    """Most critical TTC [s], DRAC [m/s^2] and PET [s] of a run, and every PET measured."""
+    out: dict[str, Any] = _core.criticality(map_._inner, result.record)
+    return out
+
+
+def median_and_share(values: Sequence[float], threshold: float, critical_below: bool) -> tuple[float, float]:
+    """Median over scenarios and the share [%] of critical ones. Infinite values (never on a
+    collision course, no shared zone) count as not critical."""
+    a = np.asarray(values, dtype=np.float64)
+    if a.size == 0:
+        return float("nan"), float("nan")
+    crit = a < threshold if critical_below else a > threshold
+    return float(np.median(a)), 100.0 * float(np.mean(crit))

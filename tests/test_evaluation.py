@@ -1,0 +1,129 @@
+"""The experiment runner and the report, as a user runs them."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+import cimkit
+from cimkit import evaluation as E
+from cimkit import report as R
+
+SOME = ("enum-000", "enum-036", "enum-100", "rand-003", "rand-045", "pilot-site")
+
+
+def small(**kw):
+    return E.EvalConfig(scenarios=SOME, **kw)
+
+
+def test_a_grid_runs_into_one_results_table(tmp_path):
+    path = E.evaluate(small(), tmp_path, workers=1, progress=False)
+    rows = R.load_rows(path)
+    assert {(r["traffic"], r["planner"]) for r in rows} == {
+        ("hdv", "none"),
+        ("full", "none"),
+        ("mixed", "none"),
+    }
+    assert len(rows) == 3 * len(SOME) and all(r["status"] == "ok" for r in rows)
+    cfg = json.loads((tmp_path / "config.json").read_text())
+    assert cfg["scenarios"] == list(SOME) and cfg["cimkit"] == cimkit.__version__
+
+
+def _rows_by_key(rows):
+    return {
+        (r["traffic"], r["planner"], r["scenario"]): {k: v for k, v in r.items() if k != "seconds"}
+        for r in rows
+    }
+
+
+def test_killing_the_evaluation_half_way_and_restarting_gives_the_same_results(tmp_path):
+    reference = _rows_by_key(R.load_rows(E.evaluate(small(), tmp_path / "ref", workers=1, progress=False)))
+    out = tmp_path / "killed"
+    cmd = [
+        sys.executable,
+        "-m",
+        "cimkit.cli",
+        "evaluate",
+        "-o",
+        str(out),
+        "--workers",
+        "1",
+        "--scenario",
+        *SOME,
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    journal = out / E.JOURNAL
+    deadline = time.time() + 60
+    while time.time() < deadline and (not journal.exists() or len(journal.read_text().splitlines()) < 5):
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    finished = [json.loads(line) for line in journal.read_text().splitlines() if line.endswith("}")]
+    assert 5 <= len(finished) < 3 * len(SOME), "killed half way"
+    seen = []
+    E.evaluate(small(), out, workers=1, progress=False, on_row=seen.append)
+    redone = {(r["traffic"], r["planner"], r["scenario"]) for r in seen}
+    assert not redone & {(r["traffic"], r["planner"], r["scenario"]) for r in finished}, (
+        "nothing finished is recomputed"
+    )
+    assert _rows_by_key(R.load_rows(out)) == reference
+
+
+def test_another_configuration_in_the_same_folder_is_refused(tmp_path):
+    E.evaluate(small(traffic=("hdv",)), tmp_path, workers=1, progress=False)
+    with pytest.raises(cimkit.CimkitError, match="another configuration"):
+        E.evaluate(small(traffic=("full",)), tmp_path, workers=1, progress=False)
+
+
+def test_bad_configurations_and_results_name_the_problem(tmp_path):
+    with pytest.raises(cimkit.CimkitError, match="unknown planner"):
+        E.EvalConfig(planners=("magic",))
+    with pytest.raises(cimkit.CimkitError, match="unknown traffic"):
+        E.EvalConfig(traffic=("rush-hour",))
+    (tmp_path / "results.parquet").write_bytes(b"not parquet at all")
+    with pytest.raises(cimkit.CimkitError, match="not a readable results table"):
+        R.load_rows(tmp_path)
+    (tmp_path / "config.json").write_text("{broken")
+    with pytest.raises(cimkit.CimkitError, match="not valid JSON"):
+        E.evaluate(small(), tmp_path, workers=1, progress=False)
+    r = subprocess.run(
+        [sys.executable, "-m", "cimkit.cli", "report", str(tmp_path)], capture_output=True, text=True
+    )
+    assert (
+        r.returncode == 2
+        and r.stderr.startswith("cimkit: error: ")
+        and len(r.stderr.strip().splitlines()) == 1
+    )
+
+
+def test_a_failed_run_is_recorded_with_its_reason_and_left_out_of_the_report(tmp_path):
+    path = E.evaluate(small(t_max=3.0), tmp_path, workers=1, progress=False)
+    rows = R.load_rows(path)
+    assert all(r["status"] == "failed" and "timeout" in r["reason"] for r in rows)
+    text = R.report(tmp_path).read_text()
+    assert f"Left out in every configuration: {len(SOME)} scenario(s)" in text
+
+
+def test_the_report_has_every_panel_and_table_with_the_papers_numbers(tmp_path):
+    E.evaluate(small(), tmp_path, workers=2, progress=False)
+    path = R.report(tmp_path)
+    text = path.read_text()
+    for mode in ("full", "mixed"):
+        png = tmp_path / f"efficiency-{mode}.png"
+        assert png.read_bytes()[:4] == b"\x89PNG" and f"({png.name})" in text
+    assert "table II" in text and "table III" in text
+    assert "(4.5)" in text and "(3.2)" in text, "the paper's NC values beside ours"
+    assert "| HDV |" in text
+
+
+def test_the_ray_executor_says_which_extra_it_needs(tmp_path):
+    pytest.importorskip("pytest")
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        with pytest.raises(cimkit.CimkitError, match=r"cimkit\[ray\]"):
+            E.evaluate(small(), tmp_path, executor="ray", progress=False)

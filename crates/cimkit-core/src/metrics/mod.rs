@@ -124,36 +124,28 @@ pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Criticality {
         while end < n && tr.t[end] == tr.t[start] {
             end += 1;
         }
+        // The row's box moving at its speed along its heading, and its place on its route.
+        let moving = |k: usize| {
+            let (length, width) = size(tr.is_cav[k]);
+            let h = Vec2::from_angle(tr.heading[k]);
+            MovingBox { center: Vec2::new(tr.x[k], tr.y[k]), velocity: h * tr.speed[k], heading: h, length, width }
+        };
+        let on_route = |k: usize| OnRoute {
+            route: tr.route[k] as usize,
+            s: tr.s[k],
+            v: tr.speed[k],
+            length: size(tr.is_cav[k]).0,
+        };
         for a in start..end {
-            let (la, wa) = size(tr.is_cav[a]);
-            let ha = Vec2::from_angle(tr.heading[a]);
-            let box_a = MovingBox {
-                center: Vec2::new(tr.x[a], tr.y[a]),
-                velocity: ha * tr.speed[a],
-                heading: ha,
-                length: la,
-                width: wa,
-            };
             for b in start..end {
                 if a == b {
                     continue;
                 }
-                let (lb, wb) = size(tr.is_cav[b]);
-                let on_route =
-                    |k: usize, length: f64| OnRoute { route: tr.route[k] as usize, s: tr.s[k], v: tr.speed[k], length };
-                let d = drac_pair(map, on_route(a, la), on_route(b, lb));
-                drac_max = drac_max.max(d);
+                drac_max = drac_max.max(drac_pair(map, on_route(a), on_route(b)));
                 if b < a || (tr.x[a] - tr.x[b]).hypot(tr.y[a] - tr.y[b]) > TTC_RANGE || !encounter(a, b) {
                     continue;
                 }
-                let hb = Vec2::from_angle(tr.heading[b]);
-                let box_b = MovingBox {
-                    center: Vec2::new(tr.x[b], tr.y[b]),
-                    velocity: hb * tr.speed[b],
-                    heading: hb,
-                    length: lb,
-                    width: wb,
-                };
+                let (box_a, box_b) = (moving(a), moving(b));
                 let t = ttc_2d(&box_a, &box_b);
                 ttc_min = ttc_min.min(if t == OVERLAPPING { 0.0 } else { t });
             }

@@ -120,10 +120,11 @@ def test_the_report_has_every_panel_and_table_with_the_papers_numbers(tmp_path):
     assert "| HDV |" in text
 
 
-def test_the_ray_executor_says_which_extra_it_needs(tmp_path):
-    pytest.importorskip("pytest")
+def test_without_ray_the_ray_executor_says_which_extra_it_needs(tmp_path):
     try:
         import ray  # noqa: F401
     except ImportError:
         with pytest.raises(cimkit.CimkitError, match=r"cimkit\[ray\]"):
             E.evaluate(small(), tmp_path, executor="ray", progress=False)
+    else:
+        pytest.skip("ray is installed")

@@ -190,6 +190,7 @@ def test_a_maneuver_giving_a_cav_priority_over_an_hdv_is_refused(ulm_lehr):
         ([{"route": "W_to_N", "slot": 20}], "too many vehicles for the slots"),
         ([{"route": "W_to_N"}], "exactly one of 's' and 'slot'"),
         ([{"route": "W_to_N", "slot": 0, "colour": "red"}], "unknown field"),
+        ([{"route": "W_to_N", "s": "far", "speed": 8}], "must be numbers"),
     ],
 )
 def test_bad_scenario_files_name_the_problem(vehicles, message):

@@ -14,6 +14,7 @@ mode given at run time overrides it).
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -46,9 +47,12 @@ def _vehicle(raw: Any, k: int, map_: Map, layout: SlotLayout) -> VehicleSpawn:
     slot = raw.get("slot", -1)
     if "slot" in raw and (not isinstance(slot, int) or slot < 0):
         raise ScenarioError(f"{where}: slot must be a non-negative integer")
-    s = float(raw["s"]) if "s" in raw else layout.s(slot)
-    speed = float(raw.get("speed", layout.initial_speed))
-    if not (s == s and speed == speed) or abs(s) == float("inf") or abs(speed) == float("inf"):
+    try:
+        s = float(raw["s"]) if "s" in raw else layout.s(slot)
+        speed = float(raw.get("speed", layout.initial_speed))
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{where}: s and speed must be numbers") from None
+    if not (math.isfinite(s) and math.isfinite(speed)):
         raise ScenarioError(f"{where}: s and speed must be finite numbers")
     if speed < 0:
         raise ScenarioError(f"{where}: negative speed {speed} m/s")

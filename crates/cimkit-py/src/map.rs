@@ -5,14 +5,29 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use cimkit_core::builder::JunctionParams;
+use std::sync::{Arc, OnceLock};
+
 use cimkit_core::builtin;
 use cimkit_core::info::{MapInfo, RouteSamples};
+use cimkit_core::sim::SimMap;
 
 use crate::errors::{map_err, query_err, MapError, QueryError};
 
 #[pyclass(name = "Map", module = "cimkit._core", frozen)]
 pub struct PyMap {
     pub inner: cimkit_core::Map,
+    /// The simulator's tables of this map, built on the first run and shared by all runs.
+    sim: OnceLock<Arc<SimMap>>,
+}
+
+impl PyMap {
+    fn of(inner: cimkit_core::Map) -> Self {
+        Self { inner, sim: OnceLock::new() }
+    }
+
+    pub fn sim_map(&self) -> Arc<SimMap> {
+        self.sim.get_or_init(|| Arc::new(SimMap::new(self.inner.clone()))).clone()
+    }
 }
 
 /// One field of many results as a numpy array.
@@ -38,12 +53,12 @@ impl PyMap {
     #[staticmethod]
     fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
         let text = text.to_owned();
-        py.allow_threads(|| cimkit_core::Map::from_json(&text)).map(|inner| Self { inner }).map_err(map_err)
+        py.allow_threads(|| cimkit_core::Map::from_json(&text)).map(Self::of).map_err(map_err)
     }
 
     #[staticmethod]
     fn builtin(py: Python<'_>, name: &str) -> PyResult<Self> {
-        py.allow_threads(|| builtin::builtin_map(name)).map(|inner| Self { inner }).map_err(map_err)
+        py.allow_threads(|| builtin::builtin_map(name)).map(Self::of).map_err(map_err)
     }
 
     #[staticmethod]
@@ -57,7 +72,7 @@ impl PyMap {
         let params: JunctionParams =
             serde_json::from_str(params_json).map_err(|e| MapError::new_err(format!("junction parameters: {e}")))?;
         let spec = params.build_spec().map_err(map_err)?;
-        py.allow_threads(|| cimkit_core::Map::build(spec)).map(|inner| Self { inner }).map_err(map_err)
+        py.allow_threads(|| cimkit_core::Map::build(spec)).map(Self::of).map_err(map_err)
     }
 
     #[getter]

@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use cimkit_core::sim::maneuver::{Maneuver, Waypoint};
-use cimkit_core::sim::{EventKind, Outcome, SimConfig, SimMap, VehicleKind, VehicleSpawn, World};
+use cimkit_core::sim::{EventKind, Outcome, SimConfig, VehicleKind, VehicleSpawn, World};
 
 use crate::errors::{CimkitError, QueryError};
 use crate::map::PyMap;
@@ -107,7 +107,7 @@ fn result_dict<'py>(py: Python<'py>, w: &World) -> PyResult<Bound<'py, PyDict>> 
 }
 
 fn new_world(map: &PyMap, sp: Vec<VehicleSpawn>, cfg: SimConfig) -> PyResult<World> {
-    World::new(SimMap::new(map.inner.clone()), cfg, sp).map_err(CimkitError::new_err)
+    World::new(map.sim_map(), cfg, sp).map_err(CimkitError::new_err)
 }
 
 /// Runs one scenario to its end (all vehicles left, or t_max).

@@ -2,6 +2,8 @@
 //! collision events between oriented boxes, maneuvers delivered after a latency, and a record of
 //! every step. Deterministic: same map, spawns, config and seed give bit-identical runs.
 
+use std::sync::Arc;
+
 use crate::geometry::{OrientedBox, Vec2};
 
 use super::cav::CavState;
@@ -128,7 +130,8 @@ pub enum Outcome {
 }
 
 pub struct World {
-    pub map: SimMap,
+    /// Shared: many worlds (runs, training environments) use one precomputed map.
+    pub map: Arc<SimMap>,
     pub config: SimConfig,
     pub t: f64,
     pub steps: u64,
@@ -145,7 +148,8 @@ pub struct World {
 }
 
 impl World {
-    pub fn new(map: SimMap, config: SimConfig, spawns: Vec<VehicleSpawn>) -> Result<Self, String> {
+    pub fn new(map: impl Into<Arc<SimMap>>, config: SimConfig, spawns: Vec<VehicleSpawn>) -> Result<Self, String> {
+        let map = map.into();
         let mut ids: Vec<u32> = spawns.iter().map(|v| v.id).collect();
         ids.sort_unstable();
         if ids.windows(2).any(|w| w[0] == w[1]) {

@@ -120,11 +120,14 @@ def test_the_report_has_every_panel_and_table_with_the_papers_numbers(tmp_path):
     assert "| HDV |" in text
 
 
-def test_without_ray_the_ray_executor_says_which_extra_it_needs(tmp_path):
+def test_the_ray_executor_gives_the_local_results_or_names_its_extra(tmp_path):
+    config = E.EvalConfig(scenarios=SOME[:2], traffic=("full",))
     try:
         import ray  # noqa: F401
     except ImportError:
         with pytest.raises(cimkit.CimkitError, match=r"cimkit\[ray\]"):
-            E.evaluate(small(), tmp_path, executor="ray", progress=False)
-    else:
-        pytest.skip("ray is installed")
+            E.evaluate(config, tmp_path, executor="ray", progress=False)
+        return
+    via_ray = R.load_rows(E.evaluate(config, tmp_path / "ray", executor="ray", progress=False))
+    local = R.load_rows(E.evaluate(config, tmp_path / "local", workers=1, progress=False))
+    assert _rows_by_key(via_ray) == _rows_by_key(local)

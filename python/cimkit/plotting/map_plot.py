@@ -52,16 +52,25 @@ def _draw(ax: Any, map_: Map, zoom: bool) -> None:
             poly = _corridor(map_, z["route"], z["s"][0], z["s"][1])
             ax.fill(poly[:, 0], poly[:, 1], color=hatch_color, alpha=0.18, lw=0, zorder=2)
         if zoom:
-            z = c["zones"][1]
-            mid = map_.route_points(z["route"], np.array([0.5 * (z["s"][0] + z["s"][1])]))
+            # Where the two zones overlap most: the mean of both zone midpoints; labels fan out
+            # around it on leader lines, so zones that share the junction centre stay readable.
+            mids = [
+                map_.route_points(z["route"], np.array([0.5 * (z["s"][0] + z["s"][1])])) for z in c["zones"]
+            ]
+            x = float(np.mean([m["x"][0] for m in mids]))
+            y = float(np.mean([m["y"][0] for m in mids]))
+            angle = 2 * np.pi * n / max(len(info["conflicts"]), 1)
             ax.annotate(
                 str(n),
-                (mid["x"][0], mid["y"][0]),
+                (x, y),
+                xytext=(28 * np.cos(angle), 28 * np.sin(angle)),
+                textcoords="offset points",
                 fontsize=8,
                 ha="center",
                 va="center",
                 zorder=8,
                 bbox={"boxstyle": "circle,pad=0.2", "fc": "white", "ec": hatch_color, "lw": 1},
+                arrowprops={"arrowstyle": "-", "color": hatch_color, "lw": 0.8},
             )
     ax.set_aspect("equal")
     ax.set_xlabel("x east [m]")

@@ -40,8 +40,12 @@ def _rows_by_key(rows):
     }
 
 
+MANY = tuple(f"enum-{k:03d}" for k in range(0, 280, 7))  # 40 scenarios, 120 runs: a few seconds
+
+
 def test_killing_the_evaluation_half_way_and_restarting_gives_the_same_results(tmp_path):
-    reference = _rows_by_key(R.load_rows(E.evaluate(small(), tmp_path / "ref", workers=1, progress=False)))
+    config = E.EvalConfig(scenarios=MANY)
+    reference = _rows_by_key(R.load_rows(E.evaluate(config, tmp_path / "ref", workers=1, progress=False)))
     out = tmp_path / "killed"
     cmd = [
         sys.executable,
@@ -53,23 +57,24 @@ def test_killing_the_evaluation_half_way_and_restarting_gives_the_same_results(t
         "--workers",
         "1",
         "--scenario",
-        *SOME,
+        *MANY,
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     journal = out / E.JOURNAL
     deadline = time.time() + 60
-    while time.time() < deadline and (not journal.exists() or len(journal.read_text().splitlines()) < 5):
-        time.sleep(0.05)
+    while time.time() < deadline and (not journal.exists() or len(journal.read_text().splitlines()) < 10):
+        time.sleep(0.01)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait()
     finished = [json.loads(line) for line in journal.read_text().splitlines() if line.endswith("}")]
-    assert 5 <= len(finished) < 3 * len(SOME), "killed half way"
+    assert 10 <= len(finished) < len(config.tasks()), "killed half way"
     seen = []
-    E.evaluate(small(), out, workers=1, progress=False, on_row=seen.append)
+    E.evaluate(config, out, workers=1, progress=False, on_row=seen.append)
     redone = {(r["traffic"], r["planner"], r["scenario"]) for r in seen}
     assert not redone & {(r["traffic"], r["planner"], r["scenario"]) for r in finished}, (
         "nothing finished is recomputed"
     )
+    assert len(redone) == len(config.tasks()) - len(finished)
     assert _rows_by_key(R.load_rows(out)) == reference
 
 

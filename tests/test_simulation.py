@@ -208,3 +208,18 @@ def test_a_dumped_scenario_file_runs_like_the_original(tmp_path, ulm_lehr):
     a = sim.simulate(sc, "mixed", ulm_lehr)
     b = sim.simulate(scenario_file.load(path), "mixed", ulm_lehr)
     assert np.array_equal(a.record["x"], b.record["x"])
+
+
+def test_a_vehicle_entering_later_appears_then_and_waits_for_a_free_start(ulm_lehr):
+    sc = S.Scenario(
+        "x",
+        (
+            S.VehicleSpawn(0, "W_to_N", 0, -65.0, 8.0),
+            S.VehicleSpawn(1, "W_to_N", 0, -65.0, 8.0, t_spawn=0.5),
+            S.VehicleSpawn(2, "N_to_E", 0, -65.0, 8.0, t_spawn=5.0),
+        ),
+    )
+    r = sim.simulate(sc, "full", ulm_lehr)
+    assert r.of(2)["t"][0] == pytest.approx(5.05)
+    # Vehicle 1's start is still covered by vehicle 0 at 0.5 s: it enters once that is clear.
+    assert r.of(1)["t"][0] > 0.5 and r.collisions == [] and r.outcome == "completed"

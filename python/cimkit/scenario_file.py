@@ -8,7 +8,8 @@
 
 A vehicle gives either its start `s` [m before (negative) the intersection entry] or a `slot`
 (0 is 65 m before the entry, then every 15 m). `kind` is `cav` or `hdv` (default `cav`; a traffic
-mode given at run time overrides it).
+mode given at run time overrides it). `t_spawn` [s] (default 0) lets a vehicle enter later; it
+waits while its start is occupied.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from cimkit.scenarios import Scenario, ScenarioError, SlotLayout, VehicleKind, V
 
 FORMAT = "cimkit-scenario"
 VERSION = 1
-KNOWN_FIELDS = {"id", "route", "s", "slot", "speed", "kind"}
+KNOWN_FIELDS = {"id", "route", "s", "slot", "speed", "kind", "t_spawn"}
 
 
 def _vehicle(raw: Any, k: int, map_: Map, layout: SlotLayout) -> VehicleSpawn:
@@ -50,10 +51,13 @@ def _vehicle(raw: Any, k: int, map_: Map, layout: SlotLayout) -> VehicleSpawn:
     try:
         s = float(raw["s"]) if "s" in raw else layout.s(slot)
         speed = float(raw.get("speed", layout.initial_speed))
+        t_spawn = float(raw.get("t_spawn", 0.0))
     except (TypeError, ValueError):
-        raise ScenarioError(f"{where}: s and speed must be numbers") from None
-    if not (math.isfinite(s) and math.isfinite(speed)):
-        raise ScenarioError(f"{where}: s and speed must be finite numbers")
+        raise ScenarioError(f"{where}: s, speed and t_spawn must be numbers") from None
+    if not (math.isfinite(s) and math.isfinite(speed) and math.isfinite(t_spawn)):
+        raise ScenarioError(f"{where}: s, speed and t_spawn must be finite numbers")
+    if t_spawn < 0:
+        raise ScenarioError(f"{where}: t_spawn must be >= 0 s, got {t_spawn}")
     if speed < 0:
         raise ScenarioError(f"{where}: negative speed {speed} m/s")
     r = map_.route(route)
@@ -66,7 +70,7 @@ def _vehicle(raw: Any, k: int, map_: Map, layout: SlotLayout) -> VehicleSpawn:
     kind = raw.get("kind", "cav")
     if kind not in ("cav", "hdv"):
         raise ScenarioError(f"{where}: kind must be 'cav' or 'hdv', got {kind!r}")
-    return VehicleSpawn(vid, route, max(slot, 0), s, speed, VehicleKind(kind))
+    return VehicleSpawn(vid, route, max(slot, 0), s, speed, VehicleKind(kind), t_spawn)
 
 
 def check_spawns(vehicles: tuple[VehicleSpawn, ...], map_: Map, min_distance: float = 6.0) -> None:
@@ -77,7 +81,9 @@ def check_spawns(vehicles: tuple[VehicleSpawn, ...], map_: Map, min_distance: fl
     first_lane = {r: map_.route(r)["lanes"][0] for r in map_.route_ids}
     for i, a in enumerate(vehicles):
         for b in vehicles[i + 1 :]:
-            same_lane = first_lane[a.route] == first_lane[b.route] and a.s < 0 and b.s < 0
+            same_lane = (
+                first_lane[a.route] == first_lane[b.route] and a.s < 0 and b.s < 0 and a.t_spawn == b.t_spawn
+            )
             if same_lane and abs(a.s - b.s) < min_distance:
                 gap = abs(a.s - b.s)
                 raise ScenarioError(

@@ -75,6 +75,8 @@ class VehicleSpawn:
     speed: float
     """[m/s]"""
     kind: VehicleKind = VehicleKind.CAV
+    t_spawn: float = 0.0
+    """When it enters the world [s]; it waits while its start is occupied."""
 
 
 @dataclass(frozen=True)

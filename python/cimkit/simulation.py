@@ -229,7 +229,7 @@ def spawn_arrays(scenario: Scenario, map_: Map) -> dict[str, npt.NDArray[Any]]:
         "s": np.array([v.s for v in vs], dtype=np.float64),
         "speed": np.array([v.speed for v in vs], dtype=np.float64),
         "is_cav": np.array([v.kind is VehicleKind.CAV for v in vs], dtype=bool),
-        "t_spawn": np.zeros(len(vs), dtype=np.float64),
+        "t_spawn": np.array([v.t_spawn for v in vs], dtype=np.float64),
     }
 
 

@@ -84,6 +84,15 @@ def test_another_configuration_in_the_same_folder_is_refused(tmp_path):
         E.evaluate(small(traffic=("full",)), tmp_path, workers=1, progress=False)
 
 
+def test_results_of_other_code_are_not_resumed(tmp_path):
+    E.evaluate(small(traffic=("hdv",)), tmp_path, workers=1, progress=False)
+    cfg = json.loads((tmp_path / E.CONFIG).read_text())
+    assert cfg["code"] == E.code_fingerprint()
+    (tmp_path / E.CONFIG).write_text(json.dumps({**cfg, "code": "0123456789abcdef"}))
+    with pytest.raises(cimkit.CimkitError, match="made by other cimkit code"):
+        E.evaluate(small(traffic=("hdv",)), tmp_path, workers=1, progress=False)
+
+
 def test_bad_configurations_and_results_name_the_problem(tmp_path):
     with pytest.raises(cimkit.CimkitError, match="unknown planner"):
         E.EvalConfig(planners=("magic",))

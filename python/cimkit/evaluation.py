@@ -14,6 +14,8 @@ mode alike, as the paper does.
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import json
 import os
 import sys
@@ -36,6 +38,19 @@ RESULTS = "results.parquet"
 CONFIG = "config.json"
 
 
+@functools.cache
+def code_fingerprint() -> str:
+    """A hash of the installed cimkit (its Python files and compiled core): results made by other
+    code are not mixed into a resumed evaluation."""
+    h = hashlib.sha256()
+    root = Path(__file__).parent
+    for f in sorted(root.rglob("*")):
+        if f.is_file() and f.suffix in (".py", ".so", ".pyd", ".json"):
+            h.update(f.relative_to(root).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 @dataclass(frozen=True)
 class EvalConfig:
     traffic: tuple[str, ...] = TRAFFIC_MODES
@@ -47,6 +62,7 @@ class EvalConfig:
     t_max: float = 120.0
     scenario_set: str = SCENARIO_SET_VERSION
     cimkit: str = __version__
+    code: str = field(default_factory=code_fingerprint)
 
     def __post_init__(self) -> None:
         bad = [t for t in self.traffic if t not in TRAFFIC_MODES]
@@ -240,7 +256,10 @@ def evaluate(
             old = json.loads(cfg_path.read_text())
         except json.JSONDecodeError:
             raise CimkitError(f"{cfg_path}: not valid JSON; remove the folder to start afresh") from None
-        if old != json.loads(config.to_json()):
+        new = json.loads(config.to_json())
+        if old.get("code") != new["code"] and {**old, "code": None} == {**new, "code": None}:
+            raise CimkitError(f"{d} holds results made by other cimkit code; use another folder or remove it")
+        if old != new:
             raise CimkitError(f"{d} holds results of another configuration; use another folder or remove it")
     else:
         cfg_path.write_text(config.to_json() + "\n")

@@ -157,7 +157,7 @@ impl World {
         }
         for v in &spawns {
             let route =
-                map.map.routes.get(v.route).ok_or(format!("vehicle {}: unknown route index {}", v.route, v.id))?;
+                map.map.routes.get(v.route).ok_or(format!("vehicle {}: unknown route index {}", v.id, v.route))?;
             if !(v.s.is_finite() && v.speed.is_finite() && v.t_spawn.is_finite()) {
                 return Err(format!("vehicle {}: non-finite start", v.id));
             }

@@ -176,14 +176,12 @@ impl Map {
         check_finite("x", x)?;
         check_finite("y", y)?;
         let route = &self.routes[r];
-        let slot_of = |lane: usize| route.lanes.iter().position(|&l| l == lane);
         let p = self
             .index
-            .project(&self.lanes, Vec2::new(x, y), heading, PROJECTION_RADIUS, |l| slot_of(l).is_some())
+            .project(&self.lanes, Vec2::new(x, y), heading, PROJECTION_RADIUS, |l| route.lanes.contains(&l))
             .ok_or(QueryError::OffMap { x, y, radius: PROJECTION_RADIUS })?;
-        let slot = slot_of(p.lane).expect("filtered to the route's lanes");
         Ok(RouteProjection {
-            s: route.lane_start[slot] + p.s,
+            s: route.arc_length_of(p.lane, p.s).expect("filtered to the route's lanes"),
             offset: p.offset,
             distance: p.distance,
             heading_error: p.heading_error,

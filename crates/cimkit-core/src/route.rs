@@ -24,6 +24,15 @@ pub struct Route {
     pub turn: Turn,
 }
 
+/// Where an arc length of a route lies on its lanes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LanePosition {
+    /// Index into the route's lanes, the lane itself, and the arc length along that lane [m].
+    pub slot: usize,
+    pub lane: usize,
+    pub lane_s: f64,
+}
+
 /// Map attributes at one arc length of a route.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RoutePoint {
@@ -49,6 +58,18 @@ impl Route {
     /// Routes have a handful of lanes, so a binary search over their starts is O(log k).
     pub fn lane_slot(&self, s: f64) -> usize {
         self.lane_start.partition_point(|&start| start <= s).saturating_sub(1)
+    }
+
+    /// Which lane arc length `s` lies on, and where along it.
+    pub fn locate(&self, s: f64) -> LanePosition {
+        let slot = self.lane_slot(s);
+        LanePosition { slot, lane: self.lanes[slot], lane_s: s - self.lane_start[slot] }
+    }
+
+    /// This route's arc length of the point `lane_s` along `lane`, if the route drives on it: how
+    /// a vehicle on another route that shares the lane is placed in this route's coordinates.
+    pub fn arc_length_of(&self, lane: usize, lane_s: f64) -> Option<f64> {
+        self.lanes.iter().position(|&l| l == lane).map(|k| self.lane_start[k] + lane_s)
     }
 
     pub fn point_at(&self, lanes: &[Lane], s: f64) -> RoutePoint {

@@ -6,6 +6,7 @@ pub mod ttc;
 
 use crate::geometry::Vec2;
 use crate::map::Map;
+use crate::route::LanePosition;
 use crate::sim::params::CavParams;
 use crate::sim::world::{HDV_LENGTH, HDV_WIDTH};
 use ttc::{ttc_2d, MovingBox, OVERLAPPING};
@@ -58,6 +59,7 @@ fn size(is_cav: bool) -> (f64, f64) {
 struct OnRoute {
     route: usize,
     s: f64,
+    at: LanePosition,
     v: f64,
     length: f64,
 }
@@ -67,11 +69,8 @@ fn drac_pair(map: &Map, i: OnRoute, j: OnRoute) -> f64 {
     if i.v <= 0.0 {
         return 0.0;
     }
-    let (route, other) = (map.route(i.route), map.route(j.route));
     // j ahead on our lanes: stop behind where it stops.
-    let slot_j = other.lane_slot(j.s);
-    if let Some(k) = route.lanes.iter().position(|&l| l == other.lanes[slot_j]) {
-        let sj_here = route.lane_start[k] + (j.s - other.lane_start[slot_j]);
+    if let Some(sj_here) = map.route(i.route).arc_length_of(j.at.lane, j.at.lane_s) {
         let gap = sj_here - i.s - 0.5 * (i.length + j.length);
         return if sj_here > i.s && gap > 0.0 {
             i.v * i.v / (2.0 * (gap + j.v * j.v / (2.0 * DRAC_BRAKE)))
@@ -107,16 +106,13 @@ pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Criticality {
     // lane of the other's route (following, diverging), or their routes share a conflict zone
     // neither has passed. Constant-velocity rays of a car in a curve would otherwise "hit" cars
     // on lanes it never enters.
-    let encounter = |a: usize, b: usize| {
-        let (ra, rb) = (tr.route[a] as usize, tr.route[b] as usize);
-        let (route_a, route_b) = (map.route(ra), map.route(rb));
-        let lane_a = route_a.lanes[route_a.lane_slot(tr.s[a])];
-        let lane_b = route_b.lanes[route_b.lane_slot(tr.s[b])];
-        if route_a.lanes.contains(&lane_b) || route_b.lanes.contains(&lane_a) {
+    let encounter = |a: &OnRoute, b: &OnRoute| {
+        let (route_a, route_b) = (map.route(a.route), map.route(b.route));
+        if route_a.lanes.contains(&b.at.lane) || route_b.lanes.contains(&a.at.lane) {
             return true;
         }
-        map.conflict_between(ra, rb)
-            .is_some_and(|c| tr.s[a] <= c.zone_on(ra).unwrap()[1] && tr.s[b] <= c.zone_on(rb).unwrap()[1])
+        map.conflict_between(a.route, b.route)
+            .is_some_and(|c| a.s <= c.zone_on(a.route).unwrap()[1] && b.s <= c.zone_on(b.route).unwrap()[1])
     };
     let mut start = 0;
     while start < n {
@@ -130,19 +126,22 @@ pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Criticality {
             let h = Vec2::from_angle(tr.heading[k]);
             MovingBox { center: Vec2::new(tr.x[k], tr.y[k]), velocity: h * tr.speed[k], heading: h, length, width }
         };
-        let on_route = |k: usize| OnRoute {
-            route: tr.route[k] as usize,
-            s: tr.s[k],
-            v: tr.speed[k],
-            length: size(tr.is_cav[k]).0,
-        };
+        // Each row located on its lanes once per step, not once per pair.
+        let rows: Vec<OnRoute> = (start..end)
+            .map(|k| {
+                let route = tr.route[k] as usize;
+                let at = map.route(route).locate(tr.s[k]);
+                OnRoute { route, s: tr.s[k], at, v: tr.speed[k], length: size(tr.is_cav[k]).0 }
+            })
+            .collect();
         for a in start..end {
             for b in start..end {
                 if a == b {
                     continue;
                 }
-                drac_max = drac_max.max(drac_pair(map, on_route(a), on_route(b)));
-                if b < a || (tr.x[a] - tr.x[b]).hypot(tr.y[a] - tr.y[b]) > TTC_RANGE || !encounter(a, b) {
+                let (ra, rb) = (&rows[a - start], &rows[b - start]);
+                drac_max = drac_max.max(drac_pair(map, *ra, *rb));
+                if b < a || (tr.x[a] - tr.x[b]).hypot(tr.y[a] - tr.y[b]) > TTC_RANGE || !encounter(ra, rb) {
                     continue;
                 }
                 let (box_a, box_b) = (moving(a), moving(b));

@@ -18,6 +18,7 @@
 use super::params::VehicleKind;
 use super::setup::SimMap;
 use super::world::Vehicles;
+use crate::route::LanePosition;
 
 /// Hardest braking a driver uses to honour a stop point [m/s^2]; beyond it, it goes on.
 pub const HARD_BRAKE: f64 = 6.0;
@@ -94,23 +95,12 @@ pub fn travel_time(d: f64, v: f64, a: f64, v_cap: f64) -> f64 {
 
 /// Per-step view of where each vehicle is on its route's lanes.
 pub struct Placement {
-    pub slot: Vec<usize>,
-    pub lane: Vec<usize>,
-    pub lane_s: Vec<f64>,
+    pub at: Vec<LanePosition>,
 }
 
 impl Placement {
     pub fn of(map: &SimMap, veh: &Vehicles) -> Self {
-        let n = veh.len();
-        let mut p = Self { slot: Vec::with_capacity(n), lane: Vec::with_capacity(n), lane_s: Vec::with_capacity(n) };
-        for i in 0..n {
-            let route = map.map.route(veh.route[i]);
-            let k = route.lane_slot(veh.s[i]);
-            p.slot.push(k);
-            p.lane.push(route.lanes[k]);
-            p.lane_s.push(veh.s[i] - route.lane_start[k]);
-        }
-        p
+        Self { at: (0..veh.len()).map(|i| map.map.route(veh.route[i]).locate(veh.s[i])).collect() }
     }
 }
 
@@ -155,8 +145,7 @@ pub fn perceive(
         let rj = veh.route[j];
         let half = 0.5 * (li + veh.length[j]);
         // Following on shared lanes: j's lane is one of ours, ahead of us.
-        if let Some(k) = route_i.lanes.iter().position(|&l| l == place.lane[j]) {
-            let sj = route_i.lane_start[k] + place.lane_s[j];
+        if let Some(sj) = route_i.arc_length_of(place.at[j].lane, place.at[j].lane_s) {
             if sj > si {
                 out.push(Obstacle::vehicle(sj - si - half, veh.v[j]));
             }
@@ -165,7 +154,7 @@ pub fn perceive(
         // A sibling that turned off our path but may still stick into it.
         if rj != ri
             && map.siblings[ri].contains(&rj)
-            && place.slot[j] > 0
+            && place.at[j].slot > 0
             && veh.s[j] > si
             && veh.s[j] <= map.diverge_clear[rj][ri]
         {
@@ -177,7 +166,7 @@ pub fn perceive(
         }
         // Conflicts, with every route j may still take.
         let candidates: &[usize] =
-            if place.slot[j] == 0 { &map.siblings[rj] } else { std::slice::from_ref(&veh.route[j]) };
+            if place.at[j].slot == 0 { &map.siblings[rj] } else { std::slice::from_ref(&veh.route[j]) };
         for &rc in candidates {
             let Some(ci) = map.conflict[ri][rc] else { continue };
             let c = &map.map.conflicts[ci];
@@ -218,7 +207,8 @@ pub fn perceive(
             // It waits at its wait point while it can still stop there; just past it, before the
             // zone itself; else it is committed.
             let stop_at = if stoppable(wait_point) { wait_point } else { zi[0] - ZONE_MARGIN };
-            if !stoppable(stop_at) && memory.accepted.contains(&id_j) {
+            let was_accepted = memory.accepted.contains(&id_j);
+            if !stoppable(stop_at) && was_accepted {
                 still_accepted.push(id_j);
                 continue;
             }
@@ -226,7 +216,6 @@ pub fn perceive(
             let t_arrive_j = travel_time(zj[0] - sj, vj, aj.min(1.5), limit_j);
             let limit_i = map.tables[ri].speed_limit[map.tables[ri].index(zi[1])];
             let t_clear_i = travel_time(zi[1] - si, vi, judge.accel, limit_i);
-            let was_accepted = memory.accepted.contains(&id_j);
             let margin = if was_accepted { 0.5 } else { judge.safety_time };
             let ahead_ok = t_arrive_j >= t_clear_i + margin && (was_accepted || t_arrive_j >= judge.critical_gap);
             // j gone before we can get there (we speed up as we would).

@@ -17,15 +17,8 @@ from cimkit.errors import CimkitError, MapError
 from cimkit.map import DEFAULT_MAP, Arm, JunctionParams, Map
 
 
-def _load_map(spec: str) -> Map:
-    """A built-in map by name, else a map file by path."""
-    if spec in Map.builtin_names():
-        return Map.builtin(spec)
-    return Map.load(spec)
-
-
 def _map_info(args: argparse.Namespace) -> None:
-    m = _load_map(args.map)
+    m = Map.open(args.map)
     info = m.info()
     if args.json:
         print(json.dumps(info, indent=2))
@@ -53,7 +46,7 @@ def _map_info(args: argparse.Namespace) -> None:
 def _map_show(args: argparse.Namespace) -> None:
     from cimkit.plotting.map_plot import plot_map
 
-    m = _load_map(args.map)
+    m = Map.open(args.map)
     out = plot_map(m, args.output or f"{m.name}.png")
     print(f"wrote {out}")
 
@@ -61,7 +54,7 @@ def _map_show(args: argparse.Namespace) -> None:
 def _map_sample(args: argparse.Namespace) -> None:
     if not (np.isfinite(args.step) and args.step > 0):
         raise MapError(f"--step must be > 0 m, got {args.step}")
-    m = _load_map(args.map)
+    m = Map.open(args.map)
     fields = ["route", "s", "x", "y", "heading", "curvature", "speed_limit"]
     writer = csv.writer(sys.stdout, lineterminator="\n", delimiter="," if args.csv else "\t")
     writer.writerow(fields)
@@ -146,7 +139,7 @@ def _simulate(args: argparse.Namespace) -> None:
     from cimkit import simulation
     from cimkit.plotting.run_plot import animate_run, plot_run
 
-    m = _load_map(args.map)
+    m = Map.open(args.map)
     scenario = _resolve_scenario(args.scenario)
     factory = simulation.PLANNERS[args.planner]
     planner = factory(m) if factory else None

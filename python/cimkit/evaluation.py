@@ -29,7 +29,7 @@ from cimkit import __version__
 from cimkit.errors import CimkitError
 from cimkit.map import DEFAULT_MAP, Map
 from cimkit.metrics import criticality, crossing_order, efficiency
-from cimkit.scenarios import SCENARIO_SET_VERSION, paper_set
+from cimkit.scenarios import SCENARIO_SET_VERSION, by_id, paper_set
 from cimkit.simulation import PLANNERS, SimConfig, simulate
 
 TRAFFIC_MODES = ("hdv", "full", "mixed")
@@ -102,20 +102,11 @@ class _Worker:
         row: dict[str, Any] = {"traffic": traffic, "planner": planner_name, "scenario": scenario_id}
         try:
             if self.map is None:
-                from cimkit import scenarios as S
-
-                self.map = (
-                    Map.builtin(self.config.map)
-                    if self.config.map in Map.builtin_names()
-                    else Map.load(self.config.map)
-                )
-                self.scenarios = {s.id: s for s in S.paper_set()} | {"pilot-site": S.pilot_site()}
+                self.map = Map.open(self.config.map)
+                self.scenarios = {s.id: s for s in paper_set()}
             m = self.map
-            scenario = self.scenarios.get(scenario_id)
-            if scenario is None:
-                from cimkit.scenarios import by_id
-
-                scenario = by_id(scenario_id)
+            # The paper's set is generated once per worker; other ids (pilot-site[-N]) by name.
+            scenario = self.scenarios.get(scenario_id) or by_id(scenario_id)
             factory = PLANNERS[planner_name]
             planner = factory(m) if factory else None
             started = time.perf_counter()

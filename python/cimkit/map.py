@@ -92,6 +92,11 @@ class Map:
             raise MapError(f"{p}: {e}") from None
 
     @classmethod
+    def open(cls, spec: str | Path) -> Map:
+        """A built-in map by name, else a map file by path (what `--map` takes)."""
+        return cls.builtin(str(spec)) if str(spec) in cls.builtin_names() else cls.load(spec)
+
+    @classmethod
     def junction(cls, params: JunctionParams) -> Map:
         return cls(_core.Map.junction(params.to_json()))
 

@@ -1,6 +1,7 @@
 //! Per-route tables for the simulator: map attributes every 0.5 m in route coordinates, and the
 //! highest speed a driver may have at each point given speed limits and curves ahead.
 
+use crate::info::RouteSamples;
 use crate::map::Map;
 
 pub const PROFILE_STEP: f64 = 0.5;
@@ -21,25 +22,19 @@ pub struct RouteTable {
 impl RouteTable {
     pub fn new(map: &Map, r: usize) -> Self {
         let route = map.route(r);
+        // Uniform samples from the start, the last at or just past the end (indexing stays a division).
         let n = (route.length() / PROFILE_STEP).ceil() as usize + 1;
-        let mut t = Self {
+        let s: Vec<f64> = (0..n).map(|k| route.s_min + k as f64 * PROFILE_STEP).collect();
+        let p = RouteSamples::at(map, r, &s);
+        Self {
             s_min: route.s_min,
             s_max: route.s_max,
-            x: Vec::with_capacity(n),
-            y: Vec::with_capacity(n),
-            heading: Vec::with_capacity(n),
-            curvature: Vec::with_capacity(n),
-            speed_limit: Vec::with_capacity(n),
-        };
-        for k in 0..n {
-            let p = map.route_point(r, route.s_min + k as f64 * PROFILE_STEP);
-            t.x.push(p.x);
-            t.y.push(p.y);
-            t.heading.push(p.heading);
-            t.curvature.push(p.curvature);
-            t.speed_limit.push(p.speed_limit);
+            x: p.x,
+            y: p.y,
+            heading: p.heading,
+            curvature: p.curvature,
+            speed_limit: p.speed_limit,
         }
-        t
     }
 
     #[inline]

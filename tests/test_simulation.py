@@ -7,8 +7,7 @@ import cimkit
 from cimkit import scenario_file
 from cimkit import scenarios as S
 from cimkit import simulation as sim
-
-STOP_SPEED = 0.5
+from cimkit.metrics import STOP_SPEED
 
 
 @pytest.fixture(scope="module")

@@ -65,6 +65,10 @@ class World:
     def result(self) -> dict[str, Any]: ...
 
 TTC_OVERLAPPING: float
+TTC_CRITICAL: float
+DRAC_CRITICAL: float
+PET_CRITICAL: float
+STOP_SPEED: float
 
 def ttc_2d(
     x_i: FloatArray,

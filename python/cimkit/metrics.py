@@ -25,16 +25,19 @@ from cimkit import _core
 from cimkit.map import Map
 from cimkit.simulation import SimResult
 
-STOP_SPEED = 0.5
-"""A vehicle slower than this counts as stopped [m/s]."""
+STOP_SPEED: float = _core.STOP_SPEED
+"""A vehicle slower than this counts as stopped [m/s] (0.5)."""
 SEGMENT_BEFORE = 60.0
 """The evaluation segment starts this far before the intersection entry [m]..."""
 SEGMENT_AFTER = 15.0
 """...and ends this far after the intersection exit [m]."""
 
-TTC_CRITICAL = 1.5
-DRAC_CRITICAL = 3.4
-PET_CRITICAL = 1.0
+TTC_CRITICAL: float = _core.TTC_CRITICAL
+"""[s] (1.5)"""
+DRAC_CRITICAL: float = _core.DRAC_CRITICAL
+"""[m/s^2] (3.4)"""
+PET_CRITICAL: float = _core.PET_CRITICAL
+"""[s] (1.0)"""
 TTC_OVERLAPPING: float = _core.TTC_OVERLAPPING
 """What `ttc_2d` returns for boxes that already overlap [s]."""
 

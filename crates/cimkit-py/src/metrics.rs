@@ -128,5 +128,10 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(ttc_2d, m)?)?;
     m.add_function(wrap_pyfunction!(criticality, m)?)?;
     m.add("TTC_OVERLAPPING", cimkit_core::metrics::ttc::OVERLAPPING)?;
+    // The thresholds and the stop speed have one definition, in the core.
+    m.add("TTC_CRITICAL", cimkit_core::metrics::TTC_CRITICAL)?;
+    m.add("DRAC_CRITICAL", cimkit_core::metrics::DRAC_CRITICAL)?;
+    m.add("PET_CRITICAL", cimkit_core::metrics::PET_CRITICAL)?;
+    m.add("STOP_SPEED", cimkit_core::sim::params::STOP_SPEED)?;
     Ok(())
 }

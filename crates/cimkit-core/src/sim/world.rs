@@ -492,9 +492,4 @@ impl World {
     pub fn run(&mut self) -> Outcome {
         self.run_until(f64::INFINITY)
     }
-
-    /// Vehicles still waiting to enter.
-    pub fn pending(&self) -> usize {
-        self.pending.len()
-    }
 }

@@ -3,6 +3,7 @@
 pub mod builder;
 pub mod builtin;
 pub mod conflict;
+pub mod driver;
 pub mod error;
 pub mod geometry;
 pub mod index;
@@ -10,6 +11,8 @@ pub mod info;
 pub mod lane;
 pub mod map;
 pub mod metrics;
+pub mod opt;
+pub mod predict;
 pub mod right_of_way;
 pub mod route;
 pub mod sim;

@@ -27,10 +27,15 @@ pub struct Maneuver {
 pub const MAX_WAYPOINTS: usize = 2;
 
 impl Maneuver {
+    /// A maneuver without waypoints withdraws the CAV's maneuver of the same id.
+    pub fn is_withdrawal(&self) -> bool {
+        self.waypoints.is_empty()
+    }
+
     pub fn validate(&self) -> Result<(), String> {
-        if self.waypoints.is_empty() || self.waypoints.len() > MAX_WAYPOINTS {
+        if self.waypoints.len() > MAX_WAYPOINTS {
             return Err(format!(
-                "maneuver {} for vehicle {}: needs 1 or 2 waypoints, has {}",
+                "maneuver {} for vehicle {}: at most 2 waypoints, has {}",
                 self.maneuver_id,
                 self.vehicle,
                 self.waypoints.len()

@@ -39,7 +39,8 @@ impl RouteTable {
 
     #[inline]
     pub fn index(&self, s: f64) -> usize {
-        (((s - self.s_min) / PROFILE_STEP).round().max(0.0) as usize).min(self.x.len() - 1)
+        // Nearest sample: truncating x + 0.5 rounds non-negative x, without a libm call.
+        ((((s - self.s_min) / PROFILE_STEP) + 0.5).max(0.0) as usize).min(self.x.len() - 1)
     }
 
     /// Pose on the centerline [m, m, rad], interpolated; straight beyond the ends.

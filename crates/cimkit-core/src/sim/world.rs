@@ -297,6 +297,13 @@ impl World {
                         kind: EventKind::ManeuverReceived { maneuver_id: m.maneuver_id, update_id: m.update_id },
                     });
                     if let Model::Cav(c) = &mut self.models[i] {
+                        if m.is_withdrawal() {
+                            if c.maneuver.as_ref().is_some_and(|old| old.maneuver_id == m.maneuver_id) {
+                                c.maneuver = None;
+                                c.next_plan = self.t;
+                            }
+                            continue;
+                        }
                         let newer = c
                             .maneuver
                             .as_ref()

@@ -1,0 +1,100 @@
+//! From the chosen prediction to maneuvers (the paper's section III-E): for each assignment
+//! <a, b>, b gets a waypoint at the entry of their conflict zone (at a merge: the join), not
+//! before a is predicted to leave it, with a as preceding vehicle; a gets one at the zone's exit, to pass by then plus a
+//! slack, with b as following vehicle. At most two waypoints per CAV.
+
+use super::dependency::pair_zones;
+use super::search::Assignment;
+use crate::conflict::ConflictKind;
+use crate::predict::{Prediction, Scene};
+use crate::sim::interaction::ZONE_PAD;
+use crate::sim::maneuver::{Waypoint, MAX_WAYPOINTS};
+use crate::sim::SimMap;
+
+/// How much later than predicted the prioritized CAV may leave the zone [s].
+pub const EXIT_SLACK: f64 = 5.0;
+/// The yielding CAV's window stays open this long after its earliest time [s].
+pub const ENTRY_WINDOW: f64 = 30.0;
+
+/// The constraints of one CAV: its waypoints and the vehicles they name.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Constraints {
+    pub vehicle: u32,
+    pub preceding: Vec<u32>,
+    pub following: Vec<u32>,
+    pub waypoints: Vec<Waypoint>,
+}
+
+/// Constraints per constrained CAV (by vehicle id order), for assignments predicted in `pred`
+/// from scene time `scene.t`. The rules guarantee at most two of each kind per CAV.
+pub fn derive(map: &SimMap, scene: &Scene, p: &[Assignment], pred: &Prediction, horizon: f64) -> Vec<Constraints> {
+    let t0 = scene.t;
+    // (entry s, earliest time, preceding id) and (exit s, latest time, following id) per vehicle.
+    let mut entries: Vec<Vec<(f64, f64, u32)>> = vec![Vec::new(); scene.vehicles.len()];
+    let mut exits: Vec<Vec<(f64, f64, u32)>> = vec![Vec::new(); scene.vehicles.len()];
+    for (&(a, b), &(leave_a, _)) in p.iter().zip(&pred.order) {
+        let Some((za, zb)) = pair_zones(map, scene, a, b) else { continue };
+        let leave = t0 + leave_a.min(horizon);
+        // At a merge b may follow a into the zone: its waypoint is the join.
+        let (ra, rb) = (scene.vehicles[a].route, scene.vehicles[b].route);
+        let merging = map.conflict[ra][rb].is_some_and(|c| map.map.conflicts[c].kind == ConflictKind::Merging);
+        let at_b = if merging { zb[1] + ZONE_PAD } else { zb[0] - ZONE_PAD };
+        entries[b].push((at_b, leave, scene.vehicles[a].id));
+        exits[a].push((za[1] + ZONE_PAD, leave + EXIT_SLACK, scene.vehicles[b].id));
+    }
+    let mut out = Vec::new();
+    for (i, veh) in scene.vehicles.iter().enumerate() {
+        let (en, ex) = (&entries[i], &exits[i]);
+        if en.is_empty() && ex.is_empty() {
+            continue;
+        }
+        // One waypoint per zone: entries not before their release, exits by their deadline.
+        let mut waypoints: Vec<Waypoint> = en
+            .iter()
+            .map(|&(s, release, pre)| Waypoint {
+                s,
+                t_min: release,
+                t_max: release + ENTRY_WINDOW,
+                preceding: Some(pre),
+                following: None,
+            })
+            .chain(ex.iter().map(|&(s, due, fol)| Waypoint {
+                s,
+                t_min: t0.min(due),
+                t_max: due,
+                preceding: None,
+                following: Some(fol),
+            }))
+            .collect();
+        waypoints.sort_by(|x, y| x.s.total_cmp(&y.s));
+        // More than two (the rules allow two of each kind): merge the closest pair that has room
+        // for both their vehicles, at the entry (not before its release) and the tighter window.
+        while waypoints.len() > MAX_WAYPOINTS {
+            let fits = |a: &Waypoint, b: &Waypoint| {
+                !(a.preceding.is_some() && b.preceding.is_some() || a.following.is_some() && b.following.is_some())
+            };
+            let (a, b) = (0..waypoints.len())
+                .flat_map(|a| (a + 1..waypoints.len()).map(move |b| (a, b)))
+                .filter(|&(a, b)| fits(&waypoints[a], &waypoints[b]))
+                .min_by(|&(a, b), &(c, d)| {
+                    (waypoints[b].s - waypoints[a].s).total_cmp(&(waypoints[d].s - waypoints[c].s))
+                })
+                .expect("two of each kind fit on two waypoints");
+            let (x, y) = (waypoints[a], waypoints.remove(b));
+            let t_min = x.t_min.max(y.t_min);
+            waypoints[a] = Waypoint {
+                s: if x.preceding.is_some() { x.s } else { y.s },
+                t_min,
+                t_max: x.t_max.min(y.t_max).max(t_min),
+                preceding: x.preceding.or(y.preceding),
+                following: x.following.or(y.following),
+            };
+        }
+        let mut preceding: Vec<u32> = en.iter().map(|e| e.2).collect();
+        let mut following: Vec<u32> = ex.iter().map(|e| e.2).collect();
+        preceding.sort_unstable();
+        following.sort_unstable();
+        out.push(Constraints { vehicle: veh.id, preceding, following, waypoints });
+    }
+    out
+}

@@ -1,0 +1,272 @@
+//! The closed-loop environment MLP_acc is trained in (the paper: PPO, all vehicles driven by the
+//! policy, several junction layouts). Batched: many worlds of a fixed number of vehicle slots,
+//! stepped in one call; a slot whose vehicle left or collided is refilled at the start of a
+//! random route as soon as there is room. Interactions are the prediction's (`scene::interact`),
+//! gap decisions by a given MLP_gap or the time-gap rule.
+//!
+//! Reward per vehicle and step (all terms <= 0, so leaving sooner is never worse):
+//! - speed: -|v - v_max| / v_max, driving near the speed limit;
+//! - curve: -0.5 per m/s^2 of lateral acceleration above `LATERAL_COMFORT`;
+//! - comfort: -0.002 (da/dt)^2;
+//! - collision: -COLLISION_PENALTY once, and the vehicle's episode ends, when it runs into its
+//!   leader or past a point it was held at (it entered a zone before a prioritized vehicle had
+//!   left). The penalty outweighs what any remaining episode could cost, so ending early by a
+//!   collision never pays.
+
+use std::sync::Arc;
+
+use super::scene::{interact, GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle, View};
+use crate::driver::{acc_observation, AccObservation, Mlp, ACC_INPUTS};
+use crate::sim::params::idm;
+use crate::sim::rng::Rng;
+use crate::sim::SimMap;
+
+pub const LATERAL_COMFORT: f64 = 2.0;
+pub const COLLISION_PENALTY: f64 = 50.0;
+/// Overshooting a leader or stop point by more than this counts as a collision [m].
+pub const COLLISION_TOLERANCE: f64 = 0.3;
+/// New vehicles enter this far before the intersection entry [m], with this much free road.
+pub const SPAWN_S: [f64; 2] = [-130.0, -70.0];
+pub const SPAWN_ROOM: f64 = 30.0;
+const VEHICLE_LENGTH: [f64; 2] = [4.2, 5.2];
+
+struct EnvWorld {
+    map: usize,
+    scene: Scene,
+    st: SceneState,
+    /// Rebuilt whenever a slot gets a new vehicle.
+    index: SceneIndex,
+    prev_a: Vec<f64>,
+    views: Vec<View>,
+}
+
+/// Outputs of one step, one entry per slot (world-major).
+#[derive(Debug, Clone, Default)]
+pub struct EnvStep {
+    pub obs: Vec<AccObservation>,
+    /// Whether the slot holds a vehicle that acts on `obs`.
+    pub mask: Vec<bool>,
+    pub reward: Vec<f64>,
+    /// The slot's vehicle ended with this step (left, or collided: see `collided`).
+    pub done: Vec<bool>,
+    pub collided: Vec<bool>,
+    /// What an IDM driver would do on `obs` (a teacher for warm starts) [m/s^2].
+    pub teacher: Vec<f64>,
+}
+
+pub struct DriverEnv {
+    maps: Vec<Arc<SimMap>>,
+    /// Per map and route: speed profile (limits and curves) and smoothed curvature.
+    profiles: Vec<Vec<(Vec<f64>, Vec<f64>)>>,
+    worlds: Vec<EnvWorld>,
+    gap: Option<Mlp>,
+    rng: Rng,
+    pub dt: f64,
+    pub slots: usize,
+}
+
+impl DriverEnv {
+    pub fn new(
+        maps: Vec<Arc<SimMap>>,
+        worlds: usize,
+        slots: usize,
+        gap: Option<Mlp>,
+        seed: u64,
+    ) -> Result<Self, String> {
+        if maps.is_empty() || worlds == 0 || slots == 0 || slots > super::scene::MAX_VEHICLES {
+            return Err(format!("need maps, worlds > 0 and 1..=64 slots (got {worlds} worlds of {slots})"));
+        }
+        if maps.iter().any(|m| m.map.routes.len() > 64) {
+            return Err("maps with more than 64 routes are not supported".into());
+        }
+        let profiles = maps
+            .iter()
+            .map(|m| {
+                m.tables
+                    .iter()
+                    .map(|t| (t.speed_profile(1.0, LATERAL_COMFORT, 1.5), t.smoothed_curvature(3.0)))
+                    .collect()
+            })
+            .collect();
+        let mut env = Self { maps, profiles, worlds: Vec::new(), gap, rng: Rng::new(seed), dt: 0.1, slots };
+        for w in 0..worlds {
+            let map = w % env.maps.len();
+            let scene = Scene { t: 0.0, vehicles: Vec::new() };
+            let st = SceneState::new(&env.maps[map], &scene);
+            env.worlds.push(EnvWorld {
+                map,
+                scene,
+                st,
+                index: SceneIndex::default(),
+                prev_a: vec![0.0; slots],
+                views: Vec::new(),
+            });
+            env.fill(w, true);
+        }
+        env.observe(); // every step needs the views of the state it starts from
+        Ok(env)
+    }
+
+    pub fn observation_size() -> usize {
+        ACC_INPUTS.len()
+    }
+
+    /// Puts a new vehicle into every empty slot of world `w` that has room (anywhere on the
+    /// approach at the start, at the far end later).
+    fn fill(&mut self, w: usize, initial: bool) {
+        let (slots, rng) = (self.slots, &mut self.rng);
+        let world = &mut self.worlds[w];
+        let map = &self.maps[world.map];
+        if world.scene.vehicles.is_empty() {
+            // Placeholders, inactive until filled.
+            let v = SceneVehicle {
+                id: 0,
+                cav: false,
+                route: 0,
+                routes: 1,
+                s: map.map.routes[0].s_min,
+                v: 0.0,
+                length: 4.5,
+            };
+            world.scene.vehicles = vec![v; slots];
+            world.st = SceneState::new(map, &world.scene);
+            world.st.active.iter_mut().for_each(|a| *a = false);
+        }
+        let mut refilled = initial;
+        for k in 0..slots {
+            if world.st.active[k] {
+                continue;
+            }
+            let r = (rng.next_u64() % map.map.routes.len() as u64) as usize;
+            let route = map.map.route(r);
+            let lo = if initial { -150.0 } else { SPAWN_S[0] };
+            let s = rng.range(lo.max(route.s_min + 5.0), if initial { -10.0 } else { SPAWN_S[1] });
+            let length = rng.range(VEHICLE_LENGTH[0], VEHICLE_LENGTH[1]);
+            let crowded = (0..slots).any(|j| {
+                world.st.active[j] && {
+                    let at = map.map.route(world.scene.vehicles[j].route).locate(world.st.s[j]);
+                    route.arc_length_of(at.lane, at.lane_s).is_some_and(|sj| (sj - s).abs() < SPAWN_ROOM)
+                }
+            });
+            if crowded {
+                continue;
+            }
+            let limit = map.tables[r].speed_limit[map.tables[r].index(s)];
+            let v = limit * rng.range(0.4, 1.0);
+            world.scene.vehicles[k] =
+                SceneVehicle { id: k as u32, cav: false, route: r, routes: 1u64 << r, s, v, length };
+            world.st.s[k] = s;
+            world.st.v[k] = v;
+            world.st.active[k] = true;
+            world.st.committed[k] = 0;
+            for c in world.st.committed.iter_mut() {
+                *c &= !(1u64 << k);
+            }
+            world.prev_a[k] = 0.0;
+            refilled = true;
+        }
+        world.st.locate(map, &world.scene);
+        if refilled {
+            world.index = SceneIndex::new(map, &world.scene);
+        }
+    }
+
+    /// Observations of the current state (and which slots act on them).
+    pub fn observe(&mut self) -> EnvStep {
+        let mut out = EnvStep::default();
+        for w in 0..self.worlds.len() {
+            let world = &mut self.worlds[w];
+            let map = &self.maps[world.map];
+            let gap = match &self.gap {
+                Some(m) => GapPolicy::Model(m),
+                None => GapPolicy::Rule { margin: 1.5 },
+            };
+            interact(map, &world.scene, &world.index, &mut world.st, &[], gap, &mut world.views);
+            for k in 0..self.slots {
+                let on = world.st.active[k];
+                let veh = &world.scene.vehicles[k];
+                let (s, v) = (world.st.s[k], world.st.v[k]);
+                let lead = world.views[k].lead;
+                let obs = acc_observation(&map.tables[veh.route], map.map.route(veh.route).stop_line_s, s, v, lead);
+                let (profile, _) = &self.profiles[world.map][veh.route];
+                let v0 = profile[map.tables[veh.route].index(s)];
+                let teacher = idm(
+                    v,
+                    v0,
+                    lead.map_or(f64::INFINITY, |l| l.gap + 2.0),
+                    lead.map_or(v, |l| l.v),
+                    1.5,
+                    2.0,
+                    1.2,
+                    2.0,
+                );
+                out.obs.push(if on { obs } else { [0.0; ACC_INPUTS.len()] });
+                out.mask.push(on);
+                out.teacher.push(if on { teacher.max(-8.0) } else { 0.0 });
+            }
+        }
+        out
+    }
+
+    /// Applies one acceleration per slot, then refills empty slots; returns the rewards of this
+    /// step and the observations for the next.
+    pub fn step(&mut self, actions: &[f64]) -> Result<EnvStep, String> {
+        let n = self.worlds.len() * self.slots;
+        if actions.len() != n {
+            return Err(format!("{} actions for {n} slots", actions.len()));
+        }
+        if let Some(k) = actions.iter().position(|a| !a.is_finite()) {
+            return Err(format!("action {k} is not finite"));
+        }
+        let dt = self.dt;
+        let mut reward = vec![0.0; n];
+        let (mut done, mut collided) = (vec![false; n], vec![false; n]);
+        for w in 0..self.worlds.len() {
+            let world = &mut self.worlds[w];
+            let map = &self.maps[world.map];
+            let base = w * self.slots;
+            let a: Vec<f64> = actions[base..base + self.slots].iter().map(|a| a.clamp(-8.0, 4.0)).collect();
+            let before: Vec<(bool, f64)> = (0..self.slots).map(|k| (world.st.active[k], world.st.s[k])).collect();
+            let lead_moves: Vec<Option<(f64, f64)>> =
+                world.views.iter().map(|v| v.lead.map(|l| (l.gap, l.v * dt))).collect();
+            world.st.advance(map, &world.scene, &a, dt);
+            for k in 0..self.slots {
+                let (was_on, s0) = before[k];
+                if !was_on {
+                    continue;
+                }
+                let veh = &world.scene.vehicles[k];
+                let table = &map.tables[veh.route];
+                let (s, v) = (world.st.s[k], world.st.v[k]);
+                let i = table.index(s);
+                let v_max = table.speed_limit[i];
+                let kappa = self.profiles[world.map][veh.route].1[i].abs();
+                let jerk = (a[k] - world.prev_a[k]) / dt;
+                let mut r =
+                    -(v - v_max).abs() / v_max - 0.5 * (v * v * kappa - LATERAL_COMFORT).max(0.0) - 0.002 * jerk * jerk;
+                // The leader (or stop point) moved on by l.v * dt while we moved s - s0.
+                // (A leader that cut in closer than that was not this vehicle's doing.)
+                let hit = lead_moves[k]
+                    .is_some_and(|(gap, moved)| gap >= 0.0 && gap + moved - (s - s0) < -COLLISION_TOLERANCE);
+                r *= dt;
+                if hit && world.st.active[k] {
+                    r -= COLLISION_PENALTY;
+                    world.st.active[k] = false;
+                    collided[base + k] = true;
+                }
+                reward[base + k] = r;
+                done[base + k] = !world.st.active[k];
+                world.prev_a[k] = a[k];
+            }
+            world.scene.t += dt;
+        }
+        for w in 0..self.worlds.len() {
+            self.fill(w, false);
+        }
+        let mut out = self.observe();
+        out.reward = reward;
+        out.done = done;
+        out.collided = collided;
+        Ok(out)
+    }
+}

@@ -1,0 +1,11 @@
+//! Scene prediction with the learned driver model (the paper's section III-C): lane-based,
+//! joint for all vehicles, once per candidate list of priority assignments.
+
+pub mod env;
+pub mod rollout;
+pub mod scene;
+
+pub use rollout::{Prediction, Predictor, Trajectories, HORIZON, STEP};
+pub use scene::{
+    interact, wait_point, Assignments, GapPolicy, RouteSet, Scene, SceneIndex, SceneState, SceneVehicle, View,
+};

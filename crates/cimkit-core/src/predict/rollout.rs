@@ -1,0 +1,156 @@
+//! Scene prediction: the joint rollout of all vehicles with the driver model, once per list of
+//! priority assignments (the paper: 15 s at 0.1 s), with what the planner needs to judge it.
+
+use super::scene::{first_violation, interact, Assignments, GapPolicy, Scene, SceneIndex, SceneState, View};
+use crate::conflict::ConflictKind;
+use crate::driver::{acc_observation, DriverModel};
+use crate::sim::SimMap;
+
+pub const HORIZON: f64 = 15.0;
+pub const STEP: f64 = 0.1;
+
+/// Positions and speeds at every step (row k: time k * dt after the scene's t; NaN once gone).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Trajectories {
+    pub steps: usize,
+    pub s: Vec<f64>,
+    pub v: Vec<f64>,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prediction {
+    /// Sum over vehicles of the integral of v / v_max over the horizon [s] (a vehicle that has
+    /// left counts as driving at the limit).
+    pub efficiency: f64,
+    /// First zone violation or overlap involving a CAV: (time after t [s], vehicle indices).
+    pub violation: Option<(f64, usize, usize)>,
+    /// Per assignment <a, b>: when a leaves their conflict zone and when b enters it (at a merge:
+    /// reaches the join) [s after t] (infinity: not within the horizon).
+    pub order: Vec<(f64, f64)>,
+    /// Per vehicle: the last time it was held for an HDV [s after t] (-infinity: never).
+    pub last_held_by_hdv: Vec<f64>,
+    pub trajectories: Option<Trajectories>,
+}
+
+impl Prediction {
+    /// Free of violations, and every assignment's order holds.
+    pub fn is_valid(&self) -> bool {
+        self.violation.is_none() && self.order.iter().all(|&(leave_a, enter_b)| leave_a <= enter_b)
+    }
+}
+
+pub struct Predictor<'a> {
+    pub map: &'a SimMap,
+    pub model: &'a DriverModel,
+    pub horizon: f64,
+    pub dt: f64,
+}
+
+impl<'a> Predictor<'a> {
+    pub fn new(map: &'a SimMap, model: &'a DriverModel) -> Self {
+        Self { map, model, horizon: HORIZON, dt: STEP }
+    }
+
+    pub fn steps(&self) -> usize {
+        (self.horizon / self.dt).round() as usize
+    }
+
+    /// Predicts the scene under `assignments`; with `record`, keeps the trajectories (else it
+    /// stops at the first violation, which makes the candidate invalid anyway).
+    pub fn predict(&self, scene: &Scene, assignments: &Assignments, record: bool) -> Prediction {
+        self.predict_indexed(scene, &SceneIndex::new(self.map, scene), assignments, record)
+    }
+
+    /// `predict` with the scene's index built once for many candidates.
+    pub fn predict_indexed(
+        &self,
+        scene: &Scene,
+        index: &SceneIndex,
+        assignments: &Assignments,
+        record: bool,
+    ) -> Prediction {
+        let (map, n, steps, dt) = (self.map, scene.vehicles.len(), self.steps(), self.dt);
+        let mut st = SceneState::new(map, scene);
+        // Per assignment: where a has passed its zone, and where b may not be before that (the
+        // zone's start at a crossing; at a merge, the join: b may follow a into the zone).
+        let marks: Vec<Option<(f64, f64)>> = assignments
+            .iter()
+            .map(|&(a, b)| {
+                let (ra, rb) = (scene.vehicles[a].route, scene.vehicles[b].route);
+                map.conflict[ra][rb].map(|c| {
+                    let c = &map.map.conflicts[c];
+                    let (za, zb) = (c.zone_on(ra).unwrap(), c.zone_on(rb).unwrap());
+                    (za[1], if c.kind == ConflictKind::Merging { zb[1] } else { zb[0] })
+                })
+            })
+            .collect();
+        let mut order: Vec<(f64, f64)> = vec![(f64::INFINITY, f64::INFINITY); assignments.len()];
+        let mut out = Prediction {
+            efficiency: 0.0,
+            violation: None,
+            order: Vec::new(),
+            last_held_by_hdv: vec![f64::NEG_INFINITY; n],
+            trajectories: None,
+        };
+        let mut traj = record.then(|| Trajectories { steps, s: Vec::with_capacity((steps + 1) * n), v: Vec::new() });
+        let mut views: Vec<View> = Vec::with_capacity(n);
+        let mut accel = vec![0.0; n];
+        let gap = GapPolicy::Model(&self.model.gap);
+        for k in 0..=steps {
+            let t = k as f64 * dt;
+            for (q, (&(a, b), mark)) in assignments.iter().zip(&marks).enumerate() {
+                if let Some((mark_a, mark_b)) = *mark {
+                    if order[q].0.is_infinite() && (!st.active[a] || st.s[a] > mark_a) {
+                        order[q].0 = t;
+                    }
+                    if order[q].1.is_infinite() && (!st.active[b] || st.s[b] >= mark_b) {
+                        order[q].1 = t;
+                    }
+                }
+            }
+            if let Some(tr) = traj.as_mut() {
+                for i in 0..n {
+                    let on = st.active[i];
+                    tr.s.push(if on { st.s[i] } else { f64::NAN });
+                    tr.v.push(if on { st.v[i] } else { f64::NAN });
+                }
+            }
+            if out.violation.is_none() {
+                if let Some((i, j)) = first_violation(map, scene, index, &st) {
+                    out.violation = Some((t, i, j));
+                    if !record {
+                        break;
+                    }
+                }
+            }
+            if k == steps {
+                break;
+            }
+            interact(map, scene, index, &mut st, assignments, gap, &mut views);
+            for i in 0..n {
+                if !st.active[i] {
+                    out.efficiency += dt;
+                    continue;
+                }
+                let veh = &scene.vehicles[i];
+                let table = &map.tables[veh.route];
+                let obs = acc_observation(table, map.map.route(veh.route).stop_line_s, st.s[i], st.v[i], views[i].lead);
+                accel[i] = self.model.accel(&obs);
+                out.efficiency += st.v[i] / table.speed_limit[table.index(st.s[i])] * dt;
+                if views[i].held_by.is_some_and(|j| !scene.vehicles[j].cav) {
+                    out.last_held_by_hdv[i] = t;
+                }
+            }
+            st.advance(map, scene, &accel, dt);
+        }
+        out.order = order;
+        out.trajectories = traj;
+        out
+    }
+
+    /// One prediction per candidate list of assignments.
+    pub fn predict_many(&self, scene: &Scene, candidates: &[Vec<(usize, usize)>]) -> Vec<Prediction> {
+        let index = SceneIndex::new(self.map, scene);
+        candidates.iter().map(|p| self.predict_indexed(scene, &index, p, false)).collect()
+    }
+}

@@ -1,0 +1,389 @@
+//! A traffic scene as the prediction sees it, and one step of its interactions: lane-based,
+//! longitudinal (each vehicle keeps to its route's centerline). Shared by the scene prediction
+//! (accelerations from MLP_acc) and the driver-model training environment (accelerations from
+//! the policy being trained).
+//!
+//! Right of way between i and j at a conflict zone, each step:
+//! - a priority assignment <j, i> makes i wait for j until j has left the zone; <i, j> lets i
+//!   ignore j's static priority (j waits for i instead);
+//! - otherwise the static rule: if i must yield, it decides whether it goes before j: an HDV by
+//!   the gap model, a CAV towards an HDV as the simulator's CAVs do (it clears its zone a safety
+//!   time before j can arrive); a CAV towards a CAV waits (their order is for the planner to
+//!   assign). A "go" within `COMMIT_RANGE` of the zone is kept (who has decided does not
+//!   hesitate), and so is being too close to stop. Waiting happens at the wait point (the stop line on a minor road);
+//! - nobody enters a zone that a conflicting vehicle occupies, when it can still stop.
+//!
+//! A vehicle whose route is unknown (an HDV still on its approach) takes part in the conflicts of
+//! every route it may still take: the most conflicting assumption.
+
+use crate::conflict::ConflictKind;
+use crate::driver::{gap_observation, GapObservation, Lead, Mlp};
+use crate::route::LanePosition;
+use crate::sim::interaction::{travel_time, HARD_BRAKE, ZONE_MARGIN, ZONE_PAD};
+use crate::sim::SimMap;
+
+/// The time a CAV keeps between clearing a zone and a prioritized vehicle arriving (the
+/// simulator's `CavParams::safety_time`) [s].
+pub const CAV_SAFETY_TIME: f64 = 1.0;
+
+/// A decision to go before a prioritized vehicle is kept once the vehicle is this close to its
+/// zone [m] (the range gap decisions are learned in, `gap_data.DECISION_RANGE`).
+pub const COMMIT_RANGE: f64 = 40.0;
+
+/// Routes a vehicle may take, as a bit set over the map's routes.
+pub type RouteSet = u64;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneVehicle {
+    pub id: u32,
+    pub cav: bool,
+    /// The route it drives in the prediction (its lanes, limits and curves).
+    pub route: usize,
+    /// Every route it may still take (the driven one included).
+    pub routes: RouteSet,
+    pub s: f64,
+    pub v: f64,
+    pub length: f64,
+}
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Scene {
+    pub t: f64,
+    pub vehicles: Vec<SceneVehicle>,
+}
+
+/// How a vehicle that must yield decides whether to go before the prioritized one.
+#[derive(Debug, Clone, Copy)]
+pub enum GapPolicy<'a> {
+    /// MLP_gap: goes if its logit is positive.
+    Model(&'a Mlp),
+    /// Goes if it clears its zone `margin` seconds before j can arrive (the training teacher).
+    Rule { margin: f64 },
+}
+
+/// Who has priority over whom by assignment: (prioritized, yielding), vehicle indices.
+pub type Assignments = [(usize, usize)];
+
+/// The evolving state of a scene.
+#[derive(Debug, Clone)]
+pub struct SceneState {
+    pub s: Vec<f64>,
+    pub v: Vec<f64>,
+    pub active: Vec<bool>,
+    /// committed[i] bit j: i has decided to go before j.
+    pub committed: Vec<u64>,
+    at: Vec<LanePosition>,
+}
+
+/// What vehicle i has to respect this step.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct View {
+    /// The nearest of leader and stop point ([m] bumper gap, [m/s]).
+    pub lead: Option<Lead>,
+    /// The vehicle it is held for (at a stop point), if any.
+    pub held_by: Option<usize>,
+}
+
+pub const MAX_VEHICLES: usize = 64;
+
+impl SceneState {
+    pub fn new(map: &SimMap, scene: &Scene) -> Self {
+        let n = scene.vehicles.len();
+        let mut st = Self {
+            s: scene.vehicles.iter().map(|v| v.s).collect(),
+            v: scene.vehicles.iter().map(|v| v.v).collect(),
+            active: vec![true; n],
+            committed: vec![0; n],
+            at: Vec::with_capacity(n),
+        };
+        st.locate(map, scene);
+        st
+    }
+
+    /// Refreshes where each vehicle is on its lanes (after moving it).
+    pub fn locate(&mut self, map: &SimMap, scene: &Scene) {
+        self.at.clear();
+        self.at.extend(scene.vehicles.iter().zip(&self.s).map(|(veh, &s)| map.map.route(veh.route).locate(s)));
+    }
+
+    /// Moves every active vehicle by one step of `dt` with accelerations `a`; vehicles past their
+    /// route's end of the world become inactive.
+    pub fn advance(&mut self, map: &SimMap, scene: &Scene, a: &[f64], dt: f64) {
+        for (i, &ai) in a.iter().enumerate().take(self.s.len()) {
+            if !self.active[i] {
+                continue;
+            }
+            let v = self.v[i];
+            let dv = (ai * dt).max(-v);
+            self.s[i] += (v + 0.5 * dv) * dt;
+            self.v[i] = v + dv;
+            if self.s[i] > map.leave_s[scene.vehicles[i].route] {
+                self.active[i] = false;
+            }
+        }
+        self.locate(map, scene);
+    }
+}
+
+/// The routes in a set, lowest first.
+pub fn routes_of(set: RouteSet) -> impl Iterator<Item = usize> {
+    let mut rest = set;
+    std::iter::from_fn(move || {
+        (rest != 0).then(|| {
+            let r = rest.trailing_zeros() as usize;
+            rest &= rest - 1;
+            r
+        })
+    })
+}
+
+/// Where a vehicle on route r waits when it must yield: its stop line on a minor road, just
+/// before its first conflict zone on the main road.
+pub fn wait_point(map: &SimMap, r: usize, length: f64) -> f64 {
+    let zone = map.first_zone[r] - ZONE_PAD - ZONE_MARGIN;
+    if map.major[r] {
+        zone
+    } else {
+        zone.min(map.map.route(r).stop_line_s - 0.5 * length - 0.3)
+    }
+}
+
+/// One conflict between the routes vehicles i and j may take, seen from i.
+#[derive(Debug, Clone, Copy)]
+pub struct PairConflict {
+    pub kind: ConflictKind,
+    /// The zone on i's and on j's route [m] (as the map has them; decisions pad them).
+    pub zi: [f64; 2],
+    pub zj: [f64; 2],
+    pub ri: usize,
+    pub rj: usize,
+    /// The static rule makes i yield.
+    pub i_yields: bool,
+}
+
+/// What does not change while a scene is rolled out: which pairs of vehicles can meet where.
+/// Built once per scene and shared by every candidate's prediction.
+#[derive(Debug, Clone, Default)]
+pub struct SceneIndex {
+    n: usize,
+    /// pairs[i * n + j]: conflicts of i with j.
+    pairs: Vec<Vec<PairConflict>>,
+    /// shares[i * n + j]: j's route has a lane of i's (j can be i's leader or follower).
+    shares: Vec<bool>,
+    /// neighbours[i]: the vehicles that share a lane or a conflict with i; no one else can
+    /// affect it.
+    neighbours: Vec<Vec<usize>>,
+    wait: Vec<f64>,
+}
+
+impl SceneIndex {
+    pub fn new(map: &SimMap, scene: &Scene) -> Self {
+        let vs = &scene.vehicles;
+        let n = vs.len();
+        let mut out = Self {
+            n,
+            pairs: vec![Vec::new(); n * n],
+            shares: vec![false; n * n],
+            neighbours: vec![Vec::new(); n],
+            wait: Vec::new(),
+        };
+        out.wait = vs.iter().map(|v| wait_point(map, v.route, v.length)).collect();
+        for i in 0..n {
+            for j in 0..n {
+                if i == j {
+                    continue;
+                }
+                let lanes_i = &map.map.route(vs[i].route).lanes;
+                out.shares[i * n + j] =
+                    routes_of(vs[j].routes).any(|r| map.map.route(r).lanes.iter().any(|l| lanes_i.contains(l)));
+                for ri in routes_of(vs[i].routes) {
+                    for rj in routes_of(vs[j].routes) {
+                        if let Some(ci) = map.conflict[ri][rj] {
+                            let c = &map.map.conflicts[ci];
+                            out.pairs[i * n + j].push(PairConflict {
+                                kind: c.kind,
+                                zi: c.zone_on(ri).unwrap(),
+                                zj: c.zone_on(rj).unwrap(),
+                                ri,
+                                rj,
+                                i_yields: c.yielding == ri,
+                            });
+                        }
+                    }
+                }
+                if out.shares[i * n + j] || !out.pairs[i * n + j].is_empty() {
+                    out.neighbours[i].push(j);
+                }
+            }
+        }
+        out
+    }
+
+    #[inline]
+    pub fn shares(&self, i: usize, j: usize) -> bool {
+        self.shares[i * self.n + j]
+    }
+
+    #[inline]
+    pub fn conflicts(&self, i: usize, j: usize) -> &[PairConflict] {
+        &self.pairs[i * self.n + j]
+    }
+}
+
+/// Where j is on i's path, if it is on one of i's lanes now.
+#[inline]
+fn on_path(map: &SimMap, scene: &Scene, st: &SceneState, i: usize, j: usize) -> Option<f64> {
+    map.map.route(scene.vehicles[i].route).arc_length_of(st.at[j].lane, st.at[j].lane_s)
+}
+
+/// Computes every vehicle's view for this step (into `out`), updating gap commitments.
+pub fn interact(
+    map: &SimMap,
+    scene: &Scene,
+    index: &SceneIndex,
+    st: &mut SceneState,
+    assignments: &Assignments,
+    gap: GapPolicy<'_>,
+    out: &mut Vec<View>,
+) {
+    out.clear();
+    out.resize(scene.vehicles.len(), View::default());
+    for (i, out_i) in out.iter_mut().enumerate() {
+        if !st.active[i] {
+            continue;
+        }
+        let vi_ = &scene.vehicles[i];
+        let (si, vi) = (st.s[i], st.v[i]);
+        let stoppable = |stop_s: f64| {
+            let d = stop_s - si;
+            (d > 0.0 && vi * vi <= 2.0 * HARD_BRAKE * d) || (vi < 1.0 && d > -1.0)
+        };
+        let wait = index.wait[i];
+        let mut view = View::default();
+        let mut keep = |gap: f64, v: f64, by: Option<usize>| {
+            if view.lead.is_none_or(|l| gap < l.gap) {
+                view = View { lead: Some(Lead { gap, v }), held_by: by };
+            }
+        };
+        for &j in &index.neighbours[i] {
+            if !st.active[j] {
+                continue;
+            }
+            let vj_ = &scene.vehicles[j];
+            let half = 0.5 * (vi_.length + vj_.length);
+            let sj = st.s[j];
+            if index.shares(i, j) {
+                if let Some(sj_on_i) = on_path(map, scene, st, i, j) {
+                    if sj_on_i > si {
+                        keep(sj_on_i - si - half, st.v[j], None);
+                    }
+                    continue; // on our path: a leader or behind us, never a conflict
+                }
+            }
+            for pc in index.conflicts(i, j) {
+                let (zi, zj) = (padded(pc.zi), padded(pc.zj));
+                if si > zi[1] || sj > zj[1] {
+                    continue; // one of us is through
+                }
+                let j_inside = sj >= zj[0];
+                if pc.kind == ConflictKind::Merging && j_inside && zj[1] - sj < zi[1] - si {
+                    keep((zi[1] - si) - (zj[1] - sj) - half, st.v[j], None);
+                    continue;
+                }
+                let static_yield = pc.i_yields && !assignments.contains(&(i, j));
+                // Between CAVs the order is the planner's to assign: without an assignment, the
+                // prediction does not count on a CAV taking a gap in front of another.
+                let forced = assignments.contains(&(j, i)) || (static_yield && vi_.cav && vj_.cav);
+                if j_inside {
+                    if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
+                        keep(zi[0] - ZONE_MARGIN - si, 0.0, Some(j));
+                    }
+                    continue;
+                }
+                if !(forced || static_yield) {
+                    continue;
+                }
+                let stop_at = if stoppable(wait) { wait } else { zi[0] - ZONE_MARGIN };
+                if !stoppable(stop_at) {
+                    continue; // committed: too close to stop
+                }
+                if !forced {
+                    if st.committed[i] & (1u64 << j) != 0 {
+                        continue;
+                    }
+                    let policy = if vi_.cav { GapPolicy::Rule { margin: CAV_SAFETY_TIME } } else { gap };
+                    let goes = match policy {
+                        GapPolicy::Model(mlp) => {
+                            let d_stop_j = map.map.route(pc.rj).stop_line_s - sj;
+                            let o: GapObservation = gap_observation(zi[1] - si, vi, st.v[j], d_stop_j);
+                            mlp.forward(&o) > 0.0
+                        }
+                        GapPolicy::Rule { margin } => {
+                            let table = &map.tables[pc.ri];
+                            let limit = table.speed_limit[table.index(zi[1])];
+                            let t_clear_i = travel_time(zi[1] - si, vi, 1.5, limit);
+                            t_clear_i + margin <= map.time_to(pc.rj, sj, st.v[j], zj[0])
+                        }
+                    };
+                    if goes {
+                        // Far out, a gap is only judged, not yet taken: judged again next step.
+                        if zi[0] - si < COMMIT_RANGE {
+                            st.committed[i] |= 1u64 << j;
+                        }
+                        continue;
+                    }
+                }
+                keep(stop_at - si, 0.0, Some(j));
+            }
+        }
+        *out_i = view;
+    }
+}
+
+fn padded(z: [f64; 2]) -> [f64; 2] {
+    [z[0] - ZONE_PAD, z[1] + ZONE_PAD]
+}
+
+/// The first pair of active vehicles, at least one of them a CAV, that occupy one conflict zone
+/// at once (collision-free is defined on zones) or overlap on a shared lane. Pairs of HDVs are
+/// left out: no maneuver can change what humans do among themselves.
+pub fn first_violation(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &SceneState) -> Option<(usize, usize)> {
+    let n = scene.vehicles.len();
+    for i in 0..n {
+        if !st.active[i] {
+            continue;
+        }
+        let vi_ = &scene.vehicles[i];
+        for &j in &index.neighbours[i] {
+            let vj_ = &scene.vehicles[j];
+            if !st.active[j] || !(vi_.cav || vj_.cav) {
+                continue;
+            }
+            let half = 0.5 * (vi_.length + vj_.length);
+            let (si, sj) = (st.s[i], st.s[j]);
+            if index.shares(i, j) {
+                if let Some(sj_on_i) = on_path(map, scene, st, i, j) {
+                    if sj_on_i >= si && sj_on_i - si < half - 0.05 {
+                        return Some((i, j));
+                    }
+                    continue;
+                }
+            }
+            if j < i {
+                continue;
+            }
+            for pc in index.conflicts(i, j) {
+                let (zi, zj) = (pc.zi, pc.zj);
+                let inside = si >= zi[0] && si <= zi[1] && sj >= zj[0] && sj <= zj[1];
+                let clash = match pc.kind {
+                    ConflictKind::Crossing => inside,
+                    ConflictKind::Merging => inside && ((zi[1] - si) - (zj[1] - sj)).abs() < half,
+                };
+                if clash {
+                    return Some((i, j));
+                }
+            }
+        }
+    }
+    None
+}

@@ -1,5 +1,5 @@
 """The exceptions cimkit raises on purpose: one base class, one subclass per kind of problem."""
 
-from cimkit._core import CimkitError, MapError, QueryError
+from cimkit._core import CimkitError, MapError, ModelError, QueryError
 
-__all__ = ["CimkitError", "MapError", "QueryError"]
+__all__ = ["CimkitError", "MapError", "ModelError", "QueryError"]

@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 
 create_exception!(_core, CimkitError, PyException, "Base class of every error cimkit raises on purpose.");
 create_exception!(_core, MapError, CimkitError, "A map file or map description is invalid.");
+create_exception!(_core, ModelError, CimkitError, "A driver model file is invalid.");
 create_exception!(_core, QueryError, CimkitError, "A query names something unknown or passes a non-finite value.");
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -13,6 +14,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("CimkitError", py.get_type::<CimkitError>())?;
     m.add("MapError", py.get_type::<MapError>())?;
     m.add("QueryError", py.get_type::<QueryError>())?;
+    m.add("ModelError", py.get_type::<ModelError>())?;
     Ok(())
 }
 

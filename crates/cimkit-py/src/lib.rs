@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 mod errors;
 mod map;
 mod metrics;
+mod opt;
 mod sim;
 
 #[pymodule]
@@ -15,5 +16,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     map::register(m)?;
     sim::register(m)?;
     metrics::register(m)?;
+    opt::register(m)?;
     Ok(())
 }

@@ -7,6 +7,7 @@ import csv
 import json
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -178,6 +179,22 @@ def _report(args: argparse.Namespace) -> None:
     print(f"wrote {report(args.results, args.output)}")
 
 
+def _train_driver_model(args: argparse.Namespace) -> None:
+    from cimkit.driver_model.training import IndSource, TrainConfig, train_driver_model
+
+    cfg = TrainConfig.quick() if args.quick else TrainConfig()
+    overrides = {"ppo_iterations": args.ppo_iterations, "gap_runs": args.gap_runs, "seed": args.seed}
+    cfg = replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+    ind = None
+    if args.ind:
+        if not (args.ind_map and args.ind_recording):
+            raise CimkitError("--ind needs --ind-map (the junction's cimkit map) and --ind-recording")
+        dx, dy = (float(v) for v in args.ind_offset.split(","))
+        ind = IndSource(args.ind, tuple(args.ind_recording), Map.open(args.ind_map), (dx, dy))
+    report = train_driver_model(args.output, cfg, ind=ind)
+    print(f"wrote {args.output}/driver-model.json ({report['seconds']:.0f} s)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cimkit", description="Cooperative intersection management toolkit")
     p.add_argument("--version", action="version", version=f"cimkit {__version__}")
@@ -263,6 +280,22 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--executor", choices=["local", "ray"], default="local")
     ev.add_argument("--address", help="Ray cluster address (with --executor ray)")
     ev.set_defaults(func=_evaluate)
+
+    tp = sub.add_parser("train", help="train the planners' learned models")
+    tsub = tp.add_subparsers(dest="train_command", required=True)
+    dm = tsub.add_parser(
+        "driver-model", help="MLP_gap (supervised) and MLP_acc (PPO) of the optimization-based planner"
+    )
+    dm.add_argument("-o", "--output", type=Path, default=Path("runs/driver-model"), help="folder to write")
+    dm.add_argument("--quick", action="store_true", help="a few seconds' run, to check a setup")
+    dm.add_argument("--ppo-iterations", type=int, help="PPO iterations for MLP_acc")
+    dm.add_argument("--gap-runs", type=int, help="simulated HDV runs per layout for gap decisions")
+    dm.add_argument("--seed", type=int)
+    dm.add_argument("--ind", type=Path, help="inD data folder: learn gap decisions from drone data instead")
+    dm.add_argument("--ind-recording", nargs="+", help="inD recording ids, e.g. 07 08")
+    dm.add_argument("--ind-map", help="cimkit map file of the recorded junction")
+    dm.add_argument("--ind-offset", default="0,0", help="X,Y added to inD coordinates to reach the map's")
+    dm.set_defaults(func=_train_driver_model)
 
     rp = sub.add_parser(
         "report", help="write the report (figures 5/6 panels, tables II/III) of an evaluation"

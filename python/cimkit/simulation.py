@@ -58,6 +58,8 @@ class Waypoint:
 
 @dataclass(frozen=True)
 class Maneuver:
+    """At most two waypoints; none withdraws the CAV's maneuver of this id."""
+
     vehicle: int
     maneuver_id: int
     update_id: int
@@ -104,8 +106,15 @@ class Planner(Protocol):
     def plan(self, em: EnvironmentModel) -> list[Maneuver]: ...
 
 
-PLANNERS: dict[str, Callable[[Map], Planner] | None] = {"none": None}
-"""Planner factories by name; `none` means non-cooperative (NC) CAVs. Planner issues add theirs."""
+def _opt(map_: Map) -> Planner:
+    from cimkit.planners.opt import OptPlanner
+
+    return OptPlanner(map_)
+
+
+PLANNERS: dict[str, Callable[[Map], Planner] | None] = {"none": None, "opt": _opt}
+"""Planner factories by name; `none` means non-cooperative (NC) CAVs, `opt` the
+optimization-based planner (`cimkit.planners.opt`)."""
 
 
 @dataclass

@@ -1,0 +1,6 @@
+"""Cooperative planners for the simulator's planner slot (`cimkit.simulation.Planner`), by name
+in `cimkit.simulation.PLANNERS`:
+
+- `opt` (`planners.opt`): the optimization-based planner, priority assignment search over
+  scene predictions with the learned driver model (the paper's section III-C).
+"""

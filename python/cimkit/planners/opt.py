@@ -1,0 +1,54 @@
+"""The optimization-based planner in the loop: each cycle (5 Hz) hands the environment model to
+the core's planner, which associates it with the map, searches priority assignments (at most
+100 candidates, each a 15 s prediction with the driver model) and derives the maneuvers.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from cimkit import _core
+from cimkit.map import Map
+from cimkit.simulation import EnvironmentModel, Maneuver, Waypoint
+
+PERIOD = 0.2
+"""[s] the paper's 5 Hz."""
+LATENCY = 0.05
+"""[s] fixed planning latency: above the cycle's measured p99 (docs/benchmarks.md)."""
+
+
+class OptPlanner:
+    name = "opt"
+
+    def __init__(
+        self,
+        map_: Map,
+        model: _core.DriverModel | None = None,
+        period: float = PERIOD,
+        latency: float = LATENCY,
+        max_candidates: int = 100,
+    ) -> None:
+        self.period, self.latency = period, latency
+        self._core = _core.OptPlanner(map_._inner, model, max_candidates)
+        self.cycles: list[dict[str, Any]] = []
+        """What each cycle did: candidates, valid ones, the chosen assignments (ids)."""
+
+    def plan(self, em: EnvironmentModel) -> list[Maneuver]:
+        arrays = {
+            "id": em.id,
+            "x": em.x,
+            "y": em.y,
+            "heading": em.heading,
+            "speed": em.speed,
+            "length": em.length,
+            "is_cav": em.is_cav,
+            "route": np.ascontiguousarray(em.route, dtype=np.int64),
+        }
+        out = self._core.plan(arrays, em.t)
+        cycle = self._core.last_cycle
+        self.cycles.append(
+            {k: cycle[k] for k in ("t", "vehicles", "candidates", "valid", "chosen", "efficiency")}
+        )
+        return [Maneuver(v, mid, uid, tuple(Waypoint(*w) for w in wps)) for v, mid, uid, wps in out]

@@ -1,0 +1,108 @@
+"""The optimization-based planner in the loop: the pilot-site maneuver, the paper's scenarios in
+fully automated and mixed traffic, and the command line."""
+
+import numpy as np
+import pytest
+
+from cimkit import cli, metrics
+from cimkit import scenarios as S
+from cimkit import simulation as sim
+from cimkit.planners.opt import OptPlanner
+
+
+def entry_and_exit(r: sim.SimResult, ulm_lehr) -> dict[int, tuple[float, float]]:
+    """When each vehicle entered the intersection and when it was 15 m past its exit [s]."""
+    out = {}
+    for v in r.vehicles:
+        d = r.of(v)
+        exit_s = ulm_lehr.route(r.route_of(v))["exit_s"] + 15.0
+        out[v] = (float(np.interp(0.0, d["s"], d["t"])), float(np.interp(exit_s, d["s"], d["t"])))
+    return out
+
+
+def test_pilot_site_lets_nu1_and_nu2_go_before_nu3(ulm_lehr):
+    sc = S.by_id("pilot-site")
+    nc = entry_and_exit(sim.simulate(sc, "full", ulm_lehr), ulm_lehr)
+    planner = OptPlanner(ulm_lehr)
+    r = sim.simulate(sc, "full", ulm_lehr, planner=planner)
+    opt = entry_and_exit(r, ulm_lehr)
+    assert r.outcome == "completed" and r.collisions == []
+    nu1, nu2, nu3 = 0, 1, 2
+    assert opt[nu1][0] < opt[nu3][0] and opt[nu2][0] < opt[nu3][0], opt
+    assert nc[nu3][0] < nc[nu1][0], "without cooperation nu_1 waits for nu_3"
+    gain = [nc[v][1] - opt[v][1] for v in (nu1, nu2, nu3)]
+    assert gain[0] > 2.0 and gain[1] > 2.0, gain
+    # nu_3 gives up its right of way: it loses less than the others gain together.
+    assert -gain[2] < gain[0] + gain[1] and -gain[2] < 5.0, gain
+    assert any(c["chosen"] for c in planner.cycles)
+    assert not [e for e in r.events if e[2] == "maneuver_rejected"]
+
+
+def test_over_varied_pilot_timings_nu1_and_nu2_mostly_cross_first(ulm_lehr):
+    first = 0
+    for k in range(8):
+        r = sim.simulate(S.pilot_site(k), "full", ulm_lehr, planner=OptPlanner(ulm_lehr))
+        t = entry_and_exit(r, ulm_lehr)
+        assert r.collisions == []
+        first += t[0][0] < t[2][0] and t[1][0] < t[2][0]
+    assert first >= 6, first
+
+
+SAMPLE = [s for k, s in enumerate(S.paper_set()) if k % 12 == 0]
+
+
+def test_in_automated_traffic_it_changes_the_order_and_helps_the_minor_road(ulm_lehr):
+    deviating, minor_delta, stops = 0, [], {"none": 0, "opt": 0}
+    for sc in SAMPLE:
+        runs = {}
+        for name, planner in (("none", None), ("opt", OptPlanner(ulm_lehr))):
+            r = sim.simulate(sc, "full", ulm_lehr, planner=planner)
+            assert r.outcome == "completed" and r.collisions == [], (sc.id, name)
+            runs[name] = {e.vehicle: e for e in metrics.efficiency(r, ulm_lehr)}
+            stops[name] += sum(e.stopped for e in runs[name].values() if e.road == "minor")
+        order = {k: metrics.crossing_order(list(v.values())) for k, v in runs.items()}
+        if order["opt"] != order["none"]:
+            # As the paper's figure 5 (b): durations over the scenarios where the order changed.
+            deviating += 1
+            minor_delta += [
+                e.duration - runs["none"][v].duration for v, e in runs["opt"].items() if e.road == "minor"
+            ]
+    assert deviating >= 0.3 * len(SAMPLE), deviating
+    assert np.median(minor_delta) < 0 and stops["opt"] < stops["none"], (np.median(minor_delta), stops)
+
+
+def test_in_mixed_traffic_no_cav_is_given_priority_over_an_hdv(ulm_lehr):
+    for sc in SAMPLE:
+        mixed = sc.with_traffic("mixed")
+        hdvs = {v.id for v in mixed.vehicles if v.kind is S.VehicleKind.HDV}
+        sent = []
+
+        class Watching(OptPlanner):
+            def plan(self, em):
+                out = super().plan(em)
+                sent.extend(out)
+                return out
+
+        r = sim.simulate(sc, "mixed", ulm_lehr, planner=Watching(ulm_lehr))
+        assert r.outcome == "completed" and r.collisions == [], sc.id
+        assert not [e for e in r.events if e[2] == "maneuver_rejected"], sc.id
+        for m in sent:
+            assert m.vehicle not in hdvs and all(w.following not in hdvs for w in m.waypoints), (sc.id, m)
+
+
+def test_simulate_with_the_opt_planner_from_the_command_line(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli.main(["simulate", "--scenario", "pilot-site", "--planner", "opt", "-o", str(out)]) == 0
+    assert "planner opt: completed" in capsys.readouterr().out
+    r = sim.SimResult.load(out)
+    assert r.planner == "opt" and r.collisions == []
+
+
+def test_the_planner_refuses_a_broken_environment_model(ulm_lehr):
+    world = sim._core.World(
+        ulm_lehr._inner, sim.spawn_arrays(S.by_id("pilot-site"), ulm_lehr), 0, 60.0, 0.015, False
+    )
+    em = sim.EnvironmentModel.from_snapshot(world.snapshot())
+    em.speed[1] = np.nan
+    with pytest.raises(sim.CimkitError, match="vehicle 1: non-finite"):
+        OptPlanner(ulm_lehr).plan(em)

@@ -43,11 +43,12 @@ def test_the_core_computes_what_pytorch_computes(tmp_path):
 def test_the_shipped_model_is_the_trained_one():
     m = builtin()
     assert m.accel_range == nets.ACCEL_RANGE
-    # Free road at 5 m/s below an 8.3 m/s limit: it speeds up; 20 m behind a stopped car: it brakes.
+    # Free road at 5 m/s below an 8.3 m/s limit: it speeds up; at 8 m/s towards a stop 15 m and
+    # 8 m ahead: it brakes, harder when closer.
     free = [[100, 5, 8.33, 0, 0, 0, 0, 0, 0, 150, 8.33]]
-    stopped = [[100, 8, 8.33, 0, 0, 0, 0, 0, 0, 15, 0]]
-    a = m.accel(np.array(free + stopped, np.float32))
-    assert a[0] > 0.2 and a[1] < -1.0, a
+    stop = [[d + 2, 8, 8.33, 0, 0, 0, 0, 0, 0, d, 0] for d in (15, 8)]
+    a = m.accel(np.array(free + stop, np.float32))
+    assert a[0] > 0.5 and a[1] < -1.0 and a[2] < a[1], a
 
 
 def test_malformed_model_files_are_refused_with_the_reason():
@@ -148,7 +149,9 @@ def test_gap_decisions_of_simulated_humans(ulm_lehr):
 
     runs = hdv_runs(ulm_lehr, 6, seed=1)
     assert all(isinstance(r, SimResult) and r.outcome == "completed" for r in runs)
-    samples = gap_data.GapSamples.concat([gap_data.gap_samples(gap_data.trajectories(r), ulm_lehr) for r in runs])
+    samples = gap_data.GapSamples.concat(
+        [gap_data.gap_samples(gap_data.trajectories(r), ulm_lehr) for r in runs]
+    )
     assert len(samples) > 50 and 0 < samples.went_first.mean() < 1, "both decisions occur"
 
 

@@ -71,22 +71,28 @@ def test_in_automated_traffic_it_changes_the_order_and_helps_the_minor_road(ulm_
     assert np.median(minor_delta) < 0 and stops["opt"] < stops["none"], (np.median(minor_delta), stops)
 
 
+class Watching(OptPlanner):
+    """Keeps every maneuver it sends."""
+
+    def __init__(self, map_):
+        super().__init__(map_)
+        self.sent = []
+
+    def plan(self, em):
+        out = super().plan(em)
+        self.sent.extend(out)
+        return out
+
+
 def test_in_mixed_traffic_no_cav_is_given_priority_over_an_hdv(ulm_lehr):
     for sc in SAMPLE:
         mixed = sc.with_traffic("mixed")
         hdvs = {v.id for v in mixed.vehicles if v.kind is S.VehicleKind.HDV}
-        sent = []
-
-        class Watching(OptPlanner):
-            def plan(self, em):
-                out = super().plan(em)
-                sent.extend(out)
-                return out
-
-        r = sim.simulate(sc, "mixed", ulm_lehr, planner=Watching(ulm_lehr))
+        planner = Watching(ulm_lehr)
+        r = sim.simulate(sc, "mixed", ulm_lehr, planner=planner)
         assert r.outcome == "completed" and r.collisions == [], sc.id
         assert not [e for e in r.events if e[2] == "maneuver_rejected"], sc.id
-        for m in sent:
+        for m in planner.sent:
             assert m.vehicle not in hdvs and all(w.following not in hdvs for w in m.waypoints), (sc.id, m)
 
 

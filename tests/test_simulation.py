@@ -154,7 +154,9 @@ class Bogus:
 def test_garbage_maneuvers_are_rejected_with_a_reason_and_the_run_goes_on(ulm_lehr):
     r = sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr, planner=Bogus())
     reasons = {e[4] for e in r.events if e[2] == "maneuver_rejected"}
-    assert any("unknown vehicle 99" in x for x in reasons) and any("at most 2 waypoints" in x for x in reasons)
+    assert any("unknown vehicle 99" in x for x in reasons) and any(
+        "at most 2 waypoints" in x for x in reasons
+    )
     assert r.outcome == "completed"
 
 

@@ -120,7 +120,12 @@ fn rule_expressible() {
     // W->N conflicts with N->E, E->N and E->W: made to wait for all three it needs 3 waypoints.
     let sc = scene(
         &map,
-        &[("W_to_N", -60.0, 8.0, true), ("N_to_E", -40.0, 8.0, true), ("E_to_N", -40.0, 8.0, true), ("E_to_W", -60.0, 8.0, true)],
+        &[
+            ("W_to_N", -60.0, 8.0, true),
+            ("N_to_E", -40.0, 8.0, true),
+            ("E_to_N", -40.0, 8.0, true),
+            ("E_to_W", -60.0, 8.0, true),
+        ],
     );
     assert!(refusal(&judge(&map, &sc, vec![(1, 0), (2, 0), (3, 0)])).starts_with("expressible"));
 }
@@ -129,7 +134,8 @@ fn rule_expressible() {
 fn rule_no_wait_for_hdv() {
     let map = ulm_lehr();
     let (ne, nw) = (route(&map, "N_to_E"), route(&map, "N_to_W"));
-    let mut sc = scene(&map, &[("W_to_E", -30.0, 8.0, true), ("N_to_E", -60.0, 8.0, true), ("N_to_E", -25.0, 8.0, false)]);
+    let mut sc =
+        scene(&map, &[("W_to_E", -30.0, 8.0, true), ("N_to_E", -60.0, 8.0, true), ("N_to_E", -25.0, 8.0, false)]);
     // The HDV ahead of b may turn either way (its route is unknown).
     sc.vehicles[2].routes = (1 << ne) | (1 << nw);
     let j = judge(&map, &sc, vec![(0, 1)]);
@@ -193,7 +199,9 @@ fn bad_environment_models_are_refused_naming_the_vehicle() {
     let err = |e: Vec<EmVehicle>, planner: &mut OptPlanner| planner.plan(&e, 0.0).unwrap_err().to_string();
     assert!(err(with(&|e| e[1].speed = f64::NAN), &mut planner).contains("vehicle 1: non-finite"));
     assert!(err(with(&|e| e[0].route = Some(99)), &mut planner).contains("vehicle 0: unknown route index 99"));
-    assert!(err(with(&|e| e[2].route = Some(route(&map, "E_to_N"))), &mut planner).contains("vehicle 2: not on its route"));
+    assert!(
+        err(with(&|e| e[2].route = Some(route(&map, "E_to_N"))), &mut planner).contains("vehicle 2: not on its route")
+    );
     assert!(err(with(&|e| e[2].id = 1), &mut planner).contains("vehicle 1: appears twice"));
     // An HDV on no lane (a car park, say) takes no part; one on the N approach may take both routes.
     let e = with(&|e| {

@@ -14,8 +14,8 @@ from cimkit.driver_model import ACC_INPUTS, GAP_INPUTS
 from cimkit.errors import CimkitError
 
 HIDDEN = 16
-ACCEL_RANGE = (-8.0, 4.0)
-"""[m/s^2] the acceleration MLP_acc's output is clipped to."""
+ACCEL_RANGE = (-6.0, 3.0)
+"""[m/s^2] the acceleration MLP_acc's output is clipped to (the training environment's range)."""
 
 # Input normalisation ((x - offset) / scale): typical magnitudes of each input.
 ACC_SCALE = {"d_stop": 50.0, "v": 10.0, "v_max": 10.0, "d_lead": 50.0, "v_lead": 10.0}

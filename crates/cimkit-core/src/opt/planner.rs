@@ -169,19 +169,20 @@ impl OptPlanner {
             p.iter().map(|&(a, b)| (scene.vehicles[a].id, scene.vehicles[b].id)).collect()
         };
         let chosen = best(&judged);
-        let constraints = match chosen {
-            Some(j) => derive(&self.map, &scene, &j.assignments, j.prediction.as_ref().unwrap(), predictor.horizon),
-            None => Vec::new(),
-        };
         self.last = CycleReport {
             t,
             vehicles: scene.vehicles.len(),
             candidates: judged.len(),
             valid: judged.iter().filter(|j| j.invalid.is_none()).count(),
-            chosen: chosen.map_or_else(Vec::new, |j| ids(&j.assignments)),
+            // Nothing valid this cycle: the previous list stays, and so do the maneuvers sent
+            // (withdrawing one under way is worse than a stale one); the next cycle tries again.
+            chosen: chosen.map_or_else(|| self.previous.clone(), |j| ids(&j.assignments)),
             efficiency: chosen.map_or(f64::NAN, |j| j.efficiency),
             judged: judged.iter().map(|j| (ids(&j.assignments), j.efficiency, j.invalid.clone())).collect(),
         };
+        let Some(chosen) = chosen else { return Ok(Vec::new()) };
+        let constraints =
+            derive(&self.map, &scene, &chosen.assignments, chosen.prediction.as_ref().unwrap(), predictor.horizon);
         self.previous = self.last.chosen.clone();
         Ok(self.issue(&scene, constraints))
     }

@@ -2,12 +2,16 @@
 //! policy, several junction layouts). Batched: many worlds of a fixed number of vehicle slots,
 //! stepped in one call; a slot whose vehicle left or collided is refilled at the start of a
 //! random route as soon as there is room. Interactions are the prediction's (`scene::interact`),
-//! gap decisions by a given MLP_gap or the time-gap rule.
+//! gap decisions by a given MLP_gap or the time-gap rule. Worlds start over every
+//! EPISODE_LENGTH (their vehicles' episodes end there, without a terminal penalty).
 //!
 //! Reward per vehicle and step (all terms <= 0, so leaving sooner is never worse):
 //! - speed: -|v - v_max| / v_max, driving near the speed limit;
 //! - curve: -0.5 per m/s^2 of lateral acceleration above `LATERAL_COMFORT`;
-//! - comfort: -0.002 (da/dt)^2;
+//! - comfort: -0.002 (da/dt)^2, and -0.5 per m/s^2 of braking beyond COMFORT_DECEL;
+//! - headway: up to -HEADWAY_WEIGHT when following a vehicle closer than MIN_GAP + TIME_GAP v,
+//!   and -0.5 per m/s^2 that stopping behind a leader or at a stop point would need beyond
+//!   COMFORT_DECEL (braking late);
 //! - collision: -COLLISION_PENALTY once, and the vehicle's episode ends, when it runs into its
 //!   leader or past a point it was held at (it entered a zone before a prioritized vehicle had
 //!   left). The penalty outweighs what any remaining episode could cost, so ending early by a
@@ -22,12 +26,22 @@ use crate::sim::rng::Rng;
 use crate::sim::SimMap;
 
 pub const LATERAL_COMFORT: f64 = 2.0;
+/// Accelerations are clipped to this range (its floor is the hardest braking the right of way
+/// counts on, `interaction::HARD_BRAKE`); braking harder than COMFORT_DECEL costs.
+pub const ACCEL_RANGE: [f64; 2] = [-6.0, 3.0];
+pub const COMFORT_DECEL: f64 = 3.0;
+/// Following closer than MIN_GAP + TIME_GAP * v costs up to HEADWAY_WEIGHT per second.
+pub const MIN_GAP: f64 = 2.0;
+pub const TIME_GAP: f64 = 1.0;
+pub const HEADWAY_WEIGHT: f64 = 1.0;
 pub const COLLISION_PENALTY: f64 = 50.0;
-/// Overshooting a leader or stop point by more than this counts as a collision [m].
+/// Touching a leader, or overshooting a stop point by more than this, is a collision [m].
 pub const COLLISION_TOLERANCE: f64 = 0.3;
 /// New vehicles enter this far before the intersection entry [m], with this much free road.
 pub const SPAWN_S: [f64; 2] = [-130.0, -70.0];
 pub const SPAWN_ROOM: f64 = 30.0;
+/// Each world starts over with new traffic after this long [s].
+pub const EPISODE_LENGTH: f64 = 60.0;
 const VEHICLE_LENGTH: [f64; 2] = [4.2, 5.2];
 
 struct EnvWorld {
@@ -202,7 +216,7 @@ impl DriverEnv {
                 );
                 out.obs.push(if on { obs } else { [0.0; ACC_INPUTS.len()] });
                 out.mask.push(on);
-                out.teacher.push(if on { teacher.max(-8.0) } else { 0.0 });
+                out.teacher.push(if on { teacher.clamp(ACCEL_RANGE[0], ACCEL_RANGE[1]) } else { 0.0 });
             }
         }
         out
@@ -225,10 +239,12 @@ impl DriverEnv {
             let world = &mut self.worlds[w];
             let map = &self.maps[world.map];
             let base = w * self.slots;
-            let a: Vec<f64> = actions[base..base + self.slots].iter().map(|a| a.clamp(-8.0, 4.0)).collect();
+            let a: Vec<f64> =
+                actions[base..base + self.slots].iter().map(|a| a.clamp(ACCEL_RANGE[0], ACCEL_RANGE[1])).collect();
             let before: Vec<(bool, f64)> = (0..self.slots).map(|k| (world.st.active[k], world.st.s[k])).collect();
-            let lead_moves: Vec<Option<(f64, f64)>> =
-                world.views.iter().map(|v| v.lead.map(|l| (l.gap, l.v * dt))).collect();
+            // (gap, how far the lead moves this step, whether it is a stop point) per slot.
+            let leads: Vec<Option<(f64, f64, bool)>> =
+                world.views.iter().map(|v| v.lead.map(|l| (l.gap, l.v * dt, v.held_by.is_some()))).collect();
             world.st.advance(map, &world.scene, &a, dt);
             for k in 0..self.slots {
                 let (was_on, s0) = before[k];
@@ -242,12 +258,24 @@ impl DriverEnv {
                 let v_max = table.speed_limit[i];
                 let kappa = self.profiles[world.map][veh.route].1[i].abs();
                 let jerk = (a[k] - world.prev_a[k]) / dt;
-                let mut r =
-                    -(v - v_max).abs() / v_max - 0.5 * (v * v * kappa - LATERAL_COMFORT).max(0.0) - 0.002 * jerk * jerk;
-                // The leader (or stop point) moved on by l.v * dt while we moved s - s0.
-                // (A leader that cut in closer than that was not this vehicle's doing.)
-                let hit = lead_moves[k]
-                    .is_some_and(|(gap, moved)| gap >= 0.0 && gap + moved - (s - s0) < -COLLISION_TOLERANCE);
+                let mut r = -(v - v_max).abs() / v_max
+                    - 0.5 * (v * v * kappa - LATERAL_COMFORT).max(0.0)
+                    - 0.002 * jerk * jerk
+                    - 0.5 * (-a[k] - COMFORT_DECEL).max(0.0);
+                // The leader (or stop point) moved on by `moved` while we moved s - s0. (A leader
+                // that cut in closer than that was not this vehicle's doing.)
+                let hit = leads[k].is_some_and(|(gap, moved, stop)| {
+                    let tolerance = if stop { COLLISION_TOLERANCE } else { 0.0 };
+                    gap >= 0.0 && gap + moved - (s - s0) < -tolerance
+                });
+                if let Some((gap, _, false)) = leads[k] {
+                    r -= HEADWAY_WEIGHT * (1.0 - gap / (MIN_GAP + TIME_GAP * v)).max(0.0);
+                }
+                // Closing in so late that stopping needs more than comfortable braking.
+                if let Some(l) = world.views[k].lead {
+                    let closing = (v - l.v).max(0.0);
+                    r -= 0.5 * (closing * closing / (2.0 * l.gap.max(0.5)) - COMFORT_DECEL).max(0.0);
+                }
                 r *= dt;
                 if hit && world.st.active[k] {
                     r -= COLLISION_PENALTY;
@@ -261,7 +289,18 @@ impl DriverEnv {
             world.scene.t += dt;
         }
         for w in 0..self.worlds.len() {
-            self.fill(w, false);
+            // A world starts over now and then: traffic that locked itself up (everyone waiting
+            // for someone) would otherwise stay locked and teach nothing.
+            let restart = self.worlds[w].scene.t >= EPISODE_LENGTH - 1e-9;
+            if restart {
+                let world = &mut self.worlds[w];
+                world.scene.t = 0.0;
+                for k in 0..self.slots {
+                    done[w * self.slots + k] |= world.st.active[k];
+                    world.st.active[k] = false;
+                }
+            }
+            self.fill(w, restart);
         }
         let mut out = self.observe();
         out.reward = reward;

@@ -22,7 +22,8 @@ pub struct Prediction {
     /// Sum over vehicles of the integral of v / v_max over the horizon [s] (a vehicle that has
     /// left counts as driving at the limit).
     pub efficiency: f64,
-    /// First zone violation or overlap involving a CAV: (time after t [s], vehicle indices).
+    /// First zone violation or overlap the maneuver answers for (see `scene::first_violation`):
+    /// (time after t [s], vehicle indices).
     pub violation: Option<(f64, usize, usize)>,
     /// Per assignment <a, b>: when a leaves their conflict zone and when b enters it (at a merge:
     /// reaches the join) [s after t] (infinity: not within the horizon).
@@ -36,6 +37,28 @@ impl Prediction {
     /// Free of violations, and every assignment's order holds.
     pub fn is_valid(&self) -> bool {
         self.violation.is_none() && self.order.iter().all(|&(leave_a, enter_b)| leave_a <= enter_b)
+    }
+}
+
+/// Braking that would stop a vehicle closing in at `closing` m/s within `gap` m, less a margin.
+pub const SAFETY_MARGIN: f64 = 1.0;
+/// Below this required deceleration the driver model is left alone [m/s^2].
+pub const SAFETY_ENGAGE: f64 = 2.0;
+
+/// A kinematic floor under the learned acceleration: no predicted vehicle brakes less than it
+/// takes to stop behind its leader or stop point. Humans do not drive into the car ahead; a
+/// driver model that brakes late once would otherwise void a whole candidate.
+fn safety_bound(a: f64, v: f64, lead: Option<crate::driver::Lead>, accel_min: f64) -> f64 {
+    let Some(l) = lead else { return a };
+    let closing = v - l.v;
+    if closing <= 0.0 {
+        return a;
+    }
+    let needed = closing * closing / (2.0 * (l.gap - SAFETY_MARGIN).max(0.1));
+    if needed > SAFETY_ENGAGE {
+        a.min(-needed).max(accel_min)
+    } else {
+        a
     }
 }
 
@@ -84,6 +107,7 @@ impl<'a> Predictor<'a> {
                 })
             })
             .collect();
+        let involved = assignments.iter().fold(0u64, |m, &(a, b)| m | (1u64 << a) | (1u64 << b));
         let mut order: Vec<(f64, f64)> = vec![(f64::INFINITY, f64::INFINITY); assignments.len()];
         let mut out = Prediction {
             efficiency: 0.0,
@@ -116,7 +140,7 @@ impl<'a> Predictor<'a> {
                 }
             }
             if out.violation.is_none() {
-                if let Some((i, j)) = first_violation(map, scene, index, &st) {
+                if let Some((i, j)) = first_violation(map, scene, index, &st, involved) {
                     out.violation = Some((t, i, j));
                     if !record {
                         break;
@@ -135,7 +159,7 @@ impl<'a> Predictor<'a> {
                 let veh = &scene.vehicles[i];
                 let table = &map.tables[veh.route];
                 let obs = acc_observation(table, map.map.route(veh.route).stop_line_s, st.s[i], st.v[i], views[i].lead);
-                accel[i] = self.model.accel(&obs);
+                accel[i] = safety_bound(self.model.accel(&obs), st.v[i], views[i].lead, self.model.accel_min);
                 out.efficiency += st.v[i] / table.speed_limit[table.index(st.s[i])] * dt;
                 if views[i].held_by.is_some_and(|j| !scene.vehicles[j].cav) {
                     out.last_held_by_hdv[i] = t;

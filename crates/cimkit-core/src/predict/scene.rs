@@ -344,10 +344,18 @@ fn padded(z: [f64; 2]) -> [f64; 2] {
     [z[0] - ZONE_PAD, z[1] + ZONE_PAD]
 }
 
-/// The first pair of active vehicles, at least one of them a CAV, that occupy one conflict zone
-/// at once (collision-free is defined on zones) or overlap on a shared lane. Pairs of HDVs are
-/// left out: no maneuver can change what humans do among themselves.
-pub fn first_violation(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &SceneState) -> Option<(usize, usize)> {
+/// The first pair of active vehicles that occupy one conflict zone at once (collision-free is
+/// defined on zones) or overlap on a shared lane, among the pairs a maneuver answers for: two
+/// CAVs, or a CAV of `involved` (a bit set of vehicles with assignments) and anyone. What
+/// humans do among themselves, or with a CAV that keeps to the rules, no maneuver changes.
+pub fn first_violation(
+    map: &SimMap,
+    scene: &Scene,
+    index: &SceneIndex,
+    st: &SceneState,
+    involved: u64,
+) -> Option<(usize, usize)> {
+    let answers = |k: usize| scene.vehicles[k].cav && involved & (1u64 << k) != 0;
     let n = scene.vehicles.len();
     for i in 0..n {
         if !st.active[i] {
@@ -356,7 +364,7 @@ pub fn first_violation(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &Sce
         let vi_ = &scene.vehicles[i];
         for &j in &index.neighbours[i] {
             let vj_ = &scene.vehicles[j];
-            if !st.active[j] || !(vi_.cav || vj_.cav) {
+            if !st.active[j] || !((vi_.cav && vj_.cav) || answers(i) || answers(j)) {
                 continue;
             }
             let half = 0.5 * (vi_.length + vj_.length);

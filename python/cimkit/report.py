@@ -192,9 +192,10 @@ def _criticality_table(runs: dict[str, dict[str, dict[str, Any]]], excluded: set
         ]
         lines.append(f"| {k} | " + " | ".join(cells) + " |")
     lines.append("")
+    missing = [k for k in ("Opt", "RL") if k not in runs]
     lines.append(
-        "Ours, with the paper's value in parentheses. Critical: TTC < 1.5 s, DRAC > 3.4 m/s², PET < 1 s; "
-        "the paper's cooperative rows appear once those planners are evaluated."
+        "Ours, with the paper's value in parentheses. Critical: TTC < 1.5 s, DRAC > 3.4 m/s², PET < 1 s"
+        + (f"; not evaluated here: {', '.join(missing)}." if missing else ".")
     )
     return "\n".join(lines)
 

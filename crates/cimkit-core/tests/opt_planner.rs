@@ -213,3 +213,24 @@ fn bad_environment_models_are_refused_naming_the_vehicle() {
     let hdv = scene.vehicles.iter().find(|v| v.id == 8).unwrap();
     assert_eq!(hdv.routes.count_ones(), 2, "N_to_E or N_to_W");
 }
+
+#[test]
+fn predictions_that_reuse_a_memo_are_exactly_those_without() {
+    let map = ulm_lehr();
+    let model = DriverModel::builtin();
+    let predictor = Predictor::new(&map, &model);
+    let sc = scene(
+        &map,
+        &[
+            ("N_to_E", -60.0, 8.0, true),
+            ("E_to_W", -55.0, 8.0, true),
+            ("W_to_E", -50.0, 8.0, true),
+            ("W_to_N", -72.0, 8.0, false),
+        ],
+    );
+    let cands = vec![vec![], vec![(1, 0)], vec![(2, 0)], vec![(1, 0), (2, 0)], vec![(0, 1)]];
+    let together = predictor.predict_many(&sc, &cands);
+    for (p, shared) in cands.iter().zip(&together) {
+        assert_eq!(&predictor.predict(&sc, p, false), shared, "{p:?}");
+    }
+}

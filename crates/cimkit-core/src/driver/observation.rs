@@ -5,10 +5,11 @@
 
 use std::f64::consts::{PI, TAU};
 
-use crate::sim::profile::RouteTable;
+use crate::sim::profile::{RouteTable, PROFILE_STEP};
 
 /// Where the relative lane heading is sampled, ahead (+) and behind (-) the vehicle [m].
 pub const HEADING_OFFSETS: [f64; 6] = [-10.0, -3.0, 3.0, 10.0, 30.0, 100.0];
+const _: () = assert!(PROFILE_STEP == 0.5, "heading offsets are whole multiples of the table step");
 /// Leaders and stop points beyond this distance are not seen (also: "none") [m].
 pub const LEAD_RANGE: f64 = 150.0;
 /// Distances to the stop line are clipped to [-STOP_BEHIND, LEAD_RANGE] [m].
@@ -37,9 +38,12 @@ pub fn acc_observation(table: &RouteTable, stop_line_s: f64, s: f64, v: f64, lea
     let here = table.index(s);
     let v_max = table.speed_limit[here];
     let psi = table.heading[here];
-    // Headings are in (-pi, pi], so one correction wraps a difference (no fmod per input).
+    // The offsets are whole table steps, so their samples are a shift of ours; headings are in
+    // (-pi, pi], so one correction wraps a difference (no fmod per input).
+    let last = table.heading.len() as i64 - 1;
     let dpsi = |d: f64| {
-        let x = table.heading[table.index(s + d)] - psi;
+        let k = (here as i64 + (d / PROFILE_STEP) as i64).clamp(0, last) as usize;
+        let x = table.heading[k] - psi;
         (if x > PI {
             x - TAU
         } else if x <= -PI {

@@ -3,7 +3,7 @@
 //! and judged; the most efficient valid one wins.
 
 use super::dependency::{check_prediction, check_structure, pair_zones, Rule};
-use crate::predict::{Prediction, Predictor, Scene, SceneIndex};
+use crate::predict::{Memo, Prediction, Predictor, Scene, SceneIndex};
 
 /// The paper's limit on candidates per cycle.
 pub const MAX_CANDIDATES: usize = 100;
@@ -85,6 +85,7 @@ pub fn judge_all(predictor: &Predictor<'_>, scene: &Scene, cands: Vec<Vec<Assign
     let rule =
         |r: Rule, (a, b): Assignment| format!("{} <{}, {}>", r.name(), scene.vehicles[a].id, scene.vehicles[b].id);
     let index = SceneIndex::new(predictor.map, scene);
+    let mut memo = Memo::default();
     cands
         .into_iter()
         .map(|p| {
@@ -96,7 +97,7 @@ pub fn judge_all(predictor: &Predictor<'_>, scene: &Scene, cands: Vec<Vec<Assign
                     prediction: None,
                 };
             }
-            let pred = predictor.predict_indexed(scene, &index, &p, false);
+            let pred = predictor.predict_indexed(scene, &index, &p, false, Some(&mut memo));
             let invalid = if let Some((t, i, j)) = pred.violation {
                 Some(format!("violation of {} and {} at +{t:.1} s", scene.vehicles[i].id, scene.vehicles[j].id))
             } else if !pred.is_valid() {

@@ -5,7 +5,7 @@ pub mod env;
 pub mod rollout;
 pub mod scene;
 
-pub use rollout::{Prediction, Predictor, Trajectories, HORIZON, STEP};
+pub use rollout::{Memo, Prediction, Predictor, Trajectories, HORIZON, STEP};
 pub use scene::{
     interact, wait_point, Assignments, GapPolicy, RouteSet, Scene, SceneIndex, SceneState, SceneVehicle, View,
 };

@@ -62,6 +62,28 @@ fn safety_bound(a: f64, v: f64, lead: Option<crate::driver::Lead>, accel_min: f6
     }
 }
 
+/// The accelerations of one prediction, by step and vehicle, with the state they came from.
+/// Candidates differ in a few vehicles; every other vehicle in the same state, with the same
+/// leader, gets the same acceleration, so a later prediction of the scene takes it from here
+/// instead of evaluating the network again (exact: the key is compared bit for bit).
+#[derive(Debug, Clone, Default)]
+pub struct Memo {
+    rows: Vec<MemoRow>,
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct MemoRow {
+    key: [u64; 4],
+    accel: f64,
+}
+
+impl MemoRow {
+    fn key(s: f64, v: f64, lead: Option<crate::driver::Lead>) -> [u64; 4] {
+        let (g, lv) = lead.map_or((f64::NAN, f64::NAN), |l| (l.gap, l.v));
+        [s.to_bits(), v.to_bits(), g.to_bits(), lv.to_bits()]
+    }
+}
+
 pub struct Predictor<'a> {
     pub map: &'a SimMap,
     pub model: &'a DriverModel,
@@ -81,16 +103,18 @@ impl<'a> Predictor<'a> {
     /// Predicts the scene under `assignments`; with `record`, keeps the trajectories (else it
     /// stops at the first violation, which makes the candidate invalid anyway).
     pub fn predict(&self, scene: &Scene, assignments: &Assignments, record: bool) -> Prediction {
-        self.predict_indexed(scene, &SceneIndex::new(self.map, scene), assignments, record)
+        self.predict_indexed(scene, &SceneIndex::new(self.map, scene), assignments, record, None)
     }
 
-    /// `predict` with the scene's index built once for many candidates.
+    /// `predict` with the scene's index built once for many candidates, and a memo of the
+    /// accelerations of an earlier prediction of the same scene (filled if empty).
     pub fn predict_indexed(
         &self,
         scene: &Scene,
         index: &SceneIndex,
         assignments: &Assignments,
         record: bool,
+        mut memo: Option<&mut Memo>,
     ) -> Prediction {
         let (map, n, steps, dt) = (self.map, scene.vehicles.len(), self.steps(), self.dt);
         let mut st = SceneState::new(map, scene);
@@ -120,6 +144,7 @@ impl<'a> Predictor<'a> {
         let mut views: Vec<View> = Vec::with_capacity(n);
         let mut accel = vec![0.0; n];
         let gap = GapPolicy::Model(&self.model.gap);
+        let filling = memo.as_ref().is_some_and(|m| m.rows.is_empty());
         for k in 0..=steps {
             let t = k as f64 * dt;
             for (q, (&(a, b), mark)) in assignments.iter().zip(&marks).enumerate() {
@@ -158,8 +183,21 @@ impl<'a> Predictor<'a> {
                 }
                 let veh = &scene.vehicles[i];
                 let table = &map.tables[veh.route];
-                let obs = acc_observation(table, map.map.route(veh.route).stop_line_s, st.s[i], st.v[i], views[i].lead);
-                accel[i] = safety_bound(self.model.accel(&obs), st.v[i], views[i].lead, self.model.accel_min);
+                let key = MemoRow::key(st.s[i], st.v[i], views[i].lead);
+                let known = match memo.as_deref() {
+                    Some(m) if !filling => m.rows.get(k * n + i).filter(|r| r.key == key).map(|r| r.accel),
+                    _ => None,
+                };
+                accel[i] = known.unwrap_or_else(|| {
+                    let stop_line = map.map.route(veh.route).stop_line_s;
+                    let obs = acc_observation(table, stop_line, st.s[i], st.v[i], views[i].lead);
+                    safety_bound(self.model.accel(&obs), st.v[i], views[i].lead, self.model.accel_min)
+                });
+                if filling {
+                    let m = memo.as_deref_mut().unwrap();
+                    m.rows.resize(k * n + i, MemoRow::default());
+                    m.rows.push(MemoRow { key, accel: accel[i] });
+                }
                 out.efficiency += st.v[i] / table.speed_limit[table.index(st.s[i])] * dt;
                 if views[i].held_by.is_some_and(|j| !scene.vehicles[j].cav) {
                     out.last_held_by_hdv[i] = t;
@@ -175,6 +213,7 @@ impl<'a> Predictor<'a> {
     /// One prediction per candidate list of assignments.
     pub fn predict_many(&self, scene: &Scene, candidates: &[Vec<(usize, usize)>]) -> Vec<Prediction> {
         let index = SceneIndex::new(self.map, scene);
-        candidates.iter().map(|p| self.predict_indexed(scene, &index, p, false)).collect()
+        let mut memo = Memo::default();
+        candidates.iter().map(|p| self.predict_indexed(scene, &index, p, false, Some(&mut memo))).collect()
     }
 }

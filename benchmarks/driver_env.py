@@ -25,7 +25,9 @@ def main() -> None:
             steps += 1
             active += int(o["mask"].sum())
         dt = time.perf_counter() - started
-        print(f"{worlds:3d} worlds x 8 slots: {active / dt / 1e6:.2f} M vehicle-steps/s ({steps / dt:.0f} calls/s)")
+        print(
+            f"{worlds:3d} worlds x 8 slots: {active / dt / 1e6:.2f} M vehicle-steps/s ({steps / dt:.0f} calls/s)"
+        )
 
 
 if __name__ == "__main__":

@@ -47,8 +47,17 @@ def write_network(m: Map, d: Path) -> Path:
     (d / "j.edg.xml").write_text("<edges>\n" + "\n".join(edges) + "\n</edges>\n")
     net = d / "j.net.xml"
     subprocess.run(
-        ["netconvert", "-n", str(d / "j.nod.xml"), "-e", str(d / "j.edg.xml"), "-o", str(net), "--no-warnings",
-         "--no-turnarounds"],
+        [
+            "netconvert",
+            "-n",
+            str(d / "j.nod.xml"),
+            "-e",
+            str(d / "j.edg.xml"),
+            "-o",
+            str(net),
+            "--no-warnings",
+            "--no-turnarounds",
+        ],
         check=True,
     )
     return net
@@ -61,15 +70,26 @@ def write_routes(m: Map, d: Path, load: str) -> Path:
     vtype = '<vType id="car" length="4.8" width="1.85" accel="1.4" decel="1.8" tau="1.3" minGap="2.0" carFollowModel="IDM"/>'
     if load == "8":
         # The paper's start: vehicles 65 m and 80 m before the junction at 8 m/s, on every arm.
-        picks = [("N_to_E", 0), ("N_to_W", 1), ("N_to_E", 2), ("E_to_W", 0), ("E_to_N", 1), ("E_to_W", 2),
-                 ("W_to_N", 0), ("W_to_E", 1)]
+        picks = [
+            ("N_to_E", 0),
+            ("N_to_W", 1),
+            ("N_to_E", 2),
+            ("E_to_W", 0),
+            ("E_to_N", 1),
+            ("E_to_W", 2),
+            ("W_to_N", 0),
+            ("W_to_E", 1),
+        ]
         body = [
             f'<vehicle id="v{k}" type="car" route="{r}" depart="0" '
             f'departPos="{-info[r]["s_min"] - 65 - 15 * slot:.1f}" departSpeed="8"/>'
             for k, (r, slot) in enumerate(picks)
         ]
     else:
-        body = [f'<flow id="f_{r}" type="car" route="{r}" begin="0" end="600" period="16" departSpeed="max"/>' for r in lanes]
+        body = [
+            f'<flow id="f_{r}" type="car" route="{r}" begin="0" end="600" period="16" departSpeed="max"/>'
+            for r in lanes
+        ]
     (d / "j.rou.xml").write_text("<routes>\n" + "\n".join([vtype, *routes, *body]) + "\n</routes>\n")
     return d / "j.rou.xml"
 
@@ -77,8 +97,21 @@ def write_routes(m: Map, d: Path, load: str) -> Path:
 def run(net: Path, routes: Path, steps: int) -> tuple[float, float, int]:
     import libsumo
 
-    libsumo.start(["sumo", "-n", str(net), "-r", str(routes), "--step-length", "0.05", "--no-step-log",
-                   "--no-warnings", "--collision.action", "none"])
+    libsumo.start(
+        [
+            "sumo",
+            "-n",
+            str(net),
+            "-r",
+            str(routes),
+            "--step-length",
+            "0.05",
+            "--no-step-log",
+            "--no-warnings",
+            "--collision.action",
+            "none",
+        ]
+    )
     vehicle_steps, started = 0, time.perf_counter()
     for _ in range(steps):
         libsumo.simulationStep()
@@ -98,8 +131,10 @@ def main() -> None:
         net = write_network(m, d)
         for load, steps in (("8", 200), ("flows", args.steps)):
             rate, vrate, mean = run(net, write_routes(m, d, load), steps)
-            print(f"SUMO {os.environ.get('SUMO_VERSION', '')} libsumo, load {load:>5}: {steps} steps, "
-                  f"mean {mean} vehicles: {rate:,.0f} steps/s, {vrate:,.0f} vehicle-steps/s")
+            print(
+                f"SUMO {os.environ.get('SUMO_VERSION', '')} libsumo, load {load:>5}: {steps} steps, "
+                f"mean {mean} vehicles: {rate:,.0f} steps/s, {vrate:,.0f} vehicle-steps/s"
+            )
 
 
 if __name__ == "__main__":

@@ -225,3 +225,22 @@ def test_a_vehicle_entering_later_appears_then_and_waits_for_a_free_start(ulm_le
     assert r.of(2)["t"][0] == pytest.approx(5.05)
     # Vehicle 1's start is still covered by vehicle 0 at 0.5 s: it enters once that is clear.
     assert r.of(1)["t"][0] > 0.5 and r.collisions == [] and r.outcome == "completed"
+
+
+class HoldThenWithdraw(HoldBack):
+    """Holds CAV 2 back until t = 12 s, then withdraws the maneuver at t = 3 s."""
+
+    name = "hold-then-withdraw"
+
+    def plan(self, em):
+        if em.t < 2.9:
+            return super().plan(em)
+        return [sim.Maneuver(2, 1, 1, ())] if 2 in em.id and em.t < 3.1 else []
+
+
+def test_a_maneuver_without_waypoints_withdraws_it(ulm_lehr):
+    sc = S.by_id("pilot-site")
+    base = entry_times(sim.simulate(sc, "full", ulm_lehr), ulm_lehr)[2]
+    held = entry_times(sim.simulate(sc, "full", ulm_lehr, planner=HoldBack()), ulm_lehr)[2]
+    freed = entry_times(sim.simulate(sc, "full", ulm_lehr, planner=HoldThenWithdraw()), ulm_lehr)[2]
+    assert freed < 12.0 <= held + 0.2 and abs(freed - base) < 1.0, (base, held, freed)

@@ -25,3 +25,12 @@ pub fn map_err(e: cimkit_core::MapError) -> PyErr {
 pub fn query_err(e: cimkit_core::QueryError) -> PyErr {
     QueryError::new_err(e.to_string())
 }
+
+/// Columns of one table passed as separate arrays must have one length; `what` names the table.
+pub fn same_length(what: &str, lengths: &[usize]) -> PyResult<usize> {
+    let n = lengths.first().copied().unwrap_or(0);
+    if lengths.iter().any(|&l| l != n) {
+        return Err(QueryError::new_err(format!("{what} arrays differ in length: {lengths:?}")));
+    }
+    Ok(n)
+}

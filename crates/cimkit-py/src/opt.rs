@@ -11,7 +11,7 @@ use cimkit_core::predict::env::{DriverEnv, EnvStep};
 use cimkit_core::predict::{Predictor, Scene, SceneVehicle};
 use cimkit_core::sim::maneuver::Maneuver;
 
-use crate::errors::{ModelError, QueryError};
+use crate::errors::{same_length, ModelError, QueryError};
 use crate::map::PyMap;
 
 #[pyclass(name = "DriverModel", module = "cimkit._core", frozen)]
@@ -109,10 +109,8 @@ fn em_vehicles(a: &EmArrays<'_>) -> PyResult<Vec<EmVehicle>> {
         a.is_cav.as_slice()?,
         a.route.as_slice()?,
     );
-    let n = id.len();
-    if [x, y, h, v, l].iter().any(|s| s.len() != n) || c.len() != n || r.len() != n {
-        return Err(QueryError::new_err("environment model arrays differ in length"));
-    }
+    let n =
+        same_length("environment model", &[id.len(), x.len(), y.len(), h.len(), v.len(), l.len(), c.len(), r.len()])?;
     Ok((0..n)
         .map(|i| EmVehicle {
             id: id[i],
@@ -205,10 +203,7 @@ fn predict_scene<'py>(
         scene.length.as_slice()?,
         scene.is_cav.as_slice()?,
     );
-    let n = id.len();
-    if [route.len(), s.len(), v.len(), l.len(), c.len()].iter().any(|&k| k != n) {
-        return Err(QueryError::new_err("scene arrays differ in length"));
-    }
+    let n = same_length("scene", &[id.len(), route.len(), s.len(), v.len(), l.len(), c.len()])?;
     if n > cimkit_core::predict::scene::MAX_VEHICLES {
         return Err(QueryError::new_err(format!("{n} vehicles: a scene holds up to 64")));
     }

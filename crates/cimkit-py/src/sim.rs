@@ -8,7 +8,7 @@ use pyo3::types::{PyDict, PyList};
 use cimkit_core::sim::maneuver::{Maneuver, Waypoint};
 use cimkit_core::sim::{EventKind, Outcome, SimConfig, VehicleKind, VehicleSpawn, World};
 
-use crate::errors::{CimkitError, QueryError};
+use crate::errors::{same_length, CimkitError, QueryError};
 use crate::map::PyMap;
 
 #[derive(FromPyObject)]
@@ -36,10 +36,7 @@ fn spawns(a: &SpawnArrays<'_>) -> PyResult<Vec<VehicleSpawn>> {
         a.is_cav.as_slice()?,
         a.t_spawn.as_slice()?,
     );
-    let n = id.len();
-    if [route.len(), s.len(), speed.len(), cav.len(), t.len()].iter().any(|&l| l != n) {
-        return Err(QueryError::new_err("spawn arrays differ in length"));
-    }
+    let n = same_length("spawn", &[id.len(), route.len(), s.len(), speed.len(), cav.len(), t.len()])?;
     Ok((0..n)
         .map(|i| VehicleSpawn {
             id: id[i],

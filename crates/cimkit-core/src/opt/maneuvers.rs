@@ -98,3 +98,60 @@ pub fn derive(map: &SimMap, scene: &Scene, p: &[Assignment], pred: &Prediction, 
     }
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::builtin::builtin_map;
+    use crate::predict::SceneVehicle;
+
+    fn setup(routes: &[&str]) -> (SimMap, Scene) {
+        let map = SimMap::new(builtin_map("ulm-lehr").unwrap());
+        let vehicles = routes
+            .iter()
+            .enumerate()
+            .map(|(k, id)| {
+                let r = map.map.routes.iter().position(|x| x.id == *id).unwrap();
+                SceneVehicle { id: 10 + k as u32, cav: true, route: r, routes: 1 << r, s: -40.0, v: 8.0, length: 4.6 }
+            })
+            .collect();
+        (map, Scene { t: 100.0, vehicles })
+    }
+
+    fn predicted(order: Vec<(f64, f64)>) -> Prediction {
+        Prediction { efficiency: 0.0, violation: None, order, last_held_by_hdv: vec![], trajectories: None }
+    }
+
+    #[test]
+    fn the_pilot_site_maneuver_waits_at_the_crossing_and_at_the_join() {
+        let (map, scene) = setup(&["E_to_W", "W_to_E", "N_to_E"]);
+        let out = derive(&map, &scene, &[(0, 2), (1, 2)], &predicted(vec![(5.0, 6.0), (7.0, 8.0)]), 15.0);
+        let nu3 = out.iter().find(|c| c.vehicle == 12).unwrap();
+        assert_eq!((nu3.preceding.clone(), nu3.following.clone()), (vec![10, 11], vec![]));
+        let [cross, join] = nu3.waypoints[..] else { panic!("{:?}", nu3.waypoints) };
+        // Crossing E->W: the zone's start on N->E (7.07 m) less the pad, not before nu_1 has left.
+        assert!((cross.s - 6.07).abs() < 0.05 && cross.t_min == 105.0 && cross.preceding == Some(10));
+        // Merging with W->E: nu_3 may follow nu_2 into the zone; it waits at the join (27.5 m).
+        assert!((join.s - 28.5).abs() < 0.05 && join.t_min == 107.0 && join.preceding == Some(11));
+        for (id, leave) in [(10, 105.0), (11, 107.0)] {
+            let c = out.iter().find(|c| c.vehicle == id).unwrap();
+            let [exit] = c.waypoints[..] else { panic!() };
+            assert_eq!((exit.following, exit.t_max), (Some(12), leave + EXIT_SLACK));
+        }
+    }
+
+    #[test]
+    fn three_constraints_share_two_waypoints_and_keep_every_vehicle() {
+        // W->N waits for N->E and E->N and goes before E->W.
+        let (map, scene) = setup(&["W_to_N", "N_to_E", "E_to_N", "E_to_W"]);
+        let p = [(1, 0), (2, 0), (0, 3)];
+        let out = derive(&map, &scene, &p, &predicted(vec![(4.0, 5.0), (6.0, 7.0), (8.0, 9.0)]), 15.0);
+        let c = out.iter().find(|c| c.vehicle == 10).unwrap();
+        assert_eq!(c.waypoints.len(), 2);
+        let pre: Vec<u32> = c.waypoints.iter().filter_map(|w| w.preceding).collect();
+        let fol: Vec<u32> = c.waypoints.iter().filter_map(|w| w.following).collect();
+        assert_eq!((pre.len(), fol), (2, vec![13]));
+        assert!(pre.contains(&11) && pre.contains(&12));
+        assert!(c.waypoints.iter().all(|w| w.t_min <= w.t_max));
+    }
+}

@@ -121,10 +121,6 @@ impl DriverEnv {
         Ok(env)
     }
 
-    pub fn observation_size() -> usize {
-        ACC_INPUTS.len()
-    }
-
     /// Puts a new vehicle into every empty slot of world `w` that has room (anywhere on the
     /// approach at the start, at the far end later).
     fn fill(&mut self, w: usize, initial: bool) {

@@ -141,3 +141,25 @@ class DriverEnv:
     def step(self, actions: FloatArray) -> dict[str, Any]: ...
     @property
     def slots(self) -> int: ...
+
+# The RL planner's environment (crates/cimkit-py/src/rl.rs).
+
+NODE_FEATURES: list[str]
+EDGE_FEATURES: list[str]
+REWARD_TERMS: list[str]
+
+class TrafficEnv:
+    def __init__(
+        self,
+        maps: list[Map],
+        worlds: int,
+        demand: tuple[float, float] = (200.0, 700.0),
+        cav_share: tuple[float, float] = (0.5, 1.0),
+        episode: float = 60.0,
+        action_period: float = 0.1,
+        seed: int = 0,
+    ) -> None: ...
+    def observe(self) -> list[dict[str, Any]]: ...
+    def step(self, actions: list[FloatArray]) -> list[dict[str, Any]]: ...
+    @property
+    def worlds(self) -> int: ...

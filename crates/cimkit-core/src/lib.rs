@@ -14,6 +14,7 @@ pub mod metrics;
 pub mod opt;
 pub mod predict;
 pub mod right_of_way;
+pub mod rl;
 pub mod route;
 pub mod sim;
 pub mod spec;

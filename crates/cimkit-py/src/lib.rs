@@ -7,6 +7,7 @@ mod errors;
 mod map;
 mod metrics;
 mod opt;
+mod rl;
 mod sim;
 
 #[pymodule]
@@ -17,5 +18,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sim::register(m)?;
     metrics::register(m)?;
     opt::register(m)?;
+    rl::register(m)?;
     Ok(())
 }

@@ -230,6 +230,20 @@ impl SceneIndex {
     }
 }
 
+/// The nearest vehicle ahead of i on its path, and the bumper gap to it [m].
+pub fn leader(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &SceneState, i: usize) -> Option<(usize, f64)> {
+    let (vs, si) = (&scene.vehicles, st.s[i]);
+    index.neighbours[i]
+        .iter()
+        .filter(|&&j| st.active[j] && index.shares(i, j))
+        .filter_map(|&j| {
+            on_path(map, scene, st, i, j)
+                .filter(|&sj| sj > si)
+                .map(|sj| (j, sj - si - 0.5 * (vs[i].length + vs[j].length)))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
 /// Where j is on i's path, if it is on one of i's lanes now.
 #[inline]
 fn on_path(map: &SimMap, scene: &Scene, st: &SceneState, i: usize, j: usize) -> Option<f64> {

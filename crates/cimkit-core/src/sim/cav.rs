@@ -45,6 +45,9 @@ pub struct CavState {
     pub plan: Plan,
     pub next_plan: f64,
     pub maneuver: Option<Maneuver>,
+    /// An acceleration commanded from outside (a learning agent) instead of the own planner
+    /// [m/s^2]; path tracking, dead time and the vehicle model still apply.
+    pub command: Option<f64>,
     profile: Vec<f64>,
     /// Curvature for steering feedforward, averaged over +-FEEDFORWARD_WINDOW.
     pub kappa_ff: Vec<f64>,
@@ -100,6 +103,7 @@ impl CavState {
             plan: Plan::default(),
             next_plan: 0.0,
             maneuver: None,
+            command: None,
             profile: table.speed_profile(1.0, p.lateral_accel, p.decel),
             kappa_ff: table.smoothed_curvature(FEEDFORWARD_WINDOW),
         }

@@ -255,6 +255,18 @@ impl World {
         OrientedBox::new(Vec2::new(v.x[i], v.y[i]), v.heading[i], v.length[i], v.width[i])
     }
 
+    /// Commands CAV `id`'s acceleration from now on (None: back to its own planner).
+    pub fn command(&mut self, id: u32, accel: Option<f64>) -> Result<(), String> {
+        let i = self.index_of(id).ok_or(format!("unknown vehicle {id}"))?;
+        match &mut self.models[i] {
+            Model::Cav(c) => {
+                c.command = accel;
+                Ok(())
+            }
+            Model::Hdv(_) => Err(format!("vehicle {id} is an HDV: only CAVs take commands")),
+        }
+    }
+
     pub fn index_of(&self, id: u32) -> Option<usize> {
         self.vehicles.id.iter().position(|&v| v == id)
     }
@@ -367,6 +379,10 @@ impl World {
                     let occluded = !self.map.major[route] && s + 0.5 * self.vehicles.length[i] < -VIEW_DISTANCE;
                     h.waited = if self.memory[i].waiting && v < 0.5 { h.waited + DT } else { h.waited };
                     accel[i] = h.accel(table, s, v, self.vehicles.length[i], occluded, &self.obstacles);
+                }
+                Model::Cav(c) if c.command.is_some() => {
+                    let a = c.command.unwrap();
+                    (accel[i], steer[i]) = control(&c.car, s, a, v, table, &c.kappa_ff, &cav_params);
                 }
                 Model::Cav(c) => {
                     if !c.replan(table, self.t, s, &self.obstacles, &cav_params) {

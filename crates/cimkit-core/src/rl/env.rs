@@ -1,0 +1,236 @@
+//! The multi-agent training environment of the RL planner over the simulator's world: continuous
+//! traffic (Poisson arrivals per approach at a demand drawn per episode, the first at t = 0), mixed traffic at a CAV
+//! share drawn per episode, HDVs driven by the simulator's HDV model, several junction layouts.
+//! One joint action: a longitudinal acceleration for every CAV (commanded to the CAV's vehicle
+//! model, which still tracks its path with dead time). Batched: many worlds per call.
+//!
+//! Reward per CAV and action step, by term (summed by the learner as it likes):
+//! - `speed`: v / v_max * dt, driving towards the limit;
+//! - `smoothness`: -0.01 (da/dt)^2 * dt;
+//! - `collision`: -COLLISION_PENALTY when a collision of the CAV starts;
+//! - `stop`: -STOP_PENALTY * dt while it stands with no leader within STOP_FREE_GAP (a needless stop).
+
+use std::sync::Arc;
+
+use super::graph::{scene_graph, SceneGraph};
+use crate::predict::scene::leader;
+use crate::predict::{Scene, SceneIndex, SceneState, SceneVehicle};
+use crate::sim::rng::Rng;
+use crate::sim::world::EventKind;
+use crate::sim::{SimConfig, SimMap, VehicleKind, VehicleSpawn, World, DT};
+
+pub const REWARD_TERMS: [&str; 4] = ["speed", "smoothness", "collision", "stop"];
+pub const COLLISION_PENALTY: f64 = 10.0;
+pub const STOP_PENALTY: f64 = 1.0;
+pub const STOP_FREE_GAP: f64 = 10.0;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrafficConfig {
+    /// Arrivals per approach [vehicles/h], drawn uniformly per episode.
+    pub demand: [f64; 2],
+    /// Share of CAVs, drawn uniformly per episode.
+    pub cav_share: [f64; 2],
+    /// Episode length [s] and the time between actions [s] (a multiple of the 50 ms step).
+    pub episode: f64,
+    pub action_period: f64,
+}
+
+impl Default for TrafficConfig {
+    fn default() -> Self {
+        Self { demand: [200.0, 700.0], cav_share: [0.5, 1.0], episode: 60.0, action_period: 0.1 }
+    }
+}
+
+/// One world's view after a step (or a reset).
+#[derive(Debug, Clone, Default)]
+pub struct WorldView {
+    pub graph: SceneGraph,
+    pub ids: Vec<u32>,
+    pub cav: Vec<bool>,
+    /// reward[term][k]: the term for vehicle reward_ids[k] (0 for HDVs). The same vehicles as
+    /// `ids`, except when the episode ended: then the rewards are the old episode's last and the
+    /// graph is the new episode's first.
+    pub reward: [Vec<f64>; 4],
+    pub reward_ids: Vec<u32>,
+    /// The episode ended with this step; the world starts over with new traffic.
+    pub done: bool,
+}
+
+struct EnvWorld {
+    world: World,
+    map: usize,
+    accel: Vec<(u32, f64)>,
+    episode: u64,
+}
+
+pub struct TrafficEnv {
+    maps: Vec<Arc<SimMap>>,
+    worlds: Vec<EnvWorld>,
+    pub config: TrafficConfig,
+    rng: Rng,
+}
+
+impl TrafficEnv {
+    pub fn new(maps: Vec<Arc<SimMap>>, worlds: usize, config: TrafficConfig, seed: u64) -> Result<Self, String> {
+        if maps.is_empty() || worlds == 0 {
+            return Err("need at least one map and one world".into());
+        }
+        let steps = config.action_period / DT;
+        if !(config.episode > 0.0 && steps >= 1.0 && (steps - steps.round()).abs() < 1e-9) {
+            return Err(format!("invalid traffic config {config:?}: the action period must be a multiple of {DT} s"));
+        }
+        if !(config.demand[0] >= 0.0
+            && config.demand[0] <= config.demand[1]
+            && config.cav_share[0] >= 0.0
+            && config.cav_share[1] <= 1.0)
+        {
+            return Err(format!("invalid traffic config {config:?}"));
+        }
+        let mut env = Self { maps, worlds: Vec::new(), config, rng: Rng::new(seed) };
+        for w in 0..worlds {
+            let world = env.episode(w % env.maps.len(), w as u64);
+            env.worlds.push(EnvWorld { world, map: w % env.maps.len(), accel: Vec::new(), episode: w as u64 });
+        }
+        Ok(env)
+    }
+
+    /// A new episode's world: arrivals drawn for its whole length.
+    fn episode(&mut self, map: usize, episode: u64) -> World {
+        let m = &self.maps[map];
+        let c = self.config;
+        let demand = self.rng.range(c.demand[0], c.demand[1]);
+        let share = self.rng.range(c.cav_share[0], c.cav_share[1]);
+        let mut spawns = Vec::new();
+        let mut approaches: Vec<usize> = m.map.routes.iter().map(|r| r.lanes[0]).collect();
+        approaches.sort_unstable();
+        approaches.dedup();
+        for lane in approaches {
+            let routes: Vec<usize> = (0..m.map.routes.len()).filter(|&r| m.map.routes[r].lanes[0] == lane).collect();
+            // The first arrival at t = 0, so that no episode starts (and ends) empty.
+            let mut t = 0.0;
+            while t < c.episode {
+                let r = routes[(self.rng.next_u64() % routes.len() as u64) as usize];
+                let kind = if self.rng.uniform() < share { VehicleKind::Cav } else { VehicleKind::Hdv };
+                let s = (m.map.routes[r].s_min + 5.0).max(-120.0);
+                spawns.push(VehicleSpawn { id: spawns.len() as u32, route: r, s, speed: 8.0, kind, t_spawn: t });
+                t += -(1.0 - self.rng.uniform()).ln() * 3600.0 / demand.max(1.0);
+            }
+        }
+        let config = SimConfig { seed: episode, t_max: c.episode + 1.0, record: false, ..SimConfig::default() };
+        World::new(m.clone(), config, spawns).expect("spawns are on the map")
+    }
+
+    pub fn worlds(&self) -> usize {
+        self.worlds.len()
+    }
+
+    /// The current views, without stepping (rewards zero).
+    pub fn observe(&self) -> Vec<WorldView> {
+        self.worlds.iter().map(|w| self.view(w, None)).collect()
+    }
+
+    /// Applies `actions[w]` (one acceleration per vehicle of world w's last view, HDVs ignored)
+    /// for one action period.
+    pub fn step(&mut self, actions: &[Vec<f64>]) -> Result<Vec<WorldView>, String> {
+        if actions.len() != self.worlds.len() {
+            return Err(format!("{} action lists for {} worlds", actions.len(), self.worlds.len()));
+        }
+        let substeps = (self.config.action_period / DT).round() as usize;
+        let mut out = Vec::with_capacity(actions.len());
+        for (w, acts) in actions.iter().enumerate() {
+            let ids = self.worlds[w].world.vehicles.id.clone();
+            if acts.len() != ids.len() {
+                return Err(format!("world {w}: {} actions for {} vehicles", acts.len(), ids.len()));
+            }
+            if let Some(k) = acts.iter().position(|a| !a.is_finite()) {
+                return Err(format!("world {w}: action {k} is not finite"));
+            }
+            let world = &mut self.worlds[w].world;
+            let mut before = Vec::new();
+            for (k, &id) in ids.iter().enumerate() {
+                if world.vehicles.kind[k] == VehicleKind::Cav {
+                    world.command(id, Some(acts[k].clamp(-6.0, 3.0)))?;
+                    before.push((id, world.vehicles.a[k]));
+                }
+            }
+            let events_before = world.events.len();
+            for _ in 0..substeps {
+                world.step();
+            }
+            let hit: Vec<u32> = world.events[events_before..]
+                .iter()
+                .filter_map(|e| match e.kind {
+                    EventKind::Collision { other } => Some([e.vehicle, other]),
+                    _ => None,
+                })
+                .flatten()
+                .collect();
+            let done = world.t >= self.config.episode - 1e-9 || world.outcome != crate::sim::Outcome::Running;
+            self.worlds[w].accel = before;
+            let mut view = self.view(&self.worlds[w], Some(&hit));
+            if done {
+                let (map, episode) = (self.worlds[w].map, self.worlds[w].episode + self.worlds.len() as u64);
+                self.worlds[w].world = self.episode(map, episode);
+                self.worlds[w].episode = episode;
+                let first = self.view(&self.worlds[w], None);
+                (view.graph, view.ids, view.cav, view.done) = (first.graph, first.ids, first.cav, true);
+            }
+            out.push(view);
+        }
+        Ok(out)
+    }
+
+    fn view(&self, w: &EnvWorld, hit: Option<&[u32]>) -> WorldView {
+        let map = &self.maps[w.map];
+        let (scene, accel) = scene_of(map, &w.world);
+        let index = SceneIndex::new(map, &scene);
+        let st = SceneState::new(map, &scene);
+        let graph = scene_graph(map, &scene, &index, &st, &accel);
+        let n = scene.vehicles.len();
+        let mut reward: [Vec<f64>; 4] = std::array::from_fn(|_| vec![0.0; n]);
+        if let Some(hit) = hit {
+            let dt = self.config.action_period;
+            for (k, v) in scene.vehicles.iter().enumerate() {
+                if !v.cav {
+                    continue;
+                }
+                let table = &map.tables[v.route];
+                reward[0][k] = st.v[k] / table.speed_limit[table.index(st.s[k])] * dt;
+                let a_before = w.accel.iter().find(|(id, _)| *id == v.id).map_or(accel[k], |x| x.1);
+                let jerk = (accel[k] - a_before) / dt;
+                reward[1][k] = -0.01 * jerk * jerk * dt;
+                reward[2][k] = if hit.contains(&v.id) { -COLLISION_PENALTY } else { 0.0 };
+                let free = leader(map, &scene, &index, &st, k).is_none_or(|(_, gap)| gap > STOP_FREE_GAP);
+                reward[3][k] = if st.v[k] < 0.5 && free { -STOP_PENALTY * dt } else { 0.0 };
+            }
+        }
+        let ids: Vec<u32> = scene.vehicles.iter().map(|v| v.id).collect();
+        WorldView {
+            graph,
+            reward_ids: ids.clone(),
+            ids,
+            cav: scene.vehicles.iter().map(|v| v.cav).collect(),
+            reward,
+            done: false,
+        }
+    }
+}
+
+/// The lane-based scene of a world, as an edge server would see it: CAVs on their routes, HDVs on
+/// every route of their approach until they have turned off it. Also each vehicle's acceleration.
+pub fn scene_of(map: &SimMap, world: &World) -> (Scene, Vec<f64>) {
+    let v = &world.vehicles;
+    let vehicles = (0..v.len())
+        .map(|i| {
+            let (r, cav) = (v.route[i], v.kind[i] == VehicleKind::Cav);
+            let on_approach = map.map.route(r).lane_slot(v.s[i]) == 0;
+            let routes = if cav || !on_approach {
+                1u64 << r
+            } else {
+                map.siblings[r].iter().fold(0u64, |m, &o| m | (1u64 << o))
+            };
+            SceneVehicle { id: v.id[i], cav, route: r, routes, s: v.s[i], v: v.v[i], length: v.length[i] }
+        })
+        .collect();
+    (Scene { t: world.t, vehicles }, v.a.clone())
+}

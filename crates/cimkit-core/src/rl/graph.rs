@@ -1,0 +1,121 @@
+//! The scene graph of the RL planner (the paper's section III-D.2): vertices are vehicles,
+//! directed edges of two types carry what one vehicle needs to know about another. Built from a
+//! lane-based scene, so the simulator's world and the planner's internal rollout share it.
+//!
+//! - `same_lane`: from a vehicle to the one right behind it on its path (leader to follower);
+//! - `crossing`: both ways between vehicles on paths that cross or merge, while neither has left
+//!   the zone. For an HDV whose route is unknown (still on its approach) there is an edge for
+//!   every route it may take that conflicts; once it has turned, only its route's remain.
+
+use crate::predict::scene::{leader, SceneIndex};
+use crate::predict::{Scene, SceneState};
+use crate::right_of_way::Turn;
+use crate::sim::SimMap;
+
+pub const NODE_FEATURES: [&str; 12] = [
+    "speed",
+    "accel",
+    "d_entry",
+    "d_exit",
+    "v_max",
+    "cav",
+    "route_known",
+    "turn_main",
+    "turn_straight",
+    "turn_left",
+    "turn_right",
+    "length",
+];
+pub const EDGE_FEATURES: [&str; 7] =
+    ["distance", "bearing_sin", "bearing_cos", "v_rel", "d_zone_target", "d_zone_source", "source_has_priority"];
+pub const SAME_LANE: u8 = 0;
+pub const CROSSING: u8 = 1;
+
+/// Feature scales: distances in 50 m, speeds in 10 m/s, accelerations in 3 m/s^2.
+const D: f64 = 50.0;
+const V: f64 = 10.0;
+const A: f64 = 3.0;
+
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SceneGraph {
+    pub x: Vec<[f32; NODE_FEATURES.len()]>,
+    /// Edge k goes from vehicle src[k] to dst[k] (indices into the scene's vehicles).
+    pub src: Vec<u32>,
+    pub dst: Vec<u32>,
+    pub edge_type: Vec<u8>,
+    pub edge_attr: Vec<[f32; EDGE_FEATURES.len()]>,
+}
+
+/// The graph of a scene in state `st`; `accel` gives each vehicle's current acceleration.
+pub fn scene_graph(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &SceneState, accel: &[f64]) -> SceneGraph {
+    let vs = &scene.vehicles;
+    let n = vs.len();
+    let mut g = SceneGraph::default();
+    let pose: Vec<(f64, f64, f64)> = (0..n).map(|i| map.tables[vs[i].route].pose(st.s[i])).collect();
+    for (i, v) in vs.iter().enumerate() {
+        let route = map.map.route(v.route);
+        let table = &map.tables[v.route];
+        let known = v.routes.count_ones() == 1;
+        let turn = |t: Turn| (known && route.turn == t) as u8 as f32;
+        g.x.push([
+            (st.v[i] / V) as f32,
+            (accel[i] / A) as f32,
+            (-st.s[i] / D) as f32,
+            ((route.exit_s - st.s[i]) / D) as f32,
+            (table.speed_limit[table.index(st.s[i])] / V) as f32,
+            v.cav as u8 as f32,
+            known as u8 as f32,
+            turn(Turn::FollowMainRoad),
+            turn(Turn::Straight),
+            turn(Turn::Left),
+            turn(Turn::Right),
+            (v.length / 5.0) as f32,
+        ]);
+    }
+    let bearing = |i: usize, j: usize| {
+        let ((xi, yi, hi), (xj, yj, _)) = (pose[i], pose[j]);
+        let a = (yj - yi).atan2(xj - xi) - hi;
+        ((xj - xi).hypot(yj - yi), a.sin(), a.cos())
+    };
+    let push = |g: &mut SceneGraph, src: usize, dst: usize, kind: u8, attr: [f64; 7]| {
+        g.src.push(src as u32);
+        g.dst.push(dst as u32);
+        g.edge_type.push(kind);
+        g.edge_attr.push(attr.map(|a| a as f32));
+    };
+    for i in 0..n {
+        if !st.active[i] {
+            continue;
+        }
+        if let Some((j, gap)) = leader(map, scene, index, st, i) {
+            let (_, sin, cos) = bearing(i, j);
+            push(&mut g, j, i, SAME_LANE, [gap / D, sin, cos, (st.v[j] - st.v[i]) / V, 0.0, 0.0, 1.0]);
+        }
+        for j in 0..n {
+            if j == i || !st.active[j] {
+                continue;
+            }
+            // One crossing edge j -> i per pair: the conflict that comes first for i.
+            let first = index
+                .conflicts(i, j)
+                .iter()
+                .filter(|pc| st.s[i] <= pc.zi[1] && st.s[j] <= pc.zj[1])
+                .min_by(|a, b| a.zi[0].total_cmp(&b.zi[0]));
+            if let Some(pc) = first {
+                let (d, sin, cos) = bearing(i, j);
+                let priority = if pc.i_yields { 1.0 } else { -1.0 };
+                let attr = [
+                    d / D,
+                    sin,
+                    cos,
+                    (st.v[j] - st.v[i]) / V,
+                    (pc.zi[0] - st.s[i]) / D,
+                    (pc.zj[0] - st.s[j]) / D,
+                    priority,
+                ];
+                push(&mut g, j, i, CROSSING, attr);
+            }
+        }
+    }
+    g
+}

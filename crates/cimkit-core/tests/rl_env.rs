@@ -1,0 +1,122 @@
+//! The RL planner's core pieces: the scene graph (edge types, unknown HDV routes, pruning) and
+//! the multi-agent traffic environment over the simulator's world.
+
+use std::sync::Arc;
+
+use cimkit_core::builtin::builtin_map;
+use cimkit_core::predict::{Scene, SceneIndex, SceneState, SceneVehicle};
+use cimkit_core::rl::{scene_graph, TrafficConfig, TrafficEnv, CROSSING, NODE_FEATURES, SAME_LANE};
+use cimkit_core::sim::{SimConfig, SimMap, VehicleKind, VehicleSpawn, World};
+
+fn ulm_lehr() -> Arc<SimMap> {
+    Arc::new(SimMap::new(builtin_map("ulm-lehr").unwrap()))
+}
+
+fn route(map: &SimMap, id: &str) -> usize {
+    map.map.routes.iter().position(|r| r.id == id).unwrap()
+}
+
+/// (source, target, type) of every edge, sorted, and the node features.
+type Edges = (Vec<(u32, u32, u8)>, Vec<[f32; 12]>);
+
+fn edges(map: &SimMap, vs: Vec<SceneVehicle>) -> Edges {
+    let scene = Scene { t: 0.0, vehicles: vs };
+    let (index, st) = (SceneIndex::new(map, &scene), SceneState::new(map, &scene));
+    let g = scene_graph(map, &scene, &index, &st, &vec![0.0; scene.vehicles.len()]);
+    let mut e: Vec<(u32, u32, u8)> = (0..g.src.len()).map(|k| (g.src[k], g.dst[k], g.edge_type[k])).collect();
+    e.sort_unstable();
+    (e, g.x)
+}
+
+fn veh(map: &SimMap, id: u32, r: &str, s: f64, cav: bool) -> SceneVehicle {
+    let r = route(map, r);
+    SceneVehicle { id, cav, route: r, routes: 1 << r, s, v: 8.0, length: 4.6 }
+}
+
+#[test]
+fn crossing_and_same_lane_edges_follow_the_map() {
+    let map = ulm_lehr();
+    // 0 E->W, 1 W->E, 2 N->E, 3 N->E behind 2.
+    let vs = vec![
+        veh(&map, 0, "E_to_W", -40.0, true),
+        veh(&map, 1, "W_to_E", -40.0, true),
+        veh(&map, 2, "N_to_E", -40.0, true),
+        veh(&map, 3, "N_to_E", -60.0, true),
+    ];
+    let (e, x) = edges(&map, vs);
+    let has = |a: u32, b: u32, t: u8| e.contains(&(a, b, t));
+    assert!(has(2, 3, SAME_LANE) && !has(3, 2, SAME_LANE), "leader to follower: {e:?}");
+    for (a, b) in [(0, 2), (2, 0), (1, 2), (2, 1), (0, 3), (3, 0), (1, 3), (3, 1)] {
+        assert!(has(a, b, CROSSING), "{a} -> {b} crossing: {e:?}");
+    }
+    assert!(!has(0, 1, CROSSING) && !has(1, 0, CROSSING), "E->W and W->E never meet");
+    assert_eq!(x.len(), 4);
+    assert_eq!(x[0][NODE_FEATURES.iter().position(|&f| f == "turn_left").unwrap()], 1.0);
+}
+
+#[test]
+fn an_hdv_of_unknown_route_is_linked_to_every_potential_conflict_until_it_turns() {
+    let map = ulm_lehr();
+    let (ne, nw) = (route(&map, "N_to_E"), route(&map, "N_to_W"));
+    let mut hdv = veh(&map, 9, "N_to_E", -30.0, false);
+    hdv.routes = (1 << ne) | (1 << nw);
+    // E->W meets N->E (crossing) and N->W (merge); W->E meets only N->E.
+    let others = |m: &SimMap| vec![veh(m, 0, "E_to_W", -40.0, true), veh(m, 1, "W_to_E", -40.0, true)];
+    let (e, x) = edges(&map, [others(&map), vec![hdv.clone()]].concat());
+    assert!(e.contains(&(2, 0, CROSSING)) && e.contains(&(2, 1, CROSSING)), "{e:?}");
+    assert_eq!(x[2][NODE_FEATURES.iter().position(|&f| f == "route_known").unwrap()], 0.0);
+    // Turned right onto N->W, past the W->E conflict's reach: the W->E edge is gone.
+    let mut turned = hdv;
+    (turned.route, turned.routes, turned.s) = (nw, 1 << nw, 5.0);
+    let (e, _) = edges(&map, [others(&map), vec![turned]].concat());
+    assert!(e.contains(&(2, 0, CROSSING)) && !e.iter().any(|&(a, b, _)| (a, b) == (2, 1) || (a, b) == (1, 2)), "{e:?}");
+}
+
+#[test]
+fn only_cavs_take_commands_and_a_commanded_cav_obeys() {
+    let map = ulm_lehr();
+    let spawn =
+        |id, r: &str, kind| VehicleSpawn { id, route: route(&map, r), s: -60.0, speed: 8.0, kind, t_spawn: 0.0 };
+    let mut w = World::new(
+        map.clone(),
+        SimConfig { record: false, ..SimConfig::default() },
+        vec![spawn(0, "N_to_E", VehicleKind::Cav), spawn(1, "E_to_N", VehicleKind::Hdv)],
+    )
+    .unwrap();
+    w.step();
+    assert!(w.command(1, Some(1.0)).unwrap_err().contains("HDV"));
+    assert!(w.command(7, Some(1.0)).unwrap_err().contains("unknown vehicle 7"));
+    w.command(0, Some(-3.0)).unwrap();
+    for _ in 0..40 {
+        w.step();
+    }
+    let v = w.vehicles.v[w.index_of(0).unwrap()];
+    assert!(v < 3.5, "braking at 3 m/s^2 for 2 s from 8 m/s (with dead time): {v}");
+}
+
+#[test]
+fn the_traffic_environment_steps_worlds_and_starts_them_over() {
+    let map = ulm_lehr();
+    let config = TrafficConfig { episode: 3.0, ..TrafficConfig::default() };
+    let mut env = TrafficEnv::new(vec![map.clone()], 3, config, 5).unwrap();
+    let mut views = env.observe();
+    assert!(views.iter().all(|v| !v.ids.is_empty()), "every episode starts with traffic");
+    let mut done = 0;
+    for _ in 0..40 {
+        let acts: Vec<Vec<f64>> = views.iter().map(|v| vec![1.0; v.ids.len()]).collect();
+        views = env.step(&acts).unwrap();
+        done += views.iter().filter(|v| v.done).count();
+        for v in &views {
+            assert!(v.reward.iter().all(|r| r.len() == v.reward_ids.len()));
+            assert!(v.done || v.reward_ids == v.ids);
+            assert!(v.reward[0].iter().all(|&r| r >= 0.0));
+        }
+    }
+    assert_eq!(done, 3, "each world's 3 s episode ended once in 4 s");
+    assert!(env.step(&[vec![0.0], vec![], vec![]]).unwrap_err().contains("actions for"));
+    let bad: Vec<Vec<f64>> = views.iter().map(|v| vec![f64::NAN; v.ids.len()]).collect();
+    if !views[0].ids.is_empty() {
+        assert!(env.step(&bad).unwrap_err().contains("not finite"));
+    }
+    assert!(TrafficEnv::new(vec![map], 1, TrafficConfig { action_period: 0.07, ..config }, 0).is_err());
+}

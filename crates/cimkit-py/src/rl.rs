@@ -1,0 +1,99 @@
+//! Binding of the RL planner's core pieces: the batched multi-agent traffic environment, whose
+//! observations are scene graphs as arrays for PyTorch Geometric.
+
+use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use cimkit_core::rl::{SceneGraph, TrafficConfig, TrafficEnv, WorldView, EDGE_FEATURES, NODE_FEATURES, REWARD_TERMS};
+
+use crate::errors::QueryError;
+use crate::map::PyMap;
+
+/// A scene graph as PyG arrays: x (n x 12), edge_index (2 x E), edge_type (E), edge_attr (E x 7).
+pub fn graph_dict<'py>(py: Python<'py>, g: &SceneGraph, d: &Bound<'py, PyDict>) -> PyResult<()> {
+    let x: Vec<f32> = g.x.iter().flatten().copied().collect();
+    d.set_item("x", x.into_pyarray(py).reshape([g.x.len(), NODE_FEATURES.len()])?)?;
+    let ei: Vec<i64> = g.src.iter().chain(&g.dst).map(|&k| k as i64).collect();
+    d.set_item("edge_index", ei.into_pyarray(py).reshape([2, g.src.len()])?)?;
+    d.set_item("edge_type", g.edge_type.iter().map(|&t| t as i64).collect::<Vec<_>>().into_pyarray(py))?;
+    let ea: Vec<f32> = g.edge_attr.iter().flatten().copied().collect();
+    d.set_item("edge_attr", ea.into_pyarray(py).reshape([g.edge_attr.len(), EDGE_FEATURES.len()])?)?;
+    Ok(())
+}
+
+fn view_dict<'py>(py: Python<'py>, v: WorldView) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    graph_dict(py, &v.graph, &d)?;
+    d.set_item("ids", v.ids.into_pyarray(py))?;
+    d.set_item("is_cav", v.cav.into_pyarray(py))?;
+    let r = PyDict::new(py);
+    for (name, values) in REWARD_TERMS.iter().zip(v.reward) {
+        r.set_item(name, values.into_pyarray(py))?;
+    }
+    d.set_item("reward", r)?;
+    d.set_item("reward_ids", v.reward_ids.into_pyarray(py))?;
+    d.set_item("done", v.done)?;
+    Ok(d)
+}
+
+#[pyclass(name = "TrafficEnv", module = "cimkit._core")]
+pub struct PyTrafficEnv {
+    inner: TrafficEnv,
+}
+
+#[pymethods]
+impl PyTrafficEnv {
+    #[new]
+    #[pyo3(signature = (maps, worlds, demand=(200.0, 700.0), cav_share=(0.5, 1.0), episode=60.0, action_period=0.1, seed=0))]
+    fn new(
+        maps: Vec<PyRef<'_, PyMap>>,
+        worlds: usize,
+        demand: (f64, f64),
+        cav_share: (f64, f64),
+        episode: f64,
+        action_period: f64,
+        seed: u64,
+    ) -> PyResult<Self> {
+        let config = TrafficConfig {
+            demand: [demand.0, demand.1],
+            cav_share: [cav_share.0, cav_share.1],
+            episode,
+            action_period,
+        };
+        TrafficEnv::new(maps.iter().map(|m| m.sim_map()).collect(), worlds, config, seed)
+            .map(|inner| Self { inner })
+            .map_err(QueryError::new_err)
+    }
+
+    /// Each world's scene graph now (rewards zero).
+    fn observe<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        self.inner.observe().into_iter().map(|v| view_dict(py, v)).collect()
+    }
+
+    /// One action period: per world an array with an acceleration for each vehicle of its last
+    /// view (entries of HDVs are ignored). Worlds whose episode ended start over (done).
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        actions: Vec<PyReadonlyArray1<'py, f64>>,
+    ) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let acts: Vec<Vec<f64>> =
+            actions.iter().map(|a| a.as_slice().map(<[f64]>::to_vec)).collect::<Result<_, _>>()?;
+        let out = py.allow_threads(|| self.inner.step(&acts)).map_err(QueryError::new_err)?;
+        out.into_iter().map(|v| view_dict(py, v)).collect()
+    }
+
+    #[getter]
+    fn worlds(&self) -> usize {
+        self.inner.worlds()
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyTrafficEnv>()?;
+    m.add("NODE_FEATURES", NODE_FEATURES.to_vec())?;
+    m.add("EDGE_FEATURES", EDGE_FEATURES.to_vec())?;
+    m.add("REWARD_TERMS", REWARD_TERMS.to_vec())?;
+    Ok(())
+}

@@ -1,0 +1,12 @@
+"""The RL-based planner's environment (the paper's section III-D): a batched multi-agent traffic
+environment over the simulator's world whose observations are scene graphs, with a
+Gymnasium-style vector API (`TrafficVecEnv`), a single-world Gymnasium environment
+(`TrafficGymEnv`) and a PettingZoo parallel environment (`TrafficParallelEnv`), so that others
+can train their own agents on it (`pip install 'cimkit[rl]'`)."""
+
+from cimkit import _core
+
+NODE_FEATURES: list[str] = list(_core.NODE_FEATURES)
+EDGE_FEATURES: list[str] = list(_core.EDGE_FEATURES)
+REWARD_TERMS: list[str] = list(_core.REWARD_TERMS)
+EDGE_TYPES = {"same_lane": 0, "crossing": 1}

@@ -1,0 +1,69 @@
+"""The RL planner's environment as others would use it: the batched vector API, Gymnasium's and
+PettingZoo's own API checks, and graphs ready for PyTorch Geometric."""
+
+import numpy as np
+import pytest
+
+from cimkit import rl
+from cimkit.rl import env as E
+
+gymnasium = pytest.importorskip("gymnasium")
+pettingzoo = pytest.importorskip("pettingzoo")
+
+
+def test_the_vector_env_gives_graphs_and_rewards_by_term(ulm_lehr):
+    env = E.TrafficVecEnv([ulm_lehr], worlds=3, episode=4.0, seed=2)
+    obs, _ = env.reset()
+    assert len(obs) == 3
+    ended = 0
+    for _ in range(45):
+        acts = [np.where(o["is_cav"], 0.5, 0.0) for o in obs]
+        obs, rewards, terminated, truncated, _ = env.step(acts)
+        ended += int(truncated.sum())
+        assert set(rewards) == set(rl.REWARD_TERMS)
+        for w, o in enumerate(obs):
+            n = len(o["ids"])
+            assert o["x"].shape == (n, len(rl.NODE_FEATURES)) and o["x"].dtype == np.float32
+            assert o["edge_index"].shape[0] == 2 and o["edge_index"].shape[1] == len(o["edge_type"])
+            assert o["edge_attr"].shape == (len(o["edge_type"]), len(rl.EDGE_FEATURES))
+            assert (o["edge_index"] < n).all() and set(o["edge_type"]) <= {0, 1}
+            assert len(rewards["speed"][w]) == len(o["reward_ids"]) == len(terminated[w])
+            hdv = ~np.isin(o["reward_ids"], o["ids"][o["is_cav"]]) if not truncated[w] else None
+            if hdv is not None:
+                assert all((rewards[k][w][hdv] == 0).all() for k in rl.REWARD_TERMS)
+    assert ended == 3, "every 4 s episode ended once in 4.5 s and started over"
+    with pytest.raises(E.CimkitError, match="2 action lists for 3 worlds"):
+        env.step([np.zeros(1)] * 2)
+
+
+def test_pettingzoo_parallel_api():
+    from pettingzoo.test import parallel_api_test
+
+    parallel_api_test(E.make_parallel_env(episode=5.0, seed=3), num_cycles=150)
+
+
+def test_gymnasium_env_checker():
+    from gymnasium.utils.env_checker import check_env
+
+    check_env(E.make_gym_env(episode=5.0).unwrapped, skip_render_check=True)
+
+
+def test_graphs_load_into_pytorch_geometric(ulm_lehr):
+    pyg = pytest.importorskip("torch_geometric")
+    import torch
+
+    env = E.TrafficVecEnv([ulm_lehr], worlds=2, seed=1)
+    obs, _ = env.reset()
+    batch = pyg.data.Batch.from_data_list(
+        [
+            pyg.data.Data(
+                x=torch.from_numpy(o["x"]),
+                edge_index=torch.from_numpy(o["edge_index"]),
+                edge_type=torch.from_numpy(o["edge_type"]),
+                edge_attr=torch.from_numpy(o["edge_attr"]),
+            )
+            for o in obs
+        ]
+    )
+    conv = pyg.nn.RGCNConv(len(rl.NODE_FEATURES), 8, num_relations=2)
+    assert conv(batch.x, batch.edge_index, batch.edge_type).shape == (batch.num_nodes, 8)

@@ -195,6 +195,18 @@ def _train_driver_model(args: argparse.Namespace) -> None:
     print(f"wrote {args.output}/driver-model.json ({report['seconds']:.0f} s)")
 
 
+def _train_rl(args: argparse.Namespace) -> None:
+    from cimkit.rl.training import TD3Config, train_rl
+
+    cfg = TD3Config.quick() if args.quick else TD3Config()
+    overrides = {"steps": args.steps, "worlds": args.worlds, "seed": args.seed}
+    cfg = replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+    report = train_rl(args.output, cfg, resume=args.resume)
+    print(
+        f"wrote {args.output}/policy.pt after {report['step']} steps ({report['updates']} updates this run)"
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cimkit", description="Cooperative intersection management toolkit")
     p.add_argument("--version", action="version", version=f"cimkit {__version__}")
@@ -296,6 +308,16 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--ind-map", help="cimkit map file of the recorded junction")
     dm.add_argument("--ind-offset", default="0,0", help="X,Y added to inD coordinates to reach the map's")
     dm.set_defaults(func=_train_driver_model)
+    rl = tsub.add_parser(
+        "rl", help="the RL planner's policy: TD3 on the scene graph (checkpoints, resumable)"
+    )
+    rl.add_argument("-o", "--output", type=Path, default=Path("runs/rl"), help="folder to write")
+    rl.add_argument("--quick", action="store_true", help="a short run, to check a setup")
+    rl.add_argument("--steps", type=int, help="environment steps of 0.1 s (all worlds at once)")
+    rl.add_argument("--worlds", type=int, help="worlds stepped together")
+    rl.add_argument("--seed", type=int)
+    rl.add_argument("--resume", action="store_true", help="continue from OUTPUT/checkpoint.pt")
+    rl.set_defaults(func=_train_rl)
 
     rp = sub.add_parser(
         "report", help="write the report (figures 5/6 panels, tables II/III) of an evaluation"

@@ -84,6 +84,11 @@ class EnvironmentModel:
     route: npt.NDArray[np.int64]
     s: npt.NDArray[np.float64]
 
+    def arrays(self) -> dict[str, npt.NDArray[Any]]:
+        """The fields the core's planners take (route as int64, -1 for HDVs)."""
+        fields = ("id", "x", "y", "heading", "speed", "length", "is_cav")
+        return {k: getattr(self, k) for k in fields} | {"route": np.ascontiguousarray(self.route, np.int64)}
+
     @classmethod
     def from_snapshot(cls, snap: dict[str, Any]) -> EnvironmentModel:
         route = np.where(snap["is_cav"], snap["route"].astype(np.int64), -1)
@@ -112,9 +117,15 @@ def _opt(map_: Map) -> Planner:
     return OptPlanner(map_)
 
 
-PLANNERS: dict[str, Callable[[Map], Planner] | None] = {"none": None, "opt": _opt}
+def _rl(map_: Map) -> Planner:
+    from cimkit.planners.rl import RlPlanner
+
+    return RlPlanner(map_)
+
+
+PLANNERS: dict[str, Callable[[Map], Planner] | None] = {"none": None, "opt": _opt, "rl": _rl}
 """Planner factories by name; `none` means non-cooperative (NC) CAVs, `opt` the
-optimization-based planner (`cimkit.planners.opt`)."""
+optimization-based planner (`cimkit.planners.opt`), `rl` the RL-based one (`cimkit.planners.rl`)."""
 
 
 @dataclass

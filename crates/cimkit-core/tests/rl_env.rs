@@ -109,7 +109,6 @@ fn the_traffic_environment_steps_worlds_and_starts_them_over() {
         for v in &views {
             assert!(v.reward.iter().all(|r| r.len() == v.reward_ids.len()));
             assert!(v.done || v.reward_ids == v.ids);
-            assert!(v.reward[0].iter().all(|&r| r >= 0.0));
         }
     }
     assert_eq!(done, 3, "each world's 3 s episode ended once in 4 s");
@@ -119,4 +118,37 @@ fn the_traffic_environment_steps_worlds_and_starts_them_over() {
         assert!(env.step(&bad).unwrap_err().contains("not finite"));
     }
     assert!(TrafficEnv::new(vec![map], 1, TrafficConfig { action_period: 0.07, ..config }, 0).is_err());
+}
+
+#[test]
+fn the_rl_planner_turns_a_rollout_into_maneuvers() {
+    use cimkit_core::driver::DriverModel;
+    use cimkit_core::opt::EmVehicle;
+    use cimkit_core::rl::planner::RlPlanner;
+
+    let map = ulm_lehr();
+    let mut planner = RlPlanner::new(map.clone(), DriverModel::builtin());
+    assert!(planner.step(&[0.0]).unwrap_err().to_string().contains("call begin first"));
+    // nu_2 (W->E, minor) goes at 2 m/s^2 while nu_3 (N->E) brakes: nu_2 is through the merge first.
+    let em: Vec<EmVehicle> = [("W_to_E", 1u32, -30.0), ("N_to_E", 2, -30.0), ("E_to_N", 7, -40.0)]
+        .iter()
+        .map(|&(r, id, s)| {
+            let r = route(&map, r);
+            let (x, y, heading) = map.tables[r].pose(s);
+            EmVehicle { id, x, y, heading, speed: 8.0, length: 4.6, cav: id != 7, route: (id != 7).then_some(r) }
+        })
+        .collect();
+    planner.begin(&em, 10.0).unwrap();
+    let (g, cav) = planner.graph().unwrap();
+    assert_eq!((g.x.len(), cav), (3, vec![true, true, false]));
+    assert!(planner.step(&[1.0]).unwrap_err().to_string().contains("need 3 finite accelerations"));
+    for k in 0..120 {
+        planner.step(&[2.0, if k < 25 { -2.0 } else { 1.0 }, 0.0]).unwrap();
+    }
+    let ms = planner.finish().unwrap();
+    let nu3 = ms.iter().find(|m| m.vehicle == 2).expect("nu_3 waits for nu_2");
+    assert_eq!(nu3.preceding().collect::<Vec<_>>(), vec![1]);
+    let nu2 = ms.iter().find(|m| m.vehicle == 1).unwrap();
+    assert_eq!(nu2.following().collect::<Vec<_>>(), vec![2]);
+    assert!(ms.iter().all(|m| m.vehicle != 7 && m.following().all(|f| f != 7)), "never over the HDV");
 }

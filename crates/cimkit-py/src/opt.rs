@@ -66,13 +66,13 @@ fn rows<const N: usize>(a: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<[f32; N]>
     Ok(view.rows().into_iter().map(|r| std::array::from_fn(|k| r[k])).collect())
 }
 
-fn model_or_builtin(model: Option<&PyDriverModel>) -> DriverModel {
+pub fn model_or_builtin(model: Option<&PyDriverModel>) -> DriverModel {
     model.map_or_else(DriverModel::builtin, |m| m.inner.clone())
 }
 
-type WaypointTuple = (f64, f64, f64, Option<u32>, Option<u32>);
+pub type WaypointTuple = (f64, f64, f64, Option<u32>, Option<u32>);
 
-fn maneuver_tuple(m: Maneuver) -> (u32, u32, u32, Vec<WaypointTuple>) {
+pub fn maneuver_tuple(m: Maneuver) -> (u32, u32, u32, Vec<WaypointTuple>) {
     let wps = m.waypoints.iter().map(|w| (w.s, w.t_min, w.t_max, w.preceding, w.following)).collect();
     (m.vehicle, m.maneuver_id, m.update_id, wps)
 }
@@ -98,7 +98,7 @@ pub struct EmArrays<'py> {
     route: PyReadonlyArray1<'py, i64>,
 }
 
-fn em_vehicles(a: &EmArrays<'_>) -> PyResult<Vec<EmVehicle>> {
+pub fn em_vehicles(a: &EmArrays<'_>) -> PyResult<Vec<EmVehicle>> {
     let (id, x, y, h, v, l, c, r) = (
         a.id.as_slice()?,
         a.x.as_slice()?,

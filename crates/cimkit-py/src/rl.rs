@@ -5,10 +5,12 @@ use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use cimkit_core::rl::planner::RlPlanner;
 use cimkit_core::rl::{SceneGraph, TrafficConfig, TrafficEnv, WorldView, EDGE_FEATURES, NODE_FEATURES, REWARD_TERMS};
 
 use crate::errors::QueryError;
 use crate::map::PyMap;
+use crate::opt::{em_vehicles, maneuver_tuple, model_or_builtin, EmArrays, PyDriverModel, WaypointTuple};
 
 /// A scene graph as PyG arrays: x (n x 12), edge_index (2 x E), edge_type (E), edge_attr (E x 7).
 pub fn graph_dict<'py>(py: Python<'py>, g: &SceneGraph, d: &Bound<'py, PyDict>) -> PyResult<()> {
@@ -90,8 +92,52 @@ impl PyTrafficEnv {
     }
 }
 
+/// The RL planner's rollout: `begin` from an environment model, then `graph` / `step` with the
+/// policy's accelerations, then `finish` for the maneuvers.
+#[pyclass(name = "RlPlanner", module = "cimkit._core")]
+pub struct PyRlPlanner {
+    inner: RlPlanner,
+}
+
+fn plan_err(e: cimkit_core::opt::PlanError) -> PyErr {
+    QueryError::new_err(e.to_string())
+}
+
+#[pymethods]
+impl PyRlPlanner {
+    #[new]
+    #[pyo3(signature = (map, model=None))]
+    fn new(map: &PyMap, model: Option<&PyDriverModel>) -> Self {
+        Self { inner: RlPlanner::new(map.sim_map(), model_or_builtin(model)) }
+    }
+
+    fn begin(&mut self, em: EmArrays<'_>, t: f64) -> PyResult<()> {
+        let vehicles = em_vehicles(&em)?;
+        self.inner.begin(&vehicles, t).map_err(plan_err)
+    }
+
+    /// The scene graph now (PyG arrays) and `is_cav`: the vertices the policy drives.
+    fn graph<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let (g, cav) = self.inner.graph().map_err(plan_err)?;
+        let d = PyDict::new(py);
+        graph_dict(py, &g, &d)?;
+        d.set_item("is_cav", cav.into_pyarray(py))?;
+        Ok(d)
+    }
+
+    fn step(&mut self, accel: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+        self.inner.step(accel.as_slice()?).map_err(plan_err)
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn finish(&mut self) -> PyResult<Vec<(u32, u32, u32, Vec<WaypointTuple>)>> {
+        Ok(self.inner.finish().map_err(plan_err)?.into_iter().map(maneuver_tuple).collect())
+    }
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyTrafficEnv>()?;
+    m.add_class::<PyRlPlanner>()?;
     m.add("NODE_FEATURES", NODE_FEATURES.to_vec())?;
     m.add("EDGE_FEATURES", EDGE_FEATURES.to_vec())?;
     m.add("REWARD_TERMS", REWARD_TERMS.to_vec())?;

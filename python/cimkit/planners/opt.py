@@ -7,8 +7,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from cimkit import _core
 from cimkit.map import Map
 from cimkit.simulation import EnvironmentModel, Maneuver, Waypoint
@@ -36,17 +34,7 @@ class OptPlanner:
         """What each cycle did: candidates, valid ones, the chosen assignments (ids)."""
 
     def plan(self, em: EnvironmentModel) -> list[Maneuver]:
-        arrays = {
-            "id": em.id,
-            "x": em.x,
-            "y": em.y,
-            "heading": em.heading,
-            "speed": em.speed,
-            "length": em.length,
-            "is_cav": em.is_cav,
-            "route": np.ascontiguousarray(em.route, dtype=np.int64),
-        }
-        out = self._core.plan(arrays, em.t)
+        out = self._core.plan(em.arrays(), em.t)
         cycle = self._core.last_cycle
         self.cycles.append(
             {k: cycle[k] for k in ("t", "vehicles", "candidates", "valid", "chosen", "efficiency")}

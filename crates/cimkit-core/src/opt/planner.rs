@@ -77,8 +77,7 @@ pub struct OptPlanner {
     model: DriverModel,
     pub config: OptConfig,
     previous: Vec<(u32, u32)>,
-    issued: HashMap<u32, Issued>,
-    next_maneuver: u32,
+    issuer: Issuer,
     pub last: CycleReport,
 }
 
@@ -90,73 +89,17 @@ impl OptPlanner {
         if config.max_candidates == 0 || !(config.dt > 0.0 && config.horizon >= config.dt) {
             return Err(PlanError(format!("invalid planner config {config:?}")));
         }
-        Ok(Self {
-            map,
-            model,
-            config,
-            previous: Vec::new(),
-            issued: HashMap::new(),
-            next_maneuver: 1,
-            last: CycleReport::default(),
-        })
+        Ok(Self { map, model, config, previous: Vec::new(), issuer: Issuer::default(), last: CycleReport::default() })
     }
 
-    /// Places the environment model's vehicles on the map: CAVs on their route, HDVs on every
-    /// route whose lane they are on (all routes of their approach until they turn). Vehicles on
-    /// no lane, or past where their route leaves the junction area, take no part.
+    /// The environment model placed on the map (see `associate`).
     pub fn scene_from(&self, em: &[EmVehicle], t: f64) -> Result<Scene, PlanError> {
-        let map = &self.map;
-        let n_routes = map.map.routes.len();
-        let mut vehicles = Vec::new();
-        for v in em {
-            let bad = |what: &str| PlanError(format!("vehicle {}: {what}", v.id));
-            if ![v.x, v.y, v.heading, v.speed, v.length].iter().all(|x| x.is_finite()) {
-                return Err(bad("non-finite pose, speed or length"));
-            }
-            if v.speed < 0.0 || v.length <= 0.0 {
-                return Err(bad("negative speed or non-positive length"));
-            }
-            if vehicles.iter().any(|o: &SceneVehicle| o.id == v.id) {
-                return Err(bad("appears twice"));
-            }
-            let on = |r: usize| {
-                map.map
-                    .project_on_route(r, v.x, v.y, Some(v.heading))
-                    .ok()
-                    .filter(|p| p.distance < ASSOCIATION_DISTANCE && p.heading_error.abs() < ASSOCIATION_HEADING)
-                    .map(|p| p.s)
-            };
-            let (route, routes, s) = match (v.cav, v.route) {
-                (true, Some(r)) if r < n_routes => match on(r) {
-                    Some(s) => (r, 1u64 << r, s),
-                    None => return Err(bad(&format!("not on its route {}", map.map.routes[r].id))),
-                },
-                (true, Some(r)) => return Err(bad(&format!("unknown route index {r}"))),
-                (true, None) => return Err(bad("a CAV without a route")),
-                (false, _) => {
-                    let found: Vec<(usize, f64)> = (0..n_routes).filter_map(|r| on(r).map(|s| (r, s))).collect();
-                    let Some(&(_, s)) = found.first() else { continue };
-                    let conflicts = |r: usize| map.conflict[r].iter().flatten().count();
-                    let route = found.iter().map(|f| f.0).max_by_key(|&r| conflicts(r)).unwrap();
-                    (route, found.iter().fold(0u64, |m, f| m | (1u64 << f.0)), s)
-                }
-            };
-            if s > map.leave_s[route] {
-                continue;
-            }
-            vehicles.push(SceneVehicle { id: v.id, cav: v.cav, route, routes, s, v: v.speed, length: v.length });
-        }
-        // The bit sets of the prediction hold 64 vehicles: the ones nearest the junction.
-        if vehicles.len() > crate::predict::scene::MAX_VEHICLES {
-            vehicles.sort_by(|a, b| a.s.abs().total_cmp(&b.s.abs()));
-            vehicles.truncate(crate::predict::scene::MAX_VEHICLES);
-        }
-        Ok(Scene { t, vehicles })
+        associate(&self.map, em, t)
     }
 
     /// One planning cycle at time `t`: the maneuvers to send (withdrawals have no waypoints).
     pub fn plan(&mut self, em: &[EmVehicle], t: f64) -> Result<Vec<Maneuver>, PlanError> {
-        let scene = self.scene_from(em, t)?;
+        let scene = associate(&self.map, em, t)?;
         let index: HashMap<u32, usize> = scene.vehicles.iter().enumerate().map(|(i, v)| (v.id, i)).collect();
         let mut predictor = Predictor::new(&self.map, &self.model);
         (predictor.horizon, predictor.dt) = (self.config.horizon, self.config.dt);
@@ -184,12 +127,79 @@ impl OptPlanner {
         let constraints =
             derive(&self.map, &scene, &chosen.assignments, chosen.prediction.as_ref().unwrap(), predictor.horizon);
         self.previous = self.last.chosen.clone();
-        Ok(self.issue(&scene, constraints))
+        Ok(self.issuer.issue(&scene, constraints))
     }
+}
 
+/// Places the environment model's vehicles on the map: CAVs on their route, HDVs on every
+/// route whose lane they are on (all routes of their approach until they turn). Vehicles on
+/// no lane, or past where their route leaves the junction area, take no part.
+pub fn associate(map: &SimMap, em: &[EmVehicle], t: f64) -> Result<Scene, PlanError> {
+    let n_routes = map.map.routes.len();
+    let mut vehicles = Vec::new();
+    for v in em {
+        let bad = |what: &str| PlanError(format!("vehicle {}: {what}", v.id));
+        if ![v.x, v.y, v.heading, v.speed, v.length].iter().all(|x| x.is_finite()) {
+            return Err(bad("non-finite pose, speed or length"));
+        }
+        if v.speed < 0.0 || v.length <= 0.0 {
+            return Err(bad("negative speed or non-positive length"));
+        }
+        if vehicles.iter().any(|o: &SceneVehicle| o.id == v.id) {
+            return Err(bad("appears twice"));
+        }
+        let on = |r: usize| {
+            map.map
+                .project_on_route(r, v.x, v.y, Some(v.heading))
+                .ok()
+                .filter(|p| p.distance < ASSOCIATION_DISTANCE && p.heading_error.abs() < ASSOCIATION_HEADING)
+                .map(|p| p.s)
+        };
+        let (route, routes, s) = match (v.cav, v.route) {
+            (true, Some(r)) if r < n_routes => match on(r) {
+                Some(s) => (r, 1u64 << r, s),
+                None => return Err(bad(&format!("not on its route {}", map.map.routes[r].id))),
+            },
+            (true, Some(r)) => return Err(bad(&format!("unknown route index {r}"))),
+            (true, None) => return Err(bad("a CAV without a route")),
+            (false, _) => {
+                let found: Vec<(usize, f64)> = (0..n_routes).filter_map(|r| on(r).map(|s| (r, s))).collect();
+                let Some(&(_, s)) = found.first() else { continue };
+                let conflicts = |r: usize| map.conflict[r].iter().flatten().count();
+                let route = found.iter().map(|f| f.0).max_by_key(|&r| conflicts(r)).unwrap();
+                (route, found.iter().fold(0u64, |m, f| m | (1u64 << f.0)), s)
+            }
+        };
+        if s > map.leave_s[route] {
+            continue;
+        }
+        vehicles.push(SceneVehicle { id: v.id, cav: v.cav, route, routes, s, v: v.speed, length: v.length });
+    }
+    // The bit sets of the prediction hold 64 vehicles: the ones nearest the junction.
+    if vehicles.len() > crate::predict::scene::MAX_VEHICLES {
+        vehicles.sort_by(|a, b| a.s.abs().total_cmp(&b.s.abs()));
+        vehicles.truncate(crate::predict::scene::MAX_VEHICLES);
+    }
+    Ok(Scene { t, vehicles })
+}
+
+/// The maneuver ids a planner has handed out, so that revisions and withdrawals follow them.
+#[derive(Debug, Clone)]
+pub struct Issuer {
+    issued: HashMap<u32, Issued>,
+    next: u32,
+}
+
+impl Default for Issuer {
+    fn default() -> Self {
+        Self { issued: HashMap::new(), next: 1 }
+    }
+}
+
+impl Issuer {
     /// Maneuver ids: a CAV keeps its maneuver id while it waits for and goes before the same
     /// vehicles (each revision gets the next update id); new partners make a new maneuver.
-    fn issue(&mut self, scene: &Scene, constraints: Vec<super::maneuvers::Constraints>) -> Vec<Maneuver> {
+    pub fn issue(&mut self, scene: &Scene, constraints: Vec<super::maneuvers::Constraints>) -> Vec<Maneuver> {
         let mut out = Vec::new();
         let constrained: Vec<u32> = constraints.iter().map(|c| c.vehicle).collect();
         // Withdraw what no longer holds, from CAVs still in the scene.
@@ -215,8 +225,8 @@ impl OptPlanner {
                     Issued { maneuver_id: m.maneuver_id, update_id: m.update_id + 1, signature }
                 }
                 _ => {
-                    self.next_maneuver += 1;
-                    Issued { maneuver_id: self.next_maneuver - 1, update_id: 0, signature }
+                    self.next += 1;
+                    Issued { maneuver_id: self.next - 1, update_id: 0, signature }
                 }
             };
             out.push(Maneuver {

@@ -5,7 +5,7 @@
 //! model, which still tracks its path with dead time). Batched: many worlds per call.
 //!
 //! Reward per CAV and action step, by term (summed by the learner as it likes):
-//! - `speed`: v / v_max * dt, driving towards the limit;
+//! - `speed`: v / v_max * dt up to the limit, falling by 2 per unit of v / v_max above it;
 //! - `smoothness`: -0.01 (da/dt)^2 * dt;
 //! - `collision`: -COLLISION_PENALTY when a collision of the CAV starts;
 //! - `stop`: -STOP_PENALTY * dt while it stands with no leader within STOP_FREE_GAP (a needless stop).
@@ -195,7 +195,9 @@ impl TrafficEnv {
                     continue;
                 }
                 let table = &map.tables[v.route];
-                reward[0][k] = st.v[k] / table.speed_limit[table.index(st.s[k])] * dt;
+                let ratio = st.v[k] / table.speed_limit[table.index(st.s[k])];
+                // Towards the limit, not beyond: above it the term falls twice as fast.
+                reward[0][k] = if ratio <= 1.0 { ratio } else { 1.0 - 2.0 * (ratio - 1.0) } * dt;
                 let a_before = w.accel.iter().find(|(id, _)| *id == v.id).map_or(accel[k], |x| x.1);
                 let jerk = (accel[k] - a_before) / dt;
                 reward[1][k] = -0.01 * jerk * jerk * dt;

@@ -3,6 +3,7 @@
 
 pub mod env;
 pub mod graph;
+pub mod planner;
 
 pub use env::{TrafficConfig, TrafficEnv, WorldView, REWARD_TERMS};
 pub use graph::{scene_graph, SceneGraph, CROSSING, EDGE_FEATURES, NODE_FEATURES, SAME_LANE};

@@ -1,0 +1,133 @@
+//! The RL planner's built-in simulator and maneuver derivation (the paper's section III-E): the
+//! environment model starts a lane-based rollout, the policy (outside, in PyTorch) gives the CAVs'
+//! accelerations step by step while the HDVs drive by the driver model, and where the rolled-out
+//! trajectories cross the conflict zones becomes the maneuver: for two CAVs that meet, the one
+//! predicted through first is prioritized. A CAV gets the entry waypoint only if it has a
+//! preceding vehicle, and the exit waypoint as in the paper (`opt::maneuvers::derive`). Pairs
+//! with an HDV are never encoded (no CAV is given priority over an HDV), and assignments that
+//! break a dependency rule are left out.
+
+use std::sync::Arc;
+
+use super::graph::{scene_graph, SceneGraph};
+use crate::conflict::ConflictKind;
+use crate::driver::{acc_observation, DriverModel};
+use crate::opt::dependency::{check_structure, pair_zones};
+use crate::opt::maneuvers::derive;
+use crate::opt::planner::{associate, EmVehicle, Issuer, PlanError};
+use crate::predict::{interact, GapPolicy, Prediction, Scene, SceneIndex, SceneState, View};
+use crate::sim::maneuver::Maneuver;
+use crate::sim::SimMap;
+
+pub const STEP: f64 = 0.1;
+
+struct Run {
+    scene: Scene,
+    index: SceneIndex,
+    st: SceneState,
+    accel: Vec<f64>,
+    views: Vec<View>,
+    /// s of every vehicle at every step so far (NaN once gone).
+    s: Vec<Vec<f64>>,
+}
+
+pub struct RlPlanner {
+    map: Arc<SimMap>,
+    model: DriverModel,
+    issuer: Issuer,
+    run: Option<Run>,
+}
+
+impl RlPlanner {
+    pub fn new(map: Arc<SimMap>, model: DriverModel) -> Self {
+        Self { map, model, issuer: Issuer::default(), run: None }
+    }
+
+    /// Starts a rollout from the environment model at time t.
+    pub fn begin(&mut self, em: &[EmVehicle], t: f64) -> Result<(), PlanError> {
+        let scene = associate(&self.map, em, t)?;
+        let index = SceneIndex::new(&self.map, &scene);
+        let st = SceneState::new(&self.map, &scene);
+        let n = scene.vehicles.len();
+        let s = vec![st.s.clone()];
+        self.run = Some(Run { scene, index, st, accel: vec![0.0; n], views: Vec::new(), s });
+        Ok(())
+    }
+
+    fn run(&self) -> Result<&Run, PlanError> {
+        self.run.as_ref().ok_or(PlanError("no rollout: call begin first".into()))
+    }
+
+    /// The scene graph now, and which of its vertices are CAVs (the policy's to drive).
+    pub fn graph(&self) -> Result<(SceneGraph, Vec<bool>), PlanError> {
+        let r = self.run()?;
+        let g = scene_graph(&self.map, &r.scene, &r.index, &r.st, &r.accel);
+        Ok((g, r.scene.vehicles.iter().zip(&r.st.active).map(|(v, &on)| v.cav && on).collect()))
+    }
+
+    /// One step of 0.1 s: `cav_accel` for every vehicle (entries of HDVs are ignored; they drive
+    /// by the driver model).
+    pub fn step(&mut self, cav_accel: &[f64]) -> Result<(), PlanError> {
+        let (map, model) = (&self.map, &self.model);
+        let r = self.run.as_mut().ok_or(PlanError("no rollout: call begin first".into()))?;
+        let n = r.scene.vehicles.len();
+        if cav_accel.len() != n || cav_accel.iter().any(|a| !a.is_finite()) {
+            return Err(PlanError(format!("need {n} finite accelerations, got {}", cav_accel.len())));
+        }
+        interact(map, &r.scene, &r.index, &mut r.st, &[], GapPolicy::Model(&model.gap), &mut r.views);
+        for (i, &commanded) in cav_accel.iter().enumerate() {
+            let v = &r.scene.vehicles[i];
+            r.accel[i] = if v.cav {
+                commanded.clamp(model.accel_min, model.accel_max)
+            } else {
+                let stop_line = map.map.route(v.route).stop_line_s;
+                model.accel(&acc_observation(&map.tables[v.route], stop_line, r.st.s[i], r.st.v[i], r.views[i].lead))
+            };
+        }
+        r.st.advance(map, &r.scene, &r.accel, STEP);
+        r.s.push((0..n).map(|i| if r.st.active[i] { r.st.s[i] } else { f64::NAN }).collect());
+        Ok(())
+    }
+
+    /// The maneuvers the rollout so far implies (ids follow earlier cycles').
+    pub fn finish(&mut self) -> Result<Vec<Maneuver>, PlanError> {
+        let r = self.run.take().ok_or(PlanError("no rollout: call begin first".into()))?;
+        let (map, vs) = (&*self.map, &r.scene.vehicles);
+        let horizon = (r.s.len() - 1) as f64 * STEP;
+        // First step at which vehicle k is past arc length x (infinity: not within the rollout).
+        let when = |k: usize, x: f64| {
+            r.s.iter().position(|row| row[k].is_nan() || row[k] > x).map_or(f64::INFINITY, |p| p as f64 * STEP)
+        };
+        let mut p: Vec<(usize, usize)> = Vec::new();
+        let mut order = Vec::new();
+        for a in 0..vs.len() {
+            for b in 0..vs.len() {
+                if a == b || !(vs[a].cav && vs[b].cav) {
+                    continue;
+                }
+                let Some((za, zb)) = pair_zones(map, &r.scene, a, b) else { continue };
+                let kind = map.conflict[vs[a].route][vs[b].route].map(|c| map.map.conflicts[c].kind);
+                let mark_b = if kind == Some(ConflictKind::Merging) { zb[1] } else { zb[0] };
+                let (leave_a, reach_b) = (when(a, za[1]), when(b, mark_b));
+                // a through within the rollout before b gets there (b not there yet at the start).
+                if vs[b].s < mark_b && leave_a.is_finite() && leave_a <= reach_b {
+                    let mut q = p.clone();
+                    q.push((a, b));
+                    if check_structure(map, &r.scene, &q).is_ok() {
+                        p = q;
+                        order.push((leave_a, reach_b));
+                    }
+                }
+            }
+        }
+        let pred = Prediction {
+            efficiency: 0.0,
+            violation: None,
+            order,
+            last_held_by_hdv: vec![f64::NEG_INFINITY; vs.len()],
+            trajectories: None,
+        };
+        let constraints = derive(map, &r.scene, &p, &pred, horizon);
+        Ok(self.issuer.issue(&r.scene, constraints))
+    }
+}

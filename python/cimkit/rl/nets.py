@@ -1,0 +1,100 @@
+"""The RL planner's networks (the paper's section III-D.2), PyTorch Geometric: encoders (MLPs)
+for vertex and edge features, relational graph convolutions and graph attention interleaved for
+message passing, an actor that maps every vertex to an acceleration (used for the CAVs), and a
+critic that aggregates the vertex features, actions included, into one Q-value."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from cimkit.errors import CimkitError
+from cimkit.rl import EDGE_FEATURES, NODE_FEATURES
+
+HIDDEN = 64
+EDGE_HIDDEN = 32
+ACCEL_MIN, ACCEL_MAX = -6.0, 3.0
+
+
+def _pyg() -> tuple[Any, Any]:
+    try:
+        import torch
+        import torch_geometric
+    except ImportError as e:  # pragma: no cover - depends on the environment
+        raise CimkitError("the RL planner needs PyTorch Geometric: pip install 'cimkit[rl]'") from e
+    return torch, torch_geometric
+
+
+def to_batch(graphs: list[dict[str, Any]], actions: list[np.ndarray] | None = None) -> Any:
+    """Scene graphs (the environment's dicts) as one PyG batch; with `actions`, one per vertex."""
+    torch, pyg = _pyg()
+    data = []
+    for k, g in enumerate(graphs):
+        d = pyg.data.Data(
+            x=torch.from_numpy(np.ascontiguousarray(g["x"])),
+            edge_index=torch.from_numpy(np.ascontiguousarray(g["edge_index"])),
+            edge_type=torch.from_numpy(np.ascontiguousarray(g["edge_type"])),
+            edge_attr=torch.from_numpy(np.ascontiguousarray(g["edge_attr"])),
+            cav=torch.from_numpy(np.ascontiguousarray(g["is_cav"])),
+        )
+        if actions is not None:
+            d.action = torch.as_tensor(actions[k], dtype=torch.float32)
+        data.append(d)
+    return pyg.data.Batch.from_data_list(data)
+
+
+def make_networks(extra_node_inputs: int = 0) -> Any:
+    torch, pyg = _pyg()
+    nn = torch.nn
+    conv = pyg.nn
+
+    class Body(nn.Module):  # type: ignore[misc, name-defined]
+        """Encoders, then RGCN - GAT - RGCN message passing over the scene graph."""
+
+        def __init__(self, node_inputs: int) -> None:
+            super().__init__()
+            self.node = nn.Sequential(nn.Linear(node_inputs, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, HIDDEN))
+            self.edge = nn.Sequential(nn.Linear(len(EDGE_FEATURES), EDGE_HIDDEN), nn.ReLU())
+            self.rgcn1 = conv.RGCNConv(HIDDEN, HIDDEN, num_relations=2)
+            self.gat = conv.GATConv(HIDDEN, HIDDEN, heads=2, concat=False, edge_dim=EDGE_HIDDEN)
+            self.rgcn2 = conv.RGCNConv(HIDDEN, HIDDEN, num_relations=2)
+
+        def forward(self, x: Any, b: Any) -> Any:
+            h = torch.relu(self.node(x))
+            e = self.edge(b.edge_attr)
+            h = torch.relu(self.rgcn1(h, b.edge_index, b.edge_type)) + h
+            h = torch.relu(self.gat(h, b.edge_index, e)) + h
+            return torch.relu(self.rgcn2(h, b.edge_index, b.edge_type)) + h
+
+    class Actor(nn.Module):  # type: ignore[misc, name-defined]
+        def __init__(self) -> None:
+            super().__init__()
+            self.body = Body(len(NODE_FEATURES))
+            self.head = nn.Sequential(nn.Linear(HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 1))
+            # Start near zero acceleration rather than the range's middle (-1.5 m/s^2).
+            with torch.no_grad():
+                self.head[-1].bias.fill_(float(np.arctanh(-(ACCEL_MIN + ACCEL_MAX) / (ACCEL_MAX - ACCEL_MIN))))
+
+        def forward(self, b: Any) -> Any:
+            """An acceleration per vertex [m/s^2], in [ACCEL_MIN, ACCEL_MAX]."""
+            u = torch.tanh(self.head(self.body(b.x, b)).squeeze(-1))
+            return ACCEL_MIN + (u + 1.0) * 0.5 * (ACCEL_MAX - ACCEL_MIN)
+
+    class Critic(nn.Module):  # type: ignore[misc, name-defined]
+        def __init__(self) -> None:
+            super().__init__()
+            self.body = Body(len(NODE_FEATURES) + 1)
+            self.head = nn.Sequential(nn.Linear(2 * HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 1))
+
+        def forward(self, b: Any, action: Any) -> Any:
+            """Q of the whole scene: mean and max of the vertex features after message passing."""
+            a = torch.where(b.cav, action / ACCEL_MAX, torch.zeros_like(action))
+            h = self.body(torch.cat([b.x, a.unsqueeze(-1)], dim=-1), b)
+            pooled = torch.cat([conv.global_mean_pool(h, b.batch), conv.global_max_pool(h, b.batch)], dim=-1)
+            return self.head(pooled).squeeze(-1)
+
+    return Actor, Critic
+
+
+__all__ = ["make_networks", "to_batch"]

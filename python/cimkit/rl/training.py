@@ -1,0 +1,222 @@
+"""`cimkit train rl`: TD3 (twin critics, delayed policy updates, target policy smoothing) on the
+scene graph, in the batched traffic environment. Reads top to bottom:
+
+1. step all worlds with the actor's accelerations plus exploration noise; store every world's
+   transition (graph, actions, the CAVs' mean reward, next graph, done) in a replay buffer;
+2. once the buffer has `warmup` transitions, each environment step makes one update: both
+   critics towards r + gamma min(Q1', Q2')(s', pi'(s') + clipped noise); every `policy_delay`
+   updates the actor ascends Q1(s, pi(s)) and the targets follow by Polyak averaging;
+3. every `log_every` steps a row of the learning curve; every `checkpoint_every` a checkpoint
+   (networks, optimisers, curve, step), from which `--resume` continues.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import random
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cimkit.rl import REWARD_TERMS
+from cimkit.rl.env import TrafficVecEnv, total_reward
+from cimkit.rl.nets import _pyg, make_networks, to_batch
+
+Progress = Callable[[str], None]
+
+REWARD_WEIGHTS = {"speed": 1.0, "smoothness": 1.0, "collision": 1.0, "stop": 1.0}
+
+
+@dataclass(frozen=True)
+class TD3Config:
+    steps: int = 20_000
+    """Environment steps (each steps every world by 0.1 s)."""
+    worlds: int = 8
+    buffer: int = 100_000
+    warmup: int = 500
+    batch: int = 64
+    gamma: float = 0.98
+    tau: float = 0.005
+    lr: float = 3e-4
+    policy_delay: int = 2
+    explore_noise: float = 0.6
+    """[m/s^2] Gaussian noise on the actions while collecting."""
+    target_noise: float = 0.3
+    target_clip: float = 0.6
+    log_every: int = 200
+    checkpoint_every: int = 2_000
+    seed: int = 0
+
+    @classmethod
+    def quick(cls) -> TD3Config:
+        return cls(steps=120, worlds=2, warmup=40, batch=16, log_every=40, checkpoint_every=60)
+
+
+def scene_reward(rewards: dict[str, np.ndarray], is_cav: np.ndarray) -> float:
+    """The CAVs' mean total reward (0 without CAVs): one scalar per world for the joint action."""
+    total = total_reward(rewards, REWARD_WEIGHTS)
+    return float(total[is_cav].mean()) if is_cav.any() else 0.0
+
+
+def train_rl(
+    output: str | Path, cfg: TD3Config | None = None, resume: bool = False, progress: Progress = print
+) -> dict[str, Any]:
+    cfg = cfg or TD3Config()
+    torch, _ = _pyg()
+    out = Path(output)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(cfg.seed)
+    random.seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    Actor, Critic = make_networks()
+    actor, q1, q2 = Actor(), Critic(), Critic()
+    actor_t, q1_t, q2_t = copy.deepcopy(actor), copy.deepcopy(q1), copy.deepcopy(q2)
+    opt_actor = torch.optim.Adam(actor.parameters(), lr=cfg.lr)
+    opt_critic = torch.optim.Adam([*q1.parameters(), *q2.parameters()], lr=cfg.lr)
+    step, curve = 0, []
+    ckpt = out / "checkpoint.pt"
+    if resume and ckpt.exists():
+        state = torch.load(ckpt, weights_only=False)
+        for net, key in (
+            (actor, "actor"),
+            (q1, "q1"),
+            (q2, "q2"),
+            (actor_t, "actor_t"),
+            (q1_t, "q1_t"),
+            (q2_t, "q2_t"),
+        ):
+            net.load_state_dict(state[key])
+        opt_actor.load_state_dict(state["opt_actor"])
+        opt_critic.load_state_dict(state["opt_critic"])
+        step, curve = state["step"], state["curve"]
+        progress(f"resumed at step {step} from {ckpt}")
+    env = TrafficVecEnv(worlds=cfg.worlds, seed=cfg.seed + step)
+    obs, _ = env.reset()
+    buffer: deque[tuple[Any, ...]] = deque(maxlen=cfg.buffer)
+    window = {"reward": 0.0, "cav_steps": 0, "collisions": 0, "speed": 0.0, "speed_n": 0}
+    window.update({k: 0.0 for k in REWARD_TERMS})
+    started, updates = time.perf_counter(), 0
+    while step < cfg.steps:
+        # 1. Act in every world and store the transitions.
+        with torch.no_grad():
+            mean = actor(to_batch(obs)).numpy() if any(len(o["ids"]) for o in obs) else np.zeros(0)
+        actions, k = [], 0
+        for o in obs:
+            n = len(o["ids"])
+            a = mean[k : k + n] + rng.normal(0.0, cfg.explore_noise, n)
+            actions.append(np.clip(a, -6.0, 3.0))
+            k += n
+        nxt, rewards, _, truncated, _ = env.step(actions)
+        for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
+            terms = {t: rewards[t][w] for t in REWARD_TERMS}
+            paid = np.isin(o2["reward_ids"], o["ids"][o["is_cav"]])
+            r = scene_reward(terms, paid)
+            if len(o["ids"]):
+                buffer.append((o, actions[w].astype(np.float32), r, o2, float(truncated[w])))
+            window["reward"] += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
+            window["cav_steps"] += int(paid.sum())
+            window["collisions"] += int((terms["collision"] < 0).sum())
+            cav = o["is_cav"]
+            window["speed"] += float((o["x"][cav, 0] / np.maximum(o["x"][cav, 4], 0.1)).sum())
+            window["speed_n"] += int(cav.sum())
+            for t in REWARD_TERMS:
+                window[t] += float(terms[t][paid].sum())
+        obs = nxt
+        step += 1
+        # 2. Learn.
+        if len(buffer) >= cfg.warmup:
+            batch = random.sample(buffer, cfg.batch)
+            s = to_batch([b[0] for b in batch], [b[1] for b in batch])
+            s2 = to_batch([b[3] for b in batch])
+            r = torch.tensor([b[2] for b in batch], dtype=torch.float32)
+            done = torch.tensor([b[4] for b in batch], dtype=torch.float32)
+            with torch.no_grad():
+                a2 = actor_t(s2)
+                a2 = (
+                    a2 + (torch.randn_like(a2) * cfg.target_noise).clamp(-cfg.target_clip, cfg.target_clip)
+                ).clamp(-6.0, 3.0)
+                target = r + cfg.gamma * (1.0 - done) * torch.min(q1_t(s2, a2), q2_t(s2, a2))
+            critic_loss = ((q1(s, s.action) - target) ** 2).mean() + ((q2(s, s.action) - target) ** 2).mean()
+            opt_critic.zero_grad()
+            critic_loss.backward()
+            opt_critic.step()
+            updates += 1
+            if updates % cfg.policy_delay == 0:
+                actor_loss = -q1(s, actor(s)).mean()
+                opt_actor.zero_grad()
+                actor_loss.backward()
+                opt_actor.step()
+                with torch.no_grad():
+                    for net, tgt in ((actor, actor_t), (q1, q1_t), (q2, q2_t)):
+                        for p, pt in zip(net.parameters(), tgt.parameters(), strict=True):
+                            pt.mul_(1 - cfg.tau).add_(cfg.tau * p)
+        # 3. Log and checkpoint.
+        if step % cfg.log_every == 0:
+            cs = max(1, window["cav_steps"])
+            row = {
+                "step": step,
+                "reward_per_cav_s": window["reward"] / cs / 0.1,
+                "collisions_per_1000_cav_s": 1000 * window["collisions"] / (cs * 0.1),
+                "mean_speed_ratio": window["speed"] / max(1, window["speed_n"]),
+                **{f"{t}_per_cav_s": window[t] / cs / 0.1 for t in REWARD_TERMS},
+                "seconds": time.perf_counter() - started,
+            }
+            curve.append(row)
+            window = {k: 0.0 for k in window}
+            progress(
+                f"rl {step}/{cfg.steps}: reward {row['reward_per_cav_s']:.3f}/s, "
+                f"collisions {row['collisions_per_1000_cav_s']:.1f} per 1000 CAV-s, "
+                f"v/v_max {row['mean_speed_ratio']:.2f}"
+            )
+        if step % cfg.checkpoint_every == 0 or step == cfg.steps:
+            torch.save(
+                {
+                    "actor": actor.state_dict(),
+                    "q1": q1.state_dict(),
+                    "q2": q2.state_dict(),
+                    "actor_t": actor_t.state_dict(),
+                    "q1_t": q1_t.state_dict(),
+                    "q2_t": q2_t.state_dict(),
+                    "opt_actor": opt_actor.state_dict(),
+                    "opt_critic": opt_critic.state_dict(),
+                    "step": step,
+                    "curve": curve,
+                    "config": asdict(cfg),
+                },
+                ckpt,
+            )
+    torch.save({"actor": actor.state_dict(), "config": asdict(cfg), "step": step}, out / "policy.pt")
+    (out / "curve.json").write_text(json.dumps(curve) + "\n", encoding="utf-8")
+    if curve:
+        plot_curve(curve, out / "learning-curve.png")
+    return {"step": step, "updates": updates, "curve": curve}
+
+
+def plot_curve(curve: list[dict[str, float]], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = [c["step"] for c in curve]
+    fig, ax = plt.subplots(1, 3, figsize=(12, 3.2))
+    for a, key, label in zip(
+        ax,
+        ("reward_per_cav_s", "collisions_per_1000_cav_s", "mean_speed_ratio"),
+        ("reward per CAV-second", "collisions per 1000 CAV-s", "mean v / v_max"),
+        strict=True,
+    ):
+        a.plot(x, [c[key] for c in curve])
+        a.set_xlabel("environment step")
+        a.set_title(label, fontsize=10)
+        a.grid(alpha=0.3)
+    fig.suptitle("RL planner: TD3 learning curve")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

@@ -67,3 +67,14 @@ def test_graphs_load_into_pytorch_geometric(ulm_lehr):
     )
     conv = pyg.nn.RGCNConv(len(rl.NODE_FEATURES), 8, num_relations=2)
     assert conv(batch.x, batch.edge_index, batch.edge_type).shape == (batch.num_nodes, 8)
+
+
+def test_demonstrations_drive_the_cavs_by_their_own_planners(ulm_lehr):
+    env = E.TrafficVecEnv([ulm_lehr], worlds=2, seed=4)
+    obs, _ = env.reset()
+    collisions = 0
+    for _ in range(100):
+        obs, rewards, terminated, _, _ = env.step_own_planners()
+        collisions += sum(int(t.sum()) for t in terminated)
+    assert collisions == 0, "the NC planners do not crash"
+    assert all(np.isfinite(o["x"]).all() for o in obs)

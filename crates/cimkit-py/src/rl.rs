@@ -86,6 +86,13 @@ impl PyTrafficEnv {
         out.into_iter().map(|v| view_dict(py, v)).collect()
     }
 
+    /// One action period with the CAVs driven by their own planners (demonstrations: the next
+    /// view's accelerations are the actions they took).
+    fn step_own_planners<'py>(&mut self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let out = py.allow_threads(|| self.inner.step_own_planners()).map_err(QueryError::new_err)?;
+        out.into_iter().map(|v| view_dict(py, v)).collect()
+    }
+
     #[getter]
     fn worlds(&self) -> usize {
         self.inner.worlds()

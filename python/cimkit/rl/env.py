@@ -92,6 +92,18 @@ class TrafficVecEnv:
         self._last = views
         return views, rewards, terminated, truncated, {}
 
+    def step_own_planners(
+        self,
+    ) -> tuple[list[Graph], dict[str, list[npt.NDArray[np.float64]]], Any, Any, dict[str, Any]]:
+        """One step with every CAV on its own (NC) planner: demonstrations. The actions taken are
+        the accelerations in the next observation (`x[:, 1] * 3`, for the `reward_ids`)."""
+        views = self._env.step_own_planners()
+        rewards = {k: [v["reward"][k] for v in views] for k in REWARD_TERMS}
+        terminated = [v["reward"]["collision"] < 0 for v in views]
+        truncated = np.array([v["done"] for v in views])
+        self._last = views
+        return views, rewards, terminated, truncated, {}
+
 
 def total_reward(rewards: dict[str, npt.NDArray[np.float64]], weights: dict[str, float] | None = None) -> Any:
     """The terms' weighted sum (weights default to 1)."""

@@ -74,7 +74,9 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
             self.head = nn.Sequential(nn.Linear(HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 1))
             # Start near zero acceleration rather than the range's middle (-1.5 m/s^2).
             with torch.no_grad():
-                self.head[-1].bias.fill_(float(np.arctanh(-(ACCEL_MIN + ACCEL_MAX) / (ACCEL_MAX - ACCEL_MIN))))
+                self.head[-1].bias.fill_(
+                    float(np.arctanh(-(ACCEL_MIN + ACCEL_MAX) / (ACCEL_MAX - ACCEL_MIN)))
+                )
 
         def forward(self, b: Any) -> Any:
             """An acceleration per vertex [m/s^2], in [ACCEL_MIN, ACCEL_MAX]."""

@@ -1,6 +1,8 @@
 """`cimkit train rl`: TD3 (twin critics, delayed policy updates, target policy smoothing) on the
 scene graph, in the batched traffic environment. Reads top to bottom:
 
+0. demonstrations: the worlds run with the CAVs on their own (NC) planners; their accelerations
+   are cloned into the actor, and the transitions seed the replay buffer;
 1. step all worlds with the actor's accelerations plus exploration noise; store every world's
    transition (graph, actions, the CAVs' mean reward, next graph, done) in a replay buffer;
 2. once the buffer has `warmup` transitions, each environment step makes one update: both
@@ -49,13 +51,25 @@ class TD3Config:
     """[m/s^2] Gaussian noise on the actions while collecting."""
     target_noise: float = 0.3
     target_clip: float = 0.6
+    demo_steps: int = 1_500
+    """Steps of demonstrations by the CAVs' own planners before TD3 (0: none)."""
+    clone_updates: int = 1_500
     log_every: int = 200
     checkpoint_every: int = 2_000
     seed: int = 0
 
     @classmethod
     def quick(cls) -> TD3Config:
-        return cls(steps=120, worlds=2, warmup=40, batch=16, log_every=40, checkpoint_every=60)
+        return cls(
+            steps=120,
+            worlds=2,
+            warmup=40,
+            batch=16,
+            log_every=40,
+            checkpoint_every=60,
+            demo_steps=30,
+            clone_updates=20,
+        )
 
 
 def scene_reward(rewards: dict[str, np.ndarray], is_cav: np.ndarray) -> float:
@@ -102,6 +116,8 @@ def train_rl(
     window = {"reward": 0.0, "cav_steps": 0, "collisions": 0, "speed": 0.0, "speed_n": 0}
     window.update({k: 0.0 for k in REWARD_TERMS})
     started, updates = time.perf_counter(), 0
+    if step == 0 and cfg.demo_steps:
+        obs = demonstrate(env, obs, buffer, cfg, actor, progress)
     while step < cfg.steps:
         # 1. Act in every world and store the transitions.
         with torch.no_grad():
@@ -196,6 +212,42 @@ def train_rl(
     if curve:
         plot_curve(curve, out / "learning-curve.png")
     return {"step": step, "updates": updates, "curve": curve}
+
+
+def demonstrate(
+    env: TrafficVecEnv,
+    obs: list[dict[str, Any]],
+    buffer: deque[tuple[Any, ...]],
+    cfg: TD3Config,
+    actor: Any,
+    progress: Progress,
+) -> list[dict[str, Any]]:
+    """Step 0: transitions driven by the CAVs' own planners into the buffer, then behaviour
+    cloning of their accelerations (the next observation's `accel` feature, x 3 m/s^2)."""
+    torch, _ = _pyg()
+    for _ in range(cfg.demo_steps):
+        nxt, rewards, _, truncated, _ = env.step_own_planners()
+        for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
+            if truncated[w] or not len(o["ids"]):
+                continue  # the next graph is a new episode's: no action to read off
+            where = {int(i): k for k, i in enumerate(o2["ids"])}
+            taken = np.array([o2["x"][where[int(i)], 1] * 3.0 if int(i) in where else 0.0 for i in o["ids"]])
+            terms = {t: rewards[t][w] for t in REWARD_TERMS}
+            paid = np.isin(o2["reward_ids"], o["ids"][o["is_cav"]])
+            buffer.append((o, taken.astype(np.float32), scene_reward(terms, paid), o2, 0.0))
+        obs = nxt
+    opt = torch.optim.Adam(actor.parameters(), lr=1e-3)
+    demos = list(buffer)
+    loss = torch.zeros(())
+    for _ in range(cfg.clone_updates):
+        batch = random.sample(demos, min(cfg.batch, len(demos)))
+        b = to_batch([x[0] for x in batch], [x[1] for x in batch])
+        loss = ((actor(b) - b.action)[b.cav] ** 2).mean()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    progress(f"demonstrations: {len(demos)} transitions, cloned to MSE {loss.item():.3f} (m/s^2)^2")
+    return obs
 
 
 def plot_curve(curve: list[dict[str, float]], path: Path) -> None:

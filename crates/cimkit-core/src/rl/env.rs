@@ -135,21 +135,33 @@ impl TrafficEnv {
         if actions.len() != self.worlds.len() {
             return Err(format!("{} action lists for {} worlds", actions.len(), self.worlds.len()));
         }
+        self.advance(Some(actions))
+    }
+
+    /// One action period with every CAV driven by its own (NC) planner instead: demonstrations,
+    /// whose actions are the accelerations the next view reports.
+    pub fn step_own_planners(&mut self) -> Result<Vec<WorldView>, String> {
+        self.advance(None)
+    }
+
+    fn advance(&mut self, actions: Option<&[Vec<f64>]>) -> Result<Vec<WorldView>, String> {
         let substeps = (self.config.action_period / DT).round() as usize;
-        let mut out = Vec::with_capacity(actions.len());
-        for (w, acts) in actions.iter().enumerate() {
+        let mut out = Vec::with_capacity(self.worlds.len());
+        for w in 0..self.worlds.len() {
             let ids = self.worlds[w].world.vehicles.id.clone();
-            if acts.len() != ids.len() {
-                return Err(format!("world {w}: {} actions for {} vehicles", acts.len(), ids.len()));
-            }
-            if let Some(k) = acts.iter().position(|a| !a.is_finite()) {
-                return Err(format!("world {w}: action {k} is not finite"));
+            if let Some(acts) = actions.map(|a| &a[w]) {
+                if acts.len() != ids.len() {
+                    return Err(format!("world {w}: {} actions for {} vehicles", acts.len(), ids.len()));
+                }
+                if let Some(k) = acts.iter().position(|a| !a.is_finite()) {
+                    return Err(format!("world {w}: action {k} is not finite"));
+                }
             }
             let world = &mut self.worlds[w].world;
             let mut before = Vec::new();
             for (k, &id) in ids.iter().enumerate() {
                 if world.vehicles.kind[k] == VehicleKind::Cav {
-                    world.command(id, Some(acts[k].clamp(-6.0, 3.0)))?;
+                    world.command(id, actions.map(|a| a[w][k].clamp(-6.0, 3.0)))?;
                     before.push((id, world.vehicles.a[k]));
                 }
             }

@@ -74,7 +74,21 @@ def test_demonstrations_drive_the_cavs_by_their_own_planners(ulm_lehr):
     obs, _ = env.reset()
     collisions = 0
     for _ in range(100):
-        obs, rewards, terminated, _, _ = env.step_own_planners()
+        obs, _, terminated, _, _ = env.step_own_planners()
         collisions += sum(int(t.sum()) for t in terminated)
     assert collisions == 0, "the NC planners do not crash"
     assert all(np.isfinite(o["x"]).all() for o in obs)
+
+
+def test_the_critic_values_every_scene_even_an_empty_one(ulm_lehr):
+    pytest.importorskip("torch_geometric")
+    from cimkit.rl.nets import make_networks, to_batch
+
+    env = E.TrafficVecEnv([ulm_lehr], worlds=2, seed=1)
+    obs, _ = env.reset()
+    empty = {k: v[:0] for k, v in obs[0].items() if k in ("x", "edge_type", "edge_attr", "ids", "is_cav")}
+    empty["edge_index"] = obs[0]["edge_index"][:, :0]
+    graphs = [obs[0], empty, obs[1]]
+    actor, critic = (net() for net in make_networks())
+    b = to_batch(graphs)
+    assert critic(b, actor(b)).shape == (3,)

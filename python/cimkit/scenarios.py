@@ -76,7 +76,8 @@ class VehicleSpawn:
     """[m/s]"""
     kind: VehicleKind = VehicleKind.CAV
     t_spawn: float = 0.0
-    """When it enters the world [s]; it waits while its start is occupied."""
+    """When it enters the world [s]; it waits until its start is free (room to stop behind the
+    vehicle ahead)."""
 
 
 @dataclass(frozen=True)

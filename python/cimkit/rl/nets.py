@@ -93,7 +93,11 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
             """Q of the whole scene: mean and max of the vertex features after message passing."""
             a = torch.where(b.cav, action / ACCEL_MAX, torch.zeros_like(action))
             h = self.body(torch.cat([b.x, a.unsqueeze(-1)], dim=-1), b)
-            pooled = torch.cat([conv.global_mean_pool(h, b.batch), conv.global_max_pool(h, b.batch)], dim=-1)
+            # size: graphs without vertices (an empty junction) still get their row.
+            n = b.num_graphs
+            pooled = torch.cat(
+                [conv.global_mean_pool(h, b.batch, n), conv.global_max_pool(h, b.batch, n)], dim=-1
+            )
             return self.head(pooled).squeeze(-1)
 
     return Actor, Critic

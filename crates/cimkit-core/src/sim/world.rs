@@ -129,6 +129,9 @@ pub enum Outcome {
     TimedOut,
 }
 
+/// Braking a later-entering vehicle must be able to stop with behind the one ahead [m/s^2].
+pub const SPAWN_DECEL: f64 = 3.0;
+
 pub struct World {
     /// Shared: many worlds (runs, training environments) use one precomputed map.
     pub map: Arc<SimMap>,
@@ -197,6 +200,7 @@ impl World {
         Ok(w)
     }
 
+    /// Vehicles that enter later (continuous traffic) wait until their start is free.
     fn spawn_due(&mut self) {
         let mut k = 0;
         while k < self.pending.len() {
@@ -211,7 +215,15 @@ impl World {
             let table = &self.map.tables[sp.route];
             let (x, y, h) = table.pose(sp.s);
             let spot = OrientedBox::new(Vec2::new(x, y), h, len + 2.0, wid);
-            let blocked = (0..self.vehicles.len()).any(|j| spot.overlaps(&self.box_of(j)));
+            // Free means no overlap, and room to stop behind whoever is ahead on the same lanes
+            // (braking at SPAWN_DECEL from the spawn speed, with a car length to spare).
+            let route = self.map.map.route(sp.route);
+            let room = sp.speed * sp.speed / (2.0 * SPAWN_DECEL) + len + 2.0;
+            let blocked = (0..self.vehicles.len()).any(|j| {
+                let at = self.map.map.route(self.vehicles.route[j]).locate(self.vehicles.s[j]);
+                spot.overlaps(&self.box_of(j))
+                    || route.arc_length_of(at.lane, at.lane_s).is_some_and(|sj| sj > sp.s - len && sj < sp.s + room)
+            });
             if blocked && sp.t_spawn > 0.0 {
                 k += 1; // continuous traffic: wait until the start is free
                 continue;

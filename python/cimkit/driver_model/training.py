@@ -339,33 +339,14 @@ def trajectory_error(
 
 
 def plot_curves(curve: list[dict[str, float]], path: Path) -> None:
-    import matplotlib
+    from cimkit.plotting import learning_curve
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    it = [c["iteration"] for c in curve]
-    fig, ax = plt.subplots(1, 3, figsize=(12, 3.2))
-    panels = (
+    panels = [
         ("reward_per_vehicle_s", "reward per vehicle-second"),
         ("collisions_per_1000_vehicle_s", "collisions per 1000 vehicle-s"),
         ("mean_speed_ratio", "mean v / v_max"),
-    )
-    window = max(1, len(curve) // 20)
-    for a, (key, label) in zip(ax, panels, strict=True):
-        y = np.array([c[key] for c in curve])
-        a.plot(it, y, color="tab:blue", alpha=0.3, lw=0.8)
-        if len(y) >= window:
-            smooth = np.convolve(y, np.ones(window) / window, mode="valid")
-            a.plot(it[window - 1 :], smooth, color="tab:blue", label=f"mean of {window}")
-            a.legend(fontsize=8)
-        a.set_xlabel("PPO iteration")
-        a.set_title(label, fontsize=10)
-        a.grid(alpha=0.3)
-    fig.suptitle("MLP_acc: PPO learning curve")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    ]
+    learning_curve(curve, "iteration", "PPO iteration", panels, "MLP_acc: PPO learning curve", path)
 
 
 @dataclass(frozen=True)

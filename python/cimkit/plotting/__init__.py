@@ -19,3 +19,31 @@ def save_figure(fig: Any, out: str | Path, dpi: int = 120) -> Path:
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
+
+
+def learning_curve(
+    curve: list[dict[str, float]], x: str, xlabel: str, panels: list[tuple[str, str]], title: str, out: Path
+) -> Path:
+    """One panel per (key, label) of a training's rows: the raw values faint, a running mean
+    of a twentieth of the rows over them."""
+    import numpy as np
+
+    xs = [c[x] for c in curve]
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))
+    window = max(1, len(curve) // 20)
+    for a, (key, label) in zip(np.atleast_1d(axes), panels, strict=True):
+        y = np.array([c[key] for c in curve])
+        a.plot(xs, y, color="tab:blue", alpha=0.3, lw=0.8)
+        if len(y) >= window > 1:
+            a.plot(
+                xs[window - 1 :],
+                np.convolve(y, np.ones(window) / window, mode="valid"),
+                color="tab:blue",
+                label=f"mean of {window}",
+            )
+            a.legend(fontsize=8)
+        a.set_xlabel(xlabel)
+        a.set_title(label, fontsize=10)
+        a.grid(alpha=0.3)
+    fig.suptitle(title)
+    return save_figure(fig, out)

@@ -251,24 +251,11 @@ def demonstrate(
 
 
 def plot_curve(curve: list[dict[str, float]], path: Path) -> None:
-    import matplotlib
+    from cimkit.plotting import learning_curve
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    x = [c["step"] for c in curve]
-    fig, ax = plt.subplots(1, 3, figsize=(12, 3.2))
-    for a, key, label in zip(
-        ax,
-        ("reward_per_cav_s", "collisions_per_1000_cav_s", "mean_speed_ratio"),
-        ("reward per CAV-second", "collisions per 1000 CAV-s", "mean v / v_max"),
-        strict=True,
-    ):
-        a.plot(x, [c[key] for c in curve])
-        a.set_xlabel("environment step")
-        a.set_title(label, fontsize=10)
-        a.grid(alpha=0.3)
-    fig.suptitle("RL planner: TD3 learning curve")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    panels = [
+        ("reward_per_cav_s", "reward per CAV-second"),
+        ("collisions_per_1000_cav_s", "collisions per 1000 CAV-s"),
+        ("mean_speed_ratio", "mean v / v_max"),
+    ]
+    learning_curve(curve, "step", "environment step", panels, "RL planner: TD3 learning curve", path)

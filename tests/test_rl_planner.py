@@ -54,3 +54,10 @@ def test_the_rl_planner_plans_in_the_loop_and_never_over_an_hdv(trained, ulm_leh
 def test_without_a_trained_policy_the_rl_planner_says_how_to_get_one(tmp_path, ulm_lehr):
     with pytest.raises(sim.CimkitError, match="cimkit train rl"):
         RlPlanner(ulm_lehr, policy=tmp_path / "missing.pt")
+
+
+def test_the_command_line_takes_the_policy_from_the_environment(trained, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("CIMKIT_RL_POLICY", str(trained / "policy.pt"))
+    out = tmp_path / "run"
+    assert cli.main(["simulate", "--scenario", "pilot-site", "--planner", "rl", "-o", str(out)]) == 0
+    assert "planner rl: completed" in capsys.readouterr().out

@@ -6,6 +6,7 @@ The rollout stops at the horizon or at the timeout, whichever comes first."""
 
 from __future__ import annotations
 
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -24,8 +25,13 @@ LATENCY = 0.3
 SHIPPED_POLICY = Path(__file__).resolve().parent.parent / "rl" / "policy.pt"
 
 
+POLICY_VARIABLE = "CIMKIT_RL_POLICY"
+"""Environment variable naming the policy file `--planner rl` uses (CLI, `cimkit evaluate`)."""
+
+
 def load_actor(path: str | Path | None = None) -> Any:
-    """The policy network from a `cimkit train rl` output (`policy.pt`); default: the shipped one."""
+    """The policy network from a `cimkit train rl` output (`policy.pt`); default: the file named
+    by $CIMKIT_RL_POLICY, else the shipped one."""
     try:
         import torch
 
@@ -34,10 +40,11 @@ def load_actor(path: str | Path | None = None) -> Any:
         raise CimkitError(
             "the rl planner needs PyTorch and PyTorch Geometric: pip install 'cimkit[rl]'"
         ) from e
-    p = Path(path) if path is not None else SHIPPED_POLICY
+    p = Path(path or os.environ.get(POLICY_VARIABLE) or SHIPPED_POLICY)
     if not p.is_file():
         raise CimkitError(
-            f"no trained policy at {p}: train one with `cimkit train rl` and pass its policy.pt"
+            f"no trained policy at {p}: train one with `cimkit train rl` and set {POLICY_VARIABLE} to its "
+            "policy.pt (or pass policy= to RlPlanner)"
         )
     actor = make_networks()[0]()
     actor.load_state_dict(torch.load(p, weights_only=False)["actor"])

@@ -65,6 +65,15 @@ class Maneuver:
     update_id: int
     waypoints: tuple[Waypoint, ...]
 
+    @classmethod
+    def from_core(
+        cls, m: tuple[int, int, int, list[tuple[float, float, float, int | None, int | None]]]
+    ) -> Maneuver:
+        """From the core's tuple: (vehicle, maneuver_id, update_id, waypoints as
+        (s, t_min, t_max, preceding, following))."""
+        vehicle, maneuver_id, update_id, wps = m
+        return cls(vehicle, maneuver_id, update_id, tuple(Waypoint(*w) for w in wps))
+
 
 @dataclass(frozen=True)
 class EnvironmentModel:

@@ -10,6 +10,7 @@ use cimkit_core::sim::{EventKind, Outcome, SimConfig, VehicleKind, VehicleSpawn,
 
 use crate::errors::{same_length, CimkitError, QueryError};
 use crate::map::PyMap;
+use crate::opt::WaypointTuple;
 
 #[derive(FromPyObject)]
 pub struct SpawnArrays<'py> {
@@ -181,12 +182,7 @@ impl PyWorld {
 
     /// Sends maneuvers: (vehicle, maneuver_id, update_id, [(s, t_min, t_max, preceding, following)]).
     #[pyo3(signature = (maneuvers, extra_latency=0.0))]
-    #[allow(clippy::type_complexity)]
-    fn submit_maneuvers(
-        &mut self,
-        maneuvers: Vec<(u32, u32, u32, Vec<(f64, f64, f64, Option<u32>, Option<u32>)>)>,
-        extra_latency: f64,
-    ) {
+    fn submit_maneuvers(&mut self, maneuvers: Vec<(u32, u32, u32, Vec<WaypointTuple>)>, extra_latency: f64) {
         let ms = maneuvers
             .into_iter()
             .map(|(vehicle, maneuver_id, update_id, wps)| Maneuver {

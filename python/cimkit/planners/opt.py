@@ -9,7 +9,7 @@ from typing import Any
 
 from cimkit import _core
 from cimkit.map import Map
-from cimkit.simulation import EnvironmentModel, Maneuver, Waypoint
+from cimkit.simulation import EnvironmentModel, Maneuver
 
 PERIOD = 0.2
 """[s] the paper's 5 Hz."""
@@ -39,4 +39,4 @@ class OptPlanner:
         self.cycles.append(
             {k: cycle[k] for k in ("t", "vehicles", "candidates", "valid", "chosen", "efficiency")}
         )
-        return [Maneuver(v, mid, uid, tuple(Waypoint(*w) for w in wps)) for v, mid, uid, wps in out]
+        return [Maneuver.from_core(m) for m in out]

@@ -16,7 +16,7 @@ import numpy as np
 from cimkit import _core
 from cimkit.errors import CimkitError
 from cimkit.map import Map
-from cimkit.simulation import EnvironmentModel, Maneuver, Waypoint
+from cimkit.simulation import EnvironmentModel, Maneuver
 
 PERIOD = 2.0
 """[s] between planning runs (the paper's)."""
@@ -89,4 +89,4 @@ class RlPlanner:
                 done += 1
         out = self._core.finish()
         self.runs.append({"t": em.t, "steps": done, "seconds": time.perf_counter() - started})
-        return [Maneuver(v, mid, uid, tuple(Waypoint(*w) for w in wps)) for v, mid, uid, wps in out]
+        return [Maneuver.from_core(m) for m in out]

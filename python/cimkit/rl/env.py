@@ -21,6 +21,14 @@ from cimkit.map import Map
 from cimkit.rl import EDGE_FEATURES, NODE_FEATURES, REWARD_TERMS
 
 Graph = dict[str, Any]
+StepResult = tuple[
+    list[Graph],
+    dict[str, list[npt.NDArray[np.float64]]],
+    list[npt.NDArray[np.bool_]],
+    npt.NDArray[np.bool_],
+    dict[str, Any],
+]
+"""Observations, rewards by term, terminated, truncated, info."""
 ACCEL_RANGE = (-6.0, 3.0)
 MAX_VEHICLES = 64
 """Vehicles a single-world Gymnasium action vector has room for."""
@@ -71,33 +79,20 @@ class TrafficVecEnv:
         self._last = self._env.observe()
         return self._last, {}
 
-    def step(
-        self, actions: Sequence[npt.ArrayLike]
-    ) -> tuple[
-        list[Graph],
-        dict[str, list[npt.NDArray[np.float64]]],
-        list[npt.NDArray[np.bool_]],
-        npt.NDArray[np.bool_],
-        dict[str, Any],
-    ]:
+    def step(self, actions: Sequence[npt.ArrayLike]) -> StepResult:
         """Returns observations, rewards by term (per world, per vehicle of the observation's
         `reward_ids`), terminated (per world, per vehicle: a collision of it began), truncated
         (per world: the episode ended and the world started over; the observation is then the
         new episode's first, while the rewards are the old one's last) and info."""
         acts = [np.ascontiguousarray(a, dtype=np.float64).ravel() for a in actions]
-        views = self._env.step(acts)
-        rewards = {k: [v["reward"][k] for v in views] for k in REWARD_TERMS}
-        terminated = [v["reward"]["collision"] < 0 for v in views]
-        truncated = np.array([v["done"] for v in views])
-        self._last = views
-        return views, rewards, terminated, truncated, {}
+        return self._result(self._env.step(acts))
 
-    def step_own_planners(
-        self,
-    ) -> tuple[list[Graph], dict[str, list[npt.NDArray[np.float64]]], Any, Any, dict[str, Any]]:
+    def step_own_planners(self) -> StepResult:
         """One step with every CAV on its own (NC) planner: demonstrations. The actions taken are
         the accelerations in the next observation (`x[:, 1] * 3`, for the `reward_ids`)."""
-        views = self._env.step_own_planners()
+        return self._result(self._env.step_own_planners())
+
+    def _result(self, views: list[Graph]) -> StepResult:
         rewards = {k: [v["reward"][k] for v in views] for k in REWARD_TERMS}
         terminated = [v["reward"]["collision"] < 0 for v in views]
         truncated = np.array([v["done"] for v in views])

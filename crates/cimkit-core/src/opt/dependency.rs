@@ -13,6 +13,7 @@
 //! 5. `no_wait_for_hdv`: in the prediction the prioritized CAV is never held for an HDV (its gap,
 //!    or a zone the HDV occupies on any route it may take) before it has left the zone.
 
+use crate::predict::scene::PairOrder;
 use crate::predict::{Prediction, Scene};
 use crate::sim::SimMap;
 
@@ -39,11 +40,7 @@ impl Rule {
 
 /// The zones of a and b's routes at their conflict, if they conflict: (on a, on b).
 pub fn pair_zones(map: &SimMap, scene: &Scene, a: usize, b: usize) -> Option<([f64; 2], [f64; 2])> {
-    let (ra, rb) = (scene.vehicles[a].route, scene.vehicles[b].route);
-    map.conflict[ra][rb].map(|c| {
-        let c = &map.map.conflicts[c];
-        (c.zone_on(ra).unwrap(), c.zone_on(rb).unwrap())
-    })
+    PairOrder::of(map, scene, a, b).map(|o| (o.za, o.zb))
 }
 
 /// Whether `j` drives ahead of `i` on i's path, and where on i's route.

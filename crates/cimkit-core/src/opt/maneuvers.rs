@@ -3,9 +3,8 @@
 //! before a is predicted to leave it, with a as preceding vehicle; a gets one at the zone's exit, to pass by then plus a
 //! slack, with b as following vehicle. At most two waypoints per CAV.
 
-use super::dependency::pair_zones;
 use super::search::Assignment;
-use crate::conflict::ConflictKind;
+use crate::predict::scene::PairOrder;
 use crate::predict::{Prediction, Scene};
 use crate::sim::interaction::ZONE_PAD;
 use crate::sim::maneuver::{Waypoint, MAX_WAYPOINTS};
@@ -33,14 +32,12 @@ pub fn derive(map: &SimMap, scene: &Scene, p: &[Assignment], pred: &Prediction, 
     let mut entries: Vec<Vec<(f64, f64, u32)>> = vec![Vec::new(); scene.vehicles.len()];
     let mut exits: Vec<Vec<(f64, f64, u32)>> = vec![Vec::new(); scene.vehicles.len()];
     for (&(a, b), &(leave_a, _)) in p.iter().zip(&pred.order) {
-        let Some((za, zb)) = pair_zones(map, scene, a, b) else { continue };
+        let Some(o) = PairOrder::of(map, scene, a, b) else { continue };
         let leave = t0 + leave_a.min(horizon);
-        // At a merge b may follow a into the zone: its waypoint is the join.
-        let (ra, rb) = (scene.vehicles[a].route, scene.vehicles[b].route);
-        let merging = map.conflict[ra][rb].is_some_and(|c| map.map.conflicts[c].kind == ConflictKind::Merging);
-        let at_b = if merging { zb[1] + ZONE_PAD } else { zb[0] - ZONE_PAD };
+        // b's waypoint is its mark (at a merge the join), padded on the side away from a.
+        let at_b = o.b_mark() + if o.merging { ZONE_PAD } else { -ZONE_PAD };
         entries[b].push((at_b, leave, scene.vehicles[a].id));
-        exits[a].push((za[1] + ZONE_PAD, leave + EXIT_SLACK, scene.vehicles[b].id));
+        exits[a].push((o.a_through() + ZONE_PAD, leave + EXIT_SLACK, scene.vehicles[b].id));
     }
     let mut out = Vec::new();
     for (i, veh) in scene.vehicles.iter().enumerate() {

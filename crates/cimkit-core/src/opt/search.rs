@@ -3,7 +3,7 @@
 //! and judged; the most efficient valid one wins.
 
 use super::dependency::{check_prediction, check_structure, pair_zones, Rule};
-use crate::predict::{Memo, Prediction, Predictor, Scene, SceneIndex};
+use crate::predict::{Prediction, Predictor, Scene};
 
 /// The paper's limit on candidates per cycle.
 pub const MAX_CANDIDATES: usize = 100;
@@ -84,12 +84,15 @@ pub struct Judged {
 pub fn judge_all(predictor: &Predictor<'_>, scene: &Scene, cands: Vec<Vec<Assignment>>) -> Vec<Judged> {
     let rule =
         |r: Rule, (a, b): Assignment| format!("{} <{}, {}>", r.name(), scene.vehicles[a].id, scene.vehicles[b].id);
-    let index = SceneIndex::new(predictor.map, scene);
-    let mut memo = Memo::default();
+    let structure: Vec<_> = cands.iter().map(|p| check_structure(predictor.map, scene, p)).collect();
+    let sound: Vec<Vec<Assignment>> =
+        cands.iter().zip(&structure).filter(|(_, ok)| ok.is_ok()).map(|(p, _)| p.clone()).collect();
+    let mut predictions = predictor.predict_many(scene, &sound).into_iter();
     cands
         .into_iter()
-        .map(|p| {
-            if let Err((r, q)) = check_structure(predictor.map, scene, &p) {
+        .zip(structure)
+        .map(|(p, ok)| {
+            if let Err((r, q)) = ok {
                 return Judged {
                     assignments: p,
                     efficiency: f64::NEG_INFINITY,
@@ -97,7 +100,7 @@ pub fn judge_all(predictor: &Predictor<'_>, scene: &Scene, cands: Vec<Vec<Assign
                     prediction: None,
                 };
             }
-            let pred = predictor.predict_indexed(scene, &index, &p, false, Some(&mut memo));
+            let pred = predictions.next().expect("one prediction per sound candidate");
             let invalid = if let Some((t, i, j)) = pred.violation {
                 Some(format!("violation of {} and {} at +{t:.1} s", scene.vehicles[i].id, scene.vehicles[j].id))
             } else if !pred.is_valid() {

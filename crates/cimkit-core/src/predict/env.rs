@@ -20,7 +20,7 @@
 use std::sync::Arc;
 
 use super::scene::{interact, GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle, View};
-use crate::driver::{acc_observation, AccObservation, Mlp, ACC_INPUTS};
+use crate::driver::{AccObservation, Mlp, ACC_INPUTS};
 use crate::sim::params::idm;
 use crate::sim::rng::Rng;
 use crate::sim::SimMap;
@@ -197,7 +197,7 @@ impl DriverEnv {
                 let veh = &world.scene.vehicles[k];
                 let (s, v) = (world.st.s[k], world.st.v[k]);
                 let lead = world.views[k].lead;
-                let obs = acc_observation(&map.tables[veh.route], map.map.route(veh.route).stop_line_s, s, v, lead);
+                let obs = world.st.observe(map, &world.scene, k, lead);
                 let (profile, _) = &self.profiles[world.map][veh.route];
                 let v0 = profile[map.tables[veh.route].index(s)];
                 let teacher = idm(

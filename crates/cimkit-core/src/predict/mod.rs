@@ -6,6 +6,4 @@ pub mod rollout;
 pub mod scene;
 
 pub use rollout::{Memo, Prediction, Predictor, Trajectories, HORIZON, STEP};
-pub use scene::{
-    interact, wait_point, Assignments, GapPolicy, RouteSet, Scene, SceneIndex, SceneState, SceneVehicle, View,
-};
+pub use scene::{interact, Assignments, GapPolicy, RouteSet, Scene, SceneIndex, SceneState, SceneVehicle, View};

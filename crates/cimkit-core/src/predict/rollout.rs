@@ -1,9 +1,8 @@
 //! Scene prediction: the joint rollout of all vehicles with the driver model, once per list of
 //! priority assignments (the paper: 15 s at 0.1 s), with what the planner needs to judge it.
 
-use super::scene::{first_violation, interact, Assignments, GapPolicy, Scene, SceneIndex, SceneState, View};
-use crate::conflict::ConflictKind;
-use crate::driver::{acc_observation, DriverModel};
+use super::scene::{first_violation, interact, Assignments, GapPolicy, PairOrder, Scene, SceneIndex, SceneState, View};
+use crate::driver::DriverModel;
 use crate::sim::SimMap;
 
 pub const HORIZON: f64 = 15.0;
@@ -118,18 +117,9 @@ impl<'a> Predictor<'a> {
     ) -> Prediction {
         let (map, n, steps, dt) = (self.map, scene.vehicles.len(), self.steps(), self.dt);
         let mut st = SceneState::new(map, scene);
-        // Per assignment: where a has passed its zone, and where b may not be before that (the
-        // zone's start at a crossing; at a merge, the join: b may follow a into the zone).
         let marks: Vec<Option<(f64, f64)>> = assignments
             .iter()
-            .map(|&(a, b)| {
-                let (ra, rb) = (scene.vehicles[a].route, scene.vehicles[b].route);
-                map.conflict[ra][rb].map(|c| {
-                    let c = &map.map.conflicts[c];
-                    let (za, zb) = (c.zone_on(ra).unwrap(), c.zone_on(rb).unwrap());
-                    (za[1], if c.kind == ConflictKind::Merging { zb[1] } else { zb[0] })
-                })
-            })
+            .map(|&(a, b)| PairOrder::of(map, scene, a, b).map(|o| (o.a_through(), o.b_mark())))
             .collect();
         let involved = assignments.iter().fold(0u64, |m, &(a, b)| m | (1u64 << a) | (1u64 << b));
         let mut order: Vec<(f64, f64)> = vec![(f64::INFINITY, f64::INFINITY); assignments.len()];
@@ -189,8 +179,7 @@ impl<'a> Predictor<'a> {
                     _ => None,
                 };
                 accel[i] = known.unwrap_or_else(|| {
-                    let stop_line = map.map.route(veh.route).stop_line_s;
-                    let obs = acc_observation(table, stop_line, st.s[i], st.v[i], views[i].lead);
+                    let obs = st.observe(map, scene, i, views[i].lead);
                     safety_bound(self.model.accel(&obs), st.v[i], views[i].lead, self.model.accel_min)
                 });
                 if filling {

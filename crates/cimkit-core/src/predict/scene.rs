@@ -17,9 +17,9 @@
 //! every route it may still take: the most conflicting assumption.
 
 use crate::conflict::ConflictKind;
-use crate::driver::{gap_observation, GapObservation, Lead, Mlp};
+use crate::driver::{acc_observation, gap_observation, AccObservation, GapObservation, Lead, Mlp};
 use crate::route::LanePosition;
-use crate::sim::interaction::{travel_time, HARD_BRAKE, ZONE_MARGIN, ZONE_PAD};
+use crate::sim::interaction::{can_stop, travel_time, wait_point, ZONE_MARGIN, ZONE_PAD};
 use crate::sim::SimMap;
 
 /// The time a CAV keeps between clearing a zone and a prioritized vehicle arriving (the
@@ -106,6 +106,12 @@ impl SceneState {
         self.at.extend(scene.vehicles.iter().zip(&self.s).map(|(veh, &s)| map.map.route(veh.route).locate(s)));
     }
 
+    /// MLP_acc's observation of vehicle i now, with the lead it sees.
+    pub fn observe(&self, map: &SimMap, scene: &Scene, i: usize, lead: Option<Lead>) -> AccObservation {
+        let r = scene.vehicles[i].route;
+        acc_observation(&map.tables[r], map.map.route(r).stop_line_s, self.s[i], self.v[i], lead)
+    }
+
     /// Moves every active vehicle by one step of `dt` with accelerations `a`; vehicles past their
     /// route's end of the world become inactive.
     pub fn advance(&mut self, map: &SimMap, scene: &Scene, a: &[f64], dt: f64) {
@@ -137,14 +143,38 @@ pub fn routes_of(set: RouteSet) -> impl Iterator<Item = usize> {
     })
 }
 
-/// Where a vehicle on route r waits when it must yield: its stop line on a minor road, just
-/// before its first conflict zone on the main road.
-pub fn wait_point(map: &SimMap, r: usize, length: f64) -> f64 {
-    let zone = map.first_zone[r] - ZONE_PAD - ZONE_MARGIN;
-    if map.major[r] {
-        zone
-    } else {
-        zone.min(map.map.route(r).stop_line_s - 0.5 * length - 0.3)
+/// Where the (driven) routes of vehicles a and b conflict, and what an assignment <a, b> asks
+/// there: a through its zone before b reaches its mark, the zone's start at a crossing and the
+/// join at a merge (b may follow a into a merging zone).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairOrder {
+    /// The zone on a's and on b's route [m].
+    pub za: [f64; 2],
+    pub zb: [f64; 2],
+    pub merging: bool,
+}
+
+impl PairOrder {
+    pub fn of(map: &SimMap, scene: &Scene, a: usize, b: usize) -> Option<Self> {
+        let (ra, rb) = (scene.vehicles[a].route, scene.vehicles[b].route);
+        map.conflict[ra][rb].map(|c| {
+            let c = &map.map.conflicts[c];
+            Self { za: c.zone_on(ra).unwrap(), zb: c.zone_on(rb).unwrap(), merging: c.kind == ConflictKind::Merging }
+        })
+    }
+
+    /// Where a counts as through [m on a's route].
+    pub fn a_through(&self) -> f64 {
+        self.za[1]
+    }
+
+    /// Where b may not be before a is through [m on b's route].
+    pub fn b_mark(&self) -> f64 {
+        if self.merging {
+            self.zb[1]
+        } else {
+            self.zb[0]
+        }
     }
 }
 
@@ -268,10 +298,7 @@ pub fn interact(
         }
         let vi_ = &scene.vehicles[i];
         let (si, vi) = (st.s[i], st.v[i]);
-        let stoppable = |stop_s: f64| {
-            let d = stop_s - si;
-            (d > 0.0 && vi * vi <= 2.0 * HARD_BRAKE * d) || (vi < 1.0 && d > -1.0)
-        };
+        let stoppable = |stop_s: f64| can_stop(si, vi, stop_s);
         let wait = index.wait[i];
         let mut view = View::default();
         let mut keep = |gap: f64, v: f64, by: Option<usize>| {

@@ -10,11 +10,11 @@
 use std::sync::Arc;
 
 use super::graph::{scene_graph, SceneGraph};
-use crate::conflict::ConflictKind;
-use crate::driver::{acc_observation, DriverModel};
-use crate::opt::dependency::{check_structure, pair_zones};
+use crate::driver::DriverModel;
+use crate::opt::dependency::check_structure;
 use crate::opt::maneuvers::derive;
 use crate::opt::planner::{associate, EmVehicle, Issuer, PlanError};
+use crate::predict::scene::PairOrder;
 use crate::predict::{interact, GapPolicy, Prediction, Scene, SceneIndex, SceneState, View};
 use crate::sim::maneuver::Maneuver;
 use crate::sim::SimMap;
@@ -80,8 +80,7 @@ impl RlPlanner {
             r.accel[i] = if v.cav {
                 commanded.clamp(model.accel_min, model.accel_max)
             } else {
-                let stop_line = map.map.route(v.route).stop_line_s;
-                model.accel(&acc_observation(&map.tables[v.route], stop_line, r.st.s[i], r.st.v[i], r.views[i].lead))
+                model.accel(&r.st.observe(map, &r.scene, i, r.views[i].lead))
             };
         }
         r.st.advance(map, &r.scene, &r.accel, STEP);
@@ -105,10 +104,9 @@ impl RlPlanner {
                 if a == b || !(vs[a].cav && vs[b].cav) {
                     continue;
                 }
-                let Some((za, zb)) = pair_zones(map, &r.scene, a, b) else { continue };
-                let kind = map.conflict[vs[a].route][vs[b].route].map(|c| map.map.conflicts[c].kind);
-                let mark_b = if kind == Some(ConflictKind::Merging) { zb[1] } else { zb[0] };
-                let (leave_a, reach_b) = (when(a, za[1]), when(b, mark_b));
+                let Some(o) = PairOrder::of(map, &r.scene, a, b) else { continue };
+                let mark_b = o.b_mark();
+                let (leave_a, reach_b) = (when(a, o.a_through()), when(b, mark_b));
                 // a through within the rollout before b gets there (b not there yet at the start).
                 if vs[b].s < mark_b && leave_a.is_finite() && leave_a <= reach_b {
                     let mut q = p.clone();

@@ -93,6 +93,25 @@ pub fn travel_time(d: f64, v: f64, a: f64, v_cap: f64) -> f64 {
     }
 }
 
+/// Whether a vehicle at `s` with speed `v` can still stop at `stop_s` (braking at most
+/// HARD_BRAKE). A car creeping just past the point can hold where it is.
+#[inline]
+pub fn can_stop(s: f64, v: f64, stop_s: f64) -> bool {
+    let d = stop_s - s;
+    (d > 0.0 && v * v <= 2.0 * HARD_BRAKE * d) || (v < 1.0 && d > -1.0)
+}
+
+/// Where a vehicle of `length` on route r waits when it must yield: its stop line on a minor
+/// road, just before its first conflict zone on the main road.
+pub fn wait_point(map: &SimMap, r: usize, length: f64) -> f64 {
+    let zone = map.first_zone[r] - ZONE_PAD - ZONE_MARGIN;
+    if map.major[r] {
+        zone
+    } else {
+        zone.min(map.map.route(r).stop_line_s - 0.5 * length - 0.3)
+    }
+}
+
 /// Per-step view of where each vehicle is on its route's lanes.
 pub struct Placement {
     pub at: Vec<LanePosition>,
@@ -124,19 +143,8 @@ pub fn perceive(
     holds.clear();
     let mut still_accepted = std::mem::take(&mut memory.scratch);
     still_accepted.clear();
-    // Can it still stop at `stop_s`? A car creeping just past the point can hold where it is.
-    let stoppable = |stop_s: f64| {
-        let d = stop_s - si;
-        (d > 0.0 && vi * vi <= 2.0 * HARD_BRAKE * d) || (vi < 1.0 && d > -1.0)
-    };
-    let wait_point = {
-        let zone = map.first_zone[ri] - ZONE_PAD - ZONE_MARGIN;
-        if map.major[ri] {
-            zone
-        } else {
-            zone.min(route_i.stop_line_s - 0.5 * li - 0.3)
-        }
-    };
+    let stoppable = |stop_s: f64| can_stop(si, vi, stop_s);
+    let wait_point = wait_point(map, ri, li);
     for j in 0..veh.len() {
         let (dx, dy) = (veh.x[j] - veh.x[i], veh.y[j] - veh.y[i]);
         if j == i || dx * dx + dy * dy > INTERACTION_RANGE * INTERACTION_RANGE {

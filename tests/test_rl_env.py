@@ -69,14 +69,21 @@ def test_graphs_load_into_pytorch_geometric(ulm_lehr):
     assert conv(batch.x, batch.edge_index, batch.edge_type).shape == (batch.num_nodes, 8)
 
 
-def test_demonstrations_drive_the_cavs_by_their_own_planners(ulm_lehr):
+def test_the_teacher_acts_within_the_shield_and_does_not_crash(ulm_lehr):
     env = E.TrafficVecEnv([ulm_lehr], worlds=2, seed=4)
     obs, _ = env.reset()
-    collisions = 0
+    collisions, cut = 0, 0.0
+    cap = rl.NODE_FEATURES.index("cap")
     for _ in range(100):
-        obs, _, terminated, _, _ = env.step_own_planners()
+        acts = env.teacher_actions()
+        for o, a in zip(obs, acts, strict=True):
+            assert len(a) == len(o["ids"]) and (a[~o["is_cav"]] == 0).all()
+            assert (a[o["is_cav"]] <= o["x"][o["is_cav"], cap] * 3.0 + 1e-4).all(), "within the cap"
+        obs, rewards, terminated, _, _ = env.step(acts)
         collisions += sum(int(t.sum()) for t in terminated)
-    assert collisions == 0, "the NC planners do not crash"
+        cut += sum(float(r.sum()) for r in rewards["shield"])
+    assert collisions == 0
+    assert cut == 0.0, "the shield never had to cut the teacher"
     assert all(np.isfinite(o["x"]).all() for o in obs)
 
 

@@ -4,9 +4,11 @@
 use std::sync::Arc;
 
 use cimkit_core::builtin::builtin_map;
-use cimkit_core::predict::{Scene, SceneIndex, SceneState, SceneVehicle};
-use cimkit_core::rl::{scene_graph, TrafficConfig, TrafficEnv, CROSSING, NODE_FEATURES, SAME_LANE};
+use cimkit_core::predict::{GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle};
+use cimkit_core::rl::{scene_graph, shield, ShieldView, TrafficConfig, TrafficEnv, CROSSING, NODE_FEATURES, SAME_LANE};
 use cimkit_core::sim::{SimConfig, SimMap, VehicleKind, VehicleSpawn, World};
+
+const RULE: GapPolicy<'static> = GapPolicy::Rule { margin: 1.0 };
 
 fn ulm_lehr() -> Arc<SimMap> {
     Arc::new(SimMap::new(builtin_map("ulm-lehr").unwrap()))
@@ -17,12 +19,15 @@ fn route(map: &SimMap, id: &str) -> usize {
 }
 
 /// (source, target, type) of every edge, sorted, and the node features.
-type Edges = (Vec<(u32, u32, u8)>, Vec<[f32; 12]>);
+type Edges = (Vec<(u32, u32, u8)>, Vec<[f32; NODE_FEATURES.len()]>);
 
 fn edges(map: &SimMap, vs: Vec<SceneVehicle>) -> Edges {
     let scene = Scene { t: 0.0, vehicles: vs };
-    let (index, st) = (SceneIndex::new(map, &scene), SceneState::new(map, &scene));
-    let g = scene_graph(map, &scene, &index, &st, &vec![0.0; scene.vehicles.len()]);
+    let (index, mut st) = (SceneIndex::new(map, &scene), SceneState::new(map, &scene));
+    let mut views = Vec::new();
+    let caps = shield::caps(map, &scene, &index, &mut st, RULE, &mut views, 0.1);
+    let shield = ShieldView { views: &views, caps: &caps };
+    let g = scene_graph(map, &scene, &index, &st, &vec![0.0; scene.vehicles.len()], shield);
     let mut e: Vec<(u32, u32, u8)> = (0..g.src.len()).map(|k| (g.src[k], g.dst[k], g.edge_type[k])).collect();
     e.sort_unstable();
     (e, g.x)
@@ -151,4 +156,28 @@ fn the_rl_planner_turns_a_rollout_into_maneuvers() {
     let nu2 = ms.iter().find(|m| m.vehicle == 1).unwrap();
     assert_eq!(nu2.following().collect::<Vec<_>>(), vec![2]);
     assert!(ms.iter().all(|m| m.vehicle != 7 && m.following().all(|f| f != 7)), "never over the HDV");
+}
+
+#[test]
+fn the_shielded_teacher_drives_continuous_traffic_without_collisions() {
+    // The teacher presses on towards the limit; only the shield's caps keep it from hitting
+    // anyone: leaders, siblings turning off, vehicles in a zone, zones claimed by other CAVs, HDVs
+    // with the right of way.
+    let mut env = TrafficEnv::new(vec![ulm_lehr()], 4, TrafficConfig::default(), 3).unwrap();
+    env.observe();
+    let (mut cav_steps, mut hits, mut speed) = (0usize, 0usize, 0.0);
+    for _ in 0..600 {
+        let views = env.step(&env.teacher_actions()).unwrap();
+        for v in &views {
+            for (k, &cav) in v.cav.iter().enumerate().filter(|_| !v.done) {
+                cav_steps += cav as usize;
+                hits += (v.reward[2][k] < 0.0) as usize;
+                speed += v.reward[0][k];
+            }
+        }
+    }
+    let cav_seconds = cav_steps as f64 * 0.1;
+    assert!(cav_seconds > 1000.0, "{cav_seconds}");
+    assert!(1000.0 * hits as f64 / cav_seconds < 3.0, "{hits} collisions in {cav_seconds} CAV-s");
+    assert!(speed / cav_seconds > 0.6, "mean v / v_max {}", speed / cav_seconds);
 }

@@ -12,7 +12,7 @@ use crate::errors::QueryError;
 use crate::map::PyMap;
 use crate::opt::{em_vehicles, maneuver_tuple, model_or_builtin, EmArrays, PyDriverModel, WaypointTuple};
 
-/// A scene graph as PyG arrays: x (n x 12), edge_index (2 x E), edge_type (E), edge_attr (E x 7).
+/// A scene graph as PyG arrays: x (n x 17), edge_index (2 x E), edge_type (E), edge_attr (E x 9).
 pub fn graph_dict<'py>(py: Python<'py>, g: &SceneGraph, d: &Bound<'py, PyDict>) -> PyResult<()> {
     let x: Vec<f32> = g.x.iter().flatten().copied().collect();
     d.set_item("x", x.into_pyarray(py).reshape([g.x.len(), NODE_FEATURES.len()])?)?;
@@ -69,7 +69,7 @@ impl PyTrafficEnv {
     }
 
     /// Each world's scene graph now (rewards zero).
-    fn observe<'py>(&self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    fn observe<'py>(&mut self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
         self.inner.observe().into_iter().map(|v| view_dict(py, v)).collect()
     }
 
@@ -86,11 +86,10 @@ impl PyTrafficEnv {
         out.into_iter().map(|v| view_dict(py, v)).collect()
     }
 
-    /// One action period with the CAVs driven by their own planners (demonstrations: the next
-    /// view's accelerations are the actions they took).
-    fn step_own_planners<'py>(&mut self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
-        let out = py.allow_threads(|| self.inner.step_own_planners()).map_err(QueryError::new_err)?;
-        out.into_iter().map(|v| view_dict(py, v)).collect()
+    /// The demonstrations' actions for every world's last view (the teacher: IDM's free-road
+    /// acceleration within the safety shield's caps).
+    fn teacher_actions<'py>(&self, py: Python<'py>) -> Vec<Bound<'py, numpy::PyArray1<f64>>> {
+        self.inner.teacher_actions().into_iter().map(|a| a.into_pyarray(py)).collect()
     }
 
     #[getter]
@@ -130,6 +129,11 @@ impl PyRlPlanner {
         graph_dict(py, &g, &d)?;
         d.set_item("is_cav", cav.into_pyarray(py))?;
         Ok(d)
+    }
+
+    /// Every pair of CAVs that can meet is through its conflict: nothing more to derive.
+    fn settled(&self) -> PyResult<bool> {
+        self.inner.settled().map_err(plan_err)
     }
 
     fn step(&mut self, accel: PyReadonlyArray1<'_, f64>) -> PyResult<()> {

@@ -1,10 +1,11 @@
 """Gymnasium- and PettingZoo-style front ends of the core's `TrafficEnv`.
 
-Observations are scene graphs as arrays (`x` nodes x 12, `edge_index` 2 x E, `edge_type`,
-`edge_attr` E x 7, `ids`, `is_cav`; names in `cimkit.rl.NODE_FEATURES` / `EDGE_FEATURES`), ready
+Observations are scene graphs as arrays (`x` nodes x 17, `edge_index` 2 x E, `edge_type`,
+`edge_attr` E x 9, `ids`, `is_cav`; names in `cimkit.rl.NODE_FEATURES` / `EDGE_FEATURES`), ready
 for PyTorch Geometric. An action is one longitudinal acceleration [m/s^2] per vehicle of the
-last observation (HDV entries are ignored; values are clipped to [-6, 3]). Rewards come by term
-(`REWARD_TERMS`: speed, smoothness, collision, stop), per vehicle (0 for HDVs).
+last observation (HDV entries are ignored; values are clipped to [-6, 3], then capped by the
+safety shield, `crates/cimkit-core/src/rl/shield.rs`). Rewards come by term (`REWARD_TERMS`:
+speed, smoothness, collision, stop, shield), per vehicle (0 for HDVs).
 """
 
 from __future__ import annotations
@@ -87,10 +88,10 @@ class TrafficVecEnv:
         acts = [np.ascontiguousarray(a, dtype=np.float64).ravel() for a in actions]
         return self._result(self._env.step(acts))
 
-    def step_own_planners(self) -> StepResult:
-        """One step with every CAV on its own (NC) planner: demonstrations. The actions taken are
-        the accelerations in the next observation (`x[:, 1] * 3`, for the `reward_ids`)."""
-        return self._result(self._env.step_own_planners())
+    def teacher_actions(self) -> list[npt.NDArray[np.float64]]:
+        """Per world, the demonstrations' action for every vehicle of the last observation: the
+        teacher (IDM's free-road acceleration towards the limit) within the safety shield's caps."""
+        return list(self._env.teacher_actions())
 
     def _result(self, views: list[Graph]) -> StepResult:
         rewards = {k: [v["reward"][k] for v in views] for k in REWARD_TERMS}

@@ -19,7 +19,7 @@
 
 use std::sync::Arc;
 
-use super::scene::{interact, GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle, View};
+use super::scene::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, SceneVehicle, View};
 use crate::driver::{AccObservation, Mlp, ACC_INPUTS};
 use crate::sim::params::idm;
 use crate::sim::rng::Rng;
@@ -191,7 +191,8 @@ impl DriverEnv {
                 Some(m) => GapPolicy::Model(m),
                 None => GapPolicy::Rule { margin: 1.5 },
             };
-            interact(map, &world.scene, &world.index, &mut world.st, &[], gap, &mut world.views);
+            let rules = Rules { assignments: &[], gap, cav_order: CavOrder::Assigned };
+            interact(map, &world.scene, &world.index, &mut world.st, rules, &mut world.views);
             for k in 0..self.slots {
                 let on = world.st.active[k];
                 let veh = &world.scene.vehicles[k];

@@ -6,4 +6,6 @@ pub mod rollout;
 pub mod scene;
 
 pub use rollout::{Memo, Prediction, Predictor, Trajectories, HORIZON, STEP};
-pub use scene::{interact, Assignments, GapPolicy, RouteSet, Scene, SceneIndex, SceneState, SceneVehicle, View};
+pub use scene::{
+    interact, Assignments, CavOrder, GapPolicy, RouteSet, Rules, Scene, SceneIndex, SceneState, SceneVehicle, View,
+};

@@ -1,7 +1,9 @@
 //! Scene prediction: the joint rollout of all vehicles with the driver model, once per list of
 //! priority assignments (the paper: 15 s at 0.1 s), with what the planner needs to judge it.
 
-use super::scene::{first_violation, interact, Assignments, GapPolicy, PairOrder, Scene, SceneIndex, SceneState, View};
+use super::scene::{
+    first_violation, interact, Assignments, CavOrder, GapPolicy, PairOrder, Rules, Scene, SceneIndex, SceneState, View,
+};
 use crate::driver::DriverModel;
 use crate::sim::SimMap;
 
@@ -165,7 +167,7 @@ impl<'a> Predictor<'a> {
             if k == steps {
                 break;
             }
-            interact(map, scene, index, &mut st, assignments, gap, &mut views);
+            interact(map, scene, index, &mut st, Rules { assignments, gap, cav_order: CavOrder::Assigned }, &mut views);
             for i in 0..n {
                 if !st.active[i] {
                     out.efficiency += dt;

@@ -61,8 +61,32 @@ pub enum GapPolicy<'a> {
     Rule { margin: f64 },
 }
 
+/// How two CAVs that meet without an assignment sort out their order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CavOrder {
+    /// The static rule holds and the one that must yield waits: their order is the planner's to
+    /// assign (the optimization-based planner's prediction).
+    Assigned,
+    /// The first to claim the zone goes, the other waits until it is through: a CAV claims it
+    /// when it can no longer stop before the zone braking at `CLAIM_DECEL` (the RL planner's
+    /// safety shield, which leaves the order to the policy's speeds).
+    Claimed,
+}
+
+/// [m/s^2] A CAV that could only stop before a zone braking harder than this has claimed it.
+pub const CLAIM_DECEL: f64 = 3.0;
+
 /// Who has priority over whom by assignment: (prioritized, yielding), vehicle indices.
 pub type Assignments = [(usize, usize)];
+
+/// How the vehicles of a scene decide who goes first.
+#[derive(Debug, Clone, Copy)]
+pub struct Rules<'a> {
+    pub assignments: &'a Assignments,
+    /// For HDVs that must yield.
+    pub gap: GapPolicy<'a>,
+    pub cav_order: CavOrder,
+}
 
 /// The evolving state of a scene.
 #[derive(Debug, Clone)]
@@ -70,7 +94,7 @@ pub struct SceneState {
     pub s: Vec<f64>,
     pub v: Vec<f64>,
     pub active: Vec<bool>,
-    /// committed[i] bit j: i has decided to go before j.
+    /// committed[i] bit j: i has decided to go before j (taken a gap, or claimed the zone).
     pub committed: Vec<u64>,
     at: Vec<LanePosition>,
 }
@@ -255,6 +279,11 @@ impl SceneIndex {
     }
 
     #[inline]
+    /// Where vehicle i waits when it must yield (`sim::interaction::wait_point`).
+    pub fn wait(&self, i: usize) -> f64 {
+        self.wait[i]
+    }
+
     pub fn conflicts(&self, i: usize, j: usize) -> &[PairConflict] {
         &self.pairs[i * self.n + j]
     }
@@ -286,10 +315,10 @@ pub fn interact(
     scene: &Scene,
     index: &SceneIndex,
     st: &mut SceneState,
-    assignments: &Assignments,
-    gap: GapPolicy<'_>,
+    rules: Rules<'_>,
     out: &mut Vec<View>,
 ) {
+    let Rules { assignments, gap, cav_order } = rules;
     out.clear();
     out.resize(scene.vehicles.len(), View::default());
     for (i, out_i) in out.iter_mut().enumerate() {
@@ -341,14 +370,27 @@ pub fn interact(
                     }
                     continue;
                 }
-                if !(forced || static_yield) {
+                let by_claim = cav_order == CavOrder::Claimed && vi_.cav && vj_.cav;
+                if by_claim {
+                    if st.committed[i] & (1u64 << j) != 0 {
+                        continue; // ours
+                    }
+                    if st.committed[j] & (1u64 << i) == 0 {
+                        let d = zi[0] - ZONE_MARGIN - si;
+                        if d <= 0.0 || vi * vi > 2.0 * CLAIM_DECEL * d {
+                            st.committed[i] |= 1u64 << j;
+                        }
+                        continue; // unclaimed: free to go on
+                    }
+                    // j claimed it first: wait for j (below).
+                } else if !(forced || static_yield) {
                     continue;
                 }
                 let stop_at = if stoppable(wait) { wait } else { zi[0] - ZONE_MARGIN };
                 if !stoppable(stop_at) {
                     continue; // committed: too close to stop
                 }
-                if !forced {
+                if !(forced || by_claim) {
                     if st.committed[i] & (1u64 << j) != 0 {
                         continue;
                     }

@@ -1,28 +1,32 @@
 //! The multi-agent training environment of the RL planner over the simulator's world: continuous
 //! traffic (Poisson arrivals per approach at a demand drawn per episode, the first at t = 0), mixed traffic at a CAV
 //! share drawn per episode, HDVs driven by the simulator's HDV model, several junction layouts.
-//! One joint action: a longitudinal acceleration for every CAV (commanded to the CAV's vehicle
-//! model, which still tracks its path with dead time). Batched: many worlds per call.
+//! One joint action: a longitudinal acceleration for every CAV, capped by the safety shield
+//! (`rl::shield`) and commanded to the CAV's vehicle model (which still tracks its path with dead
+//! time). Batched: many worlds per call.
 //!
 //! Reward per CAV and action step, by term (summed by the learner as it likes):
 //! - `speed`: v / v_max * dt up to the limit, falling by 2 per unit of v / v_max above it;
 //! - `smoothness`: -0.01 (da/dt)^2 * dt;
 //! - `collision`: -COLLISION_PENALTY when a collision of the CAV starts;
-//! - `stop`: -STOP_PENALTY * dt while it stands with no leader within STOP_FREE_GAP (a needless stop).
+//! - `stop`: -STOP_PENALTY * dt while it stands with no leader within STOP_FREE_GAP (a needless stop);
+//! - `shield`: -SHIELD_PENALTY (a - cap)^2 * dt for the part of its action the shield cut.
 
 use std::sync::Arc;
 
-use super::graph::{scene_graph, SceneGraph};
-use crate::predict::scene::leader;
-use crate::predict::{Scene, SceneIndex, SceneState, SceneVehicle};
+use super::graph::{scene_graph, SceneGraph, ShieldView};
+use super::shield;
+use crate::predict::scene::{leader, CAV_SAFETY_TIME};
+use crate::predict::{GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle};
 use crate::sim::rng::Rng;
 use crate::sim::world::EventKind;
 use crate::sim::{SimConfig, SimMap, VehicleKind, VehicleSpawn, World, DT};
 
-pub const REWARD_TERMS: [&str; 4] = ["speed", "smoothness", "collision", "stop"];
+pub const REWARD_TERMS: [&str; 5] = ["speed", "smoothness", "collision", "stop", "shield"];
 pub const COLLISION_PENALTY: f64 = 10.0;
 pub const STOP_PENALTY: f64 = 1.0;
 pub const STOP_FREE_GAP: f64 = 10.0;
+pub const SHIELD_PENALTY: f64 = 0.02;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TrafficConfig {
@@ -50,7 +54,7 @@ pub struct WorldView {
     /// reward[term][k]: the term for vehicle reward_ids[k] (0 for HDVs). The same vehicles as
     /// `ids`, except when the episode ended: then the rewards are the old episode's last and the
     /// graph is the new episode's first.
-    pub reward: [Vec<f64>; 4],
+    pub reward: [Vec<f64>; REWARD_TERMS.len()],
     pub reward_ids: Vec<u32>,
     /// The episode ended with this step; the world starts over with new traffic.
     pub done: bool,
@@ -59,8 +63,21 @@ pub struct WorldView {
 struct EnvWorld {
     world: World,
     map: usize,
+    /// Each CAV's acceleration before the last step (for the smoothness term).
     accel: Vec<(u32, f64)>,
     episode: u64,
+    /// (a, b): a has claimed a zone with b or taken the gap in front of it (kept across steps).
+    claims: Vec<(u32, u32)>,
+    /// Per vehicle of the last view: the shield's cap and the teacher's acceleration.
+    caps: Vec<f64>,
+    teacher: Vec<f64>,
+}
+
+/// What the last step did, for the rewards: collisions begun, and how much of each CAV's action
+/// the shield cut.
+struct StepOutcome<'a> {
+    hit: &'a [u32],
+    cut: &'a [(u32, f64)],
 }
 
 pub struct TrafficEnv {
@@ -88,8 +105,19 @@ impl TrafficEnv {
         }
         let mut env = Self { maps, worlds: Vec::new(), config, rng: Rng::new(seed) };
         for w in 0..worlds {
-            let world = env.episode(w % env.maps.len(), w as u64);
-            env.worlds.push(EnvWorld { world, map: w % env.maps.len(), accel: Vec::new(), episode: w as u64 });
+            let map = w % env.maps.len();
+            let world = env.episode(map, w as u64);
+            let mut ew = EnvWorld {
+                world,
+                map,
+                accel: Vec::new(),
+                episode: w as u64,
+                claims: Vec::new(),
+                caps: Vec::new(),
+                teacher: Vec::new(),
+            };
+            look(&env.maps[map], &mut ew, &env.config, None);
+            env.worlds.push(ew);
         }
         Ok(env)
     }
@@ -125,8 +153,9 @@ impl TrafficEnv {
     }
 
     /// The current views, without stepping (rewards zero).
-    pub fn observe(&self) -> Vec<WorldView> {
-        self.worlds.iter().map(|w| self.view(w, None)).collect()
+    pub fn observe(&mut self) -> Vec<WorldView> {
+        let (maps, config) = (&self.maps, &self.config);
+        self.worlds.iter_mut().map(|w| look(&maps[w.map], w, config, None)).collect()
     }
 
     /// Applies `actions[w]` (one acceleration per vehicle of world w's last view, HDVs ignored)
@@ -135,41 +164,32 @@ impl TrafficEnv {
         if actions.len() != self.worlds.len() {
             return Err(format!("{} action lists for {} worlds", actions.len(), self.worlds.len()));
         }
-        self.advance(Some(actions))
-    }
-
-    /// One action period with every CAV driven by its own (NC) planner instead: demonstrations,
-    /// whose actions are the accelerations the next view reports.
-    pub fn step_own_planners(&mut self) -> Result<Vec<WorldView>, String> {
-        self.advance(None)
-    }
-
-    fn advance(&mut self, actions: Option<&[Vec<f64>]>) -> Result<Vec<WorldView>, String> {
         let substeps = (self.config.action_period / DT).round() as usize;
         let mut out = Vec::with_capacity(self.worlds.len());
-        for w in 0..self.worlds.len() {
+        for (w, acts) in actions.iter().enumerate() {
             let ids = self.worlds[w].world.vehicles.id.clone();
-            if let Some(acts) = actions.map(|a| &a[w]) {
-                if acts.len() != ids.len() {
-                    return Err(format!("world {w}: {} actions for {} vehicles", acts.len(), ids.len()));
-                }
-                if let Some(k) = acts.iter().position(|a| !a.is_finite()) {
-                    return Err(format!("world {w}: action {k} is not finite"));
-                }
+            if acts.len() != ids.len() {
+                return Err(format!("world {w}: {} actions for {} vehicles", acts.len(), ids.len()));
             }
-            let world = &mut self.worlds[w].world;
-            let mut before = Vec::new();
+            if let Some(k) = acts.iter().position(|a| !a.is_finite()) {
+                return Err(format!("world {w}: action {k} is not finite"));
+            }
+            let ew = &mut self.worlds[w];
+            let (mut before, mut cut) = (Vec::new(), Vec::new());
             for (k, &id) in ids.iter().enumerate() {
-                if world.vehicles.kind[k] == VehicleKind::Cav {
-                    world.command(id, actions.map(|a| a[w][k].clamp(-6.0, 3.0)))?;
-                    before.push((id, world.vehicles.a[k]));
+                if ew.world.vehicles.kind[k] == VehicleKind::Cav {
+                    let commanded = acts[k].clamp(-6.0, shield::ACCEL_MAX);
+                    let applied = commanded.min(ew.caps[k]);
+                    ew.world.command(id, Some(applied))?;
+                    before.push((id, ew.world.vehicles.a[k]));
+                    cut.push((id, commanded - applied));
                 }
             }
-            let events_before = world.events.len();
+            let events_before = ew.world.events.len();
             for _ in 0..substeps {
-                world.step();
+                ew.world.step();
             }
-            let hit: Vec<u32> = world.events[events_before..]
+            let hit: Vec<u32> = ew.world.events[events_before..]
                 .iter()
                 .filter_map(|e| match e.kind {
                     EventKind::Collision { other } => Some([e.vehicle, other]),
@@ -177,14 +197,17 @@ impl TrafficEnv {
                 })
                 .flatten()
                 .collect();
-            let done = world.t >= self.config.episode - 1e-9 || world.outcome != crate::sim::Outcome::Running;
-            self.worlds[w].accel = before;
-            let mut view = self.view(&self.worlds[w], Some(&hit));
+            let done = ew.world.t >= self.config.episode - 1e-9 || ew.world.outcome != crate::sim::Outcome::Running;
+            ew.accel = before;
+            let map = self.worlds[w].map;
+            let mut view =
+                look(&self.maps[map], &mut self.worlds[w], &self.config, Some(StepOutcome { hit: &hit, cut: &cut }));
             if done {
-                let (map, episode) = (self.worlds[w].map, self.worlds[w].episode + self.worlds.len() as u64);
-                self.worlds[w].world = self.episode(map, episode);
-                self.worlds[w].episode = episode;
-                let first = self.view(&self.worlds[w], None);
+                let episode = self.worlds[w].episode + self.worlds.len() as u64;
+                let world = self.episode(map, episode);
+                let ew = &mut self.worlds[w];
+                (ew.world, ew.episode, ew.claims) = (world, episode, Vec::new());
+                let first = look(&self.maps[map], ew, &self.config, None);
                 (view.graph, view.ids, view.cav, view.done) = (first.graph, first.ids, first.cav, true);
             }
             out.push(view);
@@ -192,41 +215,75 @@ impl TrafficEnv {
         Ok(out)
     }
 
-    fn view(&self, w: &EnvWorld, hit: Option<&[u32]>) -> WorldView {
-        let map = &self.maps[w.map];
-        let (scene, accel) = scene_of(map, &w.world);
-        let index = SceneIndex::new(map, &scene);
-        let st = SceneState::new(map, &scene);
-        let graph = scene_graph(map, &scene, &index, &st, &accel);
-        let n = scene.vehicles.len();
-        let mut reward: [Vec<f64>; 4] = std::array::from_fn(|_| vec![0.0; n]);
-        if let Some(hit) = hit {
-            let dt = self.config.action_period;
-            for (k, v) in scene.vehicles.iter().enumerate() {
-                if !v.cav {
-                    continue;
-                }
-                let table = &map.tables[v.route];
-                let ratio = st.v[k] / table.speed_limit[table.index(st.s[k])];
-                // Towards the limit, not beyond: above it the term falls twice as fast.
-                reward[0][k] = if ratio <= 1.0 { ratio } else { 1.0 - 2.0 * (ratio - 1.0) } * dt;
-                let a_before = w.accel.iter().find(|(id, _)| *id == v.id).map_or(accel[k], |x| x.1);
-                let jerk = (accel[k] - a_before) / dt;
-                reward[1][k] = -0.01 * jerk * jerk * dt;
-                reward[2][k] = if hit.contains(&v.id) { -COLLISION_PENALTY } else { 0.0 };
-                let free = leader(map, &scene, &index, &st, k).is_none_or(|(_, gap)| gap > STOP_FREE_GAP);
-                reward[3][k] = if st.v[k] < 0.5 && free { -STOP_PENALTY * dt } else { 0.0 };
+    /// The demonstrations' actions for every world's last view: the teacher (IDM's free-road
+    /// acceleration towards the limit) within the shield's caps; 0 for HDVs.
+    pub fn teacher_actions(&self) -> Vec<Vec<f64>> {
+        self.worlds.iter().map(|w| w.teacher.clone()).collect()
+    }
+}
+
+/// World w's view now: the scene graph and, after a step, the rewards. Updates the shield's
+/// claims, caps and the teacher's actions for the next step.
+fn look(map: &SimMap, w: &mut EnvWorld, config: &TrafficConfig, outcome: Option<StepOutcome<'_>>) -> WorldView {
+    let (scene, accel) = scene_of(map, &w.world);
+    let index = SceneIndex::new(map, &scene);
+    let mut st = SceneState::new(map, &scene);
+    let at = |id: u32| scene.vehicles.iter().position(|v| v.id == id);
+    for &(a, b) in &w.claims {
+        if let (Some(i), Some(j)) = (at(a), at(b)) {
+            st.committed[i] |= 1u64 << j;
+        }
+    }
+    let mut views = Vec::new();
+    let gap = GapPolicy::Rule { margin: CAV_SAFETY_TIME };
+    let caps = shield::caps(map, &scene, &index, &mut st, gap, &mut views, config.action_period);
+    let n = scene.vehicles.len();
+    w.claims = (0..n)
+        .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
+        .filter(|&(i, j)| st.committed[i] & (1u64 << j) != 0)
+        .map(|(i, j)| (scene.vehicles[i].id, scene.vehicles[j].id))
+        .collect();
+    w.teacher = (0..n)
+        .map(|i| {
+            let v = &scene.vehicles[i];
+            if v.cav {
+                shield::teacher(map, v.route, st.s[i], st.v[i], caps[i])
+            } else {
+                0.0
             }
+        })
+        .collect();
+    let graph = scene_graph(map, &scene, &index, &st, &accel, ShieldView { views: &views, caps: &caps });
+    w.caps = caps;
+    let mut reward: [Vec<f64>; REWARD_TERMS.len()] = std::array::from_fn(|_| vec![0.0; n]);
+    if let Some(o) = outcome {
+        let dt = config.action_period;
+        for (k, v) in scene.vehicles.iter().enumerate() {
+            if !v.cav {
+                continue;
+            }
+            let table = &map.tables[v.route];
+            let ratio = st.v[k] / table.speed_limit[table.index(st.s[k])];
+            // Towards the limit, not beyond: above it the term falls twice as fast.
+            reward[0][k] = if ratio <= 1.0 { ratio } else { 1.0 - 2.0 * (ratio - 1.0) } * dt;
+            let a_before = w.accel.iter().find(|(id, _)| *id == v.id).map_or(accel[k], |x| x.1);
+            let jerk = (accel[k] - a_before) / dt;
+            reward[1][k] = -0.01 * jerk * jerk * dt;
+            reward[2][k] = if o.hit.contains(&v.id) { -COLLISION_PENALTY } else { 0.0 };
+            let free = leader(map, &scene, &index, &st, k).is_none_or(|(_, gap)| gap > STOP_FREE_GAP);
+            reward[3][k] = if st.v[k] < 0.5 && free { -STOP_PENALTY * dt } else { 0.0 };
+            let cut = o.cut.iter().find(|(id, _)| *id == v.id).map_or(0.0, |x| x.1);
+            reward[4][k] = -SHIELD_PENALTY * cut * cut * dt;
         }
-        let ids: Vec<u32> = scene.vehicles.iter().map(|v| v.id).collect();
-        WorldView {
-            graph,
-            reward_ids: ids.clone(),
-            ids,
-            cav: scene.vehicles.iter().map(|v| v.cav).collect(),
-            reward,
-            done: false,
-        }
+    }
+    let ids: Vec<u32> = scene.vehicles.iter().map(|v| v.id).collect();
+    WorldView {
+        graph,
+        reward_ids: ids.clone(),
+        ids,
+        cav: scene.vehicles.iter().map(|v| v.cav).collect(),
+        reward,
+        done: false,
     }
 }
 

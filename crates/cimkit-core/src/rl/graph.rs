@@ -8,11 +8,11 @@
 //!   every route it may take that conflicts; once it has turned, only its route's remain.
 
 use crate::predict::scene::{leader, SceneIndex};
-use crate::predict::{Scene, SceneState};
+use crate::predict::{Scene, SceneState, View};
 use crate::right_of_way::Turn;
 use crate::sim::SimMap;
 
-pub const NODE_FEATURES: [&str; 12] = [
+pub const NODE_FEATURES: [&str; 17] = [
     "speed",
     "accel",
     "d_entry",
@@ -25,9 +25,23 @@ pub const NODE_FEATURES: [&str; 12] = [
     "turn_left",
     "turn_right",
     "length",
+    "d_wait",
+    "obstacle_gap",
+    "obstacle_speed",
+    "held",
+    "cap",
 ];
-pub const EDGE_FEATURES: [&str; 7] =
-    ["distance", "bearing_sin", "bearing_cos", "v_rel", "d_zone_target", "d_zone_source", "source_has_priority"];
+pub const EDGE_FEATURES: [&str; 9] = [
+    "distance",
+    "bearing_sin",
+    "bearing_cos",
+    "v_rel",
+    "d_zone_target",
+    "d_zone_source",
+    "source_has_priority",
+    "source_claimed",
+    "target_claimed",
+];
 pub const SAME_LANE: u8 = 0;
 pub const CROSSING: u8 = 1;
 
@@ -46,8 +60,26 @@ pub struct SceneGraph {
     pub edge_attr: Vec<[f32; EDGE_FEATURES.len()]>,
 }
 
+/// [m] Beyond this an obstacle counts as none.
+const OBSTACLE_RANGE: f64 = 150.0;
+
+/// What the safety shield found this step, per vehicle: the views (nearest of leader and stop
+/// point) and the caps on the acceleration (`rl::shield::caps`).
+#[derive(Debug, Clone, Copy)]
+pub struct ShieldView<'a> {
+    pub views: &'a [View],
+    pub caps: &'a [f64],
+}
+
 /// The graph of a scene in state `st`; `accel` gives each vehicle's current acceleration.
-pub fn scene_graph(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &SceneState, accel: &[f64]) -> SceneGraph {
+pub fn scene_graph(
+    map: &SimMap,
+    scene: &Scene,
+    index: &SceneIndex,
+    st: &SceneState,
+    accel: &[f64],
+    shield: ShieldView<'_>,
+) -> SceneGraph {
     let vs = &scene.vehicles;
     let n = vs.len();
     let mut g = SceneGraph::default();
@@ -70,6 +102,11 @@ pub fn scene_graph(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &SceneSt
             turn(Turn::Left),
             turn(Turn::Right),
             (v.length / 5.0) as f32,
+            ((index.wait(i) - st.s[i]) / D) as f32,
+            (shield.views[i].lead.map_or(OBSTACLE_RANGE, |l| l.gap.min(OBSTACLE_RANGE)) / D) as f32,
+            (shield.views[i].lead.map_or(st.v[i], |l| l.v) / V) as f32,
+            shield.views[i].held_by.is_some() as u8 as f32,
+            (shield.caps[i] / A) as f32,
         ]);
     }
     let bearing = |i: usize, j: usize| {
@@ -77,19 +114,21 @@ pub fn scene_graph(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &SceneSt
         let a = (yj - yi).atan2(xj - xi) - hi;
         ((xj - xi).hypot(yj - yi), a.sin(), a.cos())
     };
-    let push = |g: &mut SceneGraph, src: usize, dst: usize, kind: u8, attr: [f64; 7]| {
+    let push = |g: &mut SceneGraph, src: usize, dst: usize, kind: u8, attr: [f64; EDGE_FEATURES.len()]| {
         g.src.push(src as u32);
         g.dst.push(dst as u32);
         g.edge_type.push(kind);
         g.edge_attr.push(attr.map(|a| a as f32));
     };
+    // a has claimed its zone with b, or taken the gap in front of it.
+    let claimed = |a: usize, b: usize| (st.committed[a] & (1u64 << b) != 0) as u8 as f64;
     for i in 0..n {
         if !st.active[i] {
             continue;
         }
         if let Some((j, gap)) = leader(map, scene, index, st, i) {
             let (_, sin, cos) = bearing(i, j);
-            push(&mut g, j, i, SAME_LANE, [gap / D, sin, cos, (st.v[j] - st.v[i]) / V, 0.0, 0.0, 1.0]);
+            push(&mut g, j, i, SAME_LANE, [gap / D, sin, cos, (st.v[j] - st.v[i]) / V, 0.0, 0.0, 1.0, 0.0, 0.0]);
         }
         for j in 0..n {
             if j == i || !st.active[j] {
@@ -112,6 +151,8 @@ pub fn scene_graph(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &SceneSt
                     (pc.zi[0] - st.s[i]) / D,
                     (pc.zj[0] - st.s[j]) / D,
                     priority,
+                    claimed(j, i),
+                    claimed(i, j),
                 ];
                 push(&mut g, j, i, CROSSING, attr);
             }

@@ -1,6 +1,7 @@
 //! The RL planner's built-in simulator and maneuver derivation (the paper's section III-E): the
 //! environment model starts a lane-based rollout, the policy (outside, in PyTorch) gives the CAVs'
-//! accelerations step by step while the HDVs drive by the driver model, and where the rolled-out
+//! accelerations step by step, within the safety shield's caps as in training (`rl::shield`),
+//! while the HDVs drive by the driver model, and where the rolled-out
 //! trajectories cross the conflict zones becomes the maneuver: for two CAVs that meet, the one
 //! predicted through first is prioritized. A CAV gets the entry waypoint only if it has a
 //! preceding vehicle, and the exit waypoint as in the paper (`opt::maneuvers::derive`). Pairs
@@ -9,13 +10,15 @@
 
 use std::sync::Arc;
 
-use super::graph::{scene_graph, SceneGraph};
+use super::graph::{scene_graph, SceneGraph, ShieldView};
+use super::shield;
 use crate::driver::DriverModel;
 use crate::opt::dependency::check_structure;
 use crate::opt::maneuvers::derive;
 use crate::opt::planner::{associate, EmVehicle, Issuer, PlanError};
 use crate::predict::scene::PairOrder;
-use crate::predict::{interact, GapPolicy, Prediction, Scene, SceneIndex, SceneState, View};
+use crate::predict::{GapPolicy, Prediction, Scene, SceneIndex, SceneState, View};
+use crate::sim::interaction::ZONE_PAD;
 use crate::sim::maneuver::Maneuver;
 use crate::sim::SimMap;
 
@@ -26,7 +29,9 @@ struct Run {
     index: SceneIndex,
     st: SceneState,
     accel: Vec<f64>,
+    /// This step's views and caps (the shield's).
     views: Vec<View>,
+    caps: Vec<f64>,
     /// s of every vehicle at every step so far (NaN once gone).
     s: Vec<Vec<f64>>,
 }
@@ -47,10 +52,13 @@ impl RlPlanner {
     pub fn begin(&mut self, em: &[EmVehicle], t: f64) -> Result<(), PlanError> {
         let scene = associate(&self.map, em, t)?;
         let index = SceneIndex::new(&self.map, &scene);
-        let st = SceneState::new(&self.map, &scene);
+        let mut st = SceneState::new(&self.map, &scene);
         let n = scene.vehicles.len();
         let s = vec![st.s.clone()];
-        self.run = Some(Run { scene, index, st, accel: vec![0.0; n], views: Vec::new(), s });
+        let mut views = Vec::new();
+        let caps =
+            shield::caps(&self.map, &scene, &index, &mut st, GapPolicy::Model(&self.model.gap), &mut views, STEP);
+        self.run = Some(Run { scene, index, st, accel: vec![0.0; n], views, caps, s });
         Ok(())
     }
 
@@ -61,8 +69,27 @@ impl RlPlanner {
     /// The scene graph now, and which of its vertices are CAVs (the policy's to drive).
     pub fn graph(&self) -> Result<(SceneGraph, Vec<bool>), PlanError> {
         let r = self.run()?;
-        let g = scene_graph(&self.map, &r.scene, &r.index, &r.st, &r.accel);
+        let g =
+            scene_graph(&self.map, &r.scene, &r.index, &r.st, &r.accel, ShieldView { views: &r.views, caps: &r.caps });
         Ok((g, r.scene.vehicles.iter().zip(&r.st.active).map(|(v, &on)| v.cav && on).collect()))
+    }
+
+    /// Whether every pair of CAVs that can meet is through its conflict: rolling on would add
+    /// nothing to the maneuvers.
+    pub fn settled(&self) -> Result<bool, PlanError> {
+        let r = self.run()?;
+        let (vs, st) = (&r.scene.vehicles, &r.st);
+        let open = |i: usize, j: usize| {
+            vs[i].cav
+                && vs[j].cav
+                && st.active[i]
+                && st.active[j]
+                && r.index
+                    .conflicts(i, j)
+                    .iter()
+                    .any(|pc| st.s[i] <= pc.zi[1] + ZONE_PAD && st.s[j] <= pc.zj[1] + ZONE_PAD)
+        };
+        Ok(!(0..vs.len()).any(|i| (i + 1..vs.len()).any(|j| open(i, j))))
     }
 
     /// One step of 0.1 s: `cav_accel` for every vehicle (entries of HDVs are ignored; they drive
@@ -74,17 +101,17 @@ impl RlPlanner {
         if cav_accel.len() != n || cav_accel.iter().any(|a| !a.is_finite()) {
             return Err(PlanError(format!("need {n} finite accelerations, got {}", cav_accel.len())));
         }
-        interact(map, &r.scene, &r.index, &mut r.st, &[], GapPolicy::Model(&model.gap), &mut r.views);
         for (i, &commanded) in cav_accel.iter().enumerate() {
             let v = &r.scene.vehicles[i];
             r.accel[i] = if v.cav {
-                commanded.clamp(model.accel_min, model.accel_max)
+                commanded.clamp(model.accel_min, model.accel_max).min(r.caps[i])
             } else {
                 model.accel(&r.st.observe(map, &r.scene, i, r.views[i].lead))
             };
         }
         r.st.advance(map, &r.scene, &r.accel, STEP);
         r.s.push((0..n).map(|i| if r.st.active[i] { r.st.s[i] } else { f64::NAN }).collect());
+        r.caps = shield::caps(map, &r.scene, &r.index, &mut r.st, GapPolicy::Model(&model.gap), &mut r.views, STEP);
         Ok(())
     }
 

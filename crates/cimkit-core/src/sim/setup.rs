@@ -21,8 +21,11 @@ pub struct SimMap {
     pub major: Vec<bool>,
     /// Where each route leaves the world [m]: well past the exit, before the end of the map.
     pub leave_s: Vec<f64>,
+    /// The reference speed profile at each route table sample (limits and curves, 2 m/s^2
+    /// lateral, curves braked for at 1.5 m/s^2) [m/s].
+    pub ref_speed: Vec<Vec<f64>>,
     /// Time to reach each route table sample from the route start at the reference speed profile
-    /// (limits and curves, 2 m/s^2 lateral) [s]: predicts how long others take to get somewhere.
+    /// [s]: predicts how long others take to get somewhere.
     pub ref_time: Vec<Vec<f64>>,
 }
 
@@ -58,10 +61,11 @@ impl SimMap {
         let major = (0..n).map(|r| map.is_major(r)).collect();
         let leave_s = map.routes.iter().map(|r| (r.exit_s + LEAVE_AFTER_EXIT).min(r.s_max - 1.0)).collect();
         debug_assert!(map.routes.iter().all(|r| map.lanes[r.lanes[0]].kind == LaneKind::Approach));
-        let ref_time = tables
+        let ref_speed: Vec<Vec<f64>> =
+            tables.iter().map(|t: &RouteTable| t.speed_profile(1.0, REF_LATERAL_ACCEL, REF_DECEL)).collect();
+        let ref_time = ref_speed
             .iter()
-            .map(|t: &RouteTable| {
-                let v = t.speed_profile(1.0, REF_LATERAL_ACCEL, REF_DECEL);
+            .map(|v| {
                 let mut acc = vec![0.0; v.len()];
                 for k in 1..v.len() {
                     acc[k] = acc[k - 1] + super::profile::PROFILE_STEP / (0.5 * (v[k] + v[k - 1])).max(0.1);
@@ -69,7 +73,7 @@ impl SimMap {
                 acc
             })
             .collect();
-        Self { map, tables, conflict, siblings, diverge_clear, first_zone, major, leave_s, ref_time }
+        Self { map, tables, conflict, siblings, diverge_clear, first_zone, major, leave_s, ref_speed, ref_time }
     }
 
     /// Predicted time for a vehicle at `s` on route `r` with speed `v` to reach `target` [s]: not

@@ -1,0 +1,153 @@
+//! The RL planner's safety shield: the policy's acceleration for a CAV is capped by what keeps it
+//! able to stop, braking comfortably, behind its leader, before every stop point its interactions
+//! give it and within the speed limits ahead. The stop points come from the prediction's
+//! interaction rules (`predict::interact`) with one change between CAVs: whoever claims a
+//! conflict zone first goes (`CavOrder::Claimed`), so the order in which CAVs cross is the
+//! policy's, made by the speeds it chooses, while towards HDVs the static right of way holds
+//! (a CAV never takes an HDV's priority). The same shield runs in the training environment and in
+//! the planner's rollout; how much it had to cut is a reward term, so the policy learns to drive
+//! without it.
+
+use crate::driver::Lead;
+use crate::predict::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, View};
+use crate::sim::interaction::HARD_BRAKE;
+use crate::sim::SimMap;
+
+/// [m/s^2] The braking the cap keeps in reserve.
+pub const SHIELD_DECEL: f64 = 3.0;
+/// [s] How fast the cap pulls the speed down to the safe one.
+pub const SHIELD_TAU: f64 = 0.5;
+/// [m] Left free before a stop point or the leader's rear.
+pub const STOP_MARGIN: f64 = 2.0;
+/// [s] Before a commanded acceleration reaches the wheels (the CAVs' `CavParams::dead_time`,
+/// rounded up).
+pub const DEAD_TIME: f64 = 0.2;
+/// The reference speed profile as the shield enforces it.
+pub const SPEED_TOLERANCE: f64 = 1.05;
+pub const ACCEL_MAX: f64 = 3.0;
+/// [m/s^2] The teacher's free-road acceleration (IDM's a).
+const TEACHER_ACCEL: f64 = 1.5;
+
+/// This step's views (`views`, updated claims in `st`) and every vehicle's cap (0 for inactive
+/// ones); `gap` decides for the HDVs of a prediction.
+pub fn caps(
+    map: &SimMap,
+    scene: &Scene,
+    index: &SceneIndex,
+    st: &mut SceneState,
+    gap: GapPolicy<'_>,
+    views: &mut Vec<View>,
+    period: f64,
+) -> Vec<f64> {
+    interact(map, scene, index, st, Rules { assignments: &[], gap, cav_order: CavOrder::Claimed }, views);
+    let vs = &scene.vehicles;
+    (0..vs.len())
+        .map(|i| {
+            if !st.active[i] {
+                return 0.0;
+            }
+            let mut lead = views[i].lead;
+            // A vehicle that turned off our approach still sticks into our path for a while
+            // (as the simulator's drivers see it, `sim::interaction::perceive`).
+            for j in 0..vs.len() {
+                let (ri, rj) = (vs[i].route, vs[j].route);
+                let sj = st.s[j];
+                let diverged = rj != ri && map.siblings[ri].contains(&rj) && map.map.route(rj).lane_slot(sj) > 0;
+                if st.active[j] && diverged && sj > st.s[i] && sj <= map.diverge_clear[rj][ri] {
+                    let gap = sj - st.s[i] - 0.5 * (vs[i].length + vs[j].length);
+                    if lead.is_none_or(|l| gap < l.gap) {
+                        lead = Some(Lead { gap, v: st.v[j] });
+                    }
+                }
+            }
+            views[i].lead = lead;
+            cap(map, vs[i].route, st.s[i], st.v[i], lead, period)
+        })
+        .collect()
+}
+
+/// The highest acceleration for one action period of a vehicle at `s` with speed `v` on `route`,
+/// with `lead` the nearest of leader and stop point.
+pub fn cap(map: &SimMap, route: usize, s: f64, v: f64, lead: Option<Lead>, period: f64) -> f64 {
+    let b = SHIELD_DECEL;
+    // The reference profile keeps to the limits and slows for curves ahead in time.
+    let mut v_safe = map.ref_speed[route][map.tables[route].index(s)] * SPEED_TOLERANCE;
+    if let Some(l) = lead {
+        // Stop behind it even if it brakes at b too; what the next period and the dead time drive
+        // is gone.
+        let room = l.gap - STOP_MARGIN - v * (period + DEAD_TIME) + l.v * l.v / (2.0 * b);
+        v_safe = v_safe.min((2.0 * b * room.max(0.0)).sqrt());
+    }
+    ((v_safe - v) / SHIELD_TAU).clamp(-HARD_BRAKE, ACCEL_MAX)
+}
+
+/// The demonstrations' driver: IDM's free-road acceleration towards the reference profile, within
+/// the cap.
+pub fn teacher(map: &SimMap, route: usize, s: f64, v: f64, cap: f64) -> f64 {
+    let ratio = v / map.ref_speed[route][map.tables[route].index(s)].max(0.1);
+    (TEACHER_ACCEL * (1.0 - ratio.powi(4))).min(cap)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::builtin::builtin_map;
+    use crate::predict::SceneVehicle;
+
+    /// nu (E->W, which yields to N->E here) near its crossing with N->E; the other vehicle on
+    /// N->E (the main road), 15 m from the zone at 8 m/s. Returns (views, caps) after two shield steps.
+    fn meet(nu_to_zone: f64, nu_speed: f64, other_is_cav: bool) -> (Vec<View>, Vec<f64>) {
+        let map = SimMap::new(builtin_map("ulm-lehr").unwrap());
+        let r = |id: &str| map.map.routes.iter().position(|x| x.id == id).unwrap();
+        let (ew, ne) = (r("E_to_W"), r("N_to_E"));
+        let c = &map.map.conflicts[map.conflict[ew][ne].unwrap()];
+        let (z_ew, z_ne) = (c.zone_on(ew).unwrap()[0], c.zone_on(ne).unwrap()[0]);
+        let veh = |id, route, s, v, cav| SceneVehicle { id, cav, route, routes: 1 << route, s, v, length: 4.6 };
+        let scene = Scene {
+            t: 0.0,
+            vehicles: vec![veh(0, ne, z_ne - 15.0, 8.0, other_is_cav), veh(1, ew, z_ew - nu_to_zone, nu_speed, true)],
+        };
+        let index = SceneIndex::new(&map, &scene);
+        let mut st = SceneState::new(&map, &scene);
+        let mut views = Vec::new();
+        let rule = GapPolicy::Rule { margin: 1.0 };
+        caps(&map, &scene, &index, &mut st, rule, &mut views, 0.1);
+        let caps = caps(&map, &scene, &index, &mut st, rule, &mut views, 0.1);
+        (views, caps)
+    }
+
+    #[test]
+    fn between_cavs_whoever_claims_the_zone_first_goes_even_against_the_right_of_way() {
+        // nu is 6 m out at 8 m/s: it could stop only braking at 5.3 m/s^2, so it has claimed the
+        // zone; the main-road CAV, 15 m out, must let it through.
+        let (views, caps) = meet(6.0, 8.0, true);
+        assert_eq!(views[0].held_by, Some(1));
+        assert!(views[0].lead.unwrap().v == 0.0 && caps[0] < 1.0, "{views:?} {caps:?}");
+        assert!(views[1].lead.is_none(), "{views:?}");
+        // 30 m out at 5 m/s nu has claimed nothing and nobody is held: the speeds decide.
+        let (views, _) = meet(30.0, 5.0, true);
+        assert!(views.iter().all(|v| v.held_by.is_none()), "{views:?}");
+    }
+
+    #[test]
+    fn towards_an_hdv_the_right_of_way_holds() {
+        // Where nobody was held between CAVs (above), the CAV stops for the HDV.
+        let (views, caps) = meet(30.0, 5.0, false);
+        assert_eq!(views[1].held_by, Some(0), "{views:?}");
+        let stop = views[1].lead.unwrap();
+        assert!(stop.v == 0.0 && stop.gap < 30.0, "{stop:?}");
+        assert!(caps[1] > 0.0, "still far enough to brake comfortably later: {caps:?}");
+    }
+
+    #[test]
+    fn the_cap_keeps_room_to_stop_behind_the_leader_and_to_the_speed_profile() {
+        let map = SimMap::new(builtin_map("ulm-lehr").unwrap());
+        let limit = map.ref_speed[0][map.tables[0].index(-100.0)];
+        assert_eq!(cap(&map, 0, -100.0, 0.5 * limit, None, 0.1), ACCEL_MAX);
+        assert!(cap(&map, 0, -100.0, 1.2 * limit, None, 0.1) < 0.0);
+        let stopped = Some(Lead { gap: 10.0, v: 0.0 });
+        assert!(cap(&map, 0, -100.0, 10.0, stopped, 0.1) <= -HARD_BRAKE + 1e-9, "needs more than it has");
+        assert!(cap(&map, 0, -100.0, 0.0, Some(Lead { gap: 1.0, v: 0.0 }), 0.1) <= 0.0, "no creeping into it");
+        assert!(cap(&map, 0, -100.0, 5.0, Some(Lead { gap: 30.0, v: 5.0 }), 0.1) > 0.0, "a moving leader far ahead");
+    }
+}

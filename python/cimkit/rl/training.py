@@ -1,13 +1,15 @@
 """`cimkit train rl`: TD3 (twin critics, delayed policy updates, target policy smoothing) on the
 scene graph, in the batched traffic environment. Reads top to bottom:
 
-0. demonstrations: the worlds run with the CAVs on their own (NC) planners; their accelerations
-   are cloned into the actor, and the transitions seed the replay buffer;
+0. demonstrations: the worlds run with the CAVs driven by a teacher (IDM's free-road acceleration
+   towards the limit, within the safety shield's caps); its accelerations are cloned into the
+   actor, and the transitions seed the replay buffer;
 1. step all worlds with the actor's accelerations plus exploration noise; store every world's
    transition (graph, actions, the CAVs' mean reward, next graph, done) in a replay buffer;
 2. once the buffer has `warmup` transitions, each environment step makes one update: both
-   critics towards r + gamma min(Q1', Q2')(s', pi'(s') + clipped noise); every `policy_delay`
-   updates the actor ascends Q1(s, pi(s)) and the targets follow by Polyak averaging;
+   critics towards r + gamma min(Q1', Q2')(s', pi'(s') + clipped noise); after `critic_warmup`
+   updates, every `policy_delay` updates the actor ascends Q1(s, pi(s)), kept near the teacher's
+   action by a behaviour-cloning term (TD3+BC), and the targets follow by Polyak averaging;
 3. every `log_every` steps a row of the learning curve; every `checkpoint_every` a checkpoint
    (networks, optimisers, curve, step), from which `--resume` continues.
 """
@@ -32,27 +34,37 @@ from cimkit.rl.nets import _pyg, make_networks, to_batch
 
 Progress = Callable[[str], None]
 
-REWARD_WEIGHTS = {"speed": 1.0, "smoothness": 1.0, "collision": 1.0, "stop": 1.0}
+REWARD_WEIGHTS = {"speed": 1.0, "smoothness": 1.0, "collision": 1.0, "stop": 1.0, "shield": 1.0}
 
 
 @dataclass(frozen=True)
 class TD3Config:
-    steps: int = 20_000
+    steps: int = 12_000
     """Environment steps (each steps every world by 0.1 s)."""
     worlds: int = 8
+    demand: tuple[float, float] = (200.0, 500.0)
+    """[vehicles/h per approach] drawn per episode; above about 500 the shield's rules and the
+    simulator's HDVs can lock each other in a full junction (docs/rl.md)."""
     buffer: int = 100_000
     warmup: int = 500
     batch: int = 64
     gamma: float = 0.98
     tau: float = 0.005
     lr: float = 3e-4
+    actor_lr: float = 1e-4
     policy_delay: int = 2
-    explore_noise: float = 0.6
+    bc_alpha: float = 0.4
+    """TD3+BC (Fujimoto and Gu, 2021): the actor ascends alpha Q / mean |Q| while staying near the
+    teacher's action in the same state; 0: plain TD3."""
+    critic_warmup: int = 2_000
+    """Updates of the critics alone before the actor follows them (so that a cloned actor is not
+    pulled around by an untrained critic)."""
+    explore_noise: float = 0.3
     """[m/s^2] Gaussian noise on the actions while collecting."""
     target_noise: float = 0.3
     target_clip: float = 0.6
     demo_steps: int = 1_500
-    """Steps of demonstrations by the CAVs' own planners before TD3 (0: none)."""
+    """Steps of demonstrations by the shielded teacher before TD3 (0: none)."""
     clone_updates: int = 1_500
     log_every: int = 200
     checkpoint_every: int = 2_000
@@ -60,15 +72,18 @@ class TD3Config:
 
     @classmethod
     def quick(cls) -> TD3Config:
+        # Long enough demonstrations and cloning for a policy that drives (tests/test_rl_planner.py),
+        # a few TD3 updates to check the loop.
         return cls(
             steps=120,
-            worlds=2,
+            worlds=4,
             warmup=40,
-            batch=16,
+            batch=32,
             log_every=40,
             checkpoint_every=60,
-            demo_steps=30,
-            clone_updates=20,
+            demo_steps=600,
+            clone_updates=800,
+            critic_warmup=60,
         )
 
 
@@ -91,7 +106,7 @@ def train_rl(
     Actor, Critic = make_networks()
     actor, q1, q2 = Actor(), Critic(), Critic()
     actor_t, q1_t, q2_t = copy.deepcopy(actor), copy.deepcopy(q1), copy.deepcopy(q2)
-    opt_actor = torch.optim.Adam(actor.parameters(), lr=cfg.lr)
+    opt_actor = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr)
     opt_critic = torch.optim.Adam([*q1.parameters(), *q2.parameters()], lr=cfg.lr)
     step, curve = 0, []
     ckpt = out / "checkpoint.pt"
@@ -110,10 +125,10 @@ def train_rl(
         opt_critic.load_state_dict(state["opt_critic"])
         step, curve = state["step"], state["curve"]
         progress(f"resumed at step {step} from {ckpt}")
-    env = TrafficVecEnv(worlds=cfg.worlds, seed=cfg.seed + step)
+    env = TrafficVecEnv(worlds=cfg.worlds, demand=cfg.demand, seed=cfg.seed + step)
     obs, _ = env.reset()
     buffer: deque[tuple[Any, ...]] = deque(maxlen=cfg.buffer)
-    window = {"reward": 0.0, "cav_steps": 0, "collisions": 0, "speed": 0.0, "speed_n": 0}
+    window = {"reward": 0.0, "cav_steps": 0, "collisions": 0, "speed": 0.0, "speed_n": 0, "bc": 0.0, "actor_updates": 0}
     window.update({k: 0.0 for k in REWARD_TERMS})
     started, updates = time.perf_counter(), 0
     if step == 0 and cfg.demo_steps:
@@ -128,13 +143,14 @@ def train_rl(
             a = mean[k : k + n] + rng.normal(0.0, cfg.explore_noise, n)
             actions.append(np.clip(a, -6.0, 3.0))
             k += n
+        teacher = env.teacher_actions()
         nxt, rewards, _, truncated, _ = env.step(actions)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
             terms = {t: rewards[t][w] for t in REWARD_TERMS}
             paid = np.isin(o2["reward_ids"], o["ids"][o["is_cav"]])
             r = scene_reward(terms, paid)
             if len(o["ids"]):
-                buffer.append((o, actions[w].astype(np.float32), r, o2, float(truncated[w])))
+                buffer.append((o, actions[w].astype(np.float32), r, o2, float(truncated[w]), teacher[w]))
             window["reward"] += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
             window["cav_steps"] += int(paid.sum())
             window["collisions"] += int((terms["collision"] < 0).sum())
@@ -163,8 +179,17 @@ def train_rl(
             critic_loss.backward()
             opt_critic.step()
             updates += 1
-            if updates % cfg.policy_delay == 0:
-                actor_loss = -q1(s, actor(s)).mean()
+            if updates % cfg.policy_delay == 0 and updates > cfg.critic_warmup:
+                pi = actor(s)
+                q = q1(s, pi)
+                actor_loss = -q.mean()
+                if cfg.bc_alpha:
+                    # TD3+BC: the Q term normalised, plus staying near the teacher's action.
+                    near = torch.from_numpy(np.concatenate([b[5] for b in batch]).astype(np.float32))
+                    bc = ((pi - near)[s.cav] ** 2).mean()
+                    actor_loss = -cfg.bc_alpha / q.abs().mean().detach().clamp(min=1e-3) * q.mean() + bc
+                    window["bc"] += float(bc.detach())
+                    window["actor_updates"] += 1
                 opt_actor.zero_grad()
                 actor_loss.backward()
                 opt_actor.step()
@@ -180,6 +205,7 @@ def train_rl(
                 "reward_per_cav_s": window["reward"] / cs / 0.1,
                 "collisions_per_1000_cav_s": 1000 * window["collisions"] / (cs * 0.1),
                 "mean_speed_ratio": window["speed"] / max(1, window["speed_n"]),
+                "teacher_mse": window["bc"] / window["actor_updates"] if window["actor_updates"] else None,
                 **{f"{t}_per_cav_s": window[t] / cs / 0.1 for t in REWARD_TERMS},
                 "seconds": time.perf_counter() - started,
             }
@@ -222,19 +248,22 @@ def demonstrate(
     actor: Any,
     progress: Progress,
 ) -> list[dict[str, Any]]:
-    """Step 0: transitions driven by the CAVs' own planners into the buffer, then behaviour
-    cloning of their accelerations (the next observation's `accel` feature, x 3 m/s^2)."""
+    """Step 0: transitions driven by the shielded teacher into the buffer, then behaviour cloning
+    of its actions."""
     torch, _ = _pyg()
+    earned, cav_steps = 0.0, 0
     for _ in range(cfg.demo_steps):
-        nxt, rewards, _, truncated, _ = env.step_own_planners()
+        taken = env.teacher_actions()
+        nxt, rewards, _, truncated, _ = env.step(taken)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
-            if truncated[w] or not len(o["ids"]):
-                continue  # the next graph is a new episode's: no action to read off
-            where = {int(i): k for k, i in enumerate(o2["ids"])}
-            taken = np.array([o2["x"][where[int(i)], 1] * 3.0 if int(i) in where else 0.0 for i in o["ids"]])
+            if not len(o["ids"]):
+                continue
             terms = {t: rewards[t][w] for t in REWARD_TERMS}
             paid = np.isin(o2["reward_ids"], o["ids"][o["is_cav"]])
-            buffer.append((o, taken.astype(np.float32), scene_reward(terms, paid), o2, 0.0))
+            r = scene_reward(terms, paid)
+            earned += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
+            cav_steps += int(paid.sum())
+            buffer.append((o, taken[w].astype(np.float32), r, o2, float(truncated[w]), taken[w]))
         obs = nxt
     opt = torch.optim.Adam(actor.parameters(), lr=1e-3)
     demos = list(buffer)
@@ -246,7 +275,10 @@ def demonstrate(
         opt.zero_grad()
         loss.backward()
         opt.step()
-    progress(f"demonstrations: {len(demos)} transitions, cloned to MSE {loss.item():.3f} (m/s^2)^2")
+    progress(
+        f"demonstrations: {len(demos)} transitions, the teacher's reward "
+        f"{earned / max(1, cav_steps) / 0.1:.3f}/s, cloned to MSE {loss.item():.3f} (m/s^2)^2"
+    )
     return obs
 
 

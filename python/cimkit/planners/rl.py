@@ -2,7 +2,8 @@
 starts its built-in rollout from the environment model, the trained policy (a graph neural
 network, `cimkit.rl.nets`) drives the CAVs through it step by step while the HDVs follow the
 driver model, and the core turns where the trajectories cross the conflict zones into maneuvers.
-The rollout stops at the horizon or at the timeout, whichever comes first."""
+The rollout stops at the horizon, once every pair of CAVs that can meet is through its conflict,
+or at the timeout, whichever comes first."""
 
 from __future__ import annotations
 
@@ -73,18 +74,18 @@ class RlPlanner:
     def plan(self, em: EnvironmentModel) -> list[Maneuver]:
         import torch
 
-        from cimkit.rl.nets import to_batch
+        from cimkit.rl.nets import one_graph
 
         started = time.perf_counter()
         self._core.begin(em.arrays(), em.t)
         steps = round(self.horizon / 0.1)
         done = 0
-        with torch.no_grad():
+        with torch.inference_mode():
             for _ in range(steps):
                 g = self._core.graph()
-                if not g["is_cav"].any() or time.perf_counter() - started > self.timeout:
+                if self._core.settled() or time.perf_counter() - started > self.timeout:
                     break
-                accel = self._actor(to_batch([g])).numpy().astype(np.float64)
+                accel = self._actor(one_graph(g)).numpy().astype(np.float64)
                 self._core.step(accel)
                 done += 1
         out = self._core.finish()

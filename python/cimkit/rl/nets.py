@@ -5,6 +5,7 @@ critic that aggregates the vertex features, actions included, into one Q-value."
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -42,6 +43,18 @@ def to_batch(graphs: list[dict[str, Any]], actions: list[np.ndarray] | None = No
             d.action = torch.as_tensor(actions[k], dtype=torch.float32)
         data.append(d)
     return pyg.data.Batch.from_data_list(data)
+
+
+def one_graph(g: dict[str, Any]) -> Any:
+    """One scene graph for the actor alone, without PyG's batching (a third of a planning run's
+    time otherwise): the tensors the actor reads."""
+    torch, _ = _pyg()
+    return SimpleNamespace(
+        x=torch.from_numpy(np.ascontiguousarray(g["x"])),
+        edge_index=torch.from_numpy(np.ascontiguousarray(g["edge_index"])),
+        edge_type=torch.from_numpy(np.ascontiguousarray(g["edge_type"])),
+        edge_attr=torch.from_numpy(np.ascontiguousarray(g["edge_attr"])),
+    )
 
 
 def make_networks(extra_node_inputs: int = 0) -> Any:
@@ -103,4 +116,4 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
     return Actor, Critic
 
 
-__all__ = ["make_networks", "to_batch"]
+__all__ = ["make_networks", "one_graph", "to_batch"]

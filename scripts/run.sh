@@ -13,10 +13,11 @@ $cimkit map info --json > results/ulm-lehr-map.json
 $cimkit map show -o results/ulm-lehr-map.png
 $cimkit scenarios list --json > results/scenarios.json
 echo "scenario set: $(.venv/bin/python -c 'import json; d = json.load(open("results/scenarios.json")); print(d["version"], len(d["scenarios"]), "scenarios")')"
-$cimkit evaluate -o results/evaluation --planner none opt
+$cimkit evaluate -o results/evaluation --planner none opt rl
 $cimkit report results/evaluation
 $cimkit simulate --scenario pilot-site --traffic full --animate -o results/pilot-site-nc
 $cimkit simulate --scenario pilot-site --traffic full --planner opt --animate -o results/pilot-site-opt
+$cimkit simulate --scenario pilot-site --traffic full --planner rl --animate -o results/pilot-site-rl
 for traffic in hdv full mixed; do
   $cimkit simulate --scenario rand-045 --traffic "$traffic" -o "results/rand-045-$traffic"
 done

@@ -3,21 +3,12 @@ fully automated and mixed traffic, and the command line."""
 
 import numpy as np
 import pytest
+from planner_checks import Watching, entry_and_exit
 
 from cimkit import cli, metrics
 from cimkit import scenarios as S
 from cimkit import simulation as sim
 from cimkit.planners.opt import OptPlanner
-
-
-def entry_and_exit(r: sim.SimResult, ulm_lehr) -> dict[int, tuple[float, float]]:
-    """When each vehicle entered the intersection and when it was 15 m past its exit [s]."""
-    out = {}
-    for v in r.vehicles:
-        d = r.of(v)
-        exit_s = ulm_lehr.route(r.route_of(v))["exit_s"] + 15.0
-        out[v] = (float(np.interp(0.0, d["s"], d["t"])), float(np.interp(exit_s, d["s"], d["t"])))
-    return out
 
 
 def test_pilot_site_lets_nu1_and_nu2_go_before_nu3(ulm_lehr):
@@ -71,24 +62,15 @@ def test_in_automated_traffic_it_changes_the_order_and_helps_the_minor_road(ulm_
     assert np.median(minor_delta) < 0 and stops["opt"] < stops["none"], (np.median(minor_delta), stops)
 
 
-class Watching(OptPlanner):
-    """Keeps every maneuver it sends."""
-
-    def __init__(self, map_):
-        super().__init__(map_)
-        self.sent = []
-
-    def plan(self, em):
-        out = super().plan(em)
-        self.sent.extend(out)
-        return out
+class WatchingOpt(Watching, OptPlanner):
+    pass
 
 
 def test_in_mixed_traffic_no_cav_is_given_priority_over_an_hdv(ulm_lehr):
     for sc in SAMPLE:
         mixed = sc.with_traffic("mixed")
         hdvs = {v.id for v in mixed.vehicles if v.kind is S.VehicleKind.HDV}
-        planner = Watching(ulm_lehr)
+        planner = WatchingOpt(ulm_lehr)
         r = sim.simulate(sc, "mixed", ulm_lehr, planner=planner)
         assert r.outcome == "completed" and r.collisions == [], sc.id
         assert not [e for e in r.events if e[2] == "maneuver_rejected"], sc.id

@@ -1,17 +1,28 @@
-"""TD3 training from the command line (a short run, then resumed) and the RL planner in the loop
-with the policy it wrote. The policy of a short run is not a good driver: these tests check the
-pipeline, not the policy's quality (docs/rl.md)."""
+"""TD3 training from the command line (a short run, then resumed), the RL planner in the loop with
+the policy it wrote, and the shipped policy on the issue's checks: the pilot-site maneuver over
+varied timings, and a sample of the paper's scenarios in fully automated and mixed traffic
+against NC (the whole 480 are in docs/rl.md)."""
 
 import json
+from dataclasses import dataclass, field
 
+import numpy as np
 import pytest
+from planner_checks import Watching, entry_and_exit
 
-from cimkit import cli
+from cimkit import cli, metrics
 from cimkit import scenarios as S
 from cimkit import simulation as sim
-from cimkit.planners.rl import RlPlanner
+from cimkit.planners.rl import SHIPPED_POLICY, RlPlanner
 
 pytest.importorskip("torch_geometric")
+
+SAMPLE = [s for k, s in enumerate(S.paper_set()) if k % 24 == 0]
+
+
+def nu1_and_nu2_first(r: sim.SimResult, ulm_lehr) -> bool:
+    t = entry_and_exit(r, ulm_lehr)
+    return t[0][0] < t[2][0] and t[1][0] < t[2][0]
 
 
 @pytest.fixture(scope="module")
@@ -61,3 +72,80 @@ def test_the_command_line_takes_the_policy_from_the_environment(trained, tmp_pat
     out = tmp_path / "run"
     assert cli.main(["simulate", "--scenario", "pilot-site", "--planner", "rl", "-o", str(out)]) == 0
     assert "planner rl: completed" in capsys.readouterr().out
+
+
+def test_a_short_training_run_already_gives_a_policy_that_lets_nu1_and_nu2_go_first(trained, ulm_lehr):
+    first = 0
+    for k in range(4):
+        r = sim.simulate(
+            S.pilot_site(k), "full", ulm_lehr, planner=RlPlanner(ulm_lehr, policy=trained / "policy.pt")
+        )
+        assert r.outcome == "completed" and r.collisions == []
+        first += nu1_and_nu2_first(r, ulm_lehr)
+    assert first >= 3, first
+
+
+def test_the_shipped_policy_lets_nu1_and_nu2_cross_first_over_varied_timings(ulm_lehr):
+    assert SHIPPED_POLICY.is_file(), "the package ships a trained policy"
+    first = 0
+    for k in range(8):
+        r = sim.simulate(S.pilot_site(k), "full", ulm_lehr, planner=RlPlanner(ulm_lehr))
+        assert r.outcome == "completed" and r.collisions == []
+        first += nu1_and_nu2_first(r, ulm_lehr)
+    assert first >= 5, first
+
+
+class WatchingRl(Watching, RlPlanner):
+    pass
+
+
+@dataclass
+class Comparison:
+    """rl against NC over SAMPLE."""
+
+    deviating: int = 0
+    minor_delta: list[float] = field(default_factory=list)
+    """Minor-road durations, rl - NC [s], every scenario."""
+    stops: dict[str, int] = field(default_factory=lambda: {"none": 0, "rl": 0})
+    collisions: dict[str, int] = field(default_factory=lambda: {"none": 0, "rl": 0})
+    over_hdv: list[sim.Maneuver] = field(default_factory=list)
+    """Maneuvers that gave a CAV priority over an HDV (or moved one)."""
+
+
+def compare_with_nc(traffic: str, ulm_lehr) -> Comparison:
+    c = Comparison()
+    for sc in SAMPLE:
+        hdvs = {v.id for v in sc.with_traffic(traffic).vehicles if v.kind is S.VehicleKind.HDV}
+        runs = {}
+        for name, planner in (("none", None), ("rl", WatchingRl(ulm_lehr))):
+            r = sim.simulate(sc, traffic, ulm_lehr, planner=planner)
+            assert r.outcome == "completed", (sc.id, name)
+            c.collisions[name] += len(r.collisions)
+            runs[name] = {e.vehicle: e for e in metrics.efficiency(r, ulm_lehr)}
+            c.stops[name] += sum(e.stopped for e in runs[name].values() if e.road == "minor")
+            if planner is not None:
+                c.over_hdv += [
+                    m
+                    for m in planner.sent
+                    if m.vehicle in hdvs or any(w.following in hdvs for w in m.waypoints)
+                ]
+        order = {k: metrics.crossing_order(list(v.values())) for k, v in runs.items()}
+        c.deviating += order["rl"] != order["none"]
+        c.minor_delta += [
+            e.duration - runs["none"][v].duration for v, e in runs["rl"].items() if e.road == "minor"
+        ]
+    return c
+
+
+def test_in_automated_traffic_the_shipped_policy_reorders_and_helps_the_minor_road(ulm_lehr):
+    c = compare_with_nc("full", ulm_lehr)
+    assert c.deviating >= 0.25 * len(SAMPLE), c.deviating
+    assert np.mean(c.minor_delta) < 0 and c.stops["rl"] <= c.stops["none"], c
+    assert c.collisions["rl"] <= c.collisions["none"], c
+
+
+def test_in_mixed_traffic_the_shipped_policy_helps_the_minor_road_and_never_plans_over_an_hdv(ulm_lehr):
+    c = compare_with_nc("mixed", ulm_lehr)
+    assert c.over_hdv == [], c.over_hdv
+    assert np.mean(c.minor_delta) <= 0, c
+    assert c.collisions["rl"] <= c.collisions["none"], c

@@ -128,8 +128,8 @@ def train_rl(
     env = TrafficVecEnv(worlds=cfg.worlds, demand=cfg.demand, seed=cfg.seed + step)
     obs, _ = env.reset()
     buffer: deque[tuple[Any, ...]] = deque(maxlen=cfg.buffer)
-    window = {"reward": 0.0, "cav_steps": 0, "collisions": 0, "speed": 0.0, "speed_n": 0, "bc": 0.0, "actor_updates": 0}
-    window.update({k: 0.0 for k in REWARD_TERMS})
+    counters = ["reward", "cav_steps", "collisions", "speed", "speed_n", "bc", "actor_updates", *REWARD_TERMS]
+    window = dict.fromkeys(counters, 0.0)
     started, updates = time.perf_counter(), 0
     if step == 0 and cfg.demo_steps:
         obs = demonstrate(env, obs, buffer, cfg, actor, progress)

@@ -1,0 +1,61 @@
+"""The RL policy against its teacher, both without exploration noise, on the same seeded worlds
+(8 worlds of the training layouts, 200-500 vehicles/h, 1,500 steps of 0.1 s): reward per
+CAV-second by term and collisions (docs/rl.md).
+
+    .venv/bin/python scripts/rl_vs_teacher.py [policy.pt]   # default: the shipped policy
+"""
+
+import sys
+from collections.abc import Callable
+from itertools import pairwise
+from typing import Any
+
+import numpy as np
+import torch
+
+from cimkit.planners.rl import load_actor
+from cimkit.rl import REWARD_TERMS
+from cimkit.rl.env import TrafficVecEnv
+from cimkit.rl.nets import to_batch
+
+STEPS = 1_500
+
+
+def drive(act: Callable[[TrafficVecEnv, list[dict[str, Any]]], list[np.ndarray]]) -> str:
+    env = TrafficVecEnv(worlds=8, demand=(200.0, 500.0), seed=123)
+    obs, _ = env.reset()
+    earned = dict.fromkeys(REWARD_TERMS, 0.0)
+    cav_steps = collisions = 0
+    for _ in range(STEPS):
+        nxt, rewards, _, _, _ = env.step(act(env, obs))
+        for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
+            paid = np.isin(o2["reward_ids"], o["ids"][o["is_cav"]])
+            for t in REWARD_TERMS:
+                earned[t] += float(rewards[t][w][paid].sum())
+            cav_steps += int(paid.sum())
+            collisions += int((rewards["collision"][w][paid] < 0).sum())
+        obs = nxt
+    cav_s = cav_steps * 0.1
+    terms = ", ".join(f"{t} {v / cav_s:.4f}" for t, v in earned.items())
+    return (
+        f"reward {sum(earned.values()) / cav_s:.3f} per CAV-s ({terms}), "
+        f"{1000 * collisions / cav_s:.2f} collisions per 1000 CAV-s, {cav_s:.0f} CAV-s"
+    )
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    actor = load_actor(sys.argv[1] if len(sys.argv) > 1 else None)
+
+    def policy(env: TrafficVecEnv, obs: list[dict[str, Any]]) -> list[np.ndarray]:
+        with torch.no_grad():
+            a = actor(to_batch(obs)).numpy().astype(np.float64)
+        bounds = np.cumsum([0] + [len(o["ids"]) for o in obs])
+        return [a[lo:hi] for lo, hi in pairwise(bounds)]
+
+    print("teacher:", drive(lambda env, obs: env.teacher_actions()))
+    print("policy: ", drive(policy))
+
+
+if __name__ == "__main__":
+    main()

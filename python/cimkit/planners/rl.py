@@ -67,6 +67,12 @@ class RlPlanner:
     ) -> None:
         self.period, self.latency, self.horizon, self.timeout = period, latency, horizon, timeout
         self._actor = load_actor(policy)
+        import torch
+
+        # A rollout's graphs have a few vertices: PyTorch's intra-op threads only contend, with
+        # each other and with parallel runs (2 evaluation workers x 2 threads ran 4 times slower).
+        # This sets it for the whole process.
+        torch.set_num_threads(1)
         self._core = _core.RlPlanner(map_._inner)
         self.runs: list[dict[str, Any]] = []
         """Per planning run: the time, rollout steps done and seconds taken."""

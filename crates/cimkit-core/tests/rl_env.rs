@@ -118,9 +118,13 @@ fn the_traffic_environment_steps_worlds_and_starts_them_over() {
     }
     assert_eq!(done, 3, "each world's 3 s episode ended once in 4 s");
     assert!(env.step(&[vec![0.0], vec![], vec![]]).unwrap_err().contains("actions for"));
-    let bad: Vec<Vec<f64>> = views.iter().map(|v| vec![f64::NAN; v.ids.len()]).collect();
-    if !views[0].ids.is_empty() {
+    let mut bad: Vec<Vec<f64>> = views.iter().map(|v| vec![0.0; v.ids.len()]).collect();
+    if let Some(last) = bad.iter_mut().rev().find(|a| !a.is_empty()) {
+        last[0] = f64::NAN;
+        let before = env.observe();
         assert!(env.step(&bad).unwrap_err().contains("not finite"));
+        let after = env.observe();
+        assert!(before.iter().zip(&after).all(|(a, b)| a.graph == b.graph), "no world moved");
     }
     assert!(TrafficEnv::new(vec![map], 1, TrafficConfig { action_period: 0.07, ..config }, 0).is_err());
 }

@@ -22,10 +22,17 @@ def save_figure(fig: Any, out: str | Path, dpi: int = 120) -> Path:
 
 
 def learning_curve(
-    curve: list[dict[str, float]], x: str, xlabel: str, panels: list[tuple[str, str]], title: str, out: Path
+    curve: list[dict[str, float]],
+    x: str,
+    xlabel: str,
+    panels: list[tuple[str, str]],
+    title: str,
+    out: Path,
+    references: dict[str, tuple[float, str]] | None = None,
 ) -> Path:
     """One panel per (key, label) of a training's rows: the raw values faint, a running mean
-    of a twentieth of the rows over them."""
+    of a twentieth of the rows over them; `references[key]` = (value, label) draws a dashed line
+    to compare with (a baseline)."""
     import numpy as np
 
     xs = [c[x] for c in curve]
@@ -41,6 +48,10 @@ def learning_curve(
                 color="tab:blue",
                 label=f"mean of {window}",
             )
+        if references and key in references:
+            value, ref_label = references[key]
+            a.axhline(value, color="tab:gray", ls="--", lw=1, label=ref_label)
+        if a.get_legend_handles_labels()[0]:
             a.legend(fontsize=8)
         a.set_xlabel(xlabel)
         a.set_title(label, fontsize=10)

@@ -69,6 +69,9 @@ class TD3Config:
     log_every: int = 200
     checkpoint_every: int = 2_000
     seed: int = 0
+    threads: int = 1
+    """PyTorch threads: the graphs are small, more only contend (and the figures in docs/rl.md
+    were measured with one)."""
 
     @classmethod
     def quick(cls) -> TD3Config:
@@ -100,6 +103,7 @@ def train_rl(
     torch, _ = _pyg()
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.threads)
     torch.manual_seed(cfg.seed)
     random.seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
@@ -109,6 +113,8 @@ def train_rl(
     opt_actor = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr)
     opt_critic = torch.optim.Adam([*q1.parameters(), *q2.parameters()], lr=cfg.lr)
     step, curve = 0, []
+    teacher_reward: float | None = None
+    """The demonstrations' reward per CAV-second: the baseline of the curve."""
     ckpt = out / "checkpoint.pt"
     if resume and ckpt.exists():
         state = torch.load(ckpt, weights_only=False)
@@ -124,6 +130,7 @@ def train_rl(
         opt_actor.load_state_dict(state["opt_actor"])
         opt_critic.load_state_dict(state["opt_critic"])
         step, curve = state["step"], state["curve"]
+        teacher_reward = state.get("teacher_reward")
         progress(f"resumed at step {step} from {ckpt}")
     env = TrafficVecEnv(worlds=cfg.worlds, demand=cfg.demand, seed=cfg.seed + step)
     obs, _ = env.reset()
@@ -132,7 +139,7 @@ def train_rl(
     window = dict.fromkeys(counters, 0.0)
     started, updates = time.perf_counter(), 0
     if step == 0 and cfg.demo_steps:
-        obs = demonstrate(env, obs, buffer, cfg, actor, progress)
+        obs, teacher_reward = demonstrate(env, obs, buffer, cfg, actor, progress)
     while step < cfg.steps:
         # 1. Act in every world and store the transitions.
         with torch.no_grad():
@@ -229,6 +236,7 @@ def train_rl(
                     "opt_critic": opt_critic.state_dict(),
                     "step": step,
                     "curve": curve,
+                    "teacher_reward": teacher_reward,
                     "config": asdict(cfg),
                 },
                 ckpt,
@@ -236,8 +244,8 @@ def train_rl(
     torch.save({"actor": actor.state_dict(), "config": asdict(cfg), "step": step}, out / "policy.pt")
     (out / "curve.json").write_text(json.dumps(curve) + "\n", encoding="utf-8")
     if curve:
-        plot_curve(curve, out / "learning-curve.png")
-    return {"step": step, "updates": updates, "curve": curve}
+        plot_curve(curve, out / "learning-curve.png", teacher_reward)
+    return {"step": step, "updates": updates, "curve": curve, "teacher_reward": teacher_reward}
 
 
 def demonstrate(
@@ -247,9 +255,9 @@ def demonstrate(
     cfg: TD3Config,
     actor: Any,
     progress: Progress,
-) -> list[dict[str, Any]]:
+) -> tuple[list[dict[str, Any]], float]:
     """Step 0: transitions driven by the shielded teacher into the buffer, then behaviour cloning
-    of its actions."""
+    of its actions. Returns the next observations and the teacher's reward per CAV-second."""
     torch, _ = _pyg()
     earned, cav_steps = 0.0, 0
     for _ in range(cfg.demo_steps):
@@ -275,14 +283,15 @@ def demonstrate(
         opt.zero_grad()
         loss.backward()
         opt.step()
+    reward = earned / max(1, cav_steps) / 0.1
     progress(
-        f"demonstrations: {len(demos)} transitions, the teacher's reward "
-        f"{earned / max(1, cav_steps) / 0.1:.3f}/s, cloned to MSE {loss.item():.3f} (m/s^2)^2"
+        f"demonstrations: {len(demos)} transitions, the teacher's reward {reward:.3f}/s, "
+        f"cloned to MSE {loss.item():.3f} (m/s^2)^2"
     )
-    return obs
+    return obs, reward
 
 
-def plot_curve(curve: list[dict[str, float]], path: Path) -> None:
+def plot_curve(curve: list[dict[str, float]], path: Path, teacher_reward: float | None = None) -> None:
     from cimkit.plotting import learning_curve
 
     panels = [
@@ -290,4 +299,6 @@ def plot_curve(curve: list[dict[str, float]], path: Path) -> None:
         ("collisions_per_1000_cav_s", "collisions per 1000 CAV-s"),
         ("mean_speed_ratio", "mean v / v_max"),
     ]
-    learning_curve(curve, "step", "environment step", panels, "RL planner: TD3 learning curve", path)
+    # The teacher drove without exploration noise; the curve's rows have it.
+    refs = None if teacher_reward is None else {"reward_per_cav_s": (teacher_reward, "teacher (no noise)")}
+    learning_curve(curve, "step", "environment step", panels, "RL planner: TD3 learning curve", path, refs)

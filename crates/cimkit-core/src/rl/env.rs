@@ -164,16 +164,20 @@ impl TrafficEnv {
         if actions.len() != self.worlds.len() {
             return Err(format!("{} action lists for {} worlds", actions.len(), self.worlds.len()));
         }
-        let substeps = (self.config.action_period / DT).round() as usize;
-        let mut out = Vec::with_capacity(self.worlds.len());
+        // Every world's actions are checked before any world moves: a bad list leaves all as they were.
         for (w, acts) in actions.iter().enumerate() {
-            let ids = self.worlds[w].world.vehicles.id.clone();
-            if acts.len() != ids.len() {
-                return Err(format!("world {w}: {} actions for {} vehicles", acts.len(), ids.len()));
+            let n = self.worlds[w].world.vehicles.len();
+            if acts.len() != n {
+                return Err(format!("world {w}: {} actions for {n} vehicles", acts.len()));
             }
             if let Some(k) = acts.iter().position(|a| !a.is_finite()) {
                 return Err(format!("world {w}: action {k} is not finite"));
             }
+        }
+        let substeps = (self.config.action_period / DT).round() as usize;
+        let mut out = Vec::with_capacity(self.worlds.len());
+        for (w, acts) in actions.iter().enumerate() {
+            let ids = self.worlds[w].world.vehicles.id.clone();
             let ew = &mut self.worlds[w];
             let (mut before, mut cut) = (Vec::new(), Vec::new());
             for (k, &id) in ids.iter().enumerate() {

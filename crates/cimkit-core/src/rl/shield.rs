@@ -10,7 +10,7 @@
 
 use crate::driver::Lead;
 use crate::predict::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, View};
-use crate::sim::interaction::HARD_BRAKE;
+use crate::sim::interaction::{turning_off_ahead, HARD_BRAKE};
 use crate::sim::SimMap;
 
 /// [m/s^2] The braking the cap keeps in reserve.
@@ -50,10 +50,8 @@ pub fn caps(
             // A vehicle that turned off our approach still sticks into our path for a while
             // (as the simulator's drivers see it, `sim::interaction::perceive`).
             for j in 0..vs.len() {
-                let (ri, rj) = (vs[i].route, vs[j].route);
-                let sj = st.s[j];
-                let diverged = rj != ri && map.siblings[ri].contains(&rj) && map.map.route(rj).lane_slot(sj) > 0;
-                if st.active[j] && diverged && sj > st.s[i] && sj <= map.diverge_clear[rj][ri] {
+                let (ri, rj, sj) = (vs[i].route, vs[j].route, st.s[j]);
+                if st.active[j] && turning_off_ahead(map, ri, rj, st.s[i], sj, map.map.route(rj).lane_slot(sj)) {
                     let gap = sj - st.s[i] - 0.5 * (vs[i].length + vs[j].length);
                     if lead.is_none_or(|l| gap < l.gap) {
                         lead = Some(Lead { gap, v: st.v[j] });

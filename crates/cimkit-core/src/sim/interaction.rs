@@ -112,6 +112,13 @@ pub fn wait_point(map: &SimMap, r: usize, length: f64) -> f64 {
     }
 }
 
+/// Whether a vehicle at `sj` on route `rj` (lane slot `slot_j`), a sibling of route `ri` that has
+/// turned off their shared approach, may still stick into ri's path ahead of `si`: it is then
+/// followed like a leader until it has cleared the diverge.
+pub fn turning_off_ahead(map: &SimMap, ri: usize, rj: usize, si: f64, sj: f64, slot_j: usize) -> bool {
+    rj != ri && map.siblings[ri].contains(&rj) && slot_j > 0 && sj > si && sj <= map.diverge_clear[rj][ri]
+}
+
 /// Per-step view of where each vehicle is on its route's lanes.
 pub struct Placement {
     pub at: Vec<LanePosition>,
@@ -160,12 +167,7 @@ pub fn perceive(
             continue; // on our path: a leader or behind us, never a conflict
         }
         // A sibling that turned off our path but may still stick into it.
-        if rj != ri
-            && map.siblings[ri].contains(&rj)
-            && place.at[j].slot > 0
-            && veh.s[j] > si
-            && veh.s[j] <= map.diverge_clear[rj][ri]
-        {
+        if turning_off_ahead(map, ri, rj, si, veh.s[j], place.at[j].slot) {
             out.push(Obstacle::vehicle(veh.s[j] - si - half, veh.v[j]));
             continue;
         }

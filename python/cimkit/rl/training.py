@@ -96,6 +96,16 @@ def scene_reward(rewards: dict[str, np.ndarray], is_cav: np.ndarray) -> float:
     return float(total[is_cav].mean()) if is_cav.any() else 0.0
 
 
+def world_reward(
+    rewards: dict[str, list[np.ndarray]], w: int, o: dict[str, Any], o2: dict[str, Any]
+) -> tuple[dict[str, np.ndarray], np.ndarray, float]:
+    """World w's step from observation o to o2: its reward terms, which of them are owed to the
+    CAVs that acted in o, and the transition's scalar reward."""
+    terms = {t: rewards[t][w] for t in REWARD_TERMS}
+    paid = np.isin(o2["reward_ids"], o["ids"][o["is_cav"]])
+    return terms, paid, scene_reward(terms, paid)
+
+
 def train_rl(
     output: str | Path, cfg: TD3Config | None = None, resume: bool = False, progress: Progress = print
 ) -> dict[str, Any]:
@@ -153,9 +163,7 @@ def train_rl(
         teacher = env.teacher_actions()
         nxt, rewards, _, truncated, _ = env.step(actions)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
-            terms = {t: rewards[t][w] for t in REWARD_TERMS}
-            paid = np.isin(o2["reward_ids"], o["ids"][o["is_cav"]])
-            r = scene_reward(terms, paid)
+            terms, paid, r = world_reward(rewards, w, o, o2)
             if len(o["ids"]):
                 buffer.append((o, actions[w].astype(np.float32), r, o2, float(truncated[w]), teacher[w]))
             window["reward"] += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
@@ -266,9 +274,7 @@ def demonstrate(
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
             if not len(o["ids"]):
                 continue
-            terms = {t: rewards[t][w] for t in REWARD_TERMS}
-            paid = np.isin(o2["reward_ids"], o["ids"][o["is_cav"]])
-            r = scene_reward(terms, paid)
+            terms, paid, r = world_reward(rewards, w, o, o2)
             earned += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
             cav_steps += int(paid.sum())
             buffer.append((o, taken[w].astype(np.float32), r, o2, float(truncated[w]), taken[w]))

@@ -423,7 +423,8 @@ pub fn interact(
     }
 }
 
-fn padded(z: [f64; 2]) -> [f64; 2] {
+/// A conflict zone as the interaction rules use it: the map's, padded by ZONE_PAD on both ends.
+pub fn padded(z: [f64; 2]) -> [f64; 2] {
     [z[0] - ZONE_PAD, z[1] + ZONE_PAD]
 }
 

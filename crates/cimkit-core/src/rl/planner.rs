@@ -16,9 +16,8 @@ use crate::driver::DriverModel;
 use crate::opt::dependency::check_structure;
 use crate::opt::maneuvers::derive;
 use crate::opt::planner::{associate, EmVehicle, Issuer, PlanError};
-use crate::predict::scene::PairOrder;
+use crate::predict::scene::{padded, PairOrder};
 use crate::predict::{GapPolicy, Prediction, Scene, SceneIndex, SceneState, View};
-use crate::sim::interaction::ZONE_PAD;
 use crate::sim::maneuver::Maneuver;
 use crate::sim::SimMap;
 
@@ -84,10 +83,7 @@ impl RlPlanner {
                 && vs[j].cav
                 && st.active[i]
                 && st.active[j]
-                && r.index
-                    .conflicts(i, j)
-                    .iter()
-                    .any(|pc| st.s[i] <= pc.zi[1] + ZONE_PAD && st.s[j] <= pc.zj[1] + ZONE_PAD)
+                && r.index.conflicts(i, j).iter().any(|pc| st.s[i] <= padded(pc.zi)[1] && st.s[j] <= padded(pc.zj)[1])
         };
         Ok(!(0..vs.len()).any(|i| (i + 1..vs.len()).any(|j| open(i, j))))
     }

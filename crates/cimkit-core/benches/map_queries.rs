@@ -4,7 +4,7 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 
-use cimkit_core::builtin::ulm_lehr;
+use cimkit_core::map::builtin::ulm_lehr;
 
 fn bench(c: &mut Criterion) {
     let map = ulm_lehr();

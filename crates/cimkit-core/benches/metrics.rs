@@ -3,12 +3,13 @@
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion, Throughput};
 
-use cimkit_core::builtin::ulm_lehr;
-use cimkit_core::geometry::Vec2;
+use cimkit_core::map::builtin::ulm_lehr;
+use cimkit_core::map::geometry::Vec2;
+use cimkit_core::map::MapTables;
 use cimkit_core::metrics::ttc::{ttc_2d, MovingBox};
 use cimkit_core::metrics::{criticality, Trajectories};
 use cimkit_core::sim::rng::Rng;
-use cimkit_core::sim::{SimConfig, SimMap, VehicleKind, VehicleSpawn, World};
+use cimkit_core::sim::{SimConfig, VehicleKind, VehicleSpawn, World};
 
 fn random_box(r: &mut Rng) -> MovingBox {
     let h = r.range(-std::f64::consts::PI, std::f64::consts::PI);
@@ -47,7 +48,7 @@ fn bench(c: &mut Criterion) {
             t_spawn: 0.0,
         })
         .collect();
-    let mut w = World::new(SimMap::new(map.clone()), SimConfig::default(), spawns).unwrap();
+    let mut w = World::new(MapTables::new(map.clone()), SimConfig::default(), spawns).unwrap();
     w.run();
     let rec = &w.record;
     let route: Vec<u32> = rec.route.clone();
@@ -62,6 +63,8 @@ fn bench(c: &mut Criterion) {
         y: &rec.y,
         heading: &rec.heading,
         is_cav: &is_cav,
+        length: &rec.length,
+        width: &rec.width,
     };
     let mut g = c.benchmark_group("metrics");
     g.throughput(Throughput::Elements(rec.t.len() as u64));

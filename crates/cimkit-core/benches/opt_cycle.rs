@@ -9,15 +9,17 @@ use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
 
-use cimkit_core::builtin::builtin_map;
 use cimkit_core::driver::DriverModel;
+use cimkit_core::edge::EmVehicle;
+use cimkit_core::map::builtin::builtin_map;
+use cimkit_core::map::MapTables;
 use cimkit_core::opt::search::{candidates, conflicting_cav_pairs, judge_all, MAX_CANDIDATES};
-use cimkit_core::opt::{EmVehicle, OptConfig, OptPlanner};
-use cimkit_core::predict::{Predictor, Scene, SceneVehicle};
-use cimkit_core::sim::SimMap;
+use cimkit_core::opt::{OptConfig, OptPlanner};
+use cimkit_core::predict::Predictor;
+use cimkit_core::scene::{Scene, SceneVehicle};
 
 /// Eight CAVs on all six routes, 50 to 100 m before the junction.
-fn scene(map: &SimMap) -> Scene {
+fn scene(map: &MapTables) -> Scene {
     let at = [
         ("N_to_E", -60.0),
         ("N_to_W", -85.0),
@@ -70,7 +72,7 @@ fn percentiles(c: &mut Criterion, name: &str, mut f: impl FnMut()) {
 }
 
 fn bench(c: &mut Criterion) {
-    let map = Arc::new(SimMap::new(builtin_map("ulm-lehr").unwrap()));
+    let map = Arc::new(MapTables::new(builtin_map("ulm-lehr").unwrap()));
     let model = DriverModel::builtin();
     let scene = scene(&map);
     let predictor = Predictor::new(&map, &model);

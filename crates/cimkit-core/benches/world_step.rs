@@ -5,9 +5,10 @@
 
 use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughput};
 
-use cimkit_core::builder::JunctionParams;
-use cimkit_core::builtin::ulm_lehr;
-use cimkit_core::sim::{SimConfig, SimMap, VehicleKind, VehicleSpawn, World};
+use cimkit_core::map::builder::JunctionParams;
+use cimkit_core::map::builtin::ulm_lehr;
+use cimkit_core::map::MapTables;
+use cimkit_core::sim::{SimConfig, VehicleKind, VehicleSpawn, World};
 use cimkit_core::Map;
 
 const STEPS: usize = 200; // 10 s: every vehicle is still on the map
@@ -34,7 +35,7 @@ fn spawns(map: &Map, per_arm: usize, spacing: f64, kind: VehicleKind) -> Vec<Veh
 }
 
 fn bench_world(c: &mut Criterion, name: &str, map: Map, spawns: Vec<VehicleSpawn>) {
-    let sim_map = SimMap::new(map);
+    let sim_map = MapTables::new(map);
     let config = SimConfig { record: false, ..SimConfig::default() };
     let n = spawns.len();
     let mut g = c.benchmark_group("world step");

@@ -9,8 +9,8 @@
 
 use std::collections::BTreeMap;
 
-use cimkit_core::geometry::{point_segment, Vec2};
-use cimkit_core::spec::{ArmSpec, Georeference, LaneKind, LaneSpec, MapSpec, Rank, RouteSpec, VehicleFootprint};
+use cimkit_core::map::geometry::{point_segment, Vec2};
+use cimkit_core::map::spec::{ArmSpec, Georeference, LaneKind, LaneSpec, MapSpec, Rank, RouteSpec, VehicleFootprint};
 use cimkit_core::Map;
 
 const TOLERANCE: f64 = 0.07;

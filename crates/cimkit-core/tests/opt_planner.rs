@@ -3,23 +3,25 @@
 
 use std::sync::Arc;
 
-use cimkit_core::builtin::builtin_map;
 use cimkit_core::driver::DriverModel;
+use cimkit_core::edge::EmVehicle;
+use cimkit_core::map::builtin::builtin_map;
+use cimkit_core::map::MapTables;
 use cimkit_core::opt::search::{judge_all, Judged};
-use cimkit_core::opt::{EmVehicle, OptConfig, OptPlanner};
-use cimkit_core::predict::{Predictor, Scene, SceneVehicle};
-use cimkit_core::sim::SimMap;
+use cimkit_core::opt::{OptConfig, OptPlanner};
+use cimkit_core::predict::Predictor;
+use cimkit_core::scene::{Scene, SceneVehicle};
 
-fn ulm_lehr() -> Arc<SimMap> {
-    Arc::new(SimMap::new(builtin_map("ulm-lehr").unwrap()))
+fn ulm_lehr() -> Arc<MapTables> {
+    Arc::new(MapTables::new(builtin_map("ulm-lehr").unwrap()))
 }
 
-fn route(map: &SimMap, id: &str) -> usize {
+fn route(map: &MapTables, id: &str) -> usize {
     map.map.routes.iter().position(|r| r.id == id).unwrap()
 }
 
 /// (route id, s, speed, cav); vehicle ids are the indices.
-fn scene(map: &SimMap, vs: &[(&str, f64, f64, bool)]) -> Scene {
+fn scene(map: &MapTables, vs: &[(&str, f64, f64, bool)]) -> Scene {
     let vehicles = vs
         .iter()
         .enumerate()
@@ -31,7 +33,7 @@ fn scene(map: &SimMap, vs: &[(&str, f64, f64, bool)]) -> Scene {
     Scene { t: 0.0, vehicles }
 }
 
-fn judge(map: &SimMap, sc: &Scene, p: Vec<(usize, usize)>) -> Judged {
+fn judge(map: &MapTables, sc: &Scene, p: Vec<(usize, usize)>) -> Judged {
     let model = DriverModel::builtin();
     let predictor = Predictor::new(map, &model);
     judge_all(&predictor, sc, vec![p]).pop().unwrap()
@@ -142,7 +144,7 @@ fn rule_no_wait_for_hdv() {
     assert!(refusal(&j).starts_with("no_wait_for_hdv <0, 1>"), "{:?}", j.invalid);
 }
 
-fn pilot_em(map: &SimMap) -> Vec<EmVehicle> {
+fn pilot_em(map: &MapTables) -> Vec<EmVehicle> {
     [("E_to_W", 0), ("W_to_E", 1), ("N_to_E", 2)]
         .iter()
         .map(|&(r, id)| {

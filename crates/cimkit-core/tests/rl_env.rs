@@ -3,25 +3,27 @@
 
 use std::sync::Arc;
 
-use cimkit_core::builtin::builtin_map;
-use cimkit_core::predict::{GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle};
-use cimkit_core::rl::{scene_graph, shield, ShieldView, TrafficConfig, TrafficEnv, CROSSING, NODE_FEATURES, SAME_LANE};
-use cimkit_core::sim::{SimConfig, SimMap, VehicleKind, VehicleSpawn, World};
+use cimkit_core::envs::{TrafficConfig, TrafficEnv};
+use cimkit_core::map::builtin::builtin_map;
+use cimkit_core::map::MapTables;
+use cimkit_core::rl::{scene_graph, shield, ShieldView, CROSSING, NODE_FEATURES, SAME_LANE};
+use cimkit_core::scene::{GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle};
+use cimkit_core::sim::{SimConfig, VehicleKind, VehicleSpawn, World};
 
 const RULE: GapPolicy<'static> = GapPolicy::Rule { margin: 1.0 };
 
-fn ulm_lehr() -> Arc<SimMap> {
-    Arc::new(SimMap::new(builtin_map("ulm-lehr").unwrap()))
+fn ulm_lehr() -> Arc<MapTables> {
+    Arc::new(MapTables::new(builtin_map("ulm-lehr").unwrap()))
 }
 
-fn route(map: &SimMap, id: &str) -> usize {
+fn route(map: &MapTables, id: &str) -> usize {
     map.map.routes.iter().position(|r| r.id == id).unwrap()
 }
 
 /// (source, target, type) of every edge, sorted, and the node features.
 type Edges = (Vec<(u32, u32, u8)>, Vec<[f32; NODE_FEATURES.len()]>);
 
-fn edges(map: &SimMap, vs: Vec<SceneVehicle>) -> Edges {
+fn edges(map: &MapTables, vs: Vec<SceneVehicle>) -> Edges {
     let scene = Scene { t: 0.0, vehicles: vs };
     let (index, mut st) = (SceneIndex::new(map, &scene), SceneState::new(map, &scene));
     let mut views = Vec::new();
@@ -33,7 +35,7 @@ fn edges(map: &SimMap, vs: Vec<SceneVehicle>) -> Edges {
     (e, g.x)
 }
 
-fn veh(map: &SimMap, id: u32, r: &str, s: f64, cav: bool) -> SceneVehicle {
+fn veh(map: &MapTables, id: u32, r: &str, s: f64, cav: bool) -> SceneVehicle {
     let r = route(map, r);
     SceneVehicle { id, cav, route: r, routes: 1 << r, s, v: 8.0, length: 4.6 }
 }
@@ -66,7 +68,7 @@ fn an_hdv_of_unknown_route_is_linked_to_every_potential_conflict_until_it_turns(
     let mut hdv = veh(&map, 9, "N_to_E", -30.0, false);
     hdv.routes = (1 << ne) | (1 << nw);
     // E->W meets N->E (crossing) and N->W (merge); W->E meets only N->E.
-    let others = |m: &SimMap| vec![veh(m, 0, "E_to_W", -40.0, true), veh(m, 1, "W_to_E", -40.0, true)];
+    let others = |m: &MapTables| vec![veh(m, 0, "E_to_W", -40.0, true), veh(m, 1, "W_to_E", -40.0, true)];
     let (e, x) = edges(&map, [others(&map), vec![hdv.clone()]].concat());
     assert!(e.contains(&(2, 0, CROSSING)) && e.contains(&(2, 1, CROSSING)), "{e:?}");
     assert_eq!(x[2][NODE_FEATURES.iter().position(|&f| f == "route_known").unwrap()], 0.0);
@@ -89,8 +91,8 @@ fn only_cavs_take_commands_and_a_commanded_cav_obeys() {
     )
     .unwrap();
     w.step();
-    assert!(w.command(1, Some(1.0)).unwrap_err().contains("HDV"));
-    assert!(w.command(7, Some(1.0)).unwrap_err().contains("unknown vehicle 7"));
+    assert!(w.command(1, Some(1.0)).unwrap_err().to_string().contains("HDV"));
+    assert!(w.command(7, Some(1.0)).unwrap_err().to_string().contains("unknown vehicle 7"));
     w.command(0, Some(-3.0)).unwrap();
     for _ in 0..40 {
         w.step();
@@ -117,12 +119,12 @@ fn the_traffic_environment_steps_worlds_and_starts_them_over() {
         }
     }
     assert_eq!(done, 3, "each world's 3 s episode ended once in 4 s");
-    assert!(env.step(&[vec![0.0], vec![], vec![]]).unwrap_err().contains("actions for"));
+    assert!(env.step(&[vec![0.0], vec![], vec![]]).unwrap_err().to_string().contains("actions for"));
     let mut bad: Vec<Vec<f64>> = views.iter().map(|v| vec![0.0; v.ids.len()]).collect();
     if let Some(last) = bad.iter_mut().rev().find(|a| !a.is_empty()) {
         last[0] = f64::NAN;
         let before = env.observe();
-        assert!(env.step(&bad).unwrap_err().contains("not finite"));
+        assert!(env.step(&bad).unwrap_err().to_string().contains("not finite"));
         let after = env.observe();
         assert!(before.iter().zip(&after).all(|(a, b)| a.graph == b.graph), "no world moved");
     }
@@ -132,7 +134,7 @@ fn the_traffic_environment_steps_worlds_and_starts_them_over() {
 #[test]
 fn the_rl_planner_turns_a_rollout_into_maneuvers() {
     use cimkit_core::driver::DriverModel;
-    use cimkit_core::opt::EmVehicle;
+    use cimkit_core::edge::EmVehicle;
     use cimkit_core::rl::planner::RlPlanner;
 
     let map = ulm_lehr();

@@ -1,7 +1,8 @@
 //! The simulator's physics and bookkeeping, on the built-in junction and generated ones.
 
-use cimkit_core::builder::JunctionParams;
-use cimkit_core::builtin::ulm_lehr;
+use cimkit_core::map::builder::JunctionParams;
+use cimkit_core::map::builtin::ulm_lehr;
+use cimkit_core::map::MapTables;
 use cimkit_core::sim::*;
 use cimkit_core::Map;
 
@@ -10,7 +11,7 @@ fn spawn(map: &Map, id: u32, route: &str, s: f64, kind: VehicleKind) -> VehicleS
 }
 
 fn run(map: Map, spawns: Vec<VehicleSpawn>) -> World {
-    let mut w = World::new(SimMap::new(map), SimConfig::default(), spawns).unwrap();
+    let mut w = World::new(MapTables::new(map), SimConfig::default(), spawns).unwrap();
     w.run();
     w
 }
@@ -91,7 +92,8 @@ fn same_scenario_and_seed_give_bit_identical_runs_and_another_seed_another_drive
     let b = run(map.clone(), spawns());
     assert_eq!(a.record.x, b.record.x);
     assert_eq!(a.record.speed, b.record.speed);
-    let mut c = World::new(SimMap::new(map.clone()), SimConfig { seed: 9, ..SimConfig::default() }, spawns()).unwrap();
+    let mut c =
+        World::new(MapTables::new(map.clone()), SimConfig { seed: 9, ..SimConfig::default() }, spawns()).unwrap();
     c.run();
     assert_ne!(a.record.speed, c.record.speed);
 }
@@ -99,7 +101,7 @@ fn same_scenario_and_seed_give_bit_identical_runs_and_another_seed_another_drive
 #[test]
 fn no_vehicles_and_many_vehicles_both_work() {
     let map = ulm_lehr();
-    let mut empty = World::new(SimMap::new(map.clone()), SimConfig::default(), vec![]).unwrap();
+    let mut empty = World::new(MapTables::new(map.clone()), SimConfig::default(), vec![]).unwrap();
     assert_eq!(empty.run(), Outcome::Completed);
     let spawns = (0..12)
         .map(|k| {
@@ -120,18 +122,27 @@ fn no_vehicles_and_many_vehicles_both_work() {
 #[test]
 fn bad_spawns_are_refused_with_a_reason() {
     let map = ulm_lehr();
-    let sm = || SimMap::new(map.clone());
-    let err = |s: Vec<VehicleSpawn>| World::new(sm(), SimConfig::default(), s).err().unwrap();
-    let mut neg = spawn(&map, 0, "W_to_N", -65.0, VehicleKind::Cav);
-    neg.speed = -1.0;
-    assert!(err(vec![neg]).contains("negative speed"));
+    let sm = || MapTables::new(map.clone());
+    let err = |s: Vec<VehicleSpawn>| {
+        let e = World::new(sm(), SimConfig::default(), s).err().unwrap();
+        assert!(matches!(e, cimkit_core::Error::Scenario(_)), "{e:?}");
+        e.to_string()
+    };
+    for speed in [-1.0, 1e9] {
+        let mut bad = spawn(&map, 0, "W_to_N", -65.0, VehicleKind::Cav);
+        bad.speed = speed;
+        assert!(err(vec![bad]).contains("outside the plausible range [0, 40] m/s"));
+    }
     let mut nan = spawn(&map, 0, "W_to_N", -65.0, VehicleKind::Cav);
     nan.s = f64::NAN;
     assert!(err(vec![nan]).contains("non-finite"));
-    assert!(err(vec![spawn(&map, 0, "W_to_N", -900.0, VehicleKind::Cav)]).contains("outside route"));
+    let far = err(vec![spawn(&map, 0, "W_to_N", -900.0, VehicleKind::Cav)]);
+    assert!(far.contains("s = -900 m lies before the start of route W_to_N"), "{far}");
     assert!(err(vec![
         spawn(&map, 3, "W_to_N", -65.0, VehicleKind::Cav),
         spawn(&map, 3, "N_to_E", -65.0, VehicleKind::Cav)
     ])
-    .contains("unique"));
+    .contains("vehicle id 3 appears twice"));
+    let config = SimConfig { t_max: f64::NAN, ..SimConfig::default() };
+    assert!(matches!(World::new(sm(), config, vec![]), Err(cimkit_core::Error::Config(_))));
 }

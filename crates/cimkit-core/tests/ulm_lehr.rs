@@ -1,9 +1,9 @@
 //! The built-in Ulm-Lehr junction against REFERENCE.md section 1 and the reference centerlines.
 
-use cimkit_core::builtin::ulm_lehr;
-use cimkit_core::conflict::ConflictKind;
-use cimkit_core::geometry::{point_segment, Vec2};
-use cimkit_core::right_of_way::Turn;
+use cimkit_core::map::builtin::ulm_lehr;
+use cimkit_core::map::conflict::ConflictKind;
+use cimkit_core::map::geometry::{point_segment, Vec2};
+use cimkit_core::map::right_of_way::Turn;
 use cimkit_core::Map;
 
 fn conflict_table(map: &Map) -> Vec<(String, String, ConflictKind, String)> {
@@ -61,7 +61,7 @@ fn routes_have_no_heading_step_at_lane_joints_and_no_curve_tighter_than_4_m() {
     for (r, route) in map.routes.iter().enumerate() {
         for &joint in &route.lane_start[1..] {
             let (before, after) = (map.route_point(r, joint - 0.01), map.route_point(r, joint + 0.01));
-            let step = cimkit_core::geometry::wrap_angle(after.heading - before.heading).abs();
+            let step = cimkit_core::map::geometry::wrap_angle(after.heading - before.heading).abs();
             assert!(step < 0.005, "{}: heading steps by {step} rad at the lane joint s = {joint}", route.id);
         }
         let mut s = route.s_min;

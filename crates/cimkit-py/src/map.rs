@@ -4,29 +4,30 @@ use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use cimkit_core::builder::JunctionParams;
+use cimkit_core::map::builder::JunctionParams;
 use std::sync::{Arc, OnceLock};
 
-use cimkit_core::builtin;
-use cimkit_core::info::{MapInfo, RouteSamples};
-use cimkit_core::sim::SimMap;
+use cimkit_core::map::builtin;
+use cimkit_core::map::info::{MapInfo, RouteSamples};
+use cimkit_core::map::MapTables;
+use cimkit_core::MapError;
 
-use crate::errors::{map_err, query_err, MapError, QueryError};
+use crate::errors::{same_length, to_py};
 
 #[pyclass(name = "Map", module = "cimkit._core", frozen)]
 pub struct PyMap {
     pub inner: cimkit_core::Map,
-    /// The simulator's tables of this map, built on the first run and shared by all runs.
-    sim: OnceLock<Arc<SimMap>>,
+    /// The map's runtime tables, built on first use and shared by every world and planner.
+    tables: OnceLock<Arc<MapTables>>,
 }
 
 impl PyMap {
     fn of(inner: cimkit_core::Map) -> Self {
-        Self { inner, sim: OnceLock::new() }
+        Self { inner, tables: OnceLock::new() }
     }
 
-    pub fn sim_map(&self) -> Arc<SimMap> {
-        self.sim.get_or_init(|| Arc::new(SimMap::new(self.inner.clone()))).clone()
+    pub fn tables(&self) -> Arc<MapTables> {
+        self.tables.get_or_init(|| Arc::new(MapTables::new(self.inner.clone()))).clone()
     }
 }
 
@@ -53,12 +54,12 @@ impl PyMap {
     #[staticmethod]
     fn from_json(py: Python<'_>, text: &str) -> PyResult<Self> {
         let text = text.to_owned();
-        py.allow_threads(|| cimkit_core::Map::from_json(&text)).map(Self::of).map_err(map_err)
+        py.allow_threads(|| cimkit_core::Map::from_json(&text)).map(Self::of).map_err(to_py)
     }
 
     #[staticmethod]
     fn builtin(py: Python<'_>, name: &str) -> PyResult<Self> {
-        py.allow_threads(|| builtin::builtin_map(name)).map(Self::of).map_err(map_err)
+        py.allow_threads(|| builtin::builtin_map(name)).map(Self::of).map_err(to_py)
     }
 
     #[staticmethod]
@@ -69,10 +70,10 @@ impl PyMap {
     /// Builds a parametric junction from the JSON form of `JunctionParams`.
     #[staticmethod]
     fn junction(py: Python<'_>, params_json: &str) -> PyResult<Self> {
-        let params: JunctionParams =
-            serde_json::from_str(params_json).map_err(|e| MapError::new_err(format!("junction parameters: {e}")))?;
-        let spec = params.build_spec().map_err(map_err)?;
-        py.allow_threads(|| cimkit_core::Map::build(spec)).map(Self::of).map_err(map_err)
+        let params: JunctionParams = serde_json::from_str(params_json)
+            .map_err(|e| to_py(MapError::Invalid(format!("junction parameters: {e}"))))?;
+        let spec = params.build_spec().map_err(to_py)?;
+        py.allow_threads(|| cimkit_core::Map::build(spec)).map(Self::of).map_err(to_py)
     }
 
     #[getter]
@@ -90,11 +91,7 @@ impl PyMap {
 
     /// Route attributes every `step` metres (s = 0 at the intersection entry).
     fn sample_route<'py>(&self, py: Python<'py>, route: &str, step: f64) -> PyResult<Bound<'py, PyDict>> {
-        if !(step.is_finite() && step > 0.0) {
-            return Err(QueryError::new_err(format!("step must be > 0 m, got {step}")));
-        }
-        let r = self.inner.route_index(route).map_err(query_err)?;
-        let out = py.allow_threads(|| RouteSamples::along(&self.inner, r, step));
+        let out = py.allow_threads(|| RouteSamples::along_route(&self.inner, route, step)).map_err(to_py)?;
         samples_dict(py, out)
     }
 
@@ -105,12 +102,8 @@ impl PyMap {
         route: &str,
         s: PyReadonlyArray1<'py, f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let r = self.inner.route_index(route).map_err(query_err)?;
         let s = s.as_slice()?;
-        if let Some(bad) = s.iter().find(|v| !v.is_finite()) {
-            return Err(QueryError::new_err(format!("non-finite arc length: {bad}")));
-        }
-        let out = py.allow_threads(|| RouteSamples::at(&self.inner, r, s));
+        let out = py.allow_threads(|| RouteSamples::at_route(&self.inner, route, s)).map_err(to_py)?;
         samples_dict(py, out)
     }
 
@@ -123,18 +116,11 @@ impl PyMap {
         heading: PyReadonlyArray1<'py, f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
         let (x, y, h) = (x.as_slice()?, y.as_slice()?, heading.as_slice()?);
-        if x.len() != y.len() || x.len() != h.len() {
-            return Err(QueryError::new_err(format!(
-                "x, y and heading differ in length: {}, {}, {}",
-                x.len(),
-                y.len(),
-                h.len()
-            )));
-        }
+        same_length("x, y and heading", &[x.len(), y.len(), h.len()])?;
         let res: Result<Vec<_>, _> = py.allow_threads(|| {
             (0..x.len()).map(|i| self.inner.project(x[i], y[i], (!h[i].is_nan()).then_some(h[i]))).collect()
         });
-        let res = res.map_err(query_err)?;
+        let res = res.map_err(to_py)?;
         let d = PyDict::new(py);
         let lanes: Vec<String> = res.iter().map(|p| self.inner.lanes[p.lane].id.clone()).collect();
         d.set_item("lane", lanes)?;
@@ -153,14 +139,12 @@ impl PyMap {
         x: PyReadonlyArray1<'py, f64>,
         y: PyReadonlyArray1<'py, f64>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let r = self.inner.route_index(route).map_err(query_err)?;
+        let r = self.inner.route_index(route).map_err(to_py)?;
         let (x, y) = (x.as_slice()?, y.as_slice()?);
-        if x.len() != y.len() {
-            return Err(QueryError::new_err(format!("x and y differ in length: {}, {}", x.len(), y.len())));
-        }
+        same_length("x and y", &[x.len(), y.len()])?;
         let res: Result<Vec<_>, _> =
             py.allow_threads(|| (0..x.len()).map(|i| self.inner.project_on_route(r, x[i], y[i], None)).collect());
-        let res = res.map_err(query_err)?;
+        let res = res.map_err(to_py)?;
         let d = PyDict::new(py);
         d.set_item("s", column(py, &res, |p| p.s))?;
         d.set_item("offset", column(py, &res, |p| p.offset))?;
@@ -170,7 +154,7 @@ impl PyMap {
 
     /// Centerline samples of one lane, for drawing: (x, y, heading) arrays.
     fn lane_centerline<'py>(&self, py: Python<'py>, lane: &str) -> PyResult<Bound<'py, PyDict>> {
-        let l = &self.inner.lanes[self.inner.lane_index(lane).map_err(query_err)?];
+        let l = &self.inner.lanes[self.inner.lane_index(lane).map_err(to_py)?];
         let s = l.samples();
         let d = PyDict::new(py);
         d.set_item("s", s.s.clone().into_pyarray(py))?;

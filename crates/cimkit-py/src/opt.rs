@@ -6,12 +6,13 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use cimkit_core::driver::{DriverModel, ACC_INPUTS, GAP_INPUTS};
-use cimkit_core::opt::{EmVehicle, OptConfig, OptPlanner};
-use cimkit_core::predict::env::{DriverEnv, EnvStep};
-use cimkit_core::predict::{Predictor, Scene, SceneVehicle};
-use cimkit_core::sim::maneuver::Maneuver;
+use cimkit_core::edge::{EmVehicle, Maneuver};
+use cimkit_core::envs::{DriverEnv, EnvStep};
+use cimkit_core::error::QueryError;
+use cimkit_core::opt::{OptConfig, OptPlanner};
+use cimkit_core::predict::{predict_known, KnownVehicle};
 
-use crate::errors::{same_length, ModelError, QueryError};
+use crate::errors::{same_length, to_py};
 use crate::map::PyMap;
 
 #[pyclass(name = "DriverModel", module = "cimkit._core", frozen)]
@@ -29,7 +30,7 @@ impl PyDriverModel {
 
     #[staticmethod]
     fn from_json(text: &str) -> PyResult<Self> {
-        DriverModel::from_json(text).map(|inner| Self { inner }).map_err(|e| ModelError::new_err(e.to_string()))
+        DriverModel::from_json(text).map(|inner| Self { inner }).map_err(to_py)
     }
 
     /// MLP_acc on rows of observations (n x 11, table I order), clipped to the accel range.
@@ -61,7 +62,7 @@ impl PyDriverModel {
 fn rows<const N: usize>(a: &PyReadonlyArray2<'_, f32>) -> PyResult<Vec<[f32; N]>> {
     let view = a.as_array();
     if view.ncols() != N {
-        return Err(QueryError::new_err(format!("observations need {N} columns, got {}", view.ncols())));
+        return Err(to_py(QueryError::Invalid(format!("observations need {N} columns, got {}", view.ncols()))));
     }
     Ok(view.rows().into_iter().map(|r| std::array::from_fn(|k| r[k])).collect())
 }
@@ -136,9 +137,7 @@ impl PyOptPlanner {
     #[pyo3(signature = (map, model=None, max_candidates=100, horizon=15.0, dt=0.1))]
     fn new(map: &PyMap, model: Option<&PyDriverModel>, max_candidates: usize, horizon: f64, dt: f64) -> PyResult<Self> {
         let config = OptConfig { max_candidates, horizon, dt };
-        OptPlanner::new(map.sim_map(), model_or_builtin(model), config)
-            .map(|inner| Self { inner })
-            .map_err(|e| QueryError::new_err(e.to_string()))
+        OptPlanner::new(map.tables(), model_or_builtin(model), config).map(|inner| Self { inner }).map_err(to_py)
     }
 
     /// One cycle on the environment model at time t: maneuvers as
@@ -146,7 +145,7 @@ impl PyOptPlanner {
     #[allow(clippy::type_complexity)]
     fn plan(&mut self, py: Python<'_>, em: EmArrays<'_>, t: f64) -> PyResult<Vec<(u32, u32, u32, Vec<WaypointTuple>)>> {
         let vehicles = em_vehicles(&em)?;
-        let out = py.allow_threads(|| self.inner.plan(&vehicles, t)).map_err(|e| QueryError::new_err(e.to_string()))?;
+        let out = py.allow_threads(|| self.inner.plan(&vehicles, t)).map_err(to_py)?;
         Ok(out.into_iter().map(maneuver_tuple).collect())
     }
 
@@ -204,43 +203,12 @@ fn predict_scene<'py>(
         scene.is_cav.as_slice()?,
     );
     let n = same_length("scene", &[id.len(), route.len(), s.len(), v.len(), l.len(), c.len()])?;
-    if n > cimkit_core::predict::scene::MAX_VEHICLES {
-        return Err(QueryError::new_err(format!("{n} vehicles: a scene holds up to 64")));
-    }
-    if !(dt > 0.0 && horizon >= dt && horizon.is_finite()) {
-        return Err(QueryError::new_err("need 0 < dt <= horizon"));
-    }
-    let sim = map.sim_map();
-    let mut vehicles = Vec::with_capacity(n);
-    for i in 0..n {
-        let r = route[i] as usize;
-        if r >= sim.map.routes.len() || !(s[i].is_finite() && v[i].is_finite() && v[i] >= 0.0 && l[i] > 0.0) {
-            return Err(QueryError::new_err(format!("vehicle {}: unknown route or invalid s, speed or length", id[i])));
-        }
-        vehicles.push(SceneVehicle {
-            id: id[i],
-            cav: c[i],
-            route: r,
-            routes: 1u64 << r,
-            s: s[i],
-            v: v[i],
-            length: l[i],
-        });
-    }
-    let index = |x: u32| {
-        id.iter()
-            .position(|&k| k == x)
-            .ok_or_else(|| QueryError::new_err(format!("assignment names unknown vehicle {x}")))
-    };
-    let p: Vec<(usize, usize)> =
-        assignments.iter().map(|&(a, b)| Ok((index(a)?, index(b)?))).collect::<PyResult<_>>()?;
-    let model = model_or_builtin(model);
-    let scene = Scene { t: 0.0, vehicles };
-    let pred = py.allow_threads(|| {
-        let mut predictor = Predictor::new(&sim, &model);
-        (predictor.horizon, predictor.dt) = (horizon, dt);
-        predictor.predict(&scene, &p, true)
-    });
+    let vehicles: Vec<KnownVehicle> = (0..n)
+        .map(|i| KnownVehicle { id: id[i], cav: c[i], route: route[i] as usize, s: s[i], v: v[i], length: l[i] })
+        .collect();
+    let (tables, model) = (map.tables(), model_or_builtin(model));
+    let pred =
+        py.allow_threads(|| predict_known(&tables, &model, &vehicles, &assignments, horizon, dt)).map_err(to_py)?;
     let tr = pred.trajectories.as_ref().expect("recorded");
     let shape = |x: &Vec<f64>| PyArray2::from_vec2(py, &x.chunks(n.max(1)).map(<[f64]>::to_vec).collect::<Vec<_>>());
     let d = PyDict::new(py);
@@ -285,10 +253,10 @@ impl PyDriverEnv {
         gap_model: Option<&PyDriverModel>,
         seed: u64,
     ) -> PyResult<Self> {
-        let maps = maps.iter().map(|m| m.sim_map()).collect();
+        let maps = maps.iter().map(|m| m.tables()).collect();
         DriverEnv::new(maps, worlds, slots, gap_model.map(|m| m.inner.gap.clone()), seed)
             .map(|inner| Self { inner })
-            .map_err(QueryError::new_err)
+            .map_err(to_py)
     }
 
     /// Observations of the current state: obs (n x 11), mask, teacher.
@@ -300,7 +268,7 @@ impl PyDriverEnv {
     /// One step with an acceleration per slot: reward, done, collided, and the next obs.
     fn step<'py>(&mut self, py: Python<'py>, actions: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyDict>> {
         let a = actions.as_slice()?.to_vec();
-        let out = py.allow_threads(|| self.inner.step(&a)).map_err(QueryError::new_err)?;
+        let out = py.allow_threads(|| self.inner.step(&a)).map_err(to_py)?;
         env_dict(py, out)
     }
 
@@ -317,7 +285,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(predict_scene, m)?)?;
     m.add("ACC_INPUTS", ACC_INPUTS.to_vec())?;
     m.add("GAP_INPUTS", GAP_INPUTS.to_vec())?;
-    m.add("ZONE_PAD", cimkit_core::sim::interaction::ZONE_PAD)?;
+    m.add("ZONE_PAD", cimkit_core::rules::ZONE_PAD)?;
     m.add("LEAD_RANGE", cimkit_core::driver::observation::LEAD_RANGE)?;
     m.add("STOP_BEHIND", cimkit_core::driver::observation::STOP_BEHIND)?;
     Ok(())

@@ -5,10 +5,11 @@ use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use cimkit_core::envs::{TrafficConfig, TrafficEnv, WorldView, REWARD_TERMS};
 use cimkit_core::rl::planner::RlPlanner;
-use cimkit_core::rl::{SceneGraph, TrafficConfig, TrafficEnv, WorldView, EDGE_FEATURES, NODE_FEATURES, REWARD_TERMS};
+use cimkit_core::rl::{SceneGraph, EDGE_FEATURES, NODE_FEATURES};
 
-use crate::errors::QueryError;
+use crate::errors::to_py;
 use crate::map::PyMap;
 use crate::opt::{em_vehicles, maneuver_tuple, model_or_builtin, EmArrays, PyDriverModel, WaypointTuple};
 
@@ -63,9 +64,9 @@ impl PyTrafficEnv {
             episode,
             action_period,
         };
-        TrafficEnv::new(maps.iter().map(|m| m.sim_map()).collect(), worlds, config, seed)
+        TrafficEnv::new(maps.iter().map(|m| m.tables()).collect(), worlds, config, seed)
             .map(|inner| Self { inner })
-            .map_err(QueryError::new_err)
+            .map_err(to_py)
     }
 
     /// Each world's scene graph now (rewards zero).
@@ -82,7 +83,7 @@ impl PyTrafficEnv {
     ) -> PyResult<Vec<Bound<'py, PyDict>>> {
         let acts: Vec<Vec<f64>> =
             actions.iter().map(|a| a.as_slice().map(<[f64]>::to_vec)).collect::<Result<_, _>>()?;
-        let out = py.allow_threads(|| self.inner.step(&acts)).map_err(QueryError::new_err)?;
+        let out = py.allow_threads(|| self.inner.step(&acts)).map_err(to_py)?;
         out.into_iter().map(|v| view_dict(py, v)).collect()
     }
 
@@ -105,26 +106,22 @@ pub struct PyRlPlanner {
     inner: RlPlanner,
 }
 
-fn plan_err(e: cimkit_core::opt::PlanError) -> PyErr {
-    QueryError::new_err(e.to_string())
-}
-
 #[pymethods]
 impl PyRlPlanner {
     #[new]
     #[pyo3(signature = (map, model=None))]
     fn new(map: &PyMap, model: Option<&PyDriverModel>) -> Self {
-        Self { inner: RlPlanner::new(map.sim_map(), model_or_builtin(model)) }
+        Self { inner: RlPlanner::new(map.tables(), model_or_builtin(model)) }
     }
 
     fn begin(&mut self, em: EmArrays<'_>, t: f64) -> PyResult<()> {
         let vehicles = em_vehicles(&em)?;
-        self.inner.begin(&vehicles, t).map_err(plan_err)
+        self.inner.begin(&vehicles, t).map_err(to_py)
     }
 
     /// The scene graph now (PyG arrays) and `is_cav`: the vertices the policy drives.
     fn graph<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let (g, cav) = self.inner.graph().map_err(plan_err)?;
+        let (g, cav) = self.inner.graph().map_err(to_py)?;
         let d = PyDict::new(py);
         graph_dict(py, &g, &d)?;
         d.set_item("is_cav", cav.into_pyarray(py))?;
@@ -133,16 +130,16 @@ impl PyRlPlanner {
 
     /// Every pair of CAVs that can meet is through its conflict: nothing more to derive.
     fn settled(&self) -> PyResult<bool> {
-        self.inner.settled().map_err(plan_err)
+        self.inner.settled().map_err(to_py)
     }
 
     fn step(&mut self, accel: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
-        self.inner.step(accel.as_slice()?).map_err(plan_err)
+        self.inner.step(accel.as_slice()?).map_err(to_py)
     }
 
     #[allow(clippy::type_complexity)]
     fn finish(&mut self) -> PyResult<Vec<(u32, u32, u32, Vec<WaypointTuple>)>> {
-        Ok(self.inner.finish().map_err(plan_err)?.into_iter().map(maneuver_tuple).collect())
+        Ok(self.inner.finish().map_err(to_py)?.into_iter().map(maneuver_tuple).collect())
     }
 }
 

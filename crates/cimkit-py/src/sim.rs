@@ -5,10 +5,10 @@ use numpy::{IntoPyArray, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use cimkit_core::sim::maneuver::{Maneuver, Waypoint};
+use cimkit_core::edge::{Maneuver, Waypoint};
 use cimkit_core::sim::{EventKind, Outcome, SimConfig, VehicleKind, VehicleSpawn, World};
 
-use crate::errors::{same_length, CimkitError, QueryError};
+use crate::errors::{same_length, to_py};
 use crate::map::PyMap;
 use crate::opt::WaypointTuple;
 
@@ -50,11 +50,8 @@ fn spawns(a: &SpawnArrays<'_>) -> PyResult<Vec<VehicleSpawn>> {
         .collect())
 }
 
-fn config(seed: u64, t_max: f64, maneuver_latency: f64, record: bool) -> PyResult<SimConfig> {
-    if !(t_max.is_finite() && t_max > 0.0 && maneuver_latency.is_finite() && maneuver_latency >= 0.0) {
-        return Err(QueryError::new_err("t_max must be > 0 s and maneuver_latency >= 0 s"));
-    }
-    Ok(SimConfig { seed, t_max, maneuver_latency, record, ..SimConfig::default() })
+fn config(seed: u64, t_max: f64, maneuver_latency: f64, record: bool) -> SimConfig {
+    SimConfig { seed, t_max, maneuver_latency, record, ..SimConfig::default() }
 }
 
 fn outcome_str(o: Outcome) -> &'static str {
@@ -79,6 +76,8 @@ fn result_dict<'py>(py: Python<'py>, w: &World) -> PyResult<Bound<'py, PyDict>> 
     rec.set_item("route", r.route.clone().into_pyarray(py))?;
     rec.set_item("s", r.s.clone().into_pyarray(py))?;
     rec.set_item("is_cav", r.kind.iter().map(|k| *k == VehicleKind::Cav).collect::<Vec<_>>().into_pyarray(py))?;
+    rec.set_item("length", r.length.clone().into_pyarray(py))?;
+    rec.set_item("width", r.width.clone().into_pyarray(py))?;
     d.set_item("record", rec)?;
     let events = PyList::empty(py);
     for e in &w.events {
@@ -105,7 +104,7 @@ fn result_dict<'py>(py: Python<'py>, w: &World) -> PyResult<Bound<'py, PyDict>> 
 }
 
 fn new_world(map: &PyMap, sp: Vec<VehicleSpawn>, cfg: SimConfig) -> PyResult<World> {
-    World::new(map.sim_map(), cfg, sp).map_err(CimkitError::new_err)
+    World::new(map.tables(), cfg, sp).map_err(to_py)
 }
 
 /// Runs one scenario to its end (all vehicles left, or t_max).
@@ -120,7 +119,7 @@ pub fn simulate<'py>(
     maneuver_latency: f64,
     record: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut w = new_world(map, spawns(&spawn)?, config(seed, t_max, maneuver_latency, record)?)?;
+    let mut w = new_world(map, spawns(&spawn)?, config(seed, t_max, maneuver_latency, record))?;
     py.allow_threads(|| w.run());
     result_dict(py, &w)
 }
@@ -142,7 +141,7 @@ impl PyWorld {
         maneuver_latency: f64,
         record: bool,
     ) -> PyResult<Self> {
-        Ok(Self { inner: new_world(map, spawns(&spawn)?, config(seed, t_max, maneuver_latency, record)?)? })
+        Ok(Self { inner: new_world(map, spawns(&spawn)?, config(seed, t_max, maneuver_latency, record))? })
     }
 
     #[getter]

@@ -1,6 +1,8 @@
 //! Small dense networks evaluated in f32: the driver model's MLPs. Weights are kept input-major
 //! (in x out) so that the inner loop runs over the outputs and vectorises.
 
+use crate::error::Error;
+
 /// Widest layer supported [-]; the driver model's are 16 wide.
 pub const MAX_WIDTH: usize = 64;
 
@@ -15,17 +17,20 @@ pub struct Dense {
 
 impl Dense {
     /// From PyTorch's layout: `weight[o][k]` (out x in) and `bias[o]`.
-    pub fn from_torch(weight: &[Vec<f64>], bias: &[f64]) -> Result<Self, String> {
+    pub fn from_torch(weight: &[Vec<f64>], bias: &[f64]) -> Result<Self, Error> {
         let outputs = weight.len();
         let inputs = weight.first().map_or(0, Vec::len);
         if outputs == 0 || inputs == 0 || outputs > MAX_WIDTH || inputs > MAX_WIDTH {
-            return Err(format!("layer of {outputs} x {inputs}: each side must be 1..={MAX_WIDTH}"));
+            return Err(Error::Model(format!("layer of {outputs} x {inputs}: each side must be 1..={MAX_WIDTH}")));
         }
         if weight.iter().any(|row| row.len() != inputs) || bias.len() != outputs {
-            return Err(format!("layer of {outputs} x {inputs}: ragged weight rows or {} biases", bias.len()));
+            return Err(Error::Model(format!(
+                "layer of {outputs} x {inputs}: ragged weight rows or {} biases",
+                bias.len()
+            )));
         }
         if weight.iter().flatten().chain(bias).any(|w| !w.is_finite()) {
-            return Err("layer has a non-finite weight".into());
+            return Err(Error::Model("layer has a non-finite weight".into()));
         }
         let mut w = vec![0.0f32; inputs * outputs];
         for (o, row) in weight.iter().enumerate() {
@@ -137,21 +142,29 @@ impl TwoBy16 {
 }
 
 impl Mlp {
-    pub fn new(offset: &[f64], scale: &[f64], layers: Vec<Dense>) -> Result<Self, String> {
-        let first = layers.first().ok_or("an MLP needs at least one layer")?;
+    pub fn new(offset: &[f64], scale: &[f64], layers: Vec<Dense>) -> Result<Self, Error> {
+        let first = layers.first().ok_or(Error::Model("an MLP needs at least one layer".into()))?;
         if offset.len() != first.inputs || scale.len() != first.inputs {
-            return Err(format!("{} inputs, but {} offsets and {} scales", first.inputs, offset.len(), scale.len()));
+            return Err(Error::Model(format!(
+                "{} inputs, but {} offsets and {} scales",
+                first.inputs,
+                offset.len(),
+                scale.len()
+            )));
         }
         if scale.iter().any(|s| !(s.is_finite() && *s > 0.0)) || offset.iter().any(|o| !o.is_finite()) {
-            return Err("input scales must be finite and positive, offsets finite".into());
+            return Err(Error::Model("input scales must be finite and positive, offsets finite".into()));
         }
         for pair in layers.windows(2) {
             if pair[0].outputs != pair[1].inputs {
-                return Err(format!("a layer of {} outputs feeds one of {} inputs", pair[0].outputs, pair[1].inputs));
+                return Err(Error::Model(format!(
+                    "a layer of {} outputs feeds one of {} inputs",
+                    pair[0].outputs, pair[1].inputs
+                )));
             }
         }
         if layers.last().is_some_and(|l| l.outputs != 1) {
-            return Err("the last layer must have one output".into());
+            return Err(Error::Model("the last layer must have one output".into()));
         }
         Ok(Self {
             offset: offset.iter().map(|&o| o as f32).collect(),
@@ -223,11 +236,14 @@ mod tests {
 
     #[test]
     fn malformed_layers_are_refused_with_the_reason() {
-        assert!(Dense::from_torch(&[vec![1.0, 2.0], vec![1.0]], &[0.0, 0.0]).unwrap_err().contains("ragged"));
-        assert!(Dense::from_torch(&[vec![f64::NAN]], &[0.0]).unwrap_err().contains("non-finite"));
+        assert!(Dense::from_torch(&[vec![1.0, 2.0], vec![1.0]], &[0.0, 0.0])
+            .unwrap_err()
+            .to_string()
+            .contains("ragged"));
+        assert!(Dense::from_torch(&[vec![f64::NAN]], &[0.0]).unwrap_err().to_string().contains("non-finite"));
         let l = || Dense::from_torch(&[vec![1.0]], &[0.0]).unwrap();
-        assert!(Mlp::new(&[0.0], &[0.0], vec![l()]).unwrap_err().contains("positive"));
+        assert!(Mlp::new(&[0.0], &[0.0], vec![l()]).unwrap_err().to_string().contains("positive"));
         let wide = Dense::from_torch(&[vec![1.0], vec![1.0]], &[0.0, 0.0]).unwrap();
-        assert!(Mlp::new(&[0.0], &[1.0], vec![wide]).unwrap_err().contains("one output"));
+        assert!(Mlp::new(&[0.0], &[1.0], vec![wide]).unwrap_err().to_string().contains("one output"));
     }
 }

@@ -11,15 +11,18 @@ pub mod observation;
 
 use serde::Deserialize;
 
+use crate::error::Error;
+
 pub use mlp::{Dense, Mlp};
 pub use observation::{acc_observation, gap_observation, AccObservation, GapObservation, Lead, ACC_INPUTS, GAP_INPUTS};
 
 pub const FORMAT: &str = "cimkit-driver-model";
 pub const VERSION: u32 = 1;
 
-#[derive(Debug, thiserror::Error)]
-#[error("driver model: {0}")]
-pub struct ModelError(pub String);
+/// A driver-model problem, named as such.
+fn model_error(m: String) -> Error {
+    Error::Model(format!("driver model: {m}"))
+}
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -56,17 +59,18 @@ pub struct DriverModel {
 }
 
 impl DriverModel {
-    pub fn from_json(text: &str) -> Result<Self, ModelError> {
-        let spec: ModelSpec = serde_json::from_str(text).map_err(|e| ModelError(format!("not a driver model: {e}")))?;
+    pub fn from_json(text: &str) -> Result<Self, Error> {
+        let spec: ModelSpec =
+            serde_json::from_str(text).map_err(|e| model_error(format!("not a driver model: {e}")))?;
         if spec.format != FORMAT || spec.version != VERSION {
-            return Err(ModelError(format!(
+            return Err(model_error(format!(
                 "format {:?} version {} is not {FORMAT:?} version {VERSION}",
                 spec.format, spec.version
             )));
         }
         let [lo, hi] = spec.accel_range;
         if !(lo.is_finite() && hi.is_finite() && lo < 0.0 && hi > 0.0) {
-            return Err(ModelError(format!("accel_range [{lo}, {hi}] must bracket 0")));
+            return Err(model_error(format!("accel_range [{lo}, {hi}] must bracket 0")));
         }
         Ok(Self {
             acc: build("acc", &spec.acc, &ACC_INPUTS)?,
@@ -94,8 +98,8 @@ impl DriverModel {
     }
 }
 
-fn build(name: &str, spec: &MlpSpec, expected: &[&str]) -> Result<Mlp, ModelError> {
-    let err = |m: String| ModelError(format!("{name}: {m}"));
+fn build(name: &str, spec: &MlpSpec, expected: &[&str]) -> Result<Mlp, Error> {
+    let err = |m: String| model_error(format!("{name}: {m}"));
     if spec.inputs.iter().map(String::as_str).ne(expected.iter().copied()) {
         return Err(err(format!("inputs {:?}, expected {expected:?}", spec.inputs)));
     }
@@ -104,6 +108,6 @@ fn build(name: &str, spec: &MlpSpec, expected: &[&str]) -> Result<Mlp, ModelErro
         .iter()
         .map(|l| Dense::from_torch(&l.weight, &l.bias))
         .collect::<Result<Vec<_>, _>>()
-        .map_err(err)?;
-    Mlp::new(&spec.offset, &spec.scale, layers).map_err(err)
+        .map_err(|e| err(e.to_string()))?;
+    Mlp::new(&spec.offset, &spec.scale, layers).map_err(|e| err(e.to_string()))
 }

@@ -5,7 +5,7 @@
 
 use std::f64::consts::{PI, TAU};
 
-use crate::sim::profile::{RouteTable, PROFILE_STEP};
+use crate::map::profile::{RouteTable, PROFILE_STEP};
 
 /// Where the relative lane heading is sampled, ahead (+) and behind (-) the vehicle [m].
 pub const HEADING_OFFSETS: [f64; 6] = [-10.0, -3.0, 3.0, 10.0, 30.0, 100.0];

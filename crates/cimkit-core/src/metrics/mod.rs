@@ -4,11 +4,10 @@
 
 pub mod ttc;
 
-use crate::geometry::Vec2;
+use crate::error::{Error, QueryError};
+use crate::map::geometry::Vec2;
+use crate::map::route::LanePosition;
 use crate::map::Map;
-use crate::route::LanePosition;
-use crate::sim::params::CavParams;
-use crate::sim::world::{HDV_LENGTH, HDV_WIDTH};
 use ttc::{ttc_2d, MovingBox, OVERLAPPING};
 
 /// Deceleration the others are assumed to brake with (DRAC) [m/s^2], and the critical levels.
@@ -30,6 +29,60 @@ pub struct Trajectories<'a> {
     pub y: &'a [f64],
     pub heading: &'a [f64],
     pub is_cav: &'a [bool],
+    /// Each row's vehicle box [m].
+    pub length: &'a [f64],
+    pub width: &'a [f64],
+}
+
+impl Trajectories<'_> {
+    /// Checks that the columns are of one length, finite, with routes the map has and boxes of
+    /// positive size: what the metrics rely on.
+    pub fn validate(&self, map: &Map) -> Result<(), Error> {
+        let n = self.t.len();
+        let lengths = [
+            ("id", self.id.len()),
+            ("route", self.route.len()),
+            ("s", self.s.len()),
+            ("speed", self.speed.len()),
+            ("x", self.x.len()),
+            ("y", self.y.len()),
+            ("heading", self.heading.len()),
+            ("is_cav", self.is_cav.len()),
+            ("length", self.length.len()),
+            ("width", self.width.len()),
+        ];
+        if let Some((name, len)) = lengths.iter().find(|(_, len)| *len != n) {
+            return Err(QueryError::Invalid(format!("record column '{name}' has {len} rows, 't' has {n}")).into());
+        }
+        let floats = [
+            ("t", self.t),
+            ("s", self.s),
+            ("speed", self.speed),
+            ("x", self.x),
+            ("y", self.y),
+            ("heading", self.heading),
+            ("length", self.length),
+            ("width", self.width),
+        ];
+        for (name, col) in floats {
+            if let Some(k) = col.iter().position(|v| !v.is_finite()) {
+                return Err(QueryError::Invalid(format!("record column '{name}' row {k}: {}", col[k])).into());
+            }
+        }
+        if let Some(k) = self.length.iter().zip(self.width).position(|(l, w)| *l <= 0.0 || *w <= 0.0) {
+            return Err(QueryError::Invalid(format!("record row {k}: vehicle box must have positive size")).into());
+        }
+        let routes = map.routes.len();
+        if let Some(k) = self.route.iter().position(|&r| r as usize >= routes) {
+            return Err(QueryError::Invalid(format!(
+                "record row {k} names route index {} (map {} has {routes} routes)",
+                self.route[k],
+                map.name()
+            ))
+            .into());
+        }
+        Ok(())
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -43,15 +96,6 @@ pub struct Criticality {
     pub pet_min: f64,
     /// Every PET measured: (vehicle first through, vehicle second, PET [s]).
     pub pets: Vec<(u32, u32, f64)>,
-}
-
-fn size(is_cav: bool) -> (f64, f64) {
-    if is_cav {
-        let p = CavParams::default();
-        (p.length, p.width)
-    } else {
-        (HDV_LENGTH, HDV_WIDTH)
-    }
 }
 
 /// Where one vehicle is along its route at a step.
@@ -99,7 +143,9 @@ fn crossing_time(t: &[f64], s: &[f64], target: f64) -> Option<f64> {
     Some(t[k - 1] + f * (t[k] - t[k - 1]))
 }
 
-pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Criticality {
+/// TTC, DRAC and PET of one run (`Trajectories::validate`d first).
+pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Result<Criticality, Error> {
+    tr.validate(map)?;
     let n = tr.t.len();
     let (mut ttc_min, mut drac_max) = (f64::INFINITY, 0.0f64);
     // TTC only between vehicles in an encounter (as SUMO's SSM device does): one drives on a
@@ -122,8 +168,8 @@ pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Criticality {
         }
         // The row's box moving at its speed along its heading, and its place on its route.
         let moving = |k: usize| {
-            let (length, width) = size(tr.is_cav[k]);
             let h = Vec2::from_angle(tr.heading[k]);
+            let (length, width) = (tr.length[k], tr.width[k]);
             MovingBox { center: Vec2::new(tr.x[k], tr.y[k]), velocity: h * tr.speed[k], heading: h, length, width }
         };
         // Each row located on its lanes once per step, not once per pair.
@@ -131,7 +177,7 @@ pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Criticality {
             .map(|k| {
                 let route = tr.route[k] as usize;
                 let at = map.route(route).locate(tr.s[k]);
-                OnRoute { route, s: tr.s[k], at, v: tr.speed[k], length: size(tr.is_cav[k]).0 }
+                OnRoute { route, s: tr.s[k], at, v: tr.speed[k], length: tr.length[k] }
             })
             .collect();
         for a in start..end {
@@ -153,7 +199,7 @@ pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Criticality {
     }
     let pets = post_encroachment_times(map, tr);
     let pet_min = pets.iter().map(|p| p.2).fold(f64::INFINITY, f64::min);
-    Criticality { ttc_min, drac_max, pet_min, pets }
+    Ok(Criticality { ttc_min, drac_max, pet_min, pets })
 }
 
 /// PET per pair of vehicles on conflicting routes: from the first leaving the shared zone to the
@@ -202,7 +248,7 @@ pub fn post_encroachment_times(map: &Map, tr: &Trajectories<'_>) -> Vec<(u32, u3
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::builtin::ulm_lehr;
+    use crate::map::builtin::ulm_lehr;
 
     #[derive(Default)]
     struct Owned {
@@ -215,10 +261,13 @@ mod tests {
         y: Vec<f64>,
         heading: Vec<f64>,
         is_cav: Vec<bool>,
+        length: Vec<f64>,
+        width: Vec<f64>,
     }
 
     /// Vehicles driving at constant speed along their routes, sampled every 50 ms.
     fn run(map: &Map, cars: &[(u32, &str, f64, f64)], steps: usize) -> Criticality {
+        let cav = crate::sim::CavParams::default();
         let mut o = Owned::default();
         for k in 0..steps {
             let t = k as f64 * 0.05;
@@ -235,6 +284,8 @@ mod tests {
                 o.y.push(p.y);
                 o.heading.push(p.heading);
                 o.is_cav.push(true);
+                o.length.push(cav.length);
+                o.width.push(cav.width);
             }
         }
         let tr = Trajectories {
@@ -247,8 +298,10 @@ mod tests {
             y: &o.y,
             heading: &o.heading,
             is_cav: &o.is_cav,
+            length: &o.length,
+            width: &o.width,
         };
-        criticality(map, &tr)
+        criticality(map, &tr).unwrap()
     }
 
     #[test]

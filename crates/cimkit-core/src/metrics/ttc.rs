@@ -5,7 +5,8 @@
 //! hit distance by the relative speed. Rays through a corner are kept by accepting edge
 //! parameters in [-EPS, 1 + EPS] (the reference implementation loses them to round-off).
 
-use crate::geometry::Vec2;
+use crate::error::{Error, QueryError};
+use crate::map::geometry::Vec2;
 
 /// TTC of boxes that already overlap (as the reference tool reports it) [s].
 pub const OVERLAPPING: f64 = -1.0;
@@ -75,6 +76,66 @@ pub fn ttc_2d(i: &MovingBox, j: &MovingBox) -> f64 {
         }
     }
     best
+}
+
+/// Boxes of many pairs, one slice per column (Jiao et al.'s tool takes the same columns).
+#[derive(Debug, Clone, Copy)]
+pub struct BoxColumns<'a> {
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    pub vx: &'a [f64],
+    pub vy: &'a [f64],
+    /// Heading as a unit vector.
+    pub hx: &'a [f64],
+    pub hy: &'a [f64],
+    pub length: &'a [f64],
+    pub width: &'a [f64],
+}
+
+impl BoxColumns<'_> {
+    fn columns(&self) -> [(&'static str, &[f64]); 8] {
+        [
+            ("x", self.x),
+            ("y", self.y),
+            ("vx", self.vx),
+            ("vy", self.vy),
+            ("hx", self.hx),
+            ("hy", self.hy),
+            ("length", self.length),
+            ("width", self.width),
+        ]
+    }
+
+    fn at(&self, k: usize) -> MovingBox {
+        MovingBox {
+            center: Vec2::new(self.x[k], self.y[k]),
+            velocity: Vec2::new(self.vx[k], self.vy[k]),
+            heading: Vec2::new(self.hx[k], self.hy[k]),
+            length: self.length[k],
+            width: self.width[k],
+        }
+    }
+}
+
+/// `ttc_2d` of every pair (i[k], j[k]); columns of one length and finite, or an error naming
+/// the column (suffixed `_i` or `_j`).
+pub fn ttc_2d_pairs(i: &BoxColumns<'_>, j: &BoxColumns<'_>) -> Result<Vec<f64>, Error> {
+    let n = i.x.len();
+    for (side, cols) in [("i", i.columns()), ("j", j.columns())] {
+        for (name, col) in cols {
+            if col.len() != n {
+                return Err(QueryError::Invalid(format!(
+                    "ttc_2d: column {name}_{side} has {} rows, x_i has {n}",
+                    col.len()
+                ))
+                .into());
+            }
+            if col.iter().any(|v| !v.is_finite()) {
+                return Err(QueryError::Invalid(format!("ttc_2d: column {name}_{side} has non-finite values")).into());
+            }
+        }
+    }
+    Ok((0..n).map(|k| ttc_2d(&i.at(k), &j.at(k))).collect())
 }
 
 #[cfg(test)]

@@ -2,15 +2,14 @@
 //! candidates that add, remove or reverse one assignment between conflicting CAVs, each predicted
 //! and judged; the most efficient valid one wins.
 
-use super::dependency::{check_prediction, check_structure, pair_zones, Rule};
-use crate::predict::{Prediction, Predictor, Scene};
+use crate::edge::dependency::{check_prediction, check_structure, pair_zones, Rule};
+use crate::predict::{Prediction, Predictor};
+use crate::scene::{Assignment, Scene};
 
 /// The paper's limit on candidates per cycle.
 pub const MAX_CANDIDATES: usize = 100;
 /// Efficiency cost of each assignment: the paper's 1 s penalty on maneuver complexity [s].
 pub const ASSIGNMENT_COST: f64 = 1.0;
-
-pub type Assignment = (usize, usize);
 
 /// CAV pairs (i < j) that share a conflict zone neither has left.
 pub fn conflicting_cav_pairs(predictor: &Predictor<'_>, scene: &Scene) -> Vec<Assignment> {

@@ -1,11 +1,11 @@
 //! Scene prediction: the joint rollout of all vehicles with the driver model, once per list of
 //! priority assignments (the paper: 15 s at 0.1 s), with what the planner needs to judge it.
 
-use super::scene::{
+use crate::driver::DriverModel;
+use crate::map::MapTables;
+use crate::scene::{
     first_violation, interact, Assignments, CavOrder, GapPolicy, PairOrder, Rules, Scene, SceneIndex, SceneState, View,
 };
-use crate::driver::DriverModel;
-use crate::sim::SimMap;
 
 pub const HORIZON: f64 = 15.0;
 pub const STEP: f64 = 0.1;
@@ -86,14 +86,14 @@ impl MemoRow {
 }
 
 pub struct Predictor<'a> {
-    pub map: &'a SimMap,
+    pub map: &'a MapTables,
     pub model: &'a DriverModel,
     pub horizon: f64,
     pub dt: f64,
 }
 
 impl<'a> Predictor<'a> {
-    pub fn new(map: &'a SimMap, model: &'a DriverModel) -> Self {
+    pub fn new(map: &'a MapTables, model: &'a DriverModel) -> Self {
         Self { map, model, horizon: HORIZON, dt: STEP }
     }
 

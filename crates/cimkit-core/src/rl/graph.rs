@@ -7,10 +7,9 @@
 //!   the zone. For an HDV whose route is unknown (still on its approach) there is an edge for
 //!   every route it may take that conflicts; once it has turned, only its route's remain.
 
-use crate::predict::scene::{leader, SceneIndex};
-use crate::predict::{Scene, SceneState, View};
-use crate::right_of_way::Turn;
-use crate::sim::SimMap;
+use crate::map::right_of_way::Turn;
+use crate::map::MapTables;
+use crate::scene::{leader, Scene, SceneIndex, SceneState, View};
 
 pub const NODE_FEATURES: [&str; 17] = [
     "speed",
@@ -73,7 +72,7 @@ pub struct ShieldView<'a> {
 
 /// The graph of a scene in state `st`; `accel` gives each vehicle's current acceleration.
 pub fn scene_graph(
-    map: &SimMap,
+    map: &MapTables,
     scene: &Scene,
     index: &SceneIndex,
     st: &SceneState,

@@ -4,7 +4,7 @@
 //! while the HDVs drive by the driver model, and where the rolled-out
 //! trajectories cross the conflict zones becomes the maneuver: for two CAVs that meet, the one
 //! predicted through first is prioritized. A CAV gets the entry waypoint only if it has a
-//! preceding vehicle, and the exit waypoint as in the paper (`opt::maneuvers::derive`). Pairs
+//! preceding vehicle, and the exit waypoint as in the paper (`edge::derive`). Pairs
 //! with an HDV are never encoded (no CAV is given priority over an HDV), and assignments that
 //! break a dependency rule are left out.
 
@@ -13,13 +13,12 @@ use std::sync::Arc;
 use super::graph::{scene_graph, SceneGraph, ShieldView};
 use super::shield;
 use crate::driver::DriverModel;
-use crate::opt::dependency::check_structure;
-use crate::opt::maneuvers::derive;
-use crate::opt::planner::{associate, EmVehicle, Issuer, PlanError};
-use crate::predict::scene::{padded, PairOrder};
-use crate::predict::{GapPolicy, Prediction, Scene, SceneIndex, SceneState, View};
-use crate::sim::maneuver::Maneuver;
-use crate::sim::SimMap;
+use crate::edge::dependency::check_structure;
+use crate::edge::{associate, derive, EmVehicle, Issuer, Maneuver};
+use crate::error::Error;
+use crate::map::MapTables;
+use crate::rules::padded;
+use crate::scene::{GapPolicy, PairOrder, Scene, SceneIndex, SceneState, View};
 
 pub const STEP: f64 = 0.1;
 
@@ -36,19 +35,19 @@ struct Run {
 }
 
 pub struct RlPlanner {
-    map: Arc<SimMap>,
+    map: Arc<MapTables>,
     model: DriverModel,
     issuer: Issuer,
     run: Option<Run>,
 }
 
 impl RlPlanner {
-    pub fn new(map: Arc<SimMap>, model: DriverModel) -> Self {
+    pub fn new(map: Arc<MapTables>, model: DriverModel) -> Self {
         Self { map, model, issuer: Issuer::default(), run: None }
     }
 
     /// Starts a rollout from the environment model at time t.
-    pub fn begin(&mut self, em: &[EmVehicle], t: f64) -> Result<(), PlanError> {
+    pub fn begin(&mut self, em: &[EmVehicle], t: f64) -> Result<(), Error> {
         let scene = associate(&self.map, em, t)?;
         let index = SceneIndex::new(&self.map, &scene);
         let mut st = SceneState::new(&self.map, &scene);
@@ -61,12 +60,12 @@ impl RlPlanner {
         Ok(())
     }
 
-    fn run(&self) -> Result<&Run, PlanError> {
-        self.run.as_ref().ok_or(PlanError("no rollout: call begin first".into()))
+    fn run(&self) -> Result<&Run, Error> {
+        self.run.as_ref().ok_or(Error::Plan("no rollout: call begin first".into()))
     }
 
     /// The scene graph now, and which of its vertices are CAVs (the policy's to drive).
-    pub fn graph(&self) -> Result<(SceneGraph, Vec<bool>), PlanError> {
+    pub fn graph(&self) -> Result<(SceneGraph, Vec<bool>), Error> {
         let r = self.run()?;
         let g =
             scene_graph(&self.map, &r.scene, &r.index, &r.st, &r.accel, ShieldView { views: &r.views, caps: &r.caps });
@@ -75,7 +74,7 @@ impl RlPlanner {
 
     /// Whether every pair of CAVs that can meet is through its conflict: rolling on would add
     /// nothing to the maneuvers.
-    pub fn settled(&self) -> Result<bool, PlanError> {
+    pub fn settled(&self) -> Result<bool, Error> {
         let r = self.run()?;
         let (vs, st) = (&r.scene.vehicles, &r.st);
         let open = |i: usize, j: usize| {
@@ -90,12 +89,12 @@ impl RlPlanner {
 
     /// One step of 0.1 s: `cav_accel` for every vehicle (entries of HDVs are ignored; they drive
     /// by the driver model).
-    pub fn step(&mut self, cav_accel: &[f64]) -> Result<(), PlanError> {
+    pub fn step(&mut self, cav_accel: &[f64]) -> Result<(), Error> {
         let (map, model) = (&self.map, &self.model);
-        let r = self.run.as_mut().ok_or(PlanError("no rollout: call begin first".into()))?;
+        let r = self.run.as_mut().ok_or(Error::Plan("no rollout: call begin first".into()))?;
         let n = r.scene.vehicles.len();
         if cav_accel.len() != n || cav_accel.iter().any(|a| !a.is_finite()) {
-            return Err(PlanError(format!("need {n} finite accelerations, got {}", cav_accel.len())));
+            return Err(Error::Plan(format!("need {n} finite accelerations, got {}", cav_accel.len())));
         }
         for (i, &commanded) in cav_accel.iter().enumerate() {
             let v = &r.scene.vehicles[i];
@@ -112,8 +111,8 @@ impl RlPlanner {
     }
 
     /// The maneuvers the rollout so far implies (ids follow earlier cycles').
-    pub fn finish(&mut self) -> Result<Vec<Maneuver>, PlanError> {
-        let r = self.run.take().ok_or(PlanError("no rollout: call begin first".into()))?;
+    pub fn finish(&mut self) -> Result<Vec<Maneuver>, Error> {
+        let r = self.run.take().ok_or(Error::Plan("no rollout: call begin first".into()))?;
         let (map, vs) = (&*self.map, &r.scene.vehicles);
         let horizon = (r.s.len() - 1) as f64 * STEP;
         // First step at which vehicle k is past arc length x (infinity: not within the rollout).
@@ -141,14 +140,7 @@ impl RlPlanner {
                 }
             }
         }
-        let pred = Prediction {
-            efficiency: 0.0,
-            violation: None,
-            order,
-            last_held_by_hdv: vec![f64::NEG_INFINITY; vs.len()],
-            trajectories: None,
-        };
-        let constraints = derive(map, &r.scene, &p, &pred, horizon);
+        let constraints = derive(map, &r.scene, &p, &order, horizon);
         Ok(self.issuer.issue(&r.scene, constraints))
     }
 }

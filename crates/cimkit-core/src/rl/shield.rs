@@ -9,9 +9,9 @@
 //! without it.
 
 use crate::driver::Lead;
-use crate::predict::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, View};
-use crate::sim::interaction::{turning_off_ahead, HARD_BRAKE};
-use crate::sim::SimMap;
+use crate::map::MapTables;
+use crate::rules::{turning_off_ahead, HARD_BRAKE};
+use crate::scene::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, View};
 
 /// [m/s^2] The braking the cap keeps in reserve.
 pub const SHIELD_DECEL: f64 = 3.0;
@@ -31,7 +31,7 @@ const TEACHER_ACCEL: f64 = 1.5;
 /// This step's views (`views`, updated claims in `st`) and every vehicle's cap (0 for inactive
 /// ones); `gap` decides for the HDVs of a prediction.
 pub fn caps(
-    map: &SimMap,
+    map: &MapTables,
     scene: &Scene,
     index: &SceneIndex,
     st: &mut SceneState,
@@ -66,7 +66,7 @@ pub fn caps(
 
 /// The highest acceleration for one action period of a vehicle at `s` with speed `v` on `route`,
 /// with `lead` the nearest of leader and stop point.
-pub fn cap(map: &SimMap, route: usize, s: f64, v: f64, lead: Option<Lead>, period: f64) -> f64 {
+pub fn cap(map: &MapTables, route: usize, s: f64, v: f64, lead: Option<Lead>, period: f64) -> f64 {
     let b = SHIELD_DECEL;
     // The reference profile keeps to the limits and slows for curves ahead in time.
     let mut v_safe = map.ref_speed[route][map.tables[route].index(s)] * SPEED_TOLERANCE;
@@ -81,7 +81,7 @@ pub fn cap(map: &SimMap, route: usize, s: f64, v: f64, lead: Option<Lead>, perio
 
 /// The demonstrations' driver: IDM's free-road acceleration towards the reference profile, within
 /// the cap.
-pub fn teacher(map: &SimMap, route: usize, s: f64, v: f64, cap: f64) -> f64 {
+pub fn teacher(map: &MapTables, route: usize, s: f64, v: f64, cap: f64) -> f64 {
     let ratio = v / map.ref_speed[route][map.tables[route].index(s)].max(0.1);
     (TEACHER_ACCEL * (1.0 - ratio.powi(4))).min(cap)
 }
@@ -89,13 +89,13 @@ pub fn teacher(map: &SimMap, route: usize, s: f64, v: f64, cap: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::builtin::builtin_map;
-    use crate::predict::SceneVehicle;
+    use crate::map::builtin::builtin_map;
+    use crate::scene::SceneVehicle;
 
     /// nu (E->W, which yields to N->E here) near its crossing with N->E; the other vehicle on
     /// N->E (the main road), 15 m from the zone at 8 m/s. Returns (views, caps) after two shield steps.
     fn meet(nu_to_zone: f64, nu_speed: f64, other_is_cav: bool) -> (Vec<View>, Vec<f64>) {
-        let map = SimMap::new(builtin_map("ulm-lehr").unwrap());
+        let map = MapTables::new(builtin_map("ulm-lehr").unwrap());
         let r = |id: &str| map.map.routes.iter().position(|x| x.id == id).unwrap();
         let (ew, ne) = (r("E_to_W"), r("N_to_E"));
         let c = &map.map.conflicts[map.conflict[ew][ne].unwrap()];
@@ -139,7 +139,7 @@ mod tests {
 
     #[test]
     fn the_cap_keeps_room_to_stop_behind_the_leader_and_to_the_speed_profile() {
-        let map = SimMap::new(builtin_map("ulm-lehr").unwrap());
+        let map = MapTables::new(builtin_map("ulm-lehr").unwrap());
         let limit = map.ref_speed[0][map.tables[0].index(-100.0)];
         assert_eq!(cap(&map, 0, -100.0, 0.5 * limit, None, 0.1), ACCEL_MAX);
         assert!(cap(&map, 0, -100.0, 1.2 * limit, None, 0.1) < 0.0);

@@ -6,10 +6,10 @@
 //! most progress with least jerk wins. A maneuver no candidate can meet is reported.
 
 use super::interaction::Obstacle;
-use super::maneuver::{Maneuver, Waypoint};
 use super::params::{idm, CavParams};
-use super::profile::RouteTable;
 use super::vehicle_model::SingleTrack;
+use crate::edge::{Maneuver, Waypoint};
+use crate::map::profile::RouteTable;
 
 const SPEED_FACTORS: [f64; 6] = [1.0, 0.8, 0.6, 0.45, 0.3, 0.15];
 /// Speeds, as shares of the speed profile there, at which a phantom leader passes a hold point.

@@ -8,8 +8,8 @@
 
 use super::interaction::{Obstacle, VIEW_DISTANCE};
 use super::params::{idm, HdvParams, DT};
-use super::profile::RouteTable;
 use super::rng::Rng;
+use crate::map::profile::RouteTable;
 
 /// Speed at which an occluded minor-road driver reaches the point where it can see [m/s].
 pub const CRAWL_SPEED: f64 = 2.5;

@@ -16,17 +16,11 @@
 //! every route of that approach is assumed (the most conflicting one counts).
 
 use super::params::VehicleKind;
-use super::setup::SimMap;
-use super::world::Vehicles;
-use crate::route::LanePosition;
+use super::state::Vehicles;
+use crate::map::route::LanePosition;
+use crate::map::MapTables;
+use crate::rules::{can_stop, padded, travel_time, turning_off_ahead, wait_point, ZONE_MARGIN};
 
-/// Hardest braking a driver uses to honour a stop point [m/s^2]; beyond it, it goes on.
-pub const HARD_BRAKE: f64 = 6.0;
-/// Distance kept before a zone when waiting for it [m].
-pub const ZONE_MARGIN: f64 = 0.5;
-/// Conflict zones are widened by this much at both ends in every decision [m]: a margin for
-/// path-tracking error and for vehicles other than the map's reference footprint.
-pub const ZONE_PAD: f64 = 1.0;
 /// Vehicles further apart than this do not interact [m]: at urban speeds the IDM term of a
 /// leader this far ahead is about 1 % of the acceleration, and no conflict is that close in time.
 pub const INTERACTION_RANGE: f64 = 250.0;
@@ -75,64 +69,20 @@ pub struct YieldMemory {
     holds: Vec<(f64, f64)>,
 }
 
-/// Time to cover `d` metres from speed `v` with acceleration `a` up to `v_cap` [s].
-pub fn travel_time(d: f64, v: f64, a: f64, v_cap: f64) -> f64 {
-    if d <= 0.0 {
-        return 0.0;
-    }
-    let v_cap = v_cap.max(v).max(0.1);
-    if a <= 1e-9 {
-        return if v > 1e-6 { d / v } else { f64::INFINITY };
-    }
-    let t1 = (v_cap - v) / a;
-    let d1 = 0.5 * (v + v_cap) * t1;
-    if d1 >= d {
-        (-v + (v * v + 2.0 * a * d).sqrt()) / a
-    } else {
-        t1 + (d - d1) / v_cap
-    }
-}
-
-/// Whether a vehicle at `s` with speed `v` can still stop at `stop_s` (braking at most
-/// HARD_BRAKE). A car creeping just past the point can hold where it is.
-#[inline]
-pub fn can_stop(s: f64, v: f64, stop_s: f64) -> bool {
-    let d = stop_s - s;
-    (d > 0.0 && v * v <= 2.0 * HARD_BRAKE * d) || (v < 1.0 && d > -1.0)
-}
-
-/// Where a vehicle of `length` on route r waits when it must yield: its stop line on a minor
-/// road, just before its first conflict zone on the main road.
-pub fn wait_point(map: &SimMap, r: usize, length: f64) -> f64 {
-    let zone = map.first_zone[r] - ZONE_PAD - ZONE_MARGIN;
-    if map.major[r] {
-        zone
-    } else {
-        zone.min(map.map.route(r).stop_line_s - 0.5 * length - 0.3)
-    }
-}
-
-/// Whether a vehicle at `sj` on route `rj` (lane slot `slot_j`), a sibling of route `ri` that has
-/// turned off their shared approach, may still stick into ri's path ahead of `si`: it is then
-/// followed like a leader until it has cleared the diverge.
-pub fn turning_off_ahead(map: &SimMap, ri: usize, rj: usize, si: f64, sj: f64, slot_j: usize) -> bool {
-    rj != ri && map.siblings[ri].contains(&rj) && slot_j > 0 && sj > si && sj <= map.diverge_clear[rj][ri]
-}
-
 /// Per-step view of where each vehicle is on its route's lanes.
 pub struct Placement {
     pub at: Vec<LanePosition>,
 }
 
 impl Placement {
-    pub fn of(map: &SimMap, veh: &Vehicles) -> Self {
+    pub fn of(map: &MapTables, veh: &Vehicles) -> Self {
         Self { at: (0..veh.len()).map(|i| map.map.route(veh.route[i]).locate(veh.s[i])).collect() }
     }
 }
 
 /// Collects the obstacles of vehicle `i` into `out`, updating its gap memory.
 pub fn perceive(
-    map: &SimMap,
+    map: &MapTables,
     veh: &Vehicles,
     place: &Placement,
     i: usize,
@@ -180,14 +130,13 @@ pub fn perceive(
         for &rc in candidates {
             let Some(ci) = map.conflict[ri][rc] else { continue };
             let c = &map.map.conflicts[ci];
-            let pad = |z: [f64; 2]| [z[0] - ZONE_PAD, z[1] + ZONE_PAD];
-            let (zi, zj) = (pad(c.zone_on(ri).unwrap()), pad(c.zone_on(rc).unwrap()));
+            let (zi, zj) = (padded(c.zone_on(ri).unwrap()), padded(c.zone_on(rc).unwrap()));
             let sj = veh.s[j];
             if si > zi[1] || sj > zj[1] {
                 continue; // one of us is through
             }
             let j_inside = sj >= zj[0];
-            let merging = c.kind == crate::conflict::ConflictKind::Merging;
+            let merging = c.kind == crate::map::conflict::ConflictKind::Merging;
             if merging && j_inside && zj[1] - sj < zi[1] - si {
                 // j joins first: follow it by distance to the join.
                 out.push(Obstacle::vehicle((zi[1] - si) - (zj[1] - sj) - half, veh.v[j]));
@@ -253,19 +202,4 @@ pub fn perceive(
         k += 1;
     }
     memory.holds = holds;
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn travel_time_matches_kinematics() {
-        assert!((travel_time(10.0, 5.0, 0.0, 10.0) - 2.0).abs() < 1e-12);
-        // From rest at 2 m/s^2 over 4 m: t = sqrt(2 d / a) = 2 s.
-        assert!((travel_time(4.0, 0.0, 2.0, 50.0) - 2.0).abs() < 1e-12);
-        // Accelerate to the cap (1 s, 1 m), then cruise 9 m at 2 m/s.
-        assert!((travel_time(10.0, 0.0, 2.0, 2.0) - 5.5).abs() < 1e-12);
-        assert_eq!(travel_time(5.0, 0.0, 0.0, 5.0), f64::INFINITY);
-    }
 }

@@ -1,16 +1,15 @@
-//! The mixed-traffic simulator: HDVs and CAVs on a map, stepped at 50 ms.
+//! The mixed-traffic simulator: HDVs and CAVs on a map, stepped at 50 ms, executing the
+//! maneuvers of the planner slot (`edge::Maneuver`).
 
 pub mod cav;
 pub mod hdv;
 pub mod interaction;
-pub mod maneuver;
 pub mod params;
-pub mod profile;
 pub mod rng;
-pub mod setup;
+pub mod state;
 pub mod vehicle_model;
 pub mod world;
 
 pub use params::{CavParams, VehicleKind, DT};
-pub use setup::SimMap;
-pub use world::{Event, EventKind, Outcome, SimConfig, VehicleSpawn, World};
+pub use state::{Event, EventKind, Outcome, Record, VehicleSpawn, Vehicles};
+pub use world::{SimConfig, World};

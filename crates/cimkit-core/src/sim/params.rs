@@ -1,7 +1,11 @@
 //! Behaviour and vehicle constants, with units; per-driver values are drawn from them by seed.
 
 use super::rng::Rng;
-use crate::right_of_way::Turn;
+use crate::map::right_of_way::Turn;
+
+/// Human-driven cars: a mid-size car [m].
+pub const HDV_LENGTH: f64 = 4.8;
+pub const HDV_WIDTH: f64 = 1.85;
 
 /// Fixed simulation step [s].
 pub const DT: f64 = 0.05;

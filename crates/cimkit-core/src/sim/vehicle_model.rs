@@ -8,7 +8,7 @@
 //! mu g (the tyre friction circle), and the steering angle moves at a limited rate.
 
 use super::params::{CavParams, DT, G};
-use super::profile::RouteTable;
+use crate::map::profile::RouteTable;
 
 #[derive(Debug, Clone)]
 pub struct SingleTrack {
@@ -79,7 +79,8 @@ impl SingleTrack {
         let v_mid = (self.v + 0.5 * a * DT).max(0.0);
         self.x += v_mid * (self.heading + beta).cos() * DT;
         self.y += v_mid * (self.heading + beta).sin() * DT;
-        self.heading = crate::geometry::wrap_angle(self.heading + v_mid * beta.cos() * delta.tan() / p.wheel_base * DT);
+        self.heading =
+            crate::map::geometry::wrap_angle(self.heading + v_mid * beta.cos() * delta.tan() / p.wheel_base * DT);
         self.v = (self.v + a * DT).max(0.0);
         self.a = if self.v > 0.0 { a } else { 0.0 };
         self.steer = delta;
@@ -110,7 +111,7 @@ pub fn control(
     let kappa = kappa_ff[route.index(s_ahead)];
     // Lateral offset (> 0 left of the path) and heading error of the predicted pose.
     let e = -(ahead.x - rx) * rh.sin() + (ahead.y - ry) * rh.cos();
-    let dpsi = crate::geometry::wrap_angle(rh - ahead.heading);
+    let dpsi = crate::map::geometry::wrap_angle(rh - ahead.heading);
     let steer = (p.wheel_base * kappa).atan() + p.steer_heading_gain * dpsi
         - (p.steer_offset_gain * e / (ahead.v + 1.0)).atan();
     let accel = a_plan + 0.8 * (v_plan - car.v);

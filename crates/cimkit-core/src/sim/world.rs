@@ -4,32 +4,18 @@
 
 use std::sync::Arc;
 
-use crate::geometry::{OrientedBox, Vec2};
+use crate::map::geometry::{OrientedBox, Vec2};
 
 use super::cav::CavState;
 use super::hdv::HdvState;
 use super::interaction::{perceive, GapJudgement, Obstacle, Placement, YieldMemory, VIEW_DISTANCE};
-use super::maneuver::Maneuver;
-use super::params::{CavParams, HdvParams, VehicleKind, DT};
+use super::params::{CavParams, HdvParams, VehicleKind, DT, HDV_LENGTH, HDV_WIDTH};
 use super::rng::Rng;
-use super::setup::SimMap;
+use super::state::{check_spawns, Event, EventKind, Outcome, Record, VehicleSpawn, Vehicles};
 use super::vehicle_model::{control, SingleTrack};
-
-/// Human-driven cars: a mid-size car [m].
-pub const HDV_LENGTH: f64 = 4.8;
-pub const HDV_WIDTH: f64 = 1.85;
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct VehicleSpawn {
-    pub id: u32,
-    pub route: usize,
-    /// Initial arc length [m] (0 at the intersection entry) and speed [m/s].
-    pub s: f64,
-    pub speed: f64,
-    pub kind: VehicleKind,
-    /// When it enters [s]; it waits if its start is occupied.
-    pub t_spawn: f64,
-}
+use crate::edge::Maneuver;
+use crate::error::{Error, QueryError};
+use crate::map::MapTables;
 
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimConfig {
@@ -43,59 +29,22 @@ pub struct SimConfig {
     pub record: bool,
 }
 
+impl SimConfig {
+    /// Refuses a cut-off or latency out of range.
+    pub fn validate(&self) -> Result<(), Error> {
+        if !(self.t_max.is_finite() && self.t_max > 0.0) {
+            return Err(Error::Config(format!("t_max must be a finite time > 0 s, got {}", self.t_max)));
+        }
+        if !(self.maneuver_latency.is_finite() && self.maneuver_latency >= 0.0) {
+            return Err(Error::Config(format!("maneuver_latency must be >= 0 s, got {}", self.maneuver_latency)));
+        }
+        Ok(())
+    }
+}
+
 impl Default for SimConfig {
     fn default() -> Self {
         Self { seed: 0, t_max: 120.0, cav: CavParams::default(), maneuver_latency: 0.015, record: true }
-    }
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub enum EventKind {
-    Spawned,
-    Left,
-    Collision { other: u32 },
-    ManeuverReceived { maneuver_id: u32, update_id: u32 },
-    ManeuverRejected { maneuver_id: u32, reason: String },
-    ManeuverInfeasible { maneuver_id: u32 },
-    Timeout,
-}
-
-#[derive(Debug, Clone, PartialEq)]
-pub struct Event {
-    pub t: f64,
-    pub vehicle: u32,
-    pub kind: EventKind,
-}
-
-/// Vehicle state, one array per field.
-#[derive(Debug, Clone, Default)]
-pub struct Vehicles {
-    pub id: Vec<u32>,
-    pub kind: Vec<VehicleKind>,
-    pub route: Vec<usize>,
-    /// Route arc length [m], speed [m/s], acceleration [m/s^2].
-    pub s: Vec<f64>,
-    pub v: Vec<f64>,
-    pub a: Vec<f64>,
-    /// Pose of the box centre [m, m, rad].
-    pub x: Vec<f64>,
-    pub y: Vec<f64>,
-    pub heading: Vec<f64>,
-    pub length: Vec<f64>,
-    pub width: Vec<f64>,
-    pub collided: Vec<bool>,
-}
-
-impl Vehicles {
-    pub fn len(&self) -> usize {
-        self.id.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.id.is_empty()
-    }
-    fn remove(&mut self, i: usize) {
-        macro_rules! rm { ($($f:ident),*) => { $( self.$f.remove(i); )* } }
-        rm!(id, kind, route, s, v, a, x, y, heading, length, width, collided);
     }
 }
 
@@ -105,36 +54,12 @@ enum Model {
     Cav(Box<CavState>),
 }
 
-/// Every recorded step of every vehicle, one array per field.
-#[derive(Debug, Clone, Default)]
-pub struct Record {
-    pub t: Vec<f64>,
-    pub id: Vec<u32>,
-    pub x: Vec<f64>,
-    pub y: Vec<f64>,
-    pub heading: Vec<f64>,
-    pub speed: Vec<f64>,
-    pub accel: Vec<f64>,
-    pub route: Vec<u32>,
-    pub s: Vec<f64>,
-    pub kind: Vec<VehicleKind>,
-}
-
-/// Why a run ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Outcome {
-    Running,
-    /// Every vehicle entered and left.
-    Completed,
-    TimedOut,
-}
-
 /// Braking a later-entering vehicle must be able to stop with behind the one ahead [m/s^2].
 pub const SPAWN_DECEL: f64 = 3.0;
 
 pub struct World {
     /// Shared: many worlds (runs, training environments) use one precomputed map.
-    pub map: Arc<SimMap>,
+    pub map: Arc<MapTables>,
     pub config: SimConfig,
     pub t: f64,
     pub steps: u64,
@@ -151,33 +76,10 @@ pub struct World {
 }
 
 impl World {
-    pub fn new(map: impl Into<Arc<SimMap>>, config: SimConfig, spawns: Vec<VehicleSpawn>) -> Result<Self, String> {
+    pub fn new(map: impl Into<Arc<MapTables>>, config: SimConfig, spawns: Vec<VehicleSpawn>) -> Result<Self, Error> {
         let map = map.into();
-        let mut ids: Vec<u32> = spawns.iter().map(|v| v.id).collect();
-        ids.sort_unstable();
-        if ids.windows(2).any(|w| w[0] == w[1]) {
-            return Err("vehicle ids must be unique".into());
-        }
-        for v in &spawns {
-            let route =
-                map.map.routes.get(v.route).ok_or(format!("vehicle {}: unknown route index {}", v.id, v.route))?;
-            if !(v.s.is_finite() && v.speed.is_finite() && v.t_spawn.is_finite()) {
-                return Err(format!("vehicle {}: non-finite start", v.id));
-            }
-            if v.speed < 0.0 {
-                return Err(format!("vehicle {}: negative speed {}", v.id, v.speed));
-            }
-            if v.s < route.s_min + 3.0 || v.s > map.leave_s[v.route] {
-                return Err(format!(
-                    "vehicle {}: start s = {} m is outside route {} [{:.1}, {:.1}]",
-                    v.id,
-                    v.s,
-                    route.id,
-                    route.s_min + 3.0,
-                    map.leave_s[v.route]
-                ));
-            }
-        }
+        config.validate()?;
+        check_spawns(&map, &spawns)?;
         let mut pending = spawns;
         pending.sort_by(|a, b| a.t_spawn.total_cmp(&b.t_spawn).then(a.id.cmp(&b.id)));
         let mut w = Self {
@@ -268,14 +170,16 @@ impl World {
     }
 
     /// Commands CAV `id`'s acceleration from now on (None: back to its own planner).
-    pub fn command(&mut self, id: u32, accel: Option<f64>) -> Result<(), String> {
-        let i = self.index_of(id).ok_or(format!("unknown vehicle {id}"))?;
+    pub fn command(&mut self, id: u32, accel: Option<f64>) -> Result<(), Error> {
+        let i = self.index_of(id).ok_or(QueryError::UnknownVehicle(id))?;
         match &mut self.models[i] {
             Model::Cav(c) => {
                 c.command = accel;
                 Ok(())
             }
-            Model::Hdv(_) => Err(format!("vehicle {id} is an HDV: only CAVs take commands")),
+            Model::Hdv(_) => {
+                Err(QueryError::Invalid(format!("vehicle {id} is an HDV: only CAVs take commands")).into())
+            }
         }
     }
 
@@ -301,7 +205,7 @@ impl World {
                 Some(i) if self.vehicles.kind[i] != VehicleKind::Cav => {
                     Err(reject(format!("vehicle {} is not a CAV", m.vehicle)))
                 }
-                Some(i) => m.validate().map_err(reject).and_then(|_| {
+                Some(i) => m.validate().map_err(|e| reject(e.to_string())).and_then(|_| {
                     for other in m.following() {
                         match self.index_of(other) {
                             Some(j) if self.vehicles.kind[j] == VehicleKind::Hdv => {
@@ -499,6 +403,8 @@ impl World {
             r.route.push(v.route[i] as u32);
             r.s.push(v.s[i]);
             r.kind.push(v.kind[i]);
+            r.length.push(v.length[i]);
+            r.width.push(v.width[i]);
         }
     }
 

@@ -1,13 +1,13 @@
 //! What the simulator precomputes from a map once: route tables, a route-pair conflict matrix,
 //! the routes a vehicle on an approach lane may still take, and where a yielding vehicle waits.
 
+use crate::map::spec::LaneKind;
 use crate::map::Map;
-use crate::spec::LaneKind;
 
 use super::profile::RouteTable;
 
 #[derive(Debug, Clone)]
-pub struct SimMap {
+pub struct MapTables {
     pub map: Map,
     pub tables: Vec<RouteTable>,
     /// conflict[a][b]: index into map.conflicts.
@@ -36,7 +36,7 @@ pub const REF_DECEL: f64 = 1.5;
 /// Vehicles leave the world this far past the intersection exit [m].
 pub const LEAVE_AFTER_EXIT: f64 = 45.0;
 
-impl SimMap {
+impl MapTables {
     pub fn new(map: Map) -> Self {
         let n = map.routes.len();
         let tables: Vec<RouteTable> = (0..n).map(|r| RouteTable::new(&map, r)).collect();

@@ -6,7 +6,7 @@
 //! curve passes through every control point without overshoot on uneven spacing. End tangents can
 //! be imposed, which is how lanes meeting at a node share one tangent and routes stay C1.
 
-use crate::geometry::Vec2;
+use crate::map::geometry::Vec2;
 
 /// Unit tangents at each control point; `start`/`end` override the two end tangents.
 pub fn bessel_tangents(points: &[Vec2], start: Option<Vec2>, end: Option<Vec2>) -> Vec<Vec2> {

@@ -8,7 +8,7 @@
 
 use serde::Serialize;
 
-use crate::geometry::{wrap_angle, Vec2};
+use crate::map::geometry::{wrap_angle, Vec2};
 
 /// How a route leaves the junction relative to the road it came on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]

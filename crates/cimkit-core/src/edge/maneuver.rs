@@ -1,6 +1,8 @@
 //! Cooperative maneuvers as the planner sends them to a CAV (the paper's eq. 1, and the
 //! MCM-like fields of REFERENCE.md section 4): at most two waypoints per CAV.
 
+use crate::error::Error;
+
 /// mu = (p, t_min, t_max, preceding, following): cross route arc length `s` (the point p)
 /// within [t_min, t_max] (simulation time [s]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -32,21 +34,21 @@ impl Maneuver {
         self.waypoints.is_empty()
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), Error> {
         if self.waypoints.len() > MAX_WAYPOINTS {
-            return Err(format!(
+            return Err(Error::Plan(format!(
                 "maneuver {} for vehicle {}: at most 2 waypoints, has {}",
                 self.maneuver_id,
                 self.vehicle,
                 self.waypoints.len()
-            ));
+            )));
         }
         for w in &self.waypoints {
             if !(w.s.is_finite() && w.t_min.is_finite() && w.t_max.is_finite() && w.t_min <= w.t_max) {
-                return Err(format!(
+                return Err(Error::Plan(format!(
                     "maneuver {} for vehicle {}: waypoint needs finite s and t_min <= t_max",
                     self.maneuver_id, self.vehicle
-                ));
+                )));
             }
         }
         Ok(())

@@ -3,12 +3,10 @@
 //! before a is predicted to leave it, with a as preceding vehicle; a gets one at the zone's exit, to pass by then plus a
 //! slack, with b as following vehicle. At most two waypoints per CAV.
 
-use super::search::Assignment;
-use crate::predict::scene::PairOrder;
-use crate::predict::{Prediction, Scene};
-use crate::sim::interaction::ZONE_PAD;
-use crate::sim::maneuver::{Waypoint, MAX_WAYPOINTS};
-use crate::sim::SimMap;
+use super::maneuver::{Waypoint, MAX_WAYPOINTS};
+use crate::map::MapTables;
+use crate::rules::ZONE_PAD;
+use crate::scene::{Assignments, PairOrder, Scene};
 
 /// How much later than predicted the prioritized CAV may leave the zone [s].
 pub const EXIT_SLACK: f64 = 5.0;
@@ -24,14 +22,15 @@ pub struct Constraints {
     pub waypoints: Vec<Waypoint>,
 }
 
-/// Constraints per constrained CAV (by vehicle id order), for assignments predicted in `pred`
-/// from scene time `scene.t`. The rules guarantee at most two of each kind per CAV.
-pub fn derive(map: &SimMap, scene: &Scene, p: &[Assignment], pred: &Prediction, horizon: f64) -> Vec<Constraints> {
+/// Constraints per constrained CAV (by vehicle id order), for assignments `p` whose prioritized
+/// vehicle is predicted to leave its zone at `order[k].0` after scene time `scene.t` [s] (the
+/// prediction's, or a rollout's). The rules guarantee at most two of each kind per CAV.
+pub fn derive(map: &MapTables, scene: &Scene, p: &Assignments, order: &[(f64, f64)], horizon: f64) -> Vec<Constraints> {
     let t0 = scene.t;
     // (entry s, earliest time, preceding id) and (exit s, latest time, following id) per vehicle.
     let mut entries: Vec<Vec<(f64, f64, u32)>> = vec![Vec::new(); scene.vehicles.len()];
     let mut exits: Vec<Vec<(f64, f64, u32)>> = vec![Vec::new(); scene.vehicles.len()];
-    for (&(a, b), &(leave_a, _)) in p.iter().zip(&pred.order) {
+    for (&(a, b), &(leave_a, _)) in p.iter().zip(order) {
         let Some(o) = PairOrder::of(map, scene, a, b) else { continue };
         let leave = t0 + leave_a.min(horizon);
         // b's waypoint is its mark (at a merge the join), padded on the side away from a.
@@ -99,11 +98,11 @@ pub fn derive(map: &SimMap, scene: &Scene, p: &[Assignment], pred: &Prediction, 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::builtin::builtin_map;
-    use crate::predict::SceneVehicle;
+    use crate::map::builtin::builtin_map;
+    use crate::scene::SceneVehicle;
 
-    fn setup(routes: &[&str]) -> (SimMap, Scene) {
-        let map = SimMap::new(builtin_map("ulm-lehr").unwrap());
+    fn setup(routes: &[&str]) -> (MapTables, Scene) {
+        let map = MapTables::new(builtin_map("ulm-lehr").unwrap());
         let vehicles = routes
             .iter()
             .enumerate()
@@ -115,14 +114,10 @@ mod tests {
         (map, Scene { t: 100.0, vehicles })
     }
 
-    fn predicted(order: Vec<(f64, f64)>) -> Prediction {
-        Prediction { efficiency: 0.0, violation: None, order, last_held_by_hdv: vec![], trajectories: None }
-    }
-
     #[test]
     fn the_pilot_site_maneuver_waits_at_the_crossing_and_at_the_join() {
         let (map, scene) = setup(&["E_to_W", "W_to_E", "N_to_E"]);
-        let out = derive(&map, &scene, &[(0, 2), (1, 2)], &predicted(vec![(5.0, 6.0), (7.0, 8.0)]), 15.0);
+        let out = derive(&map, &scene, &[(0, 2), (1, 2)], &[(5.0, 6.0), (7.0, 8.0)], 15.0);
         let nu3 = out.iter().find(|c| c.vehicle == 12).unwrap();
         assert_eq!((nu3.preceding.clone(), nu3.following.clone()), (vec![10, 11], vec![]));
         let [cross, join] = nu3.waypoints[..] else { panic!("{:?}", nu3.waypoints) };
@@ -142,7 +137,7 @@ mod tests {
         // W->N waits for N->E and E->N and goes before E->W.
         let (map, scene) = setup(&["W_to_N", "N_to_E", "E_to_N", "E_to_W"]);
         let p = [(1, 0), (2, 0), (0, 3)];
-        let out = derive(&map, &scene, &p, &predicted(vec![(4.0, 5.0), (6.0, 7.0), (8.0, 9.0)]), 15.0);
+        let out = derive(&map, &scene, &p, &[(4.0, 5.0), (6.0, 7.0), (8.0, 9.0)], 15.0);
         let c = out.iter().find(|c| c.vehicle == 10).unwrap();
         assert_eq!(c.waypoints.len(), 2);
         let pre: Vec<u32> = c.waypoints.iter().filter_map(|w| w.preceding).collect();

@@ -16,11 +16,11 @@
 //! A vehicle whose route is unknown (an HDV still on its approach) takes part in the conflicts of
 //! every route it may still take: the most conflicting assumption.
 
-use crate::conflict::ConflictKind;
 use crate::driver::{acc_observation, gap_observation, AccObservation, GapObservation, Lead, Mlp};
-use crate::route::LanePosition;
-use crate::sim::interaction::{can_stop, travel_time, wait_point, ZONE_MARGIN, ZONE_PAD};
-use crate::sim::SimMap;
+use crate::map::conflict::ConflictKind;
+use crate::map::route::LanePosition;
+use crate::map::MapTables;
+use crate::rules::{can_stop, padded, travel_time, wait_point, ZONE_MARGIN};
 
 /// The time a CAV keeps between clearing a zone and a prioritized vehicle arriving (the
 /// simulator's `CavParams::safety_time`) [s].
@@ -76,8 +76,10 @@ pub enum CavOrder {
 /// [m/s^2] A CAV that could only stop before a zone braking harder than this has claimed it.
 pub const CLAIM_DECEL: f64 = 3.0;
 
-/// Who has priority over whom by assignment: (prioritized, yielding), vehicle indices.
-pub type Assignments = [(usize, usize)];
+/// Who has priority over whom: (prioritized, yielding), vehicle indices into the scene.
+pub type Assignment = (usize, usize);
+/// A list of priority assignments (the paper's P).
+pub type Assignments = [Assignment];
 
 /// How the vehicles of a scene decide who goes first.
 #[derive(Debug, Clone, Copy)]
@@ -111,7 +113,7 @@ pub struct View {
 pub const MAX_VEHICLES: usize = 64;
 
 impl SceneState {
-    pub fn new(map: &SimMap, scene: &Scene) -> Self {
+    pub fn new(map: &MapTables, scene: &Scene) -> Self {
         let n = scene.vehicles.len();
         let mut st = Self {
             s: scene.vehicles.iter().map(|v| v.s).collect(),
@@ -125,20 +127,20 @@ impl SceneState {
     }
 
     /// Refreshes where each vehicle is on its lanes (after moving it).
-    pub fn locate(&mut self, map: &SimMap, scene: &Scene) {
+    pub fn locate(&mut self, map: &MapTables, scene: &Scene) {
         self.at.clear();
         self.at.extend(scene.vehicles.iter().zip(&self.s).map(|(veh, &s)| map.map.route(veh.route).locate(s)));
     }
 
     /// MLP_acc's observation of vehicle i now, with the lead it sees.
-    pub fn observe(&self, map: &SimMap, scene: &Scene, i: usize, lead: Option<Lead>) -> AccObservation {
+    pub fn observe(&self, map: &MapTables, scene: &Scene, i: usize, lead: Option<Lead>) -> AccObservation {
         let r = scene.vehicles[i].route;
         acc_observation(&map.tables[r], map.map.route(r).stop_line_s, self.s[i], self.v[i], lead)
     }
 
     /// Moves every active vehicle by one step of `dt` with accelerations `a`; vehicles past their
     /// route's end of the world become inactive.
-    pub fn advance(&mut self, map: &SimMap, scene: &Scene, a: &[f64], dt: f64) {
+    pub fn advance(&mut self, map: &MapTables, scene: &Scene, a: &[f64], dt: f64) {
         for (i, &ai) in a.iter().enumerate().take(self.s.len()) {
             if !self.active[i] {
                 continue;
@@ -179,7 +181,7 @@ pub struct PairOrder {
 }
 
 impl PairOrder {
-    pub fn of(map: &SimMap, scene: &Scene, a: usize, b: usize) -> Option<Self> {
+    pub fn of(map: &MapTables, scene: &Scene, a: usize, b: usize) -> Option<Self> {
         let (ra, rb) = (scene.vehicles[a].route, scene.vehicles[b].route);
         map.conflict[ra][rb].map(|c| {
             let c = &map.map.conflicts[c];
@@ -231,7 +233,7 @@ pub struct SceneIndex {
 }
 
 impl SceneIndex {
-    pub fn new(map: &SimMap, scene: &Scene) -> Self {
+    pub fn new(map: &MapTables, scene: &Scene) -> Self {
         let vs = &scene.vehicles;
         let n = vs.len();
         let mut out = Self {
@@ -279,7 +281,7 @@ impl SceneIndex {
     }
 
     #[inline]
-    /// Where vehicle i waits when it must yield (`sim::interaction::wait_point`).
+    /// Where vehicle i waits when it must yield (`rules::wait_point`).
     pub fn wait(&self, i: usize) -> f64 {
         self.wait[i]
     }
@@ -290,7 +292,7 @@ impl SceneIndex {
 }
 
 /// The nearest vehicle ahead of i on its path, and the bumper gap to it [m].
-pub fn leader(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &SceneState, i: usize) -> Option<(usize, f64)> {
+pub fn leader(map: &MapTables, scene: &Scene, index: &SceneIndex, st: &SceneState, i: usize) -> Option<(usize, f64)> {
     let (vs, si) = (&scene.vehicles, st.s[i]);
     index.neighbours[i]
         .iter()
@@ -305,13 +307,13 @@ pub fn leader(map: &SimMap, scene: &Scene, index: &SceneIndex, st: &SceneState, 
 
 /// Where j is on i's path, if it is on one of i's lanes now.
 #[inline]
-fn on_path(map: &SimMap, scene: &Scene, st: &SceneState, i: usize, j: usize) -> Option<f64> {
+fn on_path(map: &MapTables, scene: &Scene, st: &SceneState, i: usize, j: usize) -> Option<f64> {
     map.map.route(scene.vehicles[i].route).arc_length_of(st.at[j].lane, st.at[j].lane_s)
 }
 
 /// Computes every vehicle's view for this step (into `out`), updating gap commitments.
 pub fn interact(
-    map: &SimMap,
+    map: &MapTables,
     scene: &Scene,
     index: &SceneIndex,
     st: &mut SceneState,
@@ -423,17 +425,12 @@ pub fn interact(
     }
 }
 
-/// A conflict zone as the interaction rules use it: the map's, padded by ZONE_PAD on both ends.
-pub fn padded(z: [f64; 2]) -> [f64; 2] {
-    [z[0] - ZONE_PAD, z[1] + ZONE_PAD]
-}
-
 /// The first pair of active vehicles that occupy one conflict zone at once (collision-free is
 /// defined on zones) or overlap on a shared lane, among the pairs a maneuver answers for: two
 /// CAVs, or a CAV of `involved` (a bit set of vehicles with assignments) and anyone. What
 /// humans do among themselves, or with a CAV that keeps to the rules, no maneuver changes.
 pub fn first_violation(
-    map: &SimMap,
+    map: &MapTables,
     scene: &Scene,
     index: &SceneIndex,
     st: &SceneState,

@@ -13,9 +13,9 @@
 //! 5. `no_wait_for_hdv`: in the prediction the prioritized CAV is never held for an HDV (its gap,
 //!    or a zone the HDV occupies on any route it may take) before it has left the zone.
 
-use crate::predict::scene::PairOrder;
-use crate::predict::{Prediction, Scene};
-use crate::sim::SimMap;
+use crate::map::MapTables;
+use crate::predict::Prediction;
+use crate::scene::{Assignments, PairOrder, Scene};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Rule {
@@ -39,19 +39,19 @@ impl Rule {
 }
 
 /// The zones of a and b's routes at their conflict, if they conflict: (on a, on b).
-pub fn pair_zones(map: &SimMap, scene: &Scene, a: usize, b: usize) -> Option<([f64; 2], [f64; 2])> {
+pub fn pair_zones(map: &MapTables, scene: &Scene, a: usize, b: usize) -> Option<([f64; 2], [f64; 2])> {
     PairOrder::of(map, scene, a, b).map(|o| (o.za, o.zb))
 }
 
 /// Whether `j` drives ahead of `i` on i's path, and where on i's route.
-fn ahead_on_path(map: &SimMap, scene: &Scene, i: usize, j: usize) -> Option<f64> {
+fn ahead_on_path(map: &MapTables, scene: &Scene, i: usize, j: usize) -> Option<f64> {
     let (vi, vj) = (&scene.vehicles[i], &scene.vehicles[j]);
     let at = map.map.route(vj.route).locate(vj.s);
     map.map.route(vi.route).arc_length_of(at.lane, at.lane_s).filter(|&s| s > vi.s)
 }
 
 /// Checks rules 1 to 4; the first broken one, with the assignment that breaks it.
-pub fn check_structure(map: &SimMap, scene: &Scene, p: &[(usize, usize)]) -> Result<(), (Rule, (usize, usize))> {
+pub fn check_structure(map: &MapTables, scene: &Scene, p: &Assignments) -> Result<(), (Rule, (usize, usize))> {
     let n = scene.vehicles.len();
     for &(a, b) in p {
         let (va, vb) = (&scene.vehicles[a], &scene.vehicles[b]);
@@ -119,7 +119,7 @@ fn find_cycle(edges: &[Vec<usize>]) -> Option<usize> {
 }
 
 /// Rule 5 on a prediction made with `p`.
-pub fn check_prediction(p: &[(usize, usize)], prediction: &Prediction) -> Result<(), (Rule, (usize, usize))> {
+pub fn check_prediction(p: &Assignments, prediction: &Prediction) -> Result<(), (Rule, (usize, usize))> {
     for (&(a, b), &(leave_a, _)) in p.iter().zip(&prediction.order) {
         if prediction.last_held_by_hdv[a] > f64::NEG_INFINITY && prediction.last_held_by_hdv[a] < leave_a {
             return Err((Rule::NoWaitForHdv, (a, b)));

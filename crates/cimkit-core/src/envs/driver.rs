@@ -19,15 +19,16 @@
 
 use std::sync::Arc;
 
-use super::scene::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, SceneVehicle, View};
 use crate::driver::{AccObservation, Mlp, ACC_INPUTS};
+use crate::error::{Error, QueryError};
+use crate::map::MapTables;
+use crate::scene::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, SceneVehicle, View};
 use crate::sim::params::idm;
 use crate::sim::rng::Rng;
-use crate::sim::SimMap;
 
 pub const LATERAL_COMFORT: f64 = 2.0;
 /// Accelerations are clipped to this range (its floor is the hardest braking the right of way
-/// counts on, `interaction::HARD_BRAKE`); braking harder than COMFORT_DECEL costs.
+/// counts on, `rules::HARD_BRAKE`); braking harder than COMFORT_DECEL costs.
 pub const ACCEL_RANGE: [f64; 2] = [-6.0, 3.0];
 pub const COMFORT_DECEL: f64 = 3.0;
 /// Following closer than MIN_GAP + TIME_GAP * v costs up to HEADWAY_WEIGHT per second.
@@ -69,7 +70,7 @@ pub struct EnvStep {
 }
 
 pub struct DriverEnv {
-    maps: Vec<Arc<SimMap>>,
+    maps: Vec<Arc<MapTables>>,
     /// Per map and route: speed profile (limits and curves) and smoothed curvature.
     profiles: Vec<Vec<(Vec<f64>, Vec<f64>)>>,
     worlds: Vec<EnvWorld>,
@@ -81,17 +82,19 @@ pub struct DriverEnv {
 
 impl DriverEnv {
     pub fn new(
-        maps: Vec<Arc<SimMap>>,
+        maps: Vec<Arc<MapTables>>,
         worlds: usize,
         slots: usize,
         gap: Option<Mlp>,
         seed: u64,
-    ) -> Result<Self, String> {
-        if maps.is_empty() || worlds == 0 || slots == 0 || slots > super::scene::MAX_VEHICLES {
-            return Err(format!("need maps, worlds > 0 and 1..=64 slots (got {worlds} worlds of {slots})"));
+    ) -> Result<Self, Error> {
+        if maps.is_empty() || worlds == 0 || slots == 0 || slots > crate::scene::MAX_VEHICLES {
+            return Err(Error::Config(format!(
+                "need maps, worlds > 0 and 1..=64 slots (got {worlds} worlds of {slots})"
+            )));
         }
         if maps.iter().any(|m| m.map.routes.len() > 64) {
-            return Err("maps with more than 64 routes are not supported".into());
+            return Err(Error::Config("maps with more than 64 routes are not supported".into()));
         }
         let profiles = maps
             .iter()
@@ -221,13 +224,13 @@ impl DriverEnv {
 
     /// Applies one acceleration per slot, then refills empty slots; returns the rewards of this
     /// step and the observations for the next.
-    pub fn step(&mut self, actions: &[f64]) -> Result<EnvStep, String> {
+    pub fn step(&mut self, actions: &[f64]) -> Result<EnvStep, Error> {
         let n = self.worlds.len() * self.slots;
         if actions.len() != n {
-            return Err(format!("{} actions for {n} slots", actions.len()));
+            return Err(QueryError::Invalid(format!("{} actions for {n} slots", actions.len())).into());
         }
         if let Some(k) = actions.iter().position(|a| !a.is_finite()) {
-            return Err(format!("action {k} is not finite"));
+            return Err(QueryError::Invalid(format!("action {k} is not finite")).into());
         }
         let dt = self.dt;
         let mut reward = vec![0.0; n];

@@ -1,7 +1,7 @@
 //! Uniform grid over lane centerline segments: projecting a pose costs O(1) on average.
 
-use crate::geometry::{point_segment, wrap_angle, Vec2};
-use crate::lane::Lane;
+use crate::map::geometry::{point_segment, wrap_angle, Vec2};
+use crate::map::lane::Lane;
 
 const CELL: f64 = 2.0;
 

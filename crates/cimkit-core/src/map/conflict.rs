@@ -9,9 +9,9 @@ use std::collections::HashMap;
 
 use serde::Serialize;
 
-use crate::geometry::{OrientedBox, Vec2};
-use crate::right_of_way::PriorityRule;
-use crate::spec::VehicleFootprint;
+use crate::map::geometry::{OrientedBox, Vec2};
+use crate::map::right_of_way::PriorityRule;
+use crate::map::spec::VehicleFootprint;
 
 /// Sampling step for the overlap search [m]; zone limits are exact to this step.
 pub const CONFLICT_SAMPLE_STEP: f64 = 0.2;

@@ -3,10 +3,11 @@
 
 use serde::Serialize;
 
-use crate::conflict::ConflictKind;
+use crate::error::QueryError;
+use crate::map::conflict::ConflictKind;
+use crate::map::right_of_way::{PriorityRule, Turn};
+use crate::map::spec::{LaneKind, Rank, VehicleFootprint};
 use crate::map::Map;
-use crate::right_of_way::{PriorityRule, Turn};
-use crate::spec::{LaneKind, Rank, VehicleFootprint};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct ArmInfo {
@@ -197,5 +198,22 @@ impl RouteSamples {
             s.push(r.s_max);
         }
         Self::at(map, route, &s)
+    }
+
+    /// `along` for a route named by id; the step must be > 0 m.
+    pub fn along_route(map: &Map, route: &str, step: f64) -> Result<Self, QueryError> {
+        if !(step.is_finite() && step > 0.0) {
+            return Err(QueryError::Invalid(format!("step must be > 0 m, got {step}")));
+        }
+        Ok(Self::along(map, map.route_index(route)?, step))
+    }
+
+    /// `at` for a route named by id; every arc length must be finite.
+    pub fn at_route(map: &Map, route: &str, s: &[f64]) -> Result<Self, QueryError> {
+        let r = map.route_index(route)?;
+        if let Some(&bad) = s.iter().find(|v| !v.is_finite()) {
+            return Err(QueryError::NonFinite { what: "arc length", value: bad });
+        }
+        Ok(Self::at(map, r, s))
     }
 }

@@ -1,8 +1,8 @@
 //! A built lane: its centerline resampled at uniform arc length, so lookups by arc length are O(1).
 
-use crate::geometry::{lerp_angle, Vec2};
-use crate::spec::LaneKind;
-use crate::spline::Sampled;
+use crate::map::geometry::{lerp_angle, Vec2};
+use crate::map::spec::LaneKind;
+use crate::map::spline::Sampled;
 
 /// Spacing of the stored centerline samples [m].
 pub const LANE_SAMPLE_STEP: f64 = 0.25;

@@ -4,8 +4,8 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::MapError;
-use crate::geometry::Vec2;
-use crate::spec::{ArmSpec, LaneKind, LaneSpec, MapSpec, Rank, RouteSpec, VehicleFootprint, FORMAT, VERSION};
+use crate::map::geometry::Vec2;
+use crate::map::spec::{ArmSpec, LaneKind, LaneSpec, MapSpec, Rank, RouteSpec, VehicleFootprint, FORMAT, VERSION};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -246,8 +246,8 @@ fn connector(p: Vec2, hp: f64, q: Vec2, hq: f64) -> Vec<[f64; 2]> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::conflict::ConflictKind;
-    use crate::right_of_way::Turn;
+    use crate::map::conflict::ConflictKind;
+    use crate::map::right_of_way::Turn;
     use crate::Map;
 
     fn conflicts(map: &Map) -> Vec<(String, String, ConflictKind, String)> {

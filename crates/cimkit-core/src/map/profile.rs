@@ -1,7 +1,7 @@
 //! Per-route tables for the simulator: map attributes every 0.5 m in route coordinates, and the
 //! highest speed a driver may have at each point given speed limits and curves ahead.
 
-use crate::info::RouteSamples;
+use crate::map::info::RouteSamples;
 use crate::map::Map;
 
 pub const PROFILE_STEP: f64 = 0.5;
@@ -56,11 +56,11 @@ impl RouteTable {
         }
         let i = f as usize;
         let t = f - i as f64;
-        let dh = crate::geometry::wrap_angle(self.heading[i + 1] - self.heading[i]);
+        let dh = crate::map::geometry::wrap_angle(self.heading[i + 1] - self.heading[i]);
         (
             self.x[i] + (self.x[i + 1] - self.x[i]) * t,
             self.y[i] + (self.y[i + 1] - self.y[i]) * t,
-            crate::geometry::wrap_angle(self.heading[i] + dh * t),
+            crate::map::geometry::wrap_angle(self.heading[i] + dh * t),
         )
     }
 

@@ -3,8 +3,8 @@
 
 use serde::Serialize;
 
-use crate::lane::{CenterlinePoint, Lane};
-use crate::right_of_way::Turn;
+use crate::map::lane::{CenterlinePoint, Lane};
+use crate::map::right_of_way::Turn;
 
 #[derive(Debug, Clone)]
 pub struct Route {

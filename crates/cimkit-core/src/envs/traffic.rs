@@ -14,13 +14,13 @@
 
 use std::sync::Arc;
 
-use super::graph::{scene_graph, SceneGraph, ShieldView};
-use super::shield;
-use crate::predict::scene::{leader, CAV_SAFETY_TIME};
-use crate::predict::{GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle};
+use crate::error::{Error, QueryError};
+use crate::map::MapTables;
+use crate::rl::graph::{scene_graph, SceneGraph, ShieldView};
+use crate::rl::shield;
+use crate::scene::{leader, GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle, CAV_SAFETY_TIME};
 use crate::sim::rng::Rng;
-use crate::sim::world::EventKind;
-use crate::sim::{SimConfig, SimMap, VehicleKind, VehicleSpawn, World, DT};
+use crate::sim::{EventKind, SimConfig, VehicleKind, VehicleSpawn, World, DT};
 
 pub const REWARD_TERMS: [&str; 5] = ["speed", "smoothness", "collision", "stop", "shield"];
 pub const COLLISION_PENALTY: f64 = 10.0;
@@ -81,27 +81,29 @@ struct StepOutcome<'a> {
 }
 
 pub struct TrafficEnv {
-    maps: Vec<Arc<SimMap>>,
+    maps: Vec<Arc<MapTables>>,
     worlds: Vec<EnvWorld>,
     pub config: TrafficConfig,
     rng: Rng,
 }
 
 impl TrafficEnv {
-    pub fn new(maps: Vec<Arc<SimMap>>, worlds: usize, config: TrafficConfig, seed: u64) -> Result<Self, String> {
+    pub fn new(maps: Vec<Arc<MapTables>>, worlds: usize, config: TrafficConfig, seed: u64) -> Result<Self, Error> {
         if maps.is_empty() || worlds == 0 {
-            return Err("need at least one map and one world".into());
+            return Err(Error::Config("need at least one map and one world".into()));
         }
         let steps = config.action_period / DT;
         if !(config.episode > 0.0 && steps >= 1.0 && (steps - steps.round()).abs() < 1e-9) {
-            return Err(format!("invalid traffic config {config:?}: the action period must be a multiple of {DT} s"));
+            return Err(Error::Config(format!(
+                "invalid traffic config {config:?}: the action period must be a multiple of {DT} s"
+            )));
         }
         if !(config.demand[0] >= 0.0
             && config.demand[0] <= config.demand[1]
             && config.cav_share[0] >= 0.0
             && config.cav_share[1] <= 1.0)
         {
-            return Err(format!("invalid traffic config {config:?}"));
+            return Err(Error::Config(format!("invalid traffic config {config:?}")));
         }
         let mut env = Self { maps, worlds: Vec::new(), config, rng: Rng::new(seed) };
         for w in 0..worlds {
@@ -160,18 +162,23 @@ impl TrafficEnv {
 
     /// Applies `actions[w]` (one acceleration per vehicle of world w's last view, HDVs ignored)
     /// for one action period.
-    pub fn step(&mut self, actions: &[Vec<f64>]) -> Result<Vec<WorldView>, String> {
+    pub fn step(&mut self, actions: &[Vec<f64>]) -> Result<Vec<WorldView>, Error> {
         if actions.len() != self.worlds.len() {
-            return Err(format!("{} action lists for {} worlds", actions.len(), self.worlds.len()));
+            return Err(QueryError::Invalid(format!(
+                "{} action lists for {} worlds",
+                actions.len(),
+                self.worlds.len()
+            ))
+            .into());
         }
         // Every world's actions are checked before any world moves: a bad list leaves all as they were.
         for (w, acts) in actions.iter().enumerate() {
             let n = self.worlds[w].world.vehicles.len();
             if acts.len() != n {
-                return Err(format!("world {w}: {} actions for {n} vehicles", acts.len()));
+                return Err(QueryError::Invalid(format!("world {w}: {} actions for {n} vehicles", acts.len())).into());
             }
             if let Some(k) = acts.iter().position(|a| !a.is_finite()) {
-                return Err(format!("world {w}: action {k} is not finite"));
+                return Err(QueryError::Invalid(format!("world {w}: action {k} is not finite")).into());
             }
         }
         let substeps = (self.config.action_period / DT).round() as usize;
@@ -228,7 +235,7 @@ impl TrafficEnv {
 
 /// World w's view now: the scene graph and, after a step, the rewards. Updates the shield's
 /// claims, caps and the teacher's actions for the next step.
-fn look(map: &SimMap, w: &mut EnvWorld, config: &TrafficConfig, outcome: Option<StepOutcome<'_>>) -> WorldView {
+fn look(map: &MapTables, w: &mut EnvWorld, config: &TrafficConfig, outcome: Option<StepOutcome<'_>>) -> WorldView {
     let (scene, accel) = scene_of(map, &w.world);
     let index = SceneIndex::new(map, &scene);
     let mut st = SceneState::new(map, &scene);
@@ -293,7 +300,7 @@ fn look(map: &SimMap, w: &mut EnvWorld, config: &TrafficConfig, outcome: Option<
 
 /// The lane-based scene of a world, as an edge server would see it: CAVs on their routes, HDVs on
 /// every route of their approach until they have turned off it. Also each vehicle's acceleration.
-pub fn scene_of(map: &SimMap, world: &World) -> (Scene, Vec<f64>) {
+pub fn scene_of(map: &MapTables, world: &World) -> (Scene, Vec<f64>) {
     let v = &world.vehicles;
     let vehicles = (0..v.len())
         .map(|i| {

@@ -4,7 +4,7 @@ use crate::error::MapError;
 use crate::map::Map;
 
 /// (name, map file text)
-pub const BUILTIN_MAPS: &[(&str, &str)] = &[("ulm-lehr", include_str!("../maps/ulm-lehr.json"))];
+pub const BUILTIN_MAPS: &[(&str, &str)] = &[("ulm-lehr", include_str!("../../maps/ulm-lehr.json"))];
 
 pub const DEFAULT_MAP: &str = "ulm-lehr";
 

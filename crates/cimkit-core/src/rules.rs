@@ -1,0 +1,77 @@
+//! Right-of-way reasoning that every driver shares: the simulator's HDVs and CAVs, the scene
+//! prediction's vehicles and the RL planner's safety shield. Kinematics of "can I still stop",
+//! "when do I get there", where a yielding vehicle waits, and the padding of conflict zones.
+
+use crate::map::MapTables;
+
+/// Hardest braking a driver uses to honour a stop point [m/s^2]; beyond it, it goes on.
+pub const HARD_BRAKE: f64 = 6.0;
+/// Distance kept before a zone when waiting for it [m].
+pub const ZONE_MARGIN: f64 = 0.5;
+/// Conflict zones are widened by this much at both ends in every decision [m]: a margin for
+/// path-tracking error and for vehicles other than the map's reference footprint.
+pub const ZONE_PAD: f64 = 1.0;
+
+/// A conflict zone as the interaction rules use it: the map's, padded by ZONE_PAD on both ends.
+pub fn padded(z: [f64; 2]) -> [f64; 2] {
+    [z[0] - ZONE_PAD, z[1] + ZONE_PAD]
+}
+
+/// Time to cover `d` metres from speed `v` with acceleration `a` up to `v_cap` [s].
+pub fn travel_time(d: f64, v: f64, a: f64, v_cap: f64) -> f64 {
+    if d <= 0.0 {
+        return 0.0;
+    }
+    let v_cap = v_cap.max(v).max(0.1);
+    if a <= 1e-9 {
+        return if v > 1e-6 { d / v } else { f64::INFINITY };
+    }
+    let t1 = (v_cap - v) / a;
+    let d1 = 0.5 * (v + v_cap) * t1;
+    if d1 >= d {
+        (-v + (v * v + 2.0 * a * d).sqrt()) / a
+    } else {
+        t1 + (d - d1) / v_cap
+    }
+}
+
+/// Whether a vehicle at `s` with speed `v` can still stop at `stop_s` (braking at most
+/// HARD_BRAKE). A car creeping just past the point can hold where it is.
+#[inline]
+pub fn can_stop(s: f64, v: f64, stop_s: f64) -> bool {
+    let d = stop_s - s;
+    (d > 0.0 && v * v <= 2.0 * HARD_BRAKE * d) || (v < 1.0 && d > -1.0)
+}
+
+/// Where a vehicle of `length` on route r waits when it must yield: its stop line on a minor
+/// road, just before its first conflict zone on the main road.
+pub fn wait_point(map: &MapTables, r: usize, length: f64) -> f64 {
+    let zone = map.first_zone[r] - ZONE_PAD - ZONE_MARGIN;
+    if map.major[r] {
+        zone
+    } else {
+        zone.min(map.map.route(r).stop_line_s - 0.5 * length - 0.3)
+    }
+}
+
+/// Whether a vehicle at `sj` on route `rj` (lane slot `slot_j`), a sibling of route `ri` that has
+/// turned off their shared approach, may still stick into ri's path ahead of `si`: it is then
+/// followed like a leader until it has cleared the diverge.
+pub fn turning_off_ahead(map: &MapTables, ri: usize, rj: usize, si: f64, sj: f64, slot_j: usize) -> bool {
+    rj != ri && map.siblings[ri].contains(&rj) && slot_j > 0 && sj > si && sj <= map.diverge_clear[rj][ri]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn travel_time_matches_kinematics() {
+        assert!((travel_time(10.0, 5.0, 0.0, 10.0) - 2.0).abs() < 1e-12);
+        // From rest at 2 m/s^2 over 4 m: t = sqrt(2 d / a) = 2 s.
+        assert!((travel_time(4.0, 0.0, 2.0, 50.0) - 2.0).abs() < 1e-12);
+        // Accelerate to the cap (1 s, 1 m), then cruise 9 m at 2 m/s.
+        assert!((travel_time(10.0, 0.0, 2.0, 2.0) - 5.5).abs() < 1e-12);
+        assert_eq!(travel_time(5.0, 0.0, 0.0, 5.0), f64::INFINITY);
+    }
+}

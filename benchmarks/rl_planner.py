@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 import cimkit
+from cimkit import edge
 from cimkit import scenarios as S
 from cimkit import simulation as sim
 from cimkit.planners.rl import RlPlanner
@@ -22,10 +23,10 @@ def main() -> None:
     torch.set_num_threads(1)
     m = cimkit.Map.builtin("ulm-lehr")
     sc = next(s for s in S.paper_set() if len(s.vehicles) == 8)
-    captured: list[sim.EnvironmentModel] = []
+    captured: list[edge.EnvironmentModel] = []
 
     class Capture(RlPlanner):
-        def plan(self, em: sim.EnvironmentModel) -> list[sim.Maneuver]:
+        def plan(self, em: edge.EnvironmentModel) -> list[edge.Maneuver]:
             captured.append(em)
             return super().plan(em)
 

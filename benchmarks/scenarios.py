@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from cimkit import Map
+from cimkit import Map, edge
 from cimkit import scenarios as S
 from cimkit import simulation as sim
 from cimkit.planners.opt import OptPlanner
@@ -27,7 +27,7 @@ class TimedOpt(OptPlanner):
         super().__init__(map_)
         self.times = times
 
-    def plan(self, em: sim.EnvironmentModel) -> list[sim.Maneuver]:
+    def plan(self, em: edge.EnvironmentModel) -> list[edge.Maneuver]:
         started = time.perf_counter()
         out = super().plan(em)
         self.times.append(time.perf_counter() - started)

@@ -4,6 +4,7 @@ from typing import Any
 
 import numpy as np
 
+from cimkit import edge
 from cimkit import simulation as sim
 
 
@@ -12,7 +13,7 @@ def entry_and_exit(r: sim.SimResult, ulm_lehr) -> dict[int, tuple[float, float]]
     out = {}
     for v in r.vehicles:
         d = r.of(v)
-        exit_s = ulm_lehr.route(r.route_of(v))["exit_s"] + 15.0
+        exit_s = ulm_lehr.route(r.route_of(v)).exit_s + 15.0
         out[v] = (float(np.interp(0.0, d["s"], d["t"])), float(np.interp(exit_s, d["s"], d["t"])))
     return out
 
@@ -22,9 +23,9 @@ class Watching:
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.sent: list[sim.Maneuver] = []
+        self.sent: list[edge.Maneuver] = []
 
-    def plan(self, em: sim.EnvironmentModel) -> list[sim.Maneuver]:
+    def plan(self, em: edge.EnvironmentModel) -> list[edge.Maneuver]:
         out = super().plan(em)  # type: ignore[misc]
         self.sent.extend(out)
         return out

@@ -73,8 +73,8 @@ def _pair(ulm_lehr, t_minor_extra: float) -> list[gap_data.Trajectory]:
 
 
 def test_gap_decisions_come_out_of_trajectories_with_the_cores_features(ulm_lehr):
-    zone = next(c for c in ulm_lehr.conflicts if set(c["routes"]) == {"W_to_E", "N_to_E"})
-    z = {x["route"]: x["s"] for x in zone["zones"]}
+    zone = next(c for c in ulm_lehr.conflicts if set(c.routes) == {"W_to_E", "N_to_E"})
+    z = {x.route: x.s for x in zone.zones}
     first = gap_data.gap_samples(_pair(ulm_lehr, -3.0), ulm_lehr)  # minor well ahead: goes first
     later = gap_data.gap_samples(_pair(ulm_lehr, 3.0), ulm_lehr)  # minor behind: goes after
     assert len(first) and len(later)
@@ -82,7 +82,7 @@ def test_gap_decisions_come_out_of_trajectories_with_the_cores_features(ulm_lehr
     # Features: distance to the (padded) end of its zone, both speeds, the other's distance to its stop line.
     x = first.x[0]
     s_minor = z["W_to_E"][1] + _core.ZONE_PAD - x[0]
-    assert z["W_to_E"][0] - _core.ZONE_PAD - gap_data.DECISION_RANGE <= s_minor < z["W_to_E"][0]
+    assert z["W_to_E"][0] - _core.ZONE_PAD - _core.COMMIT_RANGE <= s_minor < z["W_to_E"][0]
     assert x[1] == pytest.approx(8.0) and x[2] == pytest.approx(8.0)
     # Samples of one pair share an id, so training can hold out whole decisions.
     assert len(set(first.pair)) == 1

@@ -20,18 +20,18 @@ REFERENCE_CONFLICTS = {
 
 
 def test_exactly_the_six_conflicting_pairs_with_their_types_and_who_yields(ulm_lehr):
-    got = {frozenset(c["routes"]): (c["kind"], c["yielding"]) for c in ulm_lehr.conflicts}
+    got = {frozenset(c.routes): (c.kind, c.yielding) for c in ulm_lehr.conflicts}
     assert got == REFERENCE_CONFLICTS
 
 
 def test_the_left_turn_off_the_main_road_yields_to_the_north_arm(ulm_lehr):
-    rules = {frozenset(c["routes"]): c["rule"] for c in ulm_lehr.conflicts}
+    rules = {frozenset(c.routes): c.rule for c in ulm_lehr.conflicts}
     assert rules[frozenset({"N_to_E", "E_to_W"})] == "left_turn_yields_to_oncoming"
     assert rules[frozenset({"N_to_W", "E_to_W"})] == "left_turn_yields_to_oncoming"
 
 
 def test_west_and_east_do_not_conflict_so_the_pilot_site_pair_can_pass_each_other(ulm_lehr):
-    assert frozenset({"E_to_W", "W_to_E"}) not in {frozenset(c["routes"]) for c in ulm_lehr.conflicts}
+    assert frozenset({"E_to_W", "W_to_E"}) not in {frozenset(c.routes) for c in ulm_lehr.conflicts}
 
 
 def test_speed_limits_of_the_paper(ulm_lehr):
@@ -61,7 +61,7 @@ def test_a_pose_projects_back_onto_the_route_it_was_sampled_from(ulm_lehr):
         assert on_route["offset"][0] == pytest.approx(lateral, abs=0.02)
         # Free projection with the heading picks the lane of that direction, not the opposite one.
         free = ulm_lehr.project(x, y, p["heading"])
-        assert free["lane"][0] == ulm_lehr.route(route)["lanes"][0]
+        assert free["lane"][0] == ulm_lehr.route(route).lanes[0]
 
 
 def test_bad_queries_name_the_problem(ulm_lehr):
@@ -100,9 +100,9 @@ def test_a_generated_four_way_junction_has_the_rules_of_the_road():
         cimkit.map.Arm("S", 270.0, "minor", 8.3),
     ]
     m = cimkit.Map.junction(cimkit.map.JunctionParams(arms=arms, name="x"))
-    by_pair = {frozenset(c["routes"]): c for c in m.conflicts}
+    by_pair = {frozenset(c.routes): c for c in m.conflicts}
     straight = by_pair[frozenset({"S_to_N", "E_to_W"})]
-    assert (straight["kind"], straight["yielding"]) == ("crossing", "S_to_N")
+    assert (straight.kind, straight.yielding) == ("crossing", "S_to_N")
     assert all(
-        not c["yielding"].startswith(("E", "W")) or c["rule"] != "minor_yields_to_major" for c in m.conflicts
+        not c.yielding.startswith(("E", "W")) or c.rule != "minor_yields_to_major" for c in m.conflicts
     )

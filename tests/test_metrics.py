@@ -45,7 +45,7 @@ def test_ttc_is_vectorised_and_refuses_nan():
 def test_efficiency_of_a_lone_cav_matches_its_trajectory(ulm_lehr):
     r = sim.simulate(S.Scenario("x", (S.VehicleSpawn(0, "W_to_E", 0, -65.0, 8.0),)), "full", ulm_lehr)
     (e,) = M.efficiency(r, ulm_lehr)
-    exit_s = ulm_lehr.route("W_to_E")["exit_s"]
+    exit_s = ulm_lehr.route("W_to_E").exit_s
     d = r.of(0)
     t0, t1 = np.interp([-60.0, exit_s + 15.0], d["s"], d["t"])
     assert e.duration == pytest.approx(t1 - t0)
@@ -67,8 +67,8 @@ def test_pet_of_the_crossing_is_the_gap_between_leaving_and_entering(ulm_lehr):
     )
     r = sim.simulate(sc, "full", ulm_lehr)
     crit = M.criticality(r, ulm_lehr)
-    zone = next(c for c in ulm_lehr.conflicts if set(c["routes"]) == {"W_to_N", "N_to_E"})
-    z = {z["route"]: z["s"] for z in zone["zones"]}
+    zone = next(c for c in ulm_lehr.conflicts if set(c.routes) == {"W_to_N", "N_to_E"})
+    z = {z.route: z.s for z in zone.zones}
     leave = np.interp(z["N_to_E"][1], r.of(1)["s"], r.of(1)["t"])
     enter = np.interp(z["W_to_N"][0], r.of(0)["s"], r.of(0)["t"])
     assert crit["pets"] == [(1, 0, pytest.approx(enter - leave, abs=1e-6))]

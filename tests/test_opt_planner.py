@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from planner_checks import Watching, entry_and_exit
 
-from cimkit import cli, metrics
+from cimkit import cli, edge, metrics
 from cimkit import scenarios as S
 from cimkit import simulation as sim
 from cimkit.planners.opt import OptPlanner
@@ -90,7 +90,7 @@ def test_the_planner_refuses_a_broken_environment_model(ulm_lehr):
     world = sim._core.World(
         ulm_lehr._inner, sim.spawn_arrays(S.by_id("pilot-site"), ulm_lehr), 0, 60.0, 0.015, False
     )
-    em = sim.EnvironmentModel.from_snapshot(world.snapshot())
+    em = edge.EnvironmentModel.from_snapshot(world.snapshot())
     em.speed[1] = np.nan
     with pytest.raises(sim.CimkitError, match="vehicle 1: non-finite"):
         OptPlanner(ulm_lehr).plan(em)

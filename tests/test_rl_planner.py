@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from planner_checks import Watching, entry_and_exit
 
-from cimkit import cli, metrics
+from cimkit import cli, edge, metrics
 from cimkit import scenarios as S
 from cimkit import simulation as sim
 from cimkit.planners.rl import SHIPPED_POLICY, RlPlanner
@@ -108,7 +108,7 @@ class Comparison:
     """Minor-road durations, rl - NC [s], every scenario."""
     stops: dict[str, int] = field(default_factory=lambda: {"none": 0, "rl": 0})
     collisions: dict[str, int] = field(default_factory=lambda: {"none": 0, "rl": 0})
-    over_hdv: list[sim.Maneuver] = field(default_factory=list)
+    over_hdv: list[edge.Maneuver] = field(default_factory=list)
     """Maneuvers that gave a CAV priority over an HDV (or moved one)."""
 
 

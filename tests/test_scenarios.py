@@ -25,12 +25,12 @@ def test_280_enumerated_plus_200_random(paper):
 
 def test_enumeration_counts_342_combinations_of_which_280_conflict(ulm_lehr):
     per_arm = {}
-    for r in ulm_lehr.info()["routes"]:
-        per_arm.setdefault(r["from_arm"], []).append(r["id"])
+    for r in ulm_lehr.routes:
+        per_arm.setdefault(r.from_arm, []).append(r.id)
     options = [[(), *((r,) for r in rs), *itertools.product(rs, repeat=2)] for rs in per_arm.values()]
     combos = [c for c in itertools.product(*options) if any(c)]
     assert len(combos) == 342
-    conflicts = {frozenset(c["routes"]) for c in ulm_lehr.conflicts}
+    conflicts = {frozenset(c.routes) for c in ulm_lehr.conflicts}
     assert sum(S.has_conflict([r for p in c for r in p], conflicts) for c in combos) == 280
 
 

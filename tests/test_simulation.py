@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import cimkit
-from cimkit import scenario_file
+from cimkit import edge, scenario_file
 from cimkit import scenarios as S
 from cimkit import simulation as sim
 from cimkit.metrics import STOP_SPEED
@@ -23,7 +23,7 @@ def runs(paper, ulm_lehr):
 def segment(r, v, m):
     """Rows of vehicle v inside the evaluation segment (60 m before the entry to 15 m after the exit)."""
     d = r.of(v)
-    k = (d["s"] >= -60.0) & (d["s"] <= m.route(r.route_of(v))["exit_s"] + 15.0)
+    k = (d["s"] >= -60.0) & (d["s"] <= m.route(r.route_of(v)).exit_s + 15.0)
     return {key: a[k] for key, a in d.items()}
 
 
@@ -55,9 +55,9 @@ def test_in_nc_traffic_the_minor_road_yields_to_the_main_road(ulm_lehr):
     t = entry_times(r, ulm_lehr)
     assert t[1] < t[0], "the main-road vehicle enters first"
     # ...and the minor-road vehicle enters only once the main-road one has left their conflict zone.
-    zone = next(c for c in ulm_lehr.conflicts if set(c["routes"]) == {"W_to_N", "N_to_E"})
-    z_major = next(z["s"] for z in zone["zones"] if z["route"] == "N_to_E")
-    z_minor = next(z["s"] for z in zone["zones"] if z["route"] == "W_to_N")
+    zone = next(c for c in ulm_lehr.conflicts if set(c.routes) == {"W_to_N", "N_to_E"})
+    z_major = zone.zone_on("N_to_E")
+    z_minor = zone.zone_on("W_to_N")
     minor, major = r.of(0), r.of(1)
     t_minor_in = minor["t"][np.argmax(minor["s"] >= z_minor[0])]
     t_major_out = major["t"][np.argmax(major["s"] >= z_major[1])]
@@ -128,7 +128,7 @@ class HoldBack:
     def plan(self, em):
         if 2 not in em.id:
             return []
-        return [sim.Maneuver(2, 1, 0, (sim.Waypoint(s=0.0, t_min=12.0, t_max=30.0),))]
+        return [edge.Maneuver(2, 1, 0, (edge.Waypoint(s=0.0, t_min=12.0, t_max=30.0),))]
 
 
 def test_a_cav_honours_a_maneuver_time_window(ulm_lehr):
@@ -147,8 +147,8 @@ class Bogus:
     name, period, latency = "bogus", 1.0, 0.0
 
     def plan(self, em):
-        three = (sim.Waypoint(0.0, 1.0, 2.0),) * 3
-        return [sim.Maneuver(99, 1, 0, (sim.Waypoint(0.0, 1.0, 2.0),)), sim.Maneuver(0, 2, 0, three)]
+        three = (edge.Waypoint(0.0, 1.0, 2.0),) * 3
+        return [edge.Maneuver(99, 1, 0, (edge.Waypoint(0.0, 1.0, 2.0),)), edge.Maneuver(0, 2, 0, three)]
 
 
 def test_garbage_maneuvers_are_rejected_with_a_reason_and_the_run_goes_on(ulm_lehr):
@@ -168,7 +168,7 @@ class GreedyOverHdv:
         cav = [int(i) for i, c in zip(em.id, em.is_cav, strict=True) if c]
         if not (hdv and cav):
             return []
-        return [sim.Maneuver(cav[0], 7, 0, (sim.Waypoint(0.0, 0.0, 60.0, following=hdv[0]),))]
+        return [edge.Maneuver(cav[0], 7, 0, (edge.Waypoint(0.0, 0.0, 60.0, following=hdv[0]),))]
 
 
 def test_a_maneuver_giving_a_cav_priority_over_an_hdv_is_refused(ulm_lehr):
@@ -188,8 +188,11 @@ def test_a_maneuver_giving_a_cav_priority_over_an_hdv_is_refused(ulm_lehr):
     [
         ([{"route": "S_to_N", "slot": 0}], "unknown route 'S_to_N'"),
         ([{"route": "W_to_N", "slot": 0}, {"id": 1, "route": "W_to_E", "s": -63.0}], "overlap"),
-        ([{"route": "W_to_N", "slot": 0, "speed": -1}], "negative speed"),
+        ([{"route": "W_to_N", "slot": 0, "speed": -1}], r"speed -1.0 m/s is outside the plausible range \[0, 40\]"),
+        ([{"route": "W_to_N", "slot": 0, "speed": 1e9}], r"speed 1000000000.0 m/s is outside the plausible range"),
         ([{"route": "W_to_N", "slot": 20}], "too many vehicles for the slots"),
+        ([{"route": "W_to_N", "s": -900}], r"s = -900.0 m lies before the start of route W_to_N \(s must be in"),
+        ([{"route": "W_to_N", "s": 500}], "s = 500.0 m lies past the exit of route W_to_N"),
         ([{"route": "W_to_N"}], "exactly one of 's' and 'slot'"),
         ([{"route": "W_to_N", "slot": 0, "colour": "red"}], "unknown field"),
         ([{"route": "W_to_N", "s": "far", "speed": 8}], "must be numbers"),
@@ -235,7 +238,7 @@ class HoldThenWithdraw(HoldBack):
     def plan(self, em):
         if em.t < 2.9:
             return super().plan(em)
-        return [sim.Maneuver(2, 1, 1, ())] if 2 in em.id and em.t < 3.1 else []
+        return [edge.Maneuver(2, 1, 1, ())] if 2 in em.id and em.t < 3.1 else []
 
 
 def test_a_maneuver_without_waypoints_withdraws_it(ulm_lehr):

@@ -1,19 +1,107 @@
-"""Type stubs of the Rust extension module (crates/cimkit-py)."""
+"""Type stubs of the Rust extension module (crates/cimkit-py), checked against it by
+`python -m mypy.stubtest cimkit._core`. Arrays are struct-of-arrays with fixed dtypes: one
+entry per vehicle (or per recorded row); units as in the core ([m], [s], [m/s], [rad])."""
 
-from typing import Any
+from typing import Literal, NotRequired, TypedDict, final, type_check_only
 
 import numpy as np
 import numpy.typing as npt
+
+__all__ = [
+    "ACCEL_RANGE",
+    "ACC_INPUTS",
+    "COMMIT_RANGE",
+    "DRAC_CRITICAL",
+    "EDGE_FEATURES",
+    "GAP_INPUTS",
+    "LEAD_RANGE",
+    "MAX_SPAWN_SPEED",
+    "MAX_VEHICLES",
+    "NODE_FEATURES",
+    "PET_CRITICAL",
+    "REWARD_TERMS",
+    "SIM_STEP",
+    "SPAWN_MARGIN",
+    "STOP_BEHIND",
+    "STOP_SPEED",
+    "TTC_CRITICAL",
+    "TTC_OVERLAPPING",
+    "ZONE_PAD",
+    "CimkitError",
+    "ConfigError",
+    "DriverEnv",
+    "DriverModel",
+    "Map",
+    "MapError",
+    "ModelError",
+    "OptPlanner",
+    "PlanError",
+    "QueryError",
+    "RlPlanner",
+    "ScenarioError",
+    "TrafficEnv",
+    "World",
+    "__version__",
+    "criticality",
+    "predict_scene",
+    "simulate",
+    "ttc_2d",
+]
 
 __version__: str
 
 class CimkitError(Exception): ...
 class MapError(CimkitError): ...
 class QueryError(CimkitError): ...
+class ScenarioError(CimkitError): ...
+class PlanError(CimkitError): ...
 class ModelError(CimkitError): ...
+class ConfigError(CimkitError): ...
 
-FloatArray = npt.NDArray[np.float64]
+_FloatArray = npt.NDArray[np.float64]
+_F32Array = npt.NDArray[np.float32]
+_U32Array = npt.NDArray[np.uint32]
+_I64Array = npt.NDArray[np.int64]
+_BoolArray = npt.NDArray[np.bool_]
+_WaypointTuple = tuple[float, float, float, int | None, int | None]
+_ManeuverTuple = tuple[int, int, int, list[_WaypointTuple]]
+_Outcome = Literal["running", "completed", "timeout"]
 
+# -- the map ------------------------------------------------------------------------------
+
+@type_check_only
+class RouteSamples(TypedDict):
+    s: _FloatArray
+    x: _FloatArray
+    y: _FloatArray
+    heading: _FloatArray
+    curvature: _FloatArray
+    speed_limit: _FloatArray
+    width_left: _FloatArray
+    width_right: _FloatArray
+
+@type_check_only
+class LaneProjection(TypedDict):
+    lane: list[str]
+    s: _FloatArray
+    offset: _FloatArray
+    distance: _FloatArray
+    heading_error: _FloatArray
+
+@type_check_only
+class RouteProjection(TypedDict):
+    s: _FloatArray
+    offset: _FloatArray
+    distance: _FloatArray
+
+@type_check_only
+class Centerline(TypedDict):
+    s: _FloatArray
+    x: _FloatArray
+    y: _FloatArray
+    heading: _FloatArray
+
+@final
 class Map:
     @staticmethod
     def from_json(text: str) -> Map: ...
@@ -27,43 +115,102 @@ class Map:
     def name(self) -> str: ...
     def to_json(self) -> str: ...
     def info_json(self) -> str: ...
-    def sample_route(self, route: str, step: float) -> dict[str, FloatArray]: ...
-    def route_points(self, route: str, s: FloatArray) -> dict[str, FloatArray]: ...
-    def project(self, x: FloatArray, y: FloatArray, heading: FloatArray) -> dict[str, Any]: ...
-    def project_on_route(self, route: str, x: FloatArray, y: FloatArray) -> dict[str, FloatArray]: ...
-    def lane_centerline(self, lane: str) -> dict[str, FloatArray]: ...
+    def sample_route(self, route: str, step: float) -> RouteSamples: ...
+    def route_points(self, route: str, s: _FloatArray) -> RouteSamples: ...
+    def project(self, x: _FloatArray, y: _FloatArray, heading: _FloatArray) -> LaneProjection: ...
+    def project_on_route(self, route: str, x: _FloatArray, y: _FloatArray) -> RouteProjection: ...
+    def lane_centerline(self, lane: str) -> Centerline: ...
+
+# -- the simulator ------------------------------------------------------------------------
+
+SIM_STEP: float
+MAX_SPAWN_SPEED: float
+SPAWN_MARGIN: float
+
+@type_check_only
+class SpawnArrays(TypedDict):
+    id: _U32Array
+    route: _U32Array
+    s: _FloatArray
+    speed: _FloatArray
+    is_cav: _BoolArray
+    t_spawn: _FloatArray
+
+@type_check_only
+class Record(TypedDict):
+    """Every recorded step of every vehicle, one row each, grouped by time step."""
+
+    t: _FloatArray
+    id: _U32Array
+    x: _FloatArray
+    y: _FloatArray
+    heading: _FloatArray
+    speed: _FloatArray
+    accel: _FloatArray
+    route: _U32Array
+    s: _FloatArray
+    is_cav: _BoolArray
+    length: _FloatArray
+    width: _FloatArray
+
+_Event = tuple[float, int, str, int | None, str]
+"""(t, vehicle, kind, other vehicle, detail)."""
+
+@type_check_only
+class RunResult(TypedDict):
+    record: Record
+    events: list[_Event]
+    outcome: _Outcome
+    t: float
+    steps: int
+
+@type_check_only
+class Snapshot(TypedDict):
+    """The environment model an edge server would see now (`route` of every vehicle)."""
+
+    t: float
+    id: _U32Array
+    x: _FloatArray
+    y: _FloatArray
+    heading: _FloatArray
+    speed: _FloatArray
+    accel: _FloatArray
+    length: _FloatArray
+    width: _FloatArray
+    route: _U32Array
+    s: _FloatArray
+    is_cav: _BoolArray
 
 def simulate(
     map: Map,
-    spawn: dict[str, Any],
+    spawn: SpawnArrays,
     seed: int = 0,
     t_max: float = 120.0,
     maneuver_latency: float = 0.015,
     record: bool = True,
-) -> dict[str, Any]: ...
+) -> RunResult: ...
 
+@final
 class World:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         map: Map,
-        spawn: dict[str, Any],
+        spawn: SpawnArrays,
         seed: int = 0,
         t_max: float = 120.0,
         maneuver_latency: float = 0.015,
         record: bool = True,
-    ) -> None: ...
+    ) -> World: ...
     @property
     def t(self) -> float: ...
     @property
-    def outcome(self) -> str: ...
-    def run_until(self, t: float) -> str: ...
-    def snapshot(self) -> dict[str, Any]: ...
-    def submit_maneuvers(
-        self,
-        maneuvers: list[tuple[int, int, int, list[tuple[float, float, float, int | None, int | None]]]],
-        extra_latency: float = 0.0,
-    ) -> None: ...
-    def result(self) -> dict[str, Any]: ...
+    def outcome(self) -> _Outcome: ...
+    def run_until(self, t: float) -> _Outcome: ...
+    def snapshot(self) -> Snapshot: ...
+    def submit_maneuvers(self, maneuvers: list[_ManeuverTuple], extra_latency: float = 0.0) -> None: ...
+    def result(self) -> RunResult: ...
+
+# -- metrics ------------------------------------------------------------------------------
 
 TTC_OVERLAPPING: float
 TTC_CRITICAL: float
@@ -71,104 +218,190 @@ DRAC_CRITICAL: float
 PET_CRITICAL: float
 STOP_SPEED: float
 
-def ttc_2d(
-    x_i: FloatArray,
-    y_i: FloatArray,
-    vx_i: FloatArray,
-    vy_i: FloatArray,
-    hx_i: FloatArray,
-    hy_i: FloatArray,
-    length_i: FloatArray,
-    width_i: FloatArray,
-    x_j: FloatArray,
-    y_j: FloatArray,
-    vx_j: FloatArray,
-    vy_j: FloatArray,
-    hx_j: FloatArray,
-    hy_j: FloatArray,
-    length_j: FloatArray,
-    width_j: FloatArray,
-) -> FloatArray: ...
-def criticality(map: Map, record: dict[str, Any]) -> dict[str, Any]: ...
+@type_check_only
+class Criticality(TypedDict):
+    ttc_min: float
+    drac_max: float
+    pet_min: float
+    pets: list[tuple[int, int, float]]
+    """(vehicle first through, vehicle second, PET [s])."""
 
-# The optimization-based planner and its driver model (crates/cimkit-py/src/opt.rs).
+def ttc_2d(
+    x_i: _FloatArray,
+    y_i: _FloatArray,
+    vx_i: _FloatArray,
+    vy_i: _FloatArray,
+    hx_i: _FloatArray,
+    hy_i: _FloatArray,
+    length_i: _FloatArray,
+    width_i: _FloatArray,
+    x_j: _FloatArray,
+    y_j: _FloatArray,
+    vx_j: _FloatArray,
+    vy_j: _FloatArray,
+    hx_j: _FloatArray,
+    hy_j: _FloatArray,
+    length_j: _FloatArray,
+    width_j: _FloatArray,
+) -> _FloatArray: ...
+def criticality(map: Map, record: Record) -> Criticality: ...
+
+# -- the optimization-based planner and its driver model (crates/cimkit-py/src/opt.rs) ----
 
 ACC_INPUTS: list[str]
 GAP_INPUTS: list[str]
 ZONE_PAD: float
 LEAD_RANGE: float
 STOP_BEHIND: float
+ACCEL_RANGE: tuple[float, float]
+COMMIT_RANGE: float
+MAX_VEHICLES: int
 
-ManeuverTuple = tuple[int, int, int, list[tuple[float, float, float, int | None, int | None]]]
+@type_check_only
+class EmArrays(TypedDict):
+    """An environment model: `route` is the route index for CAVs, -1 for HDVs (unknown)."""
 
+    id: _U32Array
+    x: _FloatArray
+    y: _FloatArray
+    heading: _FloatArray
+    speed: _FloatArray
+    length: _FloatArray
+    is_cav: _BoolArray
+    route: _I64Array
+
+@type_check_only
+class SceneArrays(TypedDict):
+    id: _U32Array
+    route: _U32Array
+    s: _FloatArray
+    speed: _FloatArray
+    length: _FloatArray
+    is_cav: _BoolArray
+
+@type_check_only
+class CycleReport(TypedDict):
+    t: float
+    vehicles: int
+    candidates: int
+    valid: int
+    chosen: list[tuple[int, int]]
+    """(prioritized id, yielding id)."""
+    efficiency: float
+    judged: list[tuple[list[tuple[int, int]], float, str | None]]
+    """Every candidate: assignments, efficiency [s], why it was refused."""
+
+@type_check_only
+class ScenePrediction(TypedDict):
+    efficiency: float
+    valid: bool
+    violation: tuple[float, int, int] | None
+    order: list[tuple[float, float]]
+    s: NotRequired[_FloatArray]
+    """steps x vehicles [m] (absent for an empty scene)."""
+    speed: NotRequired[_FloatArray]
+    dt: float
+
+@type_check_only
+class DriverEnvStep(TypedDict):
+    obs: _F32Array
+    mask: _BoolArray
+    teacher: _FloatArray
+    reward: _FloatArray
+    done: _BoolArray
+    collided: _BoolArray
+
+@final
 class DriverModel:
     @staticmethod
     def builtin() -> DriverModel: ...
     @staticmethod
     def from_json(text: str) -> DriverModel: ...
-    def accel(self, obs: npt.NDArray[np.float32]) -> FloatArray: ...
-    def gap_logit(self, obs: npt.NDArray[np.float32]) -> FloatArray: ...
+    def accel(self, obs: _F32Array) -> _FloatArray: ...
+    def gap_logit(self, obs: _F32Array) -> _FloatArray: ...
     @property
     def accel_range(self) -> tuple[float, float]: ...
 
+@final
 class OptPlanner:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         map: Map,
         model: DriverModel | None = None,
         max_candidates: int = 100,
         horizon: float = 15.0,
         dt: float = 0.1,
-    ) -> None: ...
-    def plan(self, em: dict[str, Any], t: float) -> list[ManeuverTuple]: ...
+    ) -> OptPlanner: ...
+    def plan(self, em: EmArrays, t: float) -> list[_ManeuverTuple]: ...
     @property
-    def last_cycle(self) -> dict[str, Any]: ...
+    def last_cycle(self) -> CycleReport: ...
 
 def predict_scene(
     map: Map,
-    scene: dict[str, Any],
+    scene: SceneArrays,
     assignments: list[tuple[int, int]] = ...,
     model: DriverModel | None = None,
     horizon: float = 15.0,
     dt: float = 0.1,
-) -> dict[str, Any]: ...
+) -> ScenePrediction: ...
 
+@final
 class DriverEnv:
-    def __init__(
-        self, maps: list[Map], worlds: int, slots: int, gap_model: DriverModel | None = None, seed: int = 0
-    ) -> None: ...
-    def observe(self) -> dict[str, Any]: ...
-    def step(self, actions: FloatArray) -> dict[str, Any]: ...
+    def __new__(
+        cls, maps: list[Map], worlds: int, slots: int, gap_model: DriverModel | None = None, seed: int = 0
+    ) -> DriverEnv: ...
+    def observe(self) -> DriverEnvStep: ...
+    def step(self, actions: _FloatArray) -> DriverEnvStep: ...
     @property
     def slots(self) -> int: ...
 
-# The RL planner's environment (crates/cimkit-py/src/rl.rs).
+# -- the RL planner and its environment (crates/cimkit-py/src/rl.rs) ------------------------
 
 NODE_FEATURES: list[str]
 EDGE_FEATURES: list[str]
 REWARD_TERMS: list[str]
 
+@type_check_only
+class SceneGraph(TypedDict):
+    """PyG arrays: x (n x 17), edge_index (2 x E), edge_type (E), edge_attr (E x 9)."""
+
+    x: _F32Array
+    edge_index: _I64Array
+    edge_type: _I64Array
+    edge_attr: _F32Array
+    is_cav: _BoolArray
+
+@type_check_only
+class WorldView(SceneGraph):
+    ids: _U32Array
+    reward: dict[str, _FloatArray]
+    """Per reward term, one entry per id of `reward_ids`."""
+    reward_ids: _U32Array
+    done: bool
+
+@final
 class TrafficEnv:
-    def __init__(
-        self,
+    def __new__(
+        cls,
         maps: list[Map],
         worlds: int,
-        demand: tuple[float, float] = (200.0, 700.0),
-        cav_share: tuple[float, float] = (0.5, 1.0),
+        demand: tuple[float, float] = ...,
+        cav_share: tuple[float, float] = ...,
         episode: float = 60.0,
         action_period: float = 0.1,
         seed: int = 0,
-    ) -> None: ...
-    def observe(self) -> list[dict[str, Any]]: ...
-    def step(self, actions: list[FloatArray]) -> list[dict[str, Any]]: ...
-    def teacher_actions(self) -> list[FloatArray]: ...
+    ) -> TrafficEnv: ...
+    def observe(self) -> list[WorldView]: ...
+    def step(self, actions: list[_FloatArray]) -> list[WorldView]: ...
+    def teacher_actions(self) -> list[_FloatArray]: ...
     @property
     def worlds(self) -> int: ...
 
+@final
 class RlPlanner:
-    def __init__(self, map: Map, model: DriverModel | None = None) -> None: ...
-    def begin(self, em: dict[str, Any], t: float) -> None: ...
-    def graph(self) -> dict[str, Any]: ...
+    def __new__(cls, map: Map, model: DriverModel | None = None) -> RlPlanner: ...
+    def begin(self, em: EmArrays, t: float) -> None: ...
+    def graph(self) -> SceneGraph: ...
     def settled(self) -> bool: ...
-    def step(self, accel: FloatArray) -> None: ...
-    def finish(self) -> list[ManeuverTuple]: ...
+    def step(self, accel: _FloatArray) -> None: ...
+    def finish(self) -> list[_ManeuverTuple]: ...

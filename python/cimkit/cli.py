@@ -62,7 +62,7 @@ def _map_sample(args: argparse.Namespace) -> None:
     for route in m.route_ids:
         p = m.sample_route(route, args.step)
         for i in range(len(p["s"])):
-            writer.writerow([route] + [f"{p[k][i]:.4f}" for k in fields[1:]])
+            writer.writerow([route] + [f"{p[k][i]:.4f}" for k in fields[1:]])  # type: ignore[literal-required]
 
 
 def _parse_arm(text: str) -> Arm:
@@ -128,22 +128,24 @@ def _scenarios_list(args: argparse.Namespace) -> None:
         print(f"  {s.id:<12} {len(s.vehicles)} vehicles: {routes}")
 
 
-def _resolve_scenario(spec: str) -> Any:
+def _scenario_and_map(spec: str, map_spec: str | None) -> tuple[Any, Map]:
+    """A scenario id or file and the map it runs on: `--map` if given (for a file too), else the
+    map a scenario file names, else the default."""
     from cimkit import scenario_file, scenarios
 
+    m = Map.open(map_spec) if map_spec else None
     if spec.endswith(".json") or Path(spec).exists():
-        return scenario_file.load(spec)
-    return scenarios.by_id(spec)
+        return scenario_file.open_with_map(spec, m)
+    return scenarios.by_id(spec), m or Map.builtin(DEFAULT_MAP)
 
 
 def _simulate(args: argparse.Namespace) -> None:
     from cimkit import simulation
+    from cimkit.planners import make_planner
     from cimkit.plotting.run_plot import animate_run, plot_run
 
-    m = Map.open(args.map)
-    scenario = _resolve_scenario(args.scenario)
-    factory = simulation.PLANNERS[args.planner]
-    planner = factory(m) if factory else None
+    scenario, m = _scenario_and_map(args.scenario, args.map)
+    planner = make_planner(args.planner, m)
     cfg = simulation.SimConfig(t_max=args.t_max, measured_latency=args.measured_latency)
     result = simulation.simulate(scenario, args.traffic, m, planner, cfg)
     out = Path(args.output or f"runs/{scenario.id}-{args.traffic}-{args.planner}")
@@ -247,28 +249,31 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("-o", "--output", type=Path, required=True)
     gen.set_defaults(func=_map_generate)
 
+    from cimkit.scenarios import Traffic
+
+    traffic_modes = [t.value for t in Traffic]
     sp = sub.add_parser("scenarios", help="the paper's scenario set")
     ssub = sp.add_subparsers(dest="scenarios_command", required=True)
     sl = ssub.add_parser("list", help="the 480 scenarios of the paper and the pilot-site maneuver")
     sl.add_argument("--json", action="store_true", help="print JSON")
-    sl.add_argument(
-        "--traffic", choices=["hdv", "full", "mixed"], help="assign vehicle kinds for a traffic mode"
-    )
+    sl.add_argument("--traffic", choices=traffic_modes, help="assign vehicle kinds for a traffic mode")
     sl.set_defaults(func=_scenarios_list)
     sd = ssub.add_parser("dump", help="write one scenario as a scenario file (to edit and run)")
     sd.add_argument("scenario", help="scenario id, e.g. enum-000, rand-017, pilot-site")
     sd.add_argument("-o", "--output", type=Path, required=True)
     sd.set_defaults(func=_scenarios_dump)
 
-    from cimkit.simulation import PLANNERS
+    from cimkit.planners import PLANNERS
 
     sim = sub.add_parser("simulate", help="run one scenario; writes trajectories, events and a picture")
     sim.add_argument(
         "--scenario", required=True, help="scenario id (see 'cimkit scenarios list') or scenario file"
     )
-    sim.add_argument("--traffic", choices=["hdv", "full", "mixed"], default="full")
+    sim.add_argument("--traffic", choices=traffic_modes, default=Traffic.FULL.value)
     sim.add_argument("--planner", choices=sorted(PLANNERS), default="none", help="none: non-cooperative CAVs")
-    sim.add_argument("--map", default=DEFAULT_MAP, help=map_help)
+    sim.add_argument(
+        "--map", help=f"built-in map name or map file (default: the scenario file's map, else {DEFAULT_MAP})"
+    )
     sim.add_argument("--t-max", type=float, default=120.0, help="timeout [s] of simulated time")
     sim.add_argument(
         "--measured-latency", action="store_true", help="add the planner's compute time to its latency"
@@ -279,9 +284,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("evaluate", help="run traffic modes x planners x scenarios; resumable")
     ev.add_argument("-o", "--output", type=Path, default=Path("results/evaluation"), help="results folder")
-    ev.add_argument(
-        "--traffic", nargs="+", default=["hdv", "full", "mixed"], choices=["hdv", "full", "mixed"]
-    )
+    ev.add_argument("--traffic", nargs="+", default=traffic_modes, choices=traffic_modes)
     ev.add_argument(
         "--planner", nargs="+", default=["none"], help="planners for automated traffic (none: NC)"
     )

@@ -1,5 +1,14 @@
-"""The exceptions cimkit raises on purpose: one base class, one subclass per kind of problem."""
+"""The exceptions cimkit raises on purpose: one base class, one subclass per kind of problem (the
+core's `Error` variants; `cimkit.driver_model.ind.IndFormatError` for inD recordings)."""
 
-from cimkit._core import CimkitError, MapError, ModelError, QueryError
+from cimkit._core import (
+    CimkitError,
+    ConfigError,
+    MapError,
+    ModelError,
+    PlanError,
+    QueryError,
+    ScenarioError,
+)
 
-__all__ = ["CimkitError", "MapError", "ModelError", "QueryError"]
+__all__ = ["CimkitError", "ConfigError", "MapError", "ModelError", "PlanError", "QueryError", "ScenarioError"]

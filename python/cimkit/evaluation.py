@@ -29,10 +29,11 @@ from cimkit import __version__
 from cimkit.errors import CimkitError
 from cimkit.map import DEFAULT_MAP, Map
 from cimkit.metrics import criticality, crossing_order, efficiency
-from cimkit.scenarios import SCENARIO_SET_VERSION, by_id, paper_set
-from cimkit.simulation import PLANNERS, SimConfig, simulate
+from cimkit.planners import PLANNERS, make_planner
+from cimkit.scenarios import SCENARIO_SET_VERSION, Traffic, by_id, paper_set
+from cimkit.simulation import SimConfig, simulate
 
-TRAFFIC_MODES = ("hdv", "full", "mixed")
+TRAFFIC_MODES = tuple(t.value for t in Traffic)
 JOURNAL = "journal.jsonl"
 RESULTS = "results.parquet"
 CONFIG = "config.json"
@@ -107,8 +108,7 @@ class _Worker:
             m = self.map
             # The paper's set is generated once per worker; other ids (pilot-site[-N]) by name.
             scenario = self.scenarios.get(scenario_id) or by_id(scenario_id)
-            factory = PLANNERS[planner_name]
-            planner = factory(m) if factory else None
+            planner = make_planner(planner_name, m)
             started = time.perf_counter()
             r = simulate(scenario, traffic, m, planner, SimConfig(t_max=self.config.t_max))
             effs = efficiency(r, m)

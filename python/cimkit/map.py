@@ -10,13 +10,16 @@ import json
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
 
 from cimkit import _core
 from cimkit.errors import MapError
+
+if TYPE_CHECKING:
+    from cimkit._core import Centerline, LaneProjection, RouteProjection, RouteSamples
 
 DEFAULT_MAP = "ulm-lehr"
 
@@ -56,12 +59,77 @@ class JunctionParams:
         return json.dumps({**asdict(self), "arms": [asdict(a) for a in self.arms]})
 
 
+@dataclass(frozen=True)
+class Zone:
+    """Where a conflict zone lies on one route: arc lengths [m] of its start and end."""
+
+    route: str
+    s: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Conflict:
+    """Two routes that cross or merge, their zones, and who yields by which rule."""
+
+    routes: tuple[str, str]
+    kind: Literal["crossing", "merging"]
+    zones: tuple[Zone, Zone]
+    priority: str
+    """The route with the right of way."""
+    yielding: str
+    rule: str
+    """Why (e.g. `minor_yields_to_major`, `left_turn_yields_to_oncoming`)."""
+
+    def zone_on(self, route: str) -> tuple[float, float]:
+        """The zone's [start, end] on `route` [m]."""
+        for z in self.zones:
+            if z.route == route:
+                return z.s
+        raise _core.QueryError(f"conflict {self.routes} does not involve route '{route}'")
+
+    @classmethod
+    def from_info(cls, c: dict[str, Any]) -> Conflict:
+        za, zb = (Zone(z["route"], (float(z["s"][0]), float(z["s"][1]))) for z in c["zones"])
+        return cls(
+            (c["routes"][0], c["routes"][1]), c["kind"], (za, zb), c["priority"], c["yielding"], c["rule"]
+        )
+
+
+@dataclass(frozen=True)
+class Route:
+    """A route through the junction: its lanes and arc-length coordinates [m] (s = 0 at the
+    intersection entry), where the junction ends, its stop line and its speed limits."""
+
+    id: str
+    from_arm: str
+    to_arm: str
+    turn: str
+    lanes: tuple[str, ...]
+    s_min: float
+    s_max: float
+    entry_s: float
+    exit_s: float
+    stop_line_s: float
+    speed_limits: tuple[tuple[float, float, float], ...]
+    """(from s, to s, limit [m/s]) pieces along the route."""
+
+    @classmethod
+    def from_info(cls, r: dict[str, Any]) -> Route:
+        limits = tuple((float(a), float(b), float(v)) for a, b, v in r["speed_limits"])
+        scalars = {k: float(r[k]) for k in ("s_min", "s_max", "entry_s", "exit_s", "stop_line_s")}
+        return cls(
+            r["id"], r["from_arm"], r["to_arm"], r["turn"], tuple(r["lanes"]), speed_limits=limits, **scalars
+        )
+
+
 class Map:
     """A junction map. Build with `Map.builtin`, `Map.load`, `Map.from_json` or `Map.junction`."""
 
     def __init__(self, inner: _core.Map) -> None:
         self._inner = inner
         self._info: dict[str, Any] = json.loads(inner.info_json())
+        self.routes: tuple[Route, ...] = tuple(Route.from_info(r) for r in self._info["routes"])
+        self.conflicts: tuple[Conflict, ...] = tuple(Conflict.from_info(c) for c in self._info["conflicts"])
 
     # -- construction ---------------------------------------------------------------------
     @classmethod
@@ -119,33 +187,31 @@ class Map:
 
     @property
     def route_ids(self) -> list[str]:
-        return [r["id"] for r in self._info["routes"]]
+        return [r.id for r in self.routes]
 
     @property
     def lane_ids(self) -> list[str]:
         return [lane["id"] for lane in self._info["lanes"]]
 
-    def route(self, route_id: str) -> dict[str, Any]:
-        for r in self._info["routes"]:
-            if r["id"] == route_id:
-                return dict(r)
-        raise _core.QueryError(f"unknown route '{route_id}'")
-
-    @property
-    def conflicts(self) -> list[dict[str, Any]]:
-        return list(self._info["conflicts"])
+    def route(self, route_id: str) -> Route:
+        for r in self.routes:
+            if r.id == route_id:
+                return r
+        raise _core.QueryError(
+            f"unknown route '{route_id}' (map {self.name} has {', '.join(self.route_ids)})"
+        )
 
     # -- queries --------------------------------------------------------------------------
-    def sample_route(self, route_id: str, step: float = 0.5) -> dict[str, FloatArray]:
+    def sample_route(self, route_id: str, step: float = 0.5) -> RouteSamples:
         """Route attributes every `step` metres: s, x, y, heading, curvature, speed_limit, widths."""
         return self._inner.sample_route(route_id, step)
 
-    def route_points(self, route_id: str, s: npt.ArrayLike) -> dict[str, FloatArray]:
+    def route_points(self, route_id: str, s: npt.ArrayLike) -> RouteSamples:
         return self._inner.route_points(route_id, np.ascontiguousarray(s, dtype=np.float64).ravel())
 
     def project(
         self, x: npt.ArrayLike, y: npt.ArrayLike, heading: npt.ArrayLike | None = None
-    ) -> dict[str, Any]:
+    ) -> LaneProjection:
         """Nearest lane, arc length, signed lateral offset (> 0 left) of world poses."""
         xa = np.ascontiguousarray(x, dtype=np.float64).ravel()
         ya = np.ascontiguousarray(y, dtype=np.float64).ravel()
@@ -156,12 +222,12 @@ class Map:
         )
         return self._inner.project(xa, ya, ha)
 
-    def project_on_route(self, route_id: str, x: npt.ArrayLike, y: npt.ArrayLike) -> dict[str, FloatArray]:
+    def project_on_route(self, route_id: str, x: npt.ArrayLike, y: npt.ArrayLike) -> RouteProjection:
         xa = np.ascontiguousarray(x, dtype=np.float64).ravel()
         ya = np.ascontiguousarray(y, dtype=np.float64).ravel()
         return self._inner.project_on_route(route_id, xa, ya)
 
-    def lane_centerline(self, lane_id: str) -> dict[str, FloatArray]:
+    def lane_centerline(self, lane_id: str) -> Centerline:
         return self._inner.lane_centerline(lane_id)
 
     def __repr__(self) -> str:

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
@@ -24,6 +24,9 @@ import numpy.typing as npt
 from cimkit import _core
 from cimkit.map import Map
 from cimkit.simulation import SimResult
+
+if TYPE_CHECKING:
+    from cimkit._core import Criticality
 
 STOP_SPEED: float = _core.STOP_SPEED
 """A vehicle slower than this counts as stopped [m/s] (0.5)."""
@@ -114,24 +117,23 @@ class VehicleEfficiency:
 def efficiency(result: SimResult, map_: Map) -> list[VehicleEfficiency]:
     """Per-vehicle efficiency over the evaluation segment (vehicles that never covered it whole
     are left out: they cannot be compared)."""
-    info = {r["id"]: r for r in map_.info()["routes"]}
     ranks = {a["id"]: a["rank"] for a in map_.info()["arms"]}
     out = []
     for v in result.vehicles:
         d = result.of(v)
         route = result.routes[int(d["route"][0])]
-        r = info[route]
-        start, end = r["entry_s"] - SEGMENT_BEFORE, r["exit_s"] + SEGMENT_AFTER
+        r = map_.route(route)
+        start, end = r.entry_s - SEGMENT_BEFORE, r.exit_s + SEGMENT_AFTER
         s, t = d["s"], d["t"]
         if s[0] > start or s[-1] < end:
             continue
-        t0, t1, te = (float(np.interp(x, s, t)) for x in (start, end, r["entry_s"]))
+        t0, t1, te = (float(np.interp(x, s, t)) for x in (start, end, r.entry_s))
         inside = (s >= start) & (s <= end)
         out.append(
             VehicleEfficiency(
                 vehicle=v,
                 route=route,
-                road=ranks[r["from_arm"]],
+                road=ranks[r.from_arm],
                 kind="cav" if d["is_cav"][0] else "hdv",
                 duration=t1 - t0,
                 stopped=bool((d["speed"][inside] < STOP_SPEED).any()),
@@ -147,10 +149,9 @@ def crossing_order(effs: Sequence[VehicleEfficiency]) -> tuple[int, ...]:
     return tuple(e.vehicle for e in sorted(effs, key=lambda e: (e.t_entry, e.vehicle)))
 
 
-def criticality(result: SimResult, map_: Map) -> dict[str, Any]:
+def criticality(result: SimResult, map_: Map) -> Criticality:
     """Most critical TTC [s], DRAC [m/s^2] and PET [s] of a run, and every PET measured."""
-    out: dict[str, Any] = _core.criticality(map_._inner, result.record)
-    return out
+    return _core.criticality(map_._inner, result.record)
 
 
 def median_and_share(values: Sequence[float], threshold: float, critical_below: bool) -> tuple[float, float]:

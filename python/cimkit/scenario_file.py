@@ -6,6 +6,9 @@
               {"id": 1, "route": "N_to_E", "slot": 1, "speed": 8.0, "kind": "hdv"}]}
 ```
 
+`map` is a built-in map name or a map file, relative to the scenario file (default: the built-in
+Ulm-Lehr junction); a map given at load time (`--map`) takes its place.
+
 A vehicle gives either its start `s` [m before (negative) the intersection entry] or a `slot`
 (0 is 65 m before the entry, then every 15 m). `kind` is `cav` or `hdv` (default `cav`; a traffic
 mode given at run time overrides it). `t_spawn` [s] (default 0) lets a vehicle enter later; it
@@ -19,8 +22,10 @@ import math
 from pathlib import Path
 from typing import Any
 
-from cimkit.map import Map
-from cimkit.scenarios import Scenario, ScenarioError, SlotLayout, VehicleKind, VehicleSpawn
+from cimkit._core import MAX_SPAWN_SPEED, SPAWN_MARGIN
+from cimkit.errors import ScenarioError
+from cimkit.map import DEFAULT_MAP, Map
+from cimkit.scenarios import Scenario, SlotLayout, VehicleKind, VehicleSpawn
 
 FORMAT = "cimkit-scenario"
 VERSION = 1
@@ -58,14 +63,21 @@ def _vehicle(raw: Any, k: int, map_: Map, layout: SlotLayout) -> VehicleSpawn:
         raise ScenarioError(f"{where}: s, speed and t_spawn must be finite numbers")
     if t_spawn < 0:
         raise ScenarioError(f"{where}: t_spawn must be >= 0 s, got {t_spawn}")
-    if speed < 0:
-        raise ScenarioError(f"{where}: negative speed {speed} m/s")
-    r = map_.route(route)
-    if not r["s_min"] + 3.0 <= s <= r["exit_s"]:
-        what = f"slot {slot}" if slot >= 0 else f"s = {s} m"
+    if not 0 <= speed <= MAX_SPAWN_SPEED:
         raise ScenarioError(
-            f"{where}: {what} does not fit on route {route} (starts {-r['s_min']:.0f} m before the entry): "
-            "too many vehicles for the slots of its approach"
+            f"{where}: speed {speed} m/s is outside the plausible range [0, {MAX_SPAWN_SPEED:g}] m/s"
+        )
+    r = map_.route(route)
+    first, last = r.s_min + SPAWN_MARGIN, r.exit_s
+    if slot >= 0 and s < first:
+        raise ScenarioError(
+            f"{where}: slot {slot} (s = {s} m) lies before the start of route {route}, which begins "
+            f"{-r.s_min:.0f} m before the entry: too many vehicles for the slots of its approach"
+        )
+    if not first <= s <= last:
+        side = "before the start" if s < first else "past the exit"
+        raise ScenarioError(
+            f"{where}: s = {s} m lies {side} of route {route} (s must be in [{first:.1f}, {last:.1f}] m)"
         )
     kind = raw.get("kind", "cav")
     if kind not in ("cav", "hdv"):
@@ -78,7 +90,7 @@ def check_spawns(vehicles: tuple[VehicleSpawn, ...], map_: Map, min_distance: fl
     ids = [v.id for v in vehicles]
     if len(set(ids)) != len(ids):
         raise ScenarioError("vehicle ids must be unique")
-    first_lane = {r: map_.route(r)["lanes"][0] for r in map_.route_ids}
+    first_lane = {r.id: r.lanes[0] for r in map_.routes}
     for i, a in enumerate(vehicles):
         for b in vehicles[i + 1 :]:
             same_lane = (
@@ -91,7 +103,7 @@ def check_spawns(vehicles: tuple[VehicleSpawn, ...], map_: Map, min_distance: fl
                 )
 
 
-def parse(text: str, map_: Map | None = None, name: str = "scenario") -> Scenario:
+def _document(text: str, name: str) -> dict[str, Any]:
     try:
         raw = json.loads(text)
     except json.JSONDecodeError as e:
@@ -102,7 +114,25 @@ def parse(text: str, map_: Map | None = None, name: str = "scenario") -> Scenari
         raise ScenarioError(
             f"{name}: version {raw.get('version')} is not supported (this cimkit reads {VERSION})"
         )
-    map_ = map_ or Map.builtin(raw.get("map", "ulm-lehr"))
+    return raw
+
+
+def named_map(raw: dict[str, Any], base: Path | None, name: str = "scenario") -> Map:
+    """The map a scenario document names: a built-in name, else a file relative to `base`."""
+    spec = raw.get("map", DEFAULT_MAP)
+    if not isinstance(spec, str):
+        raise ScenarioError(f"{name}: 'map' must be a built-in map name or a map file path")
+    if spec in Map.builtin_names():
+        return Map.builtin(spec)
+    path = Path(spec) if base is None or Path(spec).is_absolute() else base / spec
+    return Map.load(path)
+
+
+def parse(text: str, map_: Map | None = None, name: str = "scenario", base: Path | None = None) -> Scenario:
+    """A scenario from a document's text, on `map_` or else on the map the document names (a
+    file name relative to `base`)."""
+    raw = _document(text, name)
+    map_ = map_ or named_map(raw, base, name)
     vehicles = raw.get("vehicles")
     if not isinstance(vehicles, list) or not vehicles:
         raise ScenarioError(f"{name}: 'vehicles' must be a non-empty list")
@@ -117,13 +147,24 @@ def parse(text: str, map_: Map | None = None, name: str = "scenario") -> Scenari
     return Scenario(str(raw.get("id", Path(name).stem)), spawns, seed=seed)
 
 
-def load(path: str | Path, map_: Map | None = None) -> Scenario:
-    p = Path(path)
+def _read(p: Path) -> str:
     try:
-        text = p.read_text(encoding="utf-8")
+        return p.read_text(encoding="utf-8")
     except OSError as e:
         raise ScenarioError(f"{p}: cannot read scenario file: {e.strerror}") from None
-    return parse(text, map_, str(p))
+
+
+def load(path: str | Path, map_: Map | None = None) -> Scenario:
+    """A scenario file, on `map_` or else on the map it names."""
+    return open_with_map(path, map_)[0]
+
+
+def open_with_map(path: str | Path, map_: Map | None = None) -> tuple[Scenario, Map]:
+    """A scenario file and the map it runs on: `map_` if given, else the one the file names."""
+    p = Path(path)
+    text = _read(p)
+    map_ = map_ or named_map(_document(text, str(p)), p.parent, str(p))
+    return parse(text, map_, str(p)), map_
 
 
 def dump(scenario: Scenario, map_name: str = "ulm-lehr") -> str:

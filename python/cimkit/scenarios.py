@@ -25,14 +25,10 @@ from dataclasses import asdict, dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
-from cimkit.errors import CimkitError
+from cimkit.errors import ScenarioError
 from cimkit.map import Map
 
 SCENARIO_SET_VERSION = "paper-v1"
-
-
-class ScenarioError(CimkitError):
-    """A scenario or scenario set parameter is invalid."""
 
 
 class VehicleKind(StrEnum):
@@ -120,13 +116,13 @@ class Scenario:
 def _approaches(map_: Map) -> dict[str, list[str]]:
     """Routes per approach arm, in map order."""
     out: dict[str, list[str]] = {}
-    for r in map_.info()["routes"]:
-        out.setdefault(r["from_arm"], []).append(r["id"])
+    for r in map_.routes:
+        out.setdefault(r.from_arm, []).append(r.id)
     return out
 
 
 def _conflicting_pairs(map_: Map) -> set[frozenset[str]]:
-    return {frozenset(c["routes"]) for c in map_.conflicts}
+    return {frozenset(c.routes) for c in map_.conflicts}
 
 
 def has_conflict(routes: Iterable[str], conflicts: set[frozenset[str]]) -> bool:

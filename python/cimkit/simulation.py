@@ -4,30 +4,34 @@ A run is deterministic: the same scenario, traffic mode, map, planner and config
 identical records (unless `measured_latency` adds the planner's wall-clock time, as the paper's
 real-time simulation does). Route arc length s is 0 at the intersection entry; seconds, m/s.
 
-Planners plug in through `Planner`: every `period` seconds the loop hands the planner the
-environment model an edge server would hold (`EnvironmentModel`: HDV routes unknown), and the
-maneuvers it returns reach their CAVs after `latency` plus the communication latency.
+Planners plug in through `cimkit.planners.base.Planner`: every `period` seconds the loop hands
+the planner the environment model an edge server would hold (`cimkit.edge.EnvironmentModel`:
+HDV routes unknown), and the maneuvers it returns reach their CAVs after `latency` plus the
+communication latency. Planners by name are in `cimkit.planners`.
 """
 
 from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
-import numpy.typing as npt
 
 from cimkit import __version__, _core
+from cimkit.edge import EnvironmentModel
 from cimkit.errors import CimkitError
 from cimkit.map import Map
 from cimkit.scenarios import SCENARIO_SET_VERSION, Scenario, Traffic, VehicleKind
 
-DT = 0.05
-"""The simulation step [s]."""
+if TYPE_CHECKING:  # the interface only: the simulator never loads a planner itself
+    from cimkit._core import Record, SpawnArrays
+    from cimkit.planners.base import Planner
+
+DT = _core.SIM_STEP
+"""The simulation step [s] (the core's)."""
 
 
 @dataclass(frozen=True)
@@ -45,98 +49,6 @@ class SimConfig:
             raise CimkitError(f"invalid simulation config: {self}")
 
 
-@dataclass(frozen=True)
-class Waypoint:
-    """mu = (p, t_min, t_max, preceding, following): cross route arc length `s` in [t_min, t_max]."""
-
-    s: float
-    t_min: float
-    t_max: float
-    preceding: int | None = None
-    following: int | None = None
-
-
-@dataclass(frozen=True)
-class Maneuver:
-    """At most two waypoints; none withdraws the CAV's maneuver of this id."""
-
-    vehicle: int
-    maneuver_id: int
-    update_id: int
-    waypoints: tuple[Waypoint, ...]
-
-    @classmethod
-    def from_core(
-        cls, m: tuple[int, int, int, list[tuple[float, float, float, int | None, int | None]]]
-    ) -> Maneuver:
-        """From the core's tuple: (vehicle, maneuver_id, update_id, waypoints as
-        (s, t_min, t_max, preceding, following))."""
-        vehicle, maneuver_id, update_id, wps = m
-        return cls(vehicle, maneuver_id, update_id, tuple(Waypoint(*w) for w in wps))
-
-
-@dataclass(frozen=True)
-class EnvironmentModel:
-    """What the edge server sees at time `t`, one array per field. `route` is the route index for
-    CAVs (they share their route) and -1 for HDVs (unknown)."""
-
-    t: float
-    id: npt.NDArray[np.uint32]
-    x: npt.NDArray[np.float64]
-    y: npt.NDArray[np.float64]
-    heading: npt.NDArray[np.float64]
-    speed: npt.NDArray[np.float64]
-    accel: npt.NDArray[np.float64]
-    length: npt.NDArray[np.float64]
-    width: npt.NDArray[np.float64]
-    is_cav: npt.NDArray[np.bool_]
-    route: npt.NDArray[np.int64]
-    s: npt.NDArray[np.float64]
-
-    def arrays(self) -> dict[str, npt.NDArray[Any]]:
-        """The fields the core's planners take (route as int64, -1 for HDVs)."""
-        fields = ("id", "x", "y", "heading", "speed", "length", "is_cav")
-        return {k: getattr(self, k) for k in fields} | {"route": np.ascontiguousarray(self.route, np.int64)}
-
-    @classmethod
-    def from_snapshot(cls, snap: dict[str, Any]) -> EnvironmentModel:
-        route = np.where(snap["is_cav"], snap["route"].astype(np.int64), -1)
-        fields = {
-            k: snap[k]
-            for k in ("id", "x", "y", "heading", "speed", "accel", "length", "width", "is_cav", "s")
-        }
-        return cls(t=float(snap["t"]), route=route, **fields)
-
-
-class Planner(Protocol):
-    """A cooperative planner in the loop."""
-
-    name: str
-    period: float
-    """[s] between planning runs."""
-    latency: float
-    """Fixed planning latency [s] added before maneuvers are sent."""
-
-    def plan(self, em: EnvironmentModel) -> list[Maneuver]: ...
-
-
-def _opt(map_: Map) -> Planner:
-    from cimkit.planners.opt import OptPlanner
-
-    return OptPlanner(map_)
-
-
-def _rl(map_: Map) -> Planner:
-    from cimkit.planners.rl import RlPlanner
-
-    return RlPlanner(map_)
-
-
-PLANNERS: dict[str, Callable[[Map], Planner] | None] = {"none": None, "opt": _opt, "rl": _rl}
-"""Planner factories by name; `none` means non-cooperative (NC) CAVs, `opt` the
-optimization-based planner (`cimkit.planners.opt`), `rl` the RL-based one (`cimkit.planners.rl`)."""
-
-
 @dataclass
 class SimResult:
     """One run: the record (one row per vehicle and step) and its events."""
@@ -147,7 +59,7 @@ class SimResult:
     outcome: str
     """`completed` (every vehicle left) or `timeout`."""
     t_end: float
-    record: dict[str, npt.NDArray[Any]]
+    record: Record
     events: list[tuple[float, int, str, int | None, str]]
     routes: list[str] = field(default_factory=list)
     config: dict[str, Any] = field(default_factory=dict)
@@ -160,10 +72,10 @@ class SimResult:
     def vehicles(self) -> list[int]:
         return sorted({int(v) for v in self.record["id"]})
 
-    def of(self, vehicle: int) -> dict[str, npt.NDArray[Any]]:
+    def of(self, vehicle: int) -> Record:
         """The record rows of one vehicle."""
         m = self.record["id"] == vehicle
-        return {k: v[m] for k, v in self.record.items()}
+        return cast("Record", {k: np.asarray(v)[m] for k, v in self.record.items()})
 
     def route_of(self, vehicle: int) -> str:
         return self.routes[int(self.of(vehicle)["route"][0])]
@@ -185,6 +97,8 @@ class SimResult:
                 "route": np.asarray(self.routes, dtype=object)[r["route"]],
                 "s": r["s"],
                 "kind": np.where(r["is_cav"], "cav", "hdv"),
+                "length": r["length"],
+                "width": r["width"],
             }
         )
 
@@ -223,7 +137,7 @@ class SimResult:
         except (OSError, ValueError, KeyError) as e:
             raise CimkitError(f"{d}: not a readable simulation result: {e}") from None
         index = {r: i for i, r in enumerate(meta["routes"])}
-        record = {
+        record: Record = {
             "t": np.array(t["t"]),
             "id": np.array(t["vehicle"], dtype=np.uint32),
             "x": np.array(t["x"]),
@@ -234,6 +148,8 @@ class SimResult:
             "route": np.array([index[r] for r in t["route"]], dtype=np.uint32),
             "s": np.array(t["s"]),
             "is_cav": np.array([k == "cav" for k in t["kind"]]),
+            "length": np.array(t["length"]),
+            "width": np.array(t["width"]),
         }
         ev = [(e["t"], e["vehicle"], e["kind"], e["other"], e["detail"]) for e in events]
         return cls(
@@ -249,7 +165,7 @@ class SimResult:
         )
 
 
-def spawn_arrays(scenario: Scenario, map_: Map) -> dict[str, npt.NDArray[Any]]:
+def spawn_arrays(scenario: Scenario, map_: Map) -> SpawnArrays:
     index = {r: i for i, r in enumerate(map_.route_ids)}
     vs = scenario.vehicles
     return {
@@ -260,15 +176,6 @@ def spawn_arrays(scenario: Scenario, map_: Map) -> dict[str, npt.NDArray[Any]]:
         "is_cav": np.array([v.kind is VehicleKind.CAV for v in vs], dtype=bool),
         "t_spawn": np.array([v.t_spawn for v in vs], dtype=np.float64),
     }
-
-
-def _to_core(m: Maneuver) -> tuple[int, int, int, list[tuple[float, float, float, int | None, int | None]]]:
-    return (
-        m.vehicle,
-        m.maneuver_id,
-        m.update_id,
-        [(w.s, w.t_min, w.t_max, w.preceding, w.following) for w in m.waypoints],
-    )
 
 
 def simulate(
@@ -296,7 +203,7 @@ def simulate(
             maneuvers = planner.plan(em)
             compute = time.perf_counter() - started
             latency = planner.latency + (compute if config.measured_latency else 0.0)
-            world.submit_maneuvers([_to_core(m) for m in maneuvers], extra_latency=latency)
+            world.submit_maneuvers([m.to_core() for m in maneuvers], extra_latency=latency)
             t_next += planner.period
         out = world.result()
         name = planner.name

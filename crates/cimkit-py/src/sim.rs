@@ -205,5 +205,8 @@ impl PyWorld {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_class::<PyWorld>()?;
+    m.add("SIM_STEP", cimkit_core::sim::DT)?;
+    m.add("MAX_SPAWN_SPEED", cimkit_core::sim::state::MAX_SPAWN_SPEED)?;
+    m.add("SPAWN_MARGIN", cimkit_core::sim::state::SPAWN_MARGIN)?;
     Ok(())
 }

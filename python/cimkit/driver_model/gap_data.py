@@ -2,7 +2,7 @@
 one. The same extraction serves simulator runs (the shipped model) and drone data mapped onto a
 junction (inD, see `ind`).
 
-A sample is taken every `every` seconds while the yielding vehicle i is within `DECISION_RANGE`
+A sample is taken every `every` seconds while the yielding vehicle i is within `_core.COMMIT_RANGE`
 of its conflict zone and neither vehicle has entered its zone; its label is whether i entered its
 zone first. Features are the core's gap observation (`GAP_INPUTS`), clipped as the core clips.
 """
@@ -17,9 +17,6 @@ import numpy.typing as npt
 from cimkit import _core
 from cimkit.map import Map
 from cimkit.simulation import SimResult
-
-DECISION_RANGE = 40.0
-"""[m] before its zone in which the yielding vehicle's situation counts as a gap decision."""
 
 
 @dataclass(frozen=True)
@@ -78,14 +75,14 @@ def _entry_time(tr: Trajectory, s: float) -> float:
 
 def gap_samples(trajs: list[Trajectory], map_: Map, every: float = 0.5) -> GapSamples:
     pad = _core.ZONE_PAD
-    stop_line = {r: map_.route(r)["stop_line_s"] for r in map_.route_ids}
+    stop_line = {r.id: r.stop_line_s for r in map_.routes}
     xs: list[npt.NDArray[np.float64]] = []
     ys: list[npt.NDArray[np.bool_]] = []
     pairs: list[npt.NDArray[np.int64]] = []
     n_pairs = 0
     for c in map_.conflicts:
-        zones = {z["route"]: z["s"] for z in c["zones"]}
-        yielding, priority = c["yielding"], c["priority"]
+        zones = {z.route: z.s for z in c.zones}
+        yielding, priority = c.yielding, c.priority
         for ti in (t for t in trajs if t.route == yielding):
             zi = (zones[yielding][0] - pad, zones[yielding][1] + pad)
             for tj in (t for t in trajs if t.route == priority):
@@ -100,7 +97,7 @@ def gap_samples(trajs: list[Trajectory], map_: Map, every: float = 0.5) -> GapSa
                 ts = np.arange(t0, t1, every)
                 si, vi = np.interp(ts, ti.t, ti.s), np.interp(ts, ti.t, ti.speed)
                 sj, vj = np.interp(ts, tj.t, tj.s), np.interp(ts, tj.t, tj.speed)
-                keep = (si >= zi[0] - DECISION_RANGE) & (si < zi[0]) & (sj < zj[0])
+                keep = (si >= zi[0] - _core.COMMIT_RANGE) & (si < zi[0]) & (sj < zj[0])
                 if not keep.any():
                     continue
                 x = np.stack([_clip(zi[1] - si), vi, vj, _clip(stop_line[priority] - sj)], axis=1)[keep]

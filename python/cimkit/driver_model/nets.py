@@ -10,11 +10,11 @@ import json
 from pathlib import Path
 from typing import Any
 
+from cimkit._core import ACCEL_RANGE
 from cimkit.driver_model import ACC_INPUTS, GAP_INPUTS
 from cimkit.errors import CimkitError
 
 HIDDEN = 16
-ACCEL_RANGE = (-6.0, 3.0)
 """[m/s^2] the acceleration MLP_acc's output is clipped to (the training environment's range)."""
 
 # Input normalisation ((x - offset) / scale): typical magnitudes of each input.

@@ -16,12 +16,15 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
 
 from cimkit import _core
+
+if TYPE_CHECKING:
+    from cimkit._core import SceneArrays
 from cimkit.driver_model import ACC_INPUTS, GAP_INPUTS
 from cimkit.driver_model.gap_data import GapSamples, gap_samples, trajectories
 from cimkit.driver_model.nets import ACC_SCALE, HEADING_SCALE, _torch, make_mlp, model_json
@@ -304,7 +307,7 @@ def trajectory_error(
                 continue
             s0 = np.array([np.interp(t0, tr.t, tr.s) for tr in here])
             v0 = np.array([np.interp(t0, tr.t, tr.speed) for tr in here])
-            scene = {
+            scene: SceneArrays = {
                 "id": np.array([tr.id for tr in here], dtype=np.uint32),
                 "route": np.array([index[tr.route] for tr in here], dtype=np.uint32),
                 "s": s0,

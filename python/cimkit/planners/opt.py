@@ -9,7 +9,7 @@ from typing import Any
 
 from cimkit import _core
 from cimkit.map import Map
-from cimkit.simulation import EnvironmentModel, Maneuver
+from cimkit.planners.base import EnvironmentModel, Maneuver
 
 PERIOD = 0.2
 """[s] the paper's 5 Hz."""

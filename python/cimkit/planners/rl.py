@@ -17,7 +17,7 @@ import numpy as np
 from cimkit import _core
 from cimkit.errors import CimkitError
 from cimkit.map import Map
-from cimkit.simulation import EnvironmentModel, Maneuver
+from cimkit.planners.base import EnvironmentModel, Maneuver
 
 PERIOD = 2.0
 """[s] between planning runs (the paper's)."""

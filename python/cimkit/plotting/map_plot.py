@@ -27,39 +27,37 @@ def _corridor(map_: Map, route: str, s0: float, s1: float, step: float = 0.25) -
 def _draw(ax: Any, map_: Map, zoom: bool) -> None:
     info = map_.info()
     for lane in info["lanes"]:
-        c = map_.lane_centerline(lane["id"])
-        ax.plot(c["x"], c["y"], color="0.55", lw=0.6, ls=(0, (4, 3)), zorder=1)
-    for r in info["routes"]:
-        poly = _corridor(map_, r["id"], r["s_min"], r["s_max"], step=1.0)
+        line = map_.lane_centerline(lane["id"])
+        ax.plot(line["x"], line["y"], color="0.55", lw=0.6, ls=(0, (4, 3)), zorder=1)
+    for r in map_.routes:
+        poly = _corridor(map_, r.id, r.s_min, r.s_max, step=1.0)
         ax.fill(poly[:, 0], poly[:, 1], color="0.88", lw=0, zorder=0)
-    for k, r in enumerate(info["routes"]):
+    for k, r in enumerate(map_.routes):
         color = ROUTE_COLORS[k % len(ROUTE_COLORS)]
-        p = map_.sample_route(r["id"], 0.5)
-        ax.plot(p["x"], p["y"], color=color, lw=1.4, alpha=0.9, zorder=3, label=f"{r['id']} ({r['turn']})")
-        ends = map_.route_points(r["id"], np.array([r["entry_s"], r["exit_s"]]))
+        p = map_.sample_route(r.id, 0.5)
+        ax.plot(p["x"], p["y"], color=color, lw=1.4, alpha=0.9, zorder=3, label=f"{r.id} ({r.turn})")
+        ends = map_.route_points(r.id, np.array([r.entry_s, r.exit_s]))
         ax.plot(ends["x"][0], ends["y"][0], "o", color=color, ms=5, zorder=5)
         ax.plot(ends["x"][1], ends["y"][1], "s", color=color, ms=4, zorder=5)
     # Stop lines: across the lane at each approach's stop line.
-    for r in info["routes"]:
-        q = map_.route_points(r["id"], np.array([r["stop_line_s"]]))
+    for r in map_.routes:
+        q = map_.route_points(r.id, np.array([r.stop_line_s]))
         h, x, y = q["heading"][0], q["x"][0], q["y"][0]
         nx, ny = -np.sin(h), np.cos(h)
         wl, wr = q["width_left"][0], q["width_right"][0]
         ax.plot([x + nx * wl, x - nx * wr], [y + ny * wl, y - ny * wr], color="k", lw=2.2, zorder=6)
-    for n, c in enumerate(info["conflicts"], start=1):
-        hatch_color = "tab:red" if c["kind"] == "crossing" else "tab:orange"
-        for z in c["zones"]:
-            poly = _corridor(map_, z["route"], z["s"][0], z["s"][1])
+    for n, c in enumerate(map_.conflicts, start=1):
+        hatch_color = "tab:red" if c.kind == "crossing" else "tab:orange"
+        for z in c.zones:
+            poly = _corridor(map_, z.route, z.s[0], z.s[1])
             ax.fill(poly[:, 0], poly[:, 1], color=hatch_color, alpha=0.18, lw=0, zorder=2)
         if zoom:
             # Where the two zones overlap most: the mean of both zone midpoints; labels fan out
             # around it on leader lines, so zones that share the junction centre stay readable.
-            mids = [
-                map_.route_points(z["route"], np.array([0.5 * (z["s"][0] + z["s"][1])])) for z in c["zones"]
-            ]
+            mids = [map_.route_points(z.route, np.array([0.5 * (z.s[0] + z.s[1])])) for z in c.zones]
             x = float(np.mean([m["x"][0] for m in mids]))
             y = float(np.mean([m["y"][0] for m in mids]))
-            angle = 2 * np.pi * n / max(len(info["conflicts"]), 1)
+            angle = 2 * np.pi * n / max(len(map_.conflicts), 1)
             ax.annotate(
                 str(n),
                 (x, y),
@@ -80,7 +78,7 @@ def _draw(ax: Any, map_: Map, zoom: bool) -> None:
 
 def conflict_legend(map_: Map) -> list[str]:
     return [
-        f"{n}: {c['routes'][0]} x {c['routes'][1]} ({c['kind']}), {c['yielding']} yields"
+        f"{n}: {c.routes[0]} x {c.routes[1]} ({c.kind}), {c.yielding} yields"
         for n, c in enumerate(map_.conflicts, start=1)
     ]
 
@@ -93,7 +91,7 @@ def plot_map(map_: Map, out: str | Path, zoom_radius: float = 45.0) -> Path:
     ax_all.set_title(f"{info['name']}: {len(info['routes'])} routes")
     _draw(ax_zoom, map_, zoom=True)
     entries = np.array(
-        [[map_.route_points(r["id"], np.array([0.0]))[k][0] for k in ("x", "y")] for r in info["routes"]]
+        [[map_.route_points(r.id, np.array([0.0]))[k][0] for k in ("x", "y")] for r in map_.routes]
     )
     cx, cy = entries.mean(axis=0)
     ax_zoom.set_xlim(cx - zoom_radius, cx + zoom_radius)
@@ -115,7 +113,7 @@ def plot_map(map_: Map, out: str | Path, zoom_radius: float = 45.0) -> Path:
     )
     for a in info["arms"]:
         label = f"{a['id']} ({a['rank']}, {a['speed_limit']:.2f} m/s)"
-        r = next(r for r in info["routes"] if r["from_arm"] == a["id"])
-        p = map_.route_points(r["id"], np.array([max(r["s_min"], -25.0)]))
+        r = next(r for r in map_.routes if r.from_arm == a["id"])
+        p = map_.route_points(r.id, np.array([max(r.s_min, -25.0)]))
         ax_zoom.annotate(label, (p["x"][0], p["y"][0]), fontsize=8, xytext=(6, 6), textcoords="offset points")
     return save_figure(fig, out, dpi=130)

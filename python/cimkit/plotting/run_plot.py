@@ -20,8 +20,8 @@ KIND_LABEL = {True: "CAV", False: "HDV"}
 
 
 def _background(ax: Any, map_: Map) -> None:
-    for r in map_.info()["routes"]:
-        p = map_.sample_route(r["id"], 1.0)
+    for r in map_.routes:
+        p = map_.sample_route(r.id, 1.0)
         ax.plot(p["x"], p["y"], color="0.85", lw=6, solid_capstyle="round", zorder=0)
     ax.set_aspect("equal")
     ax.set_xlabel("x east [m]")
@@ -63,7 +63,7 @@ def plot_run(result: SimResult, map_: Map, out: str | Path) -> Path:
         axr = fig.add_subplot(grid[k, 1], sharex=first)
         first = first or axr
         info = map_.route(route)
-        axr.axhspan(info["entry_s"], info["exit_s"], color="0.9", lw=0)
+        axr.axhspan(info.entry_s, info.exit_s, color="0.9", lw=0)
         for v in result.vehicles:
             if result.route_of(v) != route:
                 continue
@@ -71,7 +71,7 @@ def plot_run(result: SimResult, map_: Map, out: str | Path) -> Path:
             axr.plot(d["t"], d["s"], color=KIND_COLOR[bool(d["is_cav"][0])], lw=1.4)
             axr.annotate(str(v), (d["t"][0], d["s"][0]), fontsize=7)
         axr.set_ylabel(f"{route}\ns [m]", fontsize=8)
-        axr.set_ylim(-70 - 15 * 3, info["exit_s"] + 40)
+        axr.set_ylim(-70 - 15 * 3, info.exit_s + 40)
         axr.grid(alpha=0.3)
         if k == len(routes) - 1:
             axr.set_xlabel("t [s]  (shaded: inside the junction)")

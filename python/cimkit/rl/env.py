@@ -11,17 +11,18 @@ speed, smoothness, collision, stop, shield), per vehicle (0 for HDVs).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeAlias
 
 import numpy as np
 import numpy.typing as npt
 
 from cimkit import _core
+from cimkit._core import ACCEL_RANGE, MAX_VEHICLES
 from cimkit.errors import CimkitError
 from cimkit.map import Map
 from cimkit.rl import EDGE_FEATURES, NODE_FEATURES, REWARD_TERMS
 
-Graph = dict[str, Any]
+Graph: TypeAlias = "_core.WorldView"
 StepResult = tuple[
     list[Graph],
     dict[str, list[npt.NDArray[np.float64]]],
@@ -30,9 +31,6 @@ StepResult = tuple[
     dict[str, Any],
 ]
 """Observations, rewards by term, terminated, truncated, info."""
-ACCEL_RANGE = (-6.0, 3.0)
-MAX_VEHICLES = 64
-"""Vehicles a single-world Gymnasium action vector has room for."""
 
 
 def default_layouts() -> list[Map]:

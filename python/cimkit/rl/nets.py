@@ -5,13 +5,17 @@ critic that aggregates the vertex features, actions included, into one Q-value."
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from types import SimpleNamespace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cimkit.errors import CimkitError
 from cimkit.rl import EDGE_FEATURES, NODE_FEATURES
+
+if TYPE_CHECKING:
+    from cimkit._core import SceneGraph
 
 HIDDEN = 64
 EDGE_HIDDEN = 32
@@ -27,7 +31,7 @@ def _pyg() -> tuple[Any, Any]:
     return torch, torch_geometric
 
 
-def to_batch(graphs: list[dict[str, Any]], actions: list[np.ndarray] | None = None) -> Any:
+def to_batch(graphs: Sequence[SceneGraph], actions: list[np.ndarray] | None = None) -> Any:
     """Scene graphs (the environment's dicts) as one PyG batch; with `actions`, one per vertex."""
     torch, pyg = _pyg()
     data = []
@@ -45,7 +49,7 @@ def to_batch(graphs: list[dict[str, Any]], actions: list[np.ndarray] | None = No
     return pyg.data.Batch.from_data_list(data)
 
 
-def one_graph(g: dict[str, Any]) -> Any:
+def one_graph(g: SceneGraph) -> Any:
     """One scene graph for the actor alone, without PyG's batching (a third of a planning run's
     time otherwise): the tensors the actor reads."""
     torch, _ = _pyg()

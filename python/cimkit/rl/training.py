@@ -24,13 +24,16 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from cimkit.rl import REWARD_TERMS
 from cimkit.rl.env import TrafficVecEnv, total_reward
 from cimkit.rl.nets import _pyg, make_networks, to_batch
+
+if TYPE_CHECKING:
+    from cimkit._core import WorldView
 
 Progress = Callable[[str], None]
 
@@ -97,7 +100,7 @@ def scene_reward(rewards: dict[str, np.ndarray], is_cav: np.ndarray) -> float:
 
 
 def world_reward(
-    rewards: dict[str, list[np.ndarray]], w: int, o: dict[str, Any], o2: dict[str, Any]
+    rewards: dict[str, list[np.ndarray]], w: int, o: WorldView, o2: WorldView
 ) -> tuple[dict[str, np.ndarray], np.ndarray, float]:
     """World w's step from observation o to o2: its reward terms, which of them are owed to the
     CAVs that acted in o, and the transition's scalar reward."""
@@ -258,12 +261,12 @@ def train_rl(
 
 def demonstrate(
     env: TrafficVecEnv,
-    obs: list[dict[str, Any]],
+    obs: list[WorldView],
     buffer: deque[tuple[Any, ...]],
     cfg: TD3Config,
     actor: Any,
     progress: Progress,
-) -> tuple[list[dict[str, Any]], float]:
+) -> tuple[list[WorldView], float]:
     """Step 0: transitions driven by the shielded teacher into the buffer, then behaviour cloning
     of its actions. Returns the next observations and the teacher's reward per CAV-second."""
     torch, _ = _pyg()

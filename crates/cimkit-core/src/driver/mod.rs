@@ -16,6 +16,10 @@ use crate::error::Error;
 pub use mlp::{Dense, Mlp};
 pub use observation::{acc_observation, gap_observation, AccObservation, GapObservation, Lead, ACC_INPUTS, GAP_INPUTS};
 
+/// The range of learned accelerations [m/s^2]: MLP_acc's in training and the RL policy's
+/// actions. Its floor is the hardest braking the right of way counts on (`rules::HARD_BRAKE`).
+pub const ACCEL_RANGE: [f64; 2] = [-6.0, 3.0];
+
 pub const FORMAT: &str = "cimkit-driver-model";
 pub const VERSION: u32 = 1;
 

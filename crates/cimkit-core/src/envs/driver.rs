@@ -19,7 +19,7 @@
 
 use std::sync::Arc;
 
-use crate::driver::{AccObservation, Mlp, ACC_INPUTS};
+use crate::driver::{AccObservation, Mlp, ACCEL_RANGE, ACC_INPUTS};
 use crate::error::{Error, QueryError};
 use crate::map::MapTables;
 use crate::scene::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, SceneVehicle, View};
@@ -27,9 +27,7 @@ use crate::sim::params::idm;
 use crate::sim::rng::Rng;
 
 pub const LATERAL_COMFORT: f64 = 2.0;
-/// Accelerations are clipped to this range (its floor is the hardest braking the right of way
-/// counts on, `rules::HARD_BRAKE`); braking harder than COMFORT_DECEL costs.
-pub const ACCEL_RANGE: [f64; 2] = [-6.0, 3.0];
+/// Braking harder than this costs [m/s^2] (actions are clipped to `driver::ACCEL_RANGE`).
 pub const COMFORT_DECEL: f64 = 3.0;
 /// Following closer than MIN_GAP + TIME_GAP * v costs up to HEADWAY_WEIGHT per second.
 pub const MIN_GAP: f64 = 2.0;

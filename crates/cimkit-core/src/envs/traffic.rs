@@ -14,6 +14,7 @@
 
 use std::sync::Arc;
 
+use crate::driver::ACCEL_RANGE;
 use crate::error::{Error, QueryError};
 use crate::map::MapTables;
 use crate::rl::graph::{scene_graph, SceneGraph, ShieldView};
@@ -189,7 +190,7 @@ impl TrafficEnv {
             let (mut before, mut cut) = (Vec::new(), Vec::new());
             for (k, &id) in ids.iter().enumerate() {
                 if ew.world.vehicles.kind[k] == VehicleKind::Cav {
-                    let commanded = acts[k].clamp(-6.0, shield::ACCEL_MAX);
+                    let commanded = acts[k].clamp(ACCEL_RANGE[0], ACCEL_RANGE[1]);
                     let applied = commanded.min(ew.caps[k]);
                     ew.world.command(id, Some(applied))?;
                     before.push((id, ew.world.vehicles.a[k]));

@@ -24,7 +24,7 @@ pub const STOP_MARGIN: f64 = 2.0;
 pub const DEAD_TIME: f64 = 0.2;
 /// The reference speed profile as the shield enforces it.
 pub const SPEED_TOLERANCE: f64 = 1.05;
-pub const ACCEL_MAX: f64 = 3.0;
+pub const ACCEL_MAX: f64 = crate::driver::ACCEL_RANGE[1];
 /// [m/s^2] The teacher's free-road acceleration (IDM's a).
 const TEACHER_ACCEL: f64 = 1.5;
 

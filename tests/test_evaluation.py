@@ -78,6 +78,37 @@ def test_killing_the_evaluation_half_way_and_restarting_gives_the_same_results(t
     assert _rows_by_key(R.load_rows(out)) == reference
 
 
+def test_a_second_evaluation_on_a_folder_in_use_is_refused_naming_the_first(tmp_path):
+    out = tmp_path / "busy"
+    cmd = [
+        sys.executable,
+        "-m",
+        "cimkit.cli",
+        "evaluate",
+        "-o",
+        str(out),
+        "--workers",
+        "1",
+        "--scenario",
+        *MANY,
+    ]
+    first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and not (out / E.JOURNAL).exists():
+            time.sleep(0.01)
+        assert first.poll() is None, "the first evaluation is still running"
+        second = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+        assert second.returncode == 2
+        assert f"in use by process {first.pid} (cimkit evaluate" in second.stderr
+    finally:
+        first.kill()
+        first.wait()
+    # Killed, the first lets go of the folder: the next evaluation resumes it.
+    E.evaluate(E.EvalConfig(scenarios=MANY), out, workers=1, progress=False)
+    assert len(R.load_rows(out)) == len(E.EvalConfig(scenarios=MANY).tasks())
+
+
 def test_another_configuration_in_the_same_folder_is_refused(tmp_path):
     E.evaluate(small(traffic=("hdv",)), tmp_path, workers=1, progress=False)
     with pytest.raises(cimkit.CimkitError, match="another configuration"):

@@ -36,10 +36,10 @@ def test_the_vector_env_gives_graphs_and_rewards_by_term(ulm_lehr):
         env.step([np.zeros(1)] * 2)
 
 
-def test_pettingzoo_parallel_api():
+def test_pettingzoo_parallel_api_with_the_defaults_as_agents_come_and_go():
     from pettingzoo.test import parallel_api_test
 
-    parallel_api_test(E.make_parallel_env(episode=5.0, seed=3), num_cycles=150)
+    parallel_api_test(E.make_parallel_env(), num_cycles=1000)
 
 
 def test_gymnasium_env_checker():

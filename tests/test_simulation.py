@@ -188,10 +188,19 @@ def test_a_maneuver_giving_a_cav_priority_over_an_hdv_is_refused(ulm_lehr):
     [
         ([{"route": "S_to_N", "slot": 0}], "unknown route 'S_to_N'"),
         ([{"route": "W_to_N", "slot": 0}, {"id": 1, "route": "W_to_E", "s": -63.0}], "overlap"),
-        ([{"route": "W_to_N", "slot": 0, "speed": -1}], r"speed -1.0 m/s is outside the plausible range \[0, 40\]"),
-        ([{"route": "W_to_N", "slot": 0, "speed": 1e9}], r"speed 1000000000.0 m/s is outside the plausible range"),
+        (
+            [{"route": "W_to_N", "slot": 0, "speed": -1}],
+            r"speed -1.0 m/s is outside the plausible range \[0, 40\]",
+        ),
+        (
+            [{"route": "W_to_N", "slot": 0, "speed": 1e9}],
+            r"speed 1000000000.0 m/s is outside the plausible range",
+        ),
         ([{"route": "W_to_N", "slot": 20}], "too many vehicles for the slots"),
-        ([{"route": "W_to_N", "s": -900}], r"s = -900.0 m lies before the start of route W_to_N \(s must be in"),
+        (
+            [{"route": "W_to_N", "s": -900}],
+            r"s = -900.0 m lies before the start of route W_to_N \(s must be in",
+        ),
         ([{"route": "W_to_N", "s": 500}], "s = 500.0 m lies past the exit of route W_to_N"),
         ([{"route": "W_to_N"}], "exactly one of 's' and 'slot'"),
         ([{"route": "W_to_N", "slot": 0, "colour": "red"}], "unknown field"),

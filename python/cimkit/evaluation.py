@@ -14,6 +14,7 @@ mode alike, as the paper does.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
 import json
@@ -37,6 +38,7 @@ TRAFFIC_MODES = tuple(t.value for t in Traffic)
 JOURNAL = "journal.jsonl"
 RESULTS = "results.parquet"
 CONFIG = "config.json"
+LOCK = "lock"
 
 
 @functools.cache
@@ -229,6 +231,32 @@ def _ray(
             yield from rows
 
 
+@contextlib.contextmanager
+def _holding(d: Path) -> Iterator[None]:
+    """Holds the results folder for this process, as a database holds its files: a second
+    evaluation on it is refused, naming the process that has it. The operating system lets go of
+    the lock when the process ends, however it ends (a kill included), so it never goes stale."""
+    import fcntl
+
+    with (d / LOCK).open("a+") as f:
+        try:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            f.seek(0)
+            holder = f.read().strip() or "another process"
+            raise CimkitError(
+                f"{d} is in use by {holder}: wait for that evaluation to end, or use another folder"
+            ) from None
+        f.seek(0)
+        f.truncate()
+        f.write(f"process {os.getpid()} (cimkit evaluate, started {time.strftime('%Y-%m-%d %H:%M:%S')})\n")
+        f.flush()
+        try:
+            yield
+        finally:
+            f.truncate(0)
+
+
 def evaluate(
     config: EvalConfig,
     out: str | Path,
@@ -238,9 +266,23 @@ def evaluate(
     progress: bool = True,
     on_row: Callable[[dict[str, Any]], None] | None = None,
 ) -> Path:
-    """Runs the grid into `out`, continuing an interrupted run of the same configuration."""
+    """Runs the grid into `out`, continuing an interrupted run of the same configuration. While it
+    runs it holds `out`: a second evaluation on the same folder is refused."""
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
+    with _holding(d):
+        return _evaluate_into(d, config, workers, executor, address, progress, on_row)
+
+
+def _evaluate_into(
+    d: Path,
+    config: EvalConfig,
+    workers: int | None,
+    executor: str,
+    address: str | None,
+    progress: bool,
+    on_row: Callable[[dict[str, Any]], None] | None,
+) -> Path:
     cfg_path = d / CONFIG
     if cfg_path.exists():
         try:

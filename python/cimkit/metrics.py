@@ -22,27 +22,22 @@ import numpy as np
 import numpy.typing as npt
 
 from cimkit import _core
+
+# One definition each, the core's: a vehicle slower than STOP_SPEED (0.5 m/s) counts as stopped;
+# the critical levels TTC 1.5 s, DRAC 3.4 m/s^2, PET 1.0 s; TTC_OVERLAPPING is what `ttc_2d`
+# returns for boxes that already overlap.
+from cimkit._core import DRAC_CRITICAL, PET_CRITICAL, STOP_SPEED, TTC_CRITICAL, TTC_OVERLAPPING
 from cimkit.map import Map
 from cimkit.simulation import SimResult
 
 if TYPE_CHECKING:
     from cimkit._core import Criticality
 
-STOP_SPEED: float = _core.STOP_SPEED
-"""A vehicle slower than this counts as stopped [m/s] (0.5)."""
 SEGMENT_BEFORE = 60.0
 """The evaluation segment starts this far before the intersection entry [m]..."""
 SEGMENT_AFTER = 15.0
 """...and ends this far after the intersection exit [m]."""
 
-TTC_CRITICAL: float = _core.TTC_CRITICAL
-"""[s] (1.5)"""
-DRAC_CRITICAL: float = _core.DRAC_CRITICAL
-"""[m/s^2] (3.4)"""
-PET_CRITICAL: float = _core.PET_CRITICAL
-"""[s] (1.0)"""
-TTC_OVERLAPPING: float = _core.TTC_OVERLAPPING
-"""What `ttc_2d` returns for boxes that already overlap [s]."""
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -162,3 +157,20 @@ def median_and_share(values: Sequence[float], threshold: float, critical_below: 
         return float("nan"), float("nan")
     crit = a < threshold if critical_below else a > threshold
     return float(np.median(a)), 100.0 * float(np.mean(crit))
+
+
+__all__ = [
+    "DRAC_CRITICAL",
+    "PET_CRITICAL",
+    "SEGMENT_AFTER",
+    "SEGMENT_BEFORE",
+    "STOP_SPEED",
+    "TTC_CRITICAL",
+    "TTC_OVERLAPPING",
+    "VehicleEfficiency",
+    "criticality",
+    "crossing_order",
+    "efficiency",
+    "median_and_share",
+    "ttc_2d",
+]

@@ -10,9 +10,9 @@ PyTorch (`pip install 'cimkit[train]'`).
 """
 
 from cimkit import _core
+from cimkit._core import ACC_INPUTS, GAP_INPUTS
 
-ACC_INPUTS: list[str] = list(_core.ACC_INPUTS)
-GAP_INPUTS: list[str] = list(_core.GAP_INPUTS)
+__all__ = ["ACC_INPUTS", "GAP_INPUTS", "builtin"]
 
 
 def builtin() -> _core.DriverModel:

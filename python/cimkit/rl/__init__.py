@@ -4,9 +4,8 @@ Gymnasium-style vector API (`TrafficVecEnv`), a single-world Gymnasium environme
 (`TrafficGymEnv`) and a PettingZoo parallel environment (`TrafficParallelEnv`), so that others
 can train their own agents on it (`pip install 'cimkit[rl]'`)."""
 
-from cimkit import _core
+from cimkit._core import EDGE_FEATURES, NODE_FEATURES, REWARD_TERMS
 
-NODE_FEATURES: list[str] = list(_core.NODE_FEATURES)
-EDGE_FEATURES: list[str] = list(_core.EDGE_FEATURES)
-REWARD_TERMS: list[str] = list(_core.REWARD_TERMS)
 EDGE_TYPES = {"same_lane": 0, "crossing": 1}
+
+__all__ = ["EDGE_FEATURES", "EDGE_TYPES", "NODE_FEATURES", "REWARD_TERMS"]

@@ -206,16 +206,21 @@ def make_parallel_env(**kwargs: Any) -> Any:
             before = list(self.agents)
             obs, rewards, _, truncated, _ = self.vec.step([acts])
             total = total_reward({k: v[0] for k, v in rewards.items()})
-            # An agent's episode ends when its vehicle has left the junction (a collision costs
-            # its penalty; the vehicle drives on). A new episode brings new agents.
-            paid = {f"cav_{i}": k for k, i in enumerate(obs[0]["reward_ids"])}
-            rew = {a: float(total[paid[a]]) if a in paid else 0.0 for a in before}
-            term = {a: a not in paid for a in before}
-            trunc = {a: bool(truncated[0]) for a in before}
             o = self._observe(obs[0])
+            # Agents come and go with their vehicles: every agent of this step (those that acted
+            # and those that entered during it) gets a reward, terminated, truncated and info. An
+            # agent's episode ends when its vehicle has left the junction (a collision costs its
+            # penalty; the vehicle drives on); an ended episode truncates everyone.
+            live = set(self.agents)
+            entered = [] if truncated[0] else [a for a in self.agents if a not in set(before)]
+            everyone = before + entered
+            paid = {f"cav_{i}": k for k, i in enumerate(obs[0]["reward_ids"])}
+            rew = {a: float(total[paid[a]]) if a in paid else 0.0 for a in everyone}
+            term = {a: a not in live for a in everyone}
+            trunc = {a: bool(truncated[0]) for a in everyone}
             if truncated[0]:
                 o = {}
                 self.agents = []
-            return o, rew, term, trunc, {a: {} for a in before}
+            return o, rew, term, trunc, {a: {} for a in everyone}
 
     return TrafficParallelEnv()

@@ -8,4 +8,5 @@ echo "== cargo clippy"; cargo clippy --workspace --all-targets --quiet -- -D war
 echo "== cargo test"; cargo test --workspace --quiet
 echo "== ruff"; .venv/bin/ruff check python tests; .venv/bin/ruff format --check python tests
 echo "== mypy"; .venv/bin/mypy
+echo "== stubtest"; .venv/bin/python -m mypy.stubtest cimkit._core
 echo "== pytest"; .venv/bin/pytest -q

@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -43,11 +44,9 @@ def _rows_by_key(rows):
 MANY = tuple(f"enum-{k:03d}" for k in range(0, 280, 7))  # 40 scenarios, 120 runs: a few seconds
 
 
-def test_killing_the_evaluation_half_way_and_restarting_gives_the_same_results(tmp_path):
-    config = E.EvalConfig(scenarios=MANY)
-    reference = _rows_by_key(R.load_rows(E.evaluate(config, tmp_path / "ref", workers=1, progress=False)))
-    out = tmp_path / "killed"
-    cmd = [
+def _evaluate_many(out: Path) -> list[str]:
+    """`cimkit evaluate` of MANY into `out`, in one worker, as a user starts it."""
+    return [
         sys.executable,
         "-m",
         "cimkit.cli",
@@ -59,7 +58,13 @@ def test_killing_the_evaluation_half_way_and_restarting_gives_the_same_results(t
         "--scenario",
         *MANY,
     ]
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def test_killing_the_evaluation_half_way_and_restarting_gives_the_same_results(tmp_path):
+    config = E.EvalConfig(scenarios=MANY)
+    reference = _rows_by_key(R.load_rows(E.evaluate(config, tmp_path / "ref", workers=1, progress=False)))
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(_evaluate_many(out), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     journal = out / E.JOURNAL
     deadline = time.time() + 60
     while time.time() < deadline and (not journal.exists() or len(journal.read_text().splitlines()) < 10):

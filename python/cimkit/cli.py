@@ -56,13 +56,13 @@ def _map_sample(args: argparse.Namespace) -> None:
     if not (np.isfinite(args.step) and args.step > 0):
         raise MapError(f"--step must be > 0 m, got {args.step}")
     m = Map.open(args.map)
-    fields = ["route", "s", "x", "y", "heading", "curvature", "speed_limit"]
     writer = csv.writer(sys.stdout, lineterminator="\n", delimiter="," if args.csv else "\t")
-    writer.writerow(fields)
+    writer.writerow(["route", "s", "x", "y", "heading", "curvature", "speed_limit"])
     for route in m.route_ids:
         p = m.sample_route(route, args.step)
-        for i in range(len(p["s"])):
-            writer.writerow([route] + [f"{p[k][i]:.4f}" for k in fields[1:]])  # type: ignore[literal-required]
+        columns = (p["s"], p["x"], p["y"], p["heading"], p["curvature"], p["speed_limit"])
+        for row in zip(*columns, strict=True):
+            writer.writerow([route, *(f"{v:.4f}" for v in row)])
 
 
 def _parse_arm(text: str) -> Arm:

@@ -1,16 +1,15 @@
 """One planning run of the RL planner (`cimkit.planners.rl.RlPlanner.plan`) with 8 vehicles:
-the environment model placed on the map, the policy driving the CAVs of the core's rollout step by
-step (PyTorch Geometric on the CPU, one thread) within the shield, the maneuvers derived. The
-scene: the first moment of a paper scenario with 8 vehicles, fully automated.
+the environment model placed on the map, the policy (in the core) driving the CAVs of the core's
+rollout within the shield, the maneuvers derived: one call into the core. The scene: the first
+moment of a paper scenario with 8 vehicles, fully automated.
 
-    .venv/bin/python benchmarks/rl_planner.py [policy.pt]
+    .venv/bin/python benchmarks/rl_planner.py [policy.safetensors]
 """
 
 import sys
 import time
 
 import numpy as np
-import torch
 
 import cimkit
 from cimkit import edge
@@ -20,7 +19,6 @@ from cimkit.planners.rl import RlPlanner
 
 
 def main() -> None:
-    torch.set_num_threads(1)
     m = cimkit.Map.builtin("ulm-lehr")
     sc = next(s for s in S.paper_set() if len(s.vehicles) == 8)
     captured: list[edge.EnvironmentModel] = []
@@ -33,10 +31,10 @@ def main() -> None:
     policy = sys.argv[1] if len(sys.argv) > 1 else None
     sim.simulate(sc, "full", m, planner=Capture(m, policy=policy), config=sim.SimConfig(t_max=2.5))
     em = captured[0]  # the first planning run: every vehicle still before the junction
-    planner = RlPlanner(m, policy=policy, timeout=10.0)
+    planner = RlPlanner(m, policy=policy)
     planner.plan(em)  # warm-up
     times, steps = [], []
-    for _ in range(30):
+    for _ in range(200):
         started = time.perf_counter()
         planner.plan(em)
         times.append(time.perf_counter() - started)
@@ -44,8 +42,8 @@ def main() -> None:
     t = np.array(times) * 1e3
     print(
         f"{sc.id}: {len(em.id)} vehicles, {int(np.median(steps))} rollout steps of 0.1 s: "
-        f"p50 {np.median(t):.0f} ms, p90 {np.percentile(t, 90):.0f} ms, max {t.max():.0f} ms "
-        f"({np.median(t) / np.median(steps):.2f} ms per step)"
+        f"p50 {np.median(t):.2f} ms, p90 {np.percentile(t, 90):.2f} ms, max {t.max():.2f} ms "
+        f"({1e3 * np.median(t) / np.median(steps):.0f} us per step)"
     )
 
 

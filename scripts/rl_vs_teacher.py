@@ -2,21 +2,20 @@
 (8 worlds of the training layouts, 200-500 vehicles/h, 1,500 steps of 0.1 s): reward per
 CAV-second by term and collisions (docs/rl.md).
 
-    .venv/bin/python scripts/rl_vs_teacher.py [policy.pt]   # default: the shipped policy
+    .venv/bin/python scripts/rl_vs_teacher.py [policy.safetensors]   # default: the shipped one
+
+The policy runs in the core (`_core.RlPolicy`), as the planner runs it: no PyTorch needed.
 """
 
 import sys
 from collections.abc import Callable
-from itertools import pairwise
 from typing import Any
 
 import numpy as np
-import torch
 
-from cimkit.planners.rl import load_actor
+from cimkit.planners.rl import load_policy
 from cimkit.rl import REWARD_TERMS
 from cimkit.rl.env import TrafficVecEnv
-from cimkit.rl.nets import to_batch
 
 STEPS = 1_500
 
@@ -44,14 +43,10 @@ def drive(act: Callable[[TrafficVecEnv, list[dict[str, Any]]], list[np.ndarray]]
 
 
 def main() -> None:
-    torch.set_num_threads(1)
-    actor = load_actor(sys.argv[1] if len(sys.argv) > 1 else None)
+    net = load_policy(sys.argv[1] if len(sys.argv) > 1 else None)
 
-    def policy(env: TrafficVecEnv, obs: list[dict[str, Any]]) -> list[np.ndarray]:
-        with torch.no_grad():
-            a = actor(to_batch(obs)).numpy().astype(np.float64)
-        bounds = np.cumsum([0] + [len(o["ids"]) for o in obs])
-        return [a[lo:hi] for lo, hi in pairwise(bounds)]
+    def policy(env: TrafficVecEnv, obs: list[Any]) -> list[np.ndarray]:
+        return [net.accelerations(o).astype(np.float64) for o in obs]
 
     print("teacher:", drive(lambda env, obs: env.teacher_actions()))
     print("policy: ", drive(policy))

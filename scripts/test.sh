@@ -2,7 +2,7 @@
 # Sets everything up and runs all checks: Rust lints and tests, Python lints, types and tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh
+scripts/setup.sh dev
 echo "== cargo fmt"; cargo fmt --all -- --check
 echo "== cargo clippy"; cargo clippy --workspace --all-targets --quiet -- -D warnings
 echo "== cargo test"; cargo test --workspace --quiet

@@ -181,3 +181,14 @@ def test_the_ray_executor_gives_the_local_results_or_names_its_extra(tmp_path):
     via_ray = R.load_rows(E.evaluate(config, tmp_path / "ray", executor="ray", progress=False))
     local = R.load_rows(E.evaluate(config, tmp_path / "local", workers=1, progress=False))
     assert _rows_by_key(via_ray) == _rows_by_key(local)
+
+
+def test_the_progress_line_is_redrawn_on_a_timer_even_while_no_run_finishes(capsys):
+    with E.Progress(total=10, already=2, interval=0.05) as bar:
+        time.sleep(0.32)  # no run finishes meanwhile
+        bar.tick()
+        time.sleep(0.12)
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) >= 6, lines
+    assert lines[0].startswith("evaluate [") and "2/10" in lines[0] and "? " in lines[0]
+    assert "3/10" in lines[-1] and "runs/s" in lines[-1] and "s left" in lines[-1]

@@ -13,9 +13,7 @@ from planner_checks import Watching, entry_and_exit
 from cimkit import cli, edge, metrics
 from cimkit import scenarios as S
 from cimkit import simulation as sim
-from cimkit.planners.rl import SHIPPED_POLICY, RlPlanner
-
-pytest.importorskip("torch_geometric")
+from cimkit.planners.rl import RlPlanner
 
 SAMPLE = [s for k, s in enumerate(S.paper_set()) if k % 24 == 0]
 
@@ -27,13 +25,14 @@ def nu1_and_nu2_first(r: sim.SimResult, ulm_lehr) -> bool:
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
+    pytest.importorskip("torch_geometric")
     out = tmp_path_factory.mktemp("rl")
     assert cli.main(["train", "rl", "--quick", "-o", str(out)]) == 0
     return out
 
 
 def test_train_rl_writes_a_policy_checkpoints_and_a_learning_curve_and_resumes(trained, capsys):
-    for f in ("policy.pt", "checkpoint.pt", "curve.json", "learning-curve.png"):
+    for f in ("policy.safetensors", "policy.pt", "checkpoint.pt", "curve.json", "learning-curve.png"):
         assert (trained / f).stat().st_size > 0, f
     curve = json.loads((trained / "curve.json").read_text())
     assert curve[-1]["step"] == 120 and {"speed_per_cav_s", "collision_per_cav_s"} <= set(curve[-1])
@@ -44,7 +43,7 @@ def test_train_rl_writes_a_policy_checkpoints_and_a_learning_curve_and_resumes(t
 
 def test_the_rl_planner_plans_in_the_loop_and_never_over_an_hdv(trained, ulm_lehr):
     for sc, traffic in ((S.by_id("pilot-site"), "full"), (S.by_id("rand-045"), "mixed")):
-        planner = RlPlanner(ulm_lehr, policy=trained / "policy.pt")
+        planner = RlPlanner(ulm_lehr, policy=trained / "policy.safetensors")
         sent = []
         real_plan = planner.plan
 
@@ -68,7 +67,7 @@ def test_without_a_trained_policy_the_rl_planner_says_how_to_get_one(tmp_path, u
 
 
 def test_the_command_line_takes_the_policy_from_the_environment(trained, tmp_path, monkeypatch, capsys):
-    monkeypatch.setenv("CIMKIT_RL_POLICY", str(trained / "policy.pt"))
+    monkeypatch.setenv("CIMKIT_RL_POLICY", str(trained / "policy.safetensors"))
     out = tmp_path / "run"
     assert cli.main(["simulate", "--scenario", "pilot-site", "--planner", "rl", "-o", str(out)]) == 0
     assert "planner rl: completed" in capsys.readouterr().out
@@ -78,7 +77,10 @@ def test_a_short_training_run_already_gives_a_policy_that_lets_nu1_and_nu2_go_fi
     first = 0
     for k in range(4):
         r = sim.simulate(
-            S.pilot_site(k), "full", ulm_lehr, planner=RlPlanner(ulm_lehr, policy=trained / "policy.pt")
+            S.pilot_site(k),
+            "full",
+            ulm_lehr,
+            planner=RlPlanner(ulm_lehr, policy=trained / "policy.safetensors"),
         )
         assert r.outcome == "completed" and r.collisions == []
         first += nu1_and_nu2_first(r, ulm_lehr)
@@ -86,7 +88,6 @@ def test_a_short_training_run_already_gives_a_policy_that_lets_nu1_and_nu2_go_fi
 
 
 def test_the_shipped_policy_lets_nu1_and_nu2_cross_first_over_varied_timings(ulm_lehr):
-    assert SHIPPED_POLICY.is_file(), "the package ships a trained policy"
     first = 0
     for k in range(8):
         r = sim.simulate(S.pilot_site(k), "full", ulm_lehr, planner=RlPlanner(ulm_lehr))

@@ -2,6 +2,7 @@
 `python -m mypy.stubtest cimkit._core`. Arrays are struct-of-arrays with fixed dtypes: one
 entry per vehicle (or per recorded row); units as in the core ([m], [s], [m/s], [rad])."""
 
+import os
 from typing import Literal, NotRequired, TypedDict, final, type_check_only
 
 import numpy as np
@@ -38,6 +39,7 @@ __all__ = [
     "PlanError",
     "QueryError",
     "RlPlanner",
+    "RlPolicy",
     "ScenarioError",
     "TrafficEnv",
     "World",
@@ -397,9 +399,31 @@ class TrafficEnv:
     @property
     def worlds(self) -> int: ...
 
+@type_check_only
+class GraphArrays(TypedDict):
+    x: _F32Array
+    edge_index: _I64Array
+    edge_type: _I64Array
+    edge_attr: _F32Array
+
+@final
+class RlPolicy:
+    @staticmethod
+    def builtin() -> RlPolicy: ...
+    @staticmethod
+    def builtin_file() -> bytes: ...
+    @staticmethod
+    def from_file(path: str | os.PathLike[str]) -> RlPolicy: ...
+    def accelerations(self, graph: GraphArrays) -> _F32Array: ...
+    @property
+    def accel_range(self) -> tuple[float, float]: ...
+
 @final
 class RlPlanner:
-    def __new__(cls, map: Map, model: DriverModel | None = None) -> RlPlanner: ...
+    def __new__(
+        cls, map: Map, model: DriverModel | None = None, policy: RlPolicy | None = None
+    ) -> RlPlanner: ...
+    def plan(self, em: EmArrays, t: float, horizon: float = 15.0) -> tuple[list[_ManeuverTuple], int]: ...
     def begin(self, em: EmArrays, t: float) -> None: ...
     def graph(self) -> SceneGraph: ...
     def settled(self) -> bool: ...

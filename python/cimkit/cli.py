@@ -205,7 +205,8 @@ def _train_rl(args: argparse.Namespace) -> None:
     cfg = replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
     report = train_rl(args.output, cfg, resume=args.resume)
     print(
-        f"wrote {args.output}/policy.pt after {report['step']} steps ({report['updates']} updates this run)"
+        f"wrote {args.output}/policy.safetensors (and the PyTorch actor policy.pt)"
+        f" after {report['step']} steps ({report['updates']} updates this run)"
     )
 
 

@@ -20,6 +20,7 @@ import hashlib
 import json
 import os
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import asdict, dataclass, field
@@ -169,31 +170,53 @@ def _read_journal(path: Path) -> list[dict[str, Any]]:
 
 
 class Progress:
-    """One updating line on stderr: done/total, rate, time left."""
+    """One line on stderr: runs done of all, rate, time elapsed and left. A timer redraws it every
+    `interval` seconds whether or not a run finished (a terminal gets the line redrawn in place,
+    a log a new line each time), so a long run never looks stuck."""
 
-    def __init__(self, total: int, already: int) -> None:
-        self.total, self.done, self.started, self.first = total, already, time.perf_counter(), already
+    def __init__(self, total: int, already: int, interval: float = 1.0) -> None:
+        self.total, self.done, self.first = total, already, already
+        self.started = time.perf_counter()
         self.tty = sys.stderr.isatty()
-        self.shown = 0.0
+        self.interval = interval
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._timer = threading.Thread(target=self._redraw_until_closed, daemon=True)
+
+    def __enter__(self) -> Progress:
+        self._draw()
+        self._timer.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self._stop.set()
+        self._timer.join()
+        self._draw()
+        if self.tty:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
 
     def tick(self) -> None:
-        self.done += 1
+        with self._lock:
+            self.done += 1
+
+    def _redraw_until_closed(self) -> None:
+        while not self._stop.wait(self.interval):
+            self._draw()
+
+    def line(self) -> str:
+        with self._lock:
+            done = self.done
         elapsed = time.perf_counter() - self.started
-        # A terminal gets a redrawn line twice a second; a log a line per tenth of the runs.
-        step = max(1, self.total // 10)
-        due = elapsed - self.shown >= 0.5 if self.tty else self.done % step == 0
-        if not due and self.done != self.total:
-            return
-        self.shown = elapsed
-        rate = (self.done - self.first) / max(elapsed, 1e-9)
-        left = (self.total - self.done) / rate if rate > 0 else float("inf")
+        rate = (done - self.first) / max(elapsed, 1e-9)
+        left = f"{(self.total - done) / rate:4.0f} s left" if rate > 0 else "  ?  s left"
         width = 30
-        bar = "=" * int(width * self.done / max(self.total, 1))
-        line = f"evaluate [{bar:<{width}}] {self.done}/{self.total} {rate:5.1f} runs/s"
-        line += f", {elapsed:5.0f} s, {left:4.0f} s left"
+        bar = "=" * int(width * done / max(self.total, 1))
+        return f"evaluate [{bar:<{width}}] {done}/{self.total} {rate:5.1f} runs/s, {elapsed:5.0f} s, {left}"
+
+    def _draw(self) -> None:
+        line = self.line()
         sys.stderr.write(f"\r{line}" if self.tty else f"{line}\n")
-        if self.done == self.total and self.tty:
-            sys.stderr.write("\n")
         sys.stderr.flush()
 
 
@@ -302,7 +325,6 @@ def _evaluate_into(
     # Rewrite the journal without a cut-off last line before appending to it.
     journal.write_text("".join(json.dumps(r) + "\n" for r in done_rows))
     todo = [t for t in config.tasks() if t not in done]
-    bar = Progress(len(config.tasks()), len(done)) if progress else None
     if todo:
         if executor == "local":
             rows: Iterable[dict[str, Any]] = _local(config, todo, workers or os.cpu_count() or 1)
@@ -310,7 +332,8 @@ def _evaluate_into(
             rows = _ray(config, todo, address)
         else:
             raise CimkitError(f"unknown executor '{executor}' (local, ray)")
-        with journal.open("a") as f:
+        bar = Progress(len(config.tasks()), len(done)) if progress else None
+        with journal.open("a") as f, bar or contextlib.nullcontext():
             for row in rows:
                 f.write(json.dumps(row) + "\n")
                 f.flush()

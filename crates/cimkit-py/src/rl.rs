@@ -1,13 +1,16 @@
 //! Binding of the RL planner's core pieces: the batched multi-agent traffic environment, whose
 //! observations are scene graphs as arrays for PyTorch Geometric.
 
-use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use cimkit_core::envs::{TrafficConfig, TrafficEnv, WorldView, REWARD_TERMS};
 use cimkit_core::rl::planner::RlPlanner;
+use cimkit_core::rl::policy::Policy;
 use cimkit_core::rl::{SceneGraph, EDGE_FEATURES, NODE_FEATURES};
+
+use cimkit_core::error::QueryError;
 
 use crate::errors::to_py;
 use crate::map::PyMap;
@@ -99,19 +102,109 @@ impl PyTrafficEnv {
     }
 }
 
-/// The RL planner's rollout: `begin` from an environment model, then `graph` / `step` with the
-/// policy's accelerations, then `finish` for the maneuvers.
+/// A scene graph's arrays as PyG holds them (`graph_dict`'s keys).
+#[derive(FromPyObject)]
+pub struct GraphArrays<'py> {
+    #[pyo3(item)]
+    x: PyReadonlyArray2<'py, f32>,
+    #[pyo3(item)]
+    edge_index: PyReadonlyArray2<'py, i64>,
+    #[pyo3(item)]
+    edge_type: PyReadonlyArray1<'py, i64>,
+    #[pyo3(item)]
+    edge_attr: PyReadonlyArray2<'py, f32>,
+}
+
+fn rows<const N: usize>(a: &PyReadonlyArray2<'_, f32>, what: &str) -> PyResult<Vec<[f32; N]>> {
+    let v = a.as_array();
+    if v.ncols() != N && v.nrows() > 0 {
+        return Err(to_py(QueryError::Invalid(format!("{what} needs {N} columns, got {}", v.ncols()))));
+    }
+    Ok(v.rows().into_iter().map(|r| std::array::from_fn(|k| r[k])).collect())
+}
+
+fn scene_graph(g: &GraphArrays<'_>) -> PyResult<SceneGraph> {
+    let ei = g.edge_index.as_array();
+    let index = |v: i64| u32::try_from(v).unwrap_or(u32::MAX);
+    let (src, dst) = if ei.nrows() == 2 {
+        (ei.row(0).iter().map(|&v| index(v)).collect(), ei.row(1).iter().map(|&v| index(v)).collect())
+    } else {
+        return Err(to_py(QueryError::Invalid(format!("edge_index needs 2 rows, got {}", ei.nrows()))));
+    };
+    let edge_type = g.edge_type.as_slice()?.iter().map(|&t| u8::try_from(t).unwrap_or(u8::MAX)).collect();
+    SceneGraph::from_parts(rows(&g.x, "x")?, src, dst, edge_type, rows(&g.edge_attr, "edge_attr")?).map_err(to_py)
+}
+
+/// The trained policy network, evaluated in the core.
+#[pyclass(name = "RlPolicy", module = "cimkit._core", frozen)]
+pub struct PyRlPolicy {
+    inner: Policy,
+}
+
+#[pymethods]
+impl PyRlPolicy {
+    /// The policy shipped in the package.
+    #[staticmethod]
+    fn builtin() -> Self {
+        Self { inner: Policy::builtin() }
+    }
+
+    /// The shipped policy's file (safetensors), e.g. to fine-tune it.
+    #[staticmethod]
+    fn builtin_file(py: Python<'_>) -> Bound<'_, pyo3::types::PyBytes> {
+        pyo3::types::PyBytes::new(py, cimkit_core::rl::policy::BUILTIN)
+    }
+
+    /// A `cimkit-rl-policy` file (safetensors), checked on load.
+    #[staticmethod]
+    fn from_file(path: std::path::PathBuf) -> PyResult<Self> {
+        Policy::from_file(&path).map(|inner| Self { inner }).map_err(to_py)
+    }
+
+    /// An acceleration for every vertex of a scene graph [m/s^2].
+    fn accelerations<'py>(&self, py: Python<'py>, graph: GraphArrays<'py>) -> PyResult<Bound<'py, PyArray1<f32>>> {
+        let g = scene_graph(&graph)?;
+        Ok(py.allow_threads(|| self.inner.accelerations(&g)).into_pyarray(py))
+    }
+
+    #[getter]
+    fn accel_range(&self) -> (f64, f64) {
+        (self.inner.accel_range[0], self.inner.accel_range[1])
+    }
+}
+
+/// The RL planner: `plan` runs the whole rollout with the policy in the core; `begin`, then
+/// `graph` / `step` with another policy's accelerations, then `finish` drive it from outside.
 #[pyclass(name = "RlPlanner", module = "cimkit._core")]
 pub struct PyRlPlanner {
     inner: RlPlanner,
+    policy: Policy,
 }
 
 #[pymethods]
 impl PyRlPlanner {
     #[new]
-    #[pyo3(signature = (map, model=None))]
-    fn new(map: &PyMap, model: Option<&PyDriverModel>) -> Self {
-        Self { inner: RlPlanner::new(map.tables(), model_or_builtin(model)) }
+    #[pyo3(signature = (map, model=None, policy=None))]
+    fn new(map: &PyMap, model: Option<&PyDriverModel>, policy: Option<&PyRlPolicy>) -> Self {
+        let policy = policy.map_or_else(Policy::builtin, |p| p.inner.clone());
+        Self { inner: RlPlanner::new(map.tables(), model_or_builtin(model)), policy }
+    }
+
+    /// One planning run at time t: the maneuvers, and the rollout steps taken (at most
+    /// horizon / 0.1 s, fewer once every CAV pair is through).
+    #[pyo3(signature = (em, t, horizon=15.0))]
+    #[allow(clippy::type_complexity)]
+    fn plan(
+        &mut self,
+        py: Python<'_>,
+        em: EmArrays<'_>,
+        t: f64,
+        horizon: f64,
+    ) -> PyResult<(Vec<(u32, u32, u32, Vec<WaypointTuple>)>, usize)> {
+        let vehicles = em_vehicles(&em)?;
+        let (inner, policy) = (&mut self.inner, &self.policy);
+        let (out, steps) = py.allow_threads(|| inner.plan(policy, &vehicles, t, horizon)).map_err(to_py)?;
+        Ok((out.into_iter().map(maneuver_tuple).collect(), steps))
     }
 
     fn begin(&mut self, em: EmArrays<'_>, t: f64) -> PyResult<()> {
@@ -146,6 +239,7 @@ impl PyRlPlanner {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyTrafficEnv>()?;
     m.add_class::<PyRlPlanner>()?;
+    m.add_class::<PyRlPolicy>()?;
     m.add("NODE_FEATURES", NODE_FEATURES.to_vec())?;
     m.add("EDGE_FEATURES", EDGE_FEATURES.to_vec())?;
     m.add("REWARD_TERMS", REWARD_TERMS.to_vec())?;

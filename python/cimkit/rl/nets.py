@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from cimkit._core import ACCEL_RANGE
 from cimkit.errors import CimkitError
 from cimkit.rl import EDGE_FEATURES, NODE_FEATURES
 
@@ -19,7 +20,9 @@ if TYPE_CHECKING:
 
 HIDDEN = 64
 EDGE_HIDDEN = 32
-ACCEL_MIN, ACCEL_MAX = -6.0, 3.0
+HEADS = 2
+"""Attention heads of the GAT layer (averaged)."""
+ACCEL_MIN, ACCEL_MAX = ACCEL_RANGE
 
 
 def _pyg() -> tuple[Any, Any]:
@@ -74,7 +77,7 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
             self.node = nn.Sequential(nn.Linear(node_inputs, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, HIDDEN))
             self.edge = nn.Sequential(nn.Linear(len(EDGE_FEATURES), EDGE_HIDDEN), nn.ReLU())
             self.rgcn1 = conv.RGCNConv(HIDDEN, HIDDEN, num_relations=2)
-            self.gat = conv.GATConv(HIDDEN, HIDDEN, heads=2, concat=False, edge_dim=EDGE_HIDDEN)
+            self.gat = conv.GATConv(HIDDEN, HIDDEN, heads=HEADS, concat=False, edge_dim=EDGE_HIDDEN)
             self.rgcn2 = conv.RGCNConv(HIDDEN, HIDDEN, num_relations=2)
 
         def forward(self, x: Any, b: Any) -> Any:
@@ -120,4 +123,4 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
     return Actor, Critic
 
 
-__all__ = ["make_networks", "one_graph", "to_batch"]
+__all__ = ["EDGE_HIDDEN", "HEADS", "HIDDEN", "make_networks", "one_graph", "to_batch"]

@@ -31,6 +31,7 @@ import numpy as np
 from cimkit.rl import REWARD_TERMS
 from cimkit.rl.env import TrafficVecEnv, total_reward
 from cimkit.rl.nets import _pyg, make_networks, to_batch
+from cimkit.rl.policy_file import write_policy
 
 if TYPE_CHECKING:
     from cimkit._core import WorldView
@@ -253,6 +254,8 @@ def train_rl(
                 ckpt,
             )
     torch.save({"actor": actor.state_dict(), "config": asdict(cfg), "step": step}, out / "policy.pt")
+    # What the planner reads: the actor's weights for the core, no PyTorch needed to plan.
+    write_policy(out / "policy.safetensors", actor.state_dict())
     (out / "curve.json").write_text(json.dumps(curve) + "\n", encoding="utf-8")
     if curve:
         plot_curve(curve, out / "learning-curve.png", teacher_reward)

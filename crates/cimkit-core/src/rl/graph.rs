@@ -7,6 +7,7 @@
 //!   the zone. For an HDV whose route is unknown (still on its approach) there is an edge for
 //!   every route it may take that conflicts; once it has turned, only its route's remain.
 
+use crate::error::{Error, QueryError};
 use crate::map::right_of_way::Turn;
 use crate::map::MapTables;
 use crate::scene::{leader, Scene, SceneIndex, SceneState, View};
@@ -57,6 +58,40 @@ pub struct SceneGraph {
     pub dst: Vec<u32>,
     pub edge_type: Vec<u8>,
     pub edge_attr: Vec<[f32; EDGE_FEATURES.len()]>,
+}
+
+impl SceneGraph {
+    /// A graph from its arrays (as PyG holds them), refusing ragged or out-of-range parts:
+    /// `x` n rows of NODE_FEATURES, edges from `src` to `dst` (vertex indices) of type
+    /// `edge_type` (`SAME_LANE`, `CROSSING`) with a row of EDGE_FEATURES each.
+    pub fn from_parts(
+        x: Vec<[f32; NODE_FEATURES.len()]>,
+        src: Vec<u32>,
+        dst: Vec<u32>,
+        edge_type: Vec<u8>,
+        edge_attr: Vec<[f32; EDGE_FEATURES.len()]>,
+    ) -> Result<Self, Error> {
+        let (n, m) = (x.len(), src.len());
+        if dst.len() != m || edge_type.len() != m || edge_attr.len() != m {
+            return Err(QueryError::Invalid(format!(
+                "scene graph: {m} sources, {} targets, {} types, {} edge rows",
+                dst.len(),
+                edge_type.len(),
+                edge_attr.len()
+            ))
+            .into());
+        }
+        if let Some(k) = (0..m).find(|&k| src[k] as usize >= n || dst[k] as usize >= n) {
+            return Err(QueryError::Invalid(format!("scene graph: edge {k} names a vertex beyond the {n} there are")).into());
+        }
+        if let Some(k) = edge_type.iter().position(|&t| t != SAME_LANE && t != CROSSING) {
+            return Err(QueryError::Invalid(format!("scene graph: edge {k} has unknown type {}", edge_type[k])).into());
+        }
+        if x.iter().flatten().chain(edge_attr.iter().flatten()).any(|v| !v.is_finite()) {
+            return Err(QueryError::Invalid("scene graph: non-finite feature".into()).into());
+        }
+        Ok(Self { x, src, dst, edge_type, edge_attr })
+    }
 }
 
 /// [m] Beyond this an obstacle counts as none.

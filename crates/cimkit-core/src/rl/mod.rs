@@ -3,6 +3,7 @@
 //! `envs::traffic`.
 
 pub mod graph;
+pub mod policy;
 pub mod planner;
 pub mod shield;
 

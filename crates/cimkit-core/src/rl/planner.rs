@@ -1,6 +1,7 @@
 //! The RL planner's built-in simulator and maneuver derivation (the paper's section III-E): the
-//! environment model starts a lane-based rollout, the policy (outside, in PyTorch) gives the CAVs'
-//! accelerations step by step, within the safety shield's caps as in training (`rl::shield`),
+//! environment model starts a lane-based rollout, the policy (`rl::policy`, or any other through
+//! `begin` / `step` / `finish`) gives the CAVs' accelerations step by step, within the safety
+//! shield's caps as in training (`rl::shield`),
 //! while the HDVs drive by the driver model, and where the rolled-out
 //! trajectories cross the conflict zones becomes the maneuver: for two CAVs that meet, the one
 //! predicted through first is prioritized. A CAV gets the entry waypoint only if it has a
@@ -11,6 +12,7 @@
 use std::sync::Arc;
 
 use super::graph::{scene_graph, SceneGraph, ShieldView};
+use super::policy::Policy;
 use super::shield;
 use crate::driver::DriverModel;
 use crate::edge::dependency::check_structure;
@@ -108,6 +110,31 @@ impl RlPlanner {
         r.s.push((0..n).map(|i| if r.st.active[i] { r.st.s[i] } else { f64::NAN }).collect());
         r.caps = shield::caps(map, &r.scene, &r.index, &mut r.st, GapPolicy::Model(&model.gap), &mut r.views, STEP);
         Ok(())
+    }
+
+    /// One whole planning run: a rollout of at most `horizon` [s] from the environment model at
+    /// time `t` in which `policy` drives the CAVs, ended early once every CAV pair that can meet
+    /// is through its conflict; the maneuvers it implies, and the rollout steps it took.
+    pub fn plan(
+        &mut self,
+        policy: &Policy,
+        em: &[EmVehicle],
+        t: f64,
+        horizon: f64,
+    ) -> Result<(Vec<Maneuver>, usize), Error> {
+        if !(horizon.is_finite() && horizon >= 0.0) {
+            return Err(Error::Config(format!("rollout horizon must be >= 0 s, got {horizon}")));
+        }
+        self.begin(em, t)?;
+        let steps = (horizon / STEP).round() as usize;
+        let mut done = 0;
+        while done < steps && !self.settled()? {
+            let (g, _) = self.graph()?;
+            let accel: Vec<f64> = policy.accelerations(&g).into_iter().map(f64::from).collect();
+            self.step(&accel)?;
+            done += 1;
+        }
+        Ok((self.finish()?, done))
     }
 
     /// The maneuvers the rollout so far implies (ids follow earlier cycles').

@@ -8,9 +8,7 @@ use crate::map::MapTables;
 pub const HARD_BRAKE: f64 = 6.0;
 /// Distance kept before a zone when waiting for it [m].
 pub const ZONE_MARGIN: f64 = 0.5;
-/// Conflict zones are widened by this much at both ends in every decision [m]: a margin for
-/// path-tracking error and for vehicles other than the map's reference footprint.
-pub const ZONE_PAD: f64 = 1.0;
+pub use crate::map::conflict::ZONE_PAD;
 
 /// A conflict zone as the interaction rules use it: the map's, padded by ZONE_PAD on both ends.
 pub fn padded(z: [f64; 2]) -> [f64; 2] {
@@ -18,6 +16,7 @@ pub fn padded(z: [f64; 2]) -> [f64; 2] {
 }
 
 /// Time to cover `d` metres from speed `v` with acceleration `a` up to `v_cap` [s].
+#[inline]
 pub fn travel_time(d: f64, v: f64, a: f64, v_cap: f64) -> f64 {
     if d <= 0.0 {
         return 0.0;
@@ -45,6 +44,7 @@ pub fn can_stop(s: f64, v: f64, stop_s: f64) -> bool {
 
 /// Where a vehicle of `length` on route r waits when it must yield: its stop line on a minor
 /// road, just before its first conflict zone on the main road.
+#[inline]
 pub fn wait_point(map: &MapTables, r: usize, length: f64) -> f64 {
     let zone = map.first_zone[r] - ZONE_PAD - ZONE_MARGIN;
     if map.major[r] {
@@ -57,6 +57,7 @@ pub fn wait_point(map: &MapTables, r: usize, length: f64) -> f64 {
 /// Whether a vehicle at `sj` on route `rj` (lane slot `slot_j`), a sibling of route `ri` that has
 /// turned off their shared approach, may still stick into ri's path ahead of `si`: it is then
 /// followed like a leader until it has cleared the diverge.
+#[inline]
 pub fn turning_off_ahead(map: &MapTables, ri: usize, rj: usize, si: f64, sj: f64, slot_j: usize) -> bool {
     rj != ri && map.siblings[ri].contains(&rj) && slot_j > 0 && sj > si && sj <= map.diverge_clear[rj][ri]
 }

@@ -16,6 +16,10 @@ use crate::map::spec::VehicleFootprint;
 /// Sampling step for the overlap search [m]; zone limits are exact to this step.
 pub const CONFLICT_SAMPLE_STEP: f64 = 0.2;
 
+/// Conflict zones are widened by this much at both ends in every decision [m]: a margin for
+/// path-tracking error and for vehicles other than the map's reference footprint.
+pub const ZONE_PAD: f64 = 1.0;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ConflictKind {

@@ -129,8 +129,14 @@ impl OrientedBox {
 
     /// Whether the two rectangles share interior points (separating axis theorem).
     pub fn overlaps(&self, other: &OrientedBox) -> bool {
-        let gap = self.center.dist(other.center);
-        if gap > self.radius() + other.radius() {
+        // Circumscribed circles apart: no overlap. Squared, without hypot (the step's hot path
+        // tests every pair); the slack keeps this pre-check on the safe side of rounding.
+        let d = self.center - other.center;
+        let reach = 0.5
+            * ((self.length * self.length + self.width * self.width).sqrt()
+                + (other.length * other.length + other.width * other.width).sqrt())
+            + 1e-9;
+        if d.x * d.x + d.y * d.y > reach * reach {
             return false;
         }
         let a = self.corners();

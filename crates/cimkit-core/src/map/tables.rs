@@ -4,6 +4,7 @@
 use crate::map::spec::LaneKind;
 use crate::map::Map;
 
+use super::conflict::{ConflictKind, ZONE_PAD};
 use super::profile::RouteTable;
 
 #[derive(Debug, Clone)]
@@ -27,6 +28,24 @@ pub struct MapTables {
     /// Time to reach each route table sample from the route start at the reference speed profile
     /// [s]: predicts how long others take to get somewhere.
     pub ref_time: Vec<Vec<f64>>,
+    /// pair[a * routes + b]: the conflict of routes a and b as a vehicle on a sees it (the hot
+    /// path of every driver's step looks it up for each other vehicle).
+    pair: Vec<Option<PairZone>>,
+}
+
+/// The conflict of route a (ours) with route b (theirs), zones padded by `rules::ZONE_PAD`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairZone {
+    /// Index into `map.conflicts`.
+    pub conflict: usize,
+    /// The padded zone on our route and on theirs [m].
+    pub ours: [f64; 2],
+    pub theirs: [f64; 2],
+    pub merging: bool,
+    /// Whether our route yields by the static right of way.
+    pub we_yield: bool,
+    /// Whether our route is the conflict's `route_a`.
+    pub ours_is_a: bool,
 }
 
 /// Lateral acceleration and braking of the reference speed profile [m/s^2].
@@ -73,11 +92,35 @@ impl MapTables {
                 acc
             })
             .collect();
-        Self { map, tables, conflict, siblings, diverge_clear, first_zone, major, leave_s, ref_speed, ref_time }
+        let pad = |z: [f64; 2]| [z[0] - ZONE_PAD, z[1] + ZONE_PAD];
+        let pair = (0..n * n)
+            .map(|k| {
+                let (a, b) = (k / n, k % n);
+                conflict[a][b].map(|ci| {
+                    let c = &map.conflicts[ci];
+                    PairZone {
+                        conflict: ci,
+                        ours: pad(c.zone_on(a).unwrap()),
+                        theirs: pad(c.zone_on(b).unwrap()),
+                        merging: c.kind == ConflictKind::Merging,
+                        we_yield: c.yielding == a,
+                        ours_is_a: c.route_a == a,
+                    }
+                })
+            })
+            .collect();
+        Self { map, tables, conflict, siblings, diverge_clear, first_zone, major, leave_s, ref_speed, ref_time, pair }
+    }
+
+    /// The conflict of route a with route b as a vehicle on a sees it, if they conflict.
+    #[inline]
+    pub fn pair_zone(&self, a: usize, b: usize) -> Option<&PairZone> {
+        self.pair[a * self.tables.len() + b].as_ref()
     }
 
     /// Predicted time for a vehicle at `s` on route `r` with speed `v` to reach `target` [s]: not
     /// faster than the reference profile, nor than its current speed (at least 0.5 m/s) allows.
+    #[inline]
     pub fn time_to(&self, r: usize, s: f64, v: f64, target: f64) -> f64 {
         if target <= s {
             return 0.0;

@@ -82,7 +82,9 @@ impl SceneGraph {
             .into());
         }
         if let Some(k) = (0..m).find(|&k| src[k] as usize >= n || dst[k] as usize >= n) {
-            return Err(QueryError::Invalid(format!("scene graph: edge {k} names a vertex beyond the {n} there are")).into());
+            return Err(
+                QueryError::Invalid(format!("scene graph: edge {k} names a vertex beyond the {n} there are")).into()
+            );
         }
         if let Some(k) = edge_type.iter().position(|&t| t != SAME_LANE && t != CROSSING) {
             return Err(QueryError::Invalid(format!("scene graph: edge {k} has unknown type {}", edge_type[k])).into());

@@ -3,8 +3,8 @@
 //! `envs::traffic`.
 
 pub mod graph;
-pub mod policy;
 pub mod planner;
+pub mod policy;
 pub mod shield;
 
 pub use graph::{scene_graph, SceneGraph, ShieldView, CROSSING, EDGE_FEATURES, NODE_FEATURES, SAME_LANE};

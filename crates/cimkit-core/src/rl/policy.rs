@@ -132,7 +132,11 @@ impl Gat {
         let de = self.att_edge[0].len();
         let xs = self.lin.forward(x); // n x (H C)
         let score = |v: &[f32], att: &[f32], node: usize, h: usize| -> f32 {
-            v[node * hh * c + h * c..node * hh * c + (h + 1) * c].iter().zip(&att[h * c..(h + 1) * c]).map(|(a, b)| a * b).sum()
+            v[node * hh * c + h * c..node * hh * c + (h + 1) * c]
+                .iter()
+                .zip(&att[h * c..(h + 1) * c])
+                .map(|(a, b)| a * b)
+                .sum()
         };
         // Edges without self loops, then one self loop per vertex with the mean incoming feature.
         let mut src: Vec<usize> = Vec::new();
@@ -198,7 +202,10 @@ impl Gat {
         let mut y = vec![0.0f32; n * c];
         for i in 0..n {
             for h in 0..hh {
-                y[i * c..(i + 1) * c].iter_mut().zip(&out[i * hh * c + h * c..i * hh * c + (h + 1) * c]).for_each(|(y, v)| *y += v);
+                y[i * c..(i + 1) * c]
+                    .iter_mut()
+                    .zip(&out[i * hh * c + h * c..i * hh * c + (h + 1) * c])
+                    .for_each(|(y, v)| *y += v);
             }
             y[i * c..(i + 1) * c].iter_mut().zip(&self.bias).for_each(|(y, b)| *y = *y / hh as f32 + b);
         }
@@ -259,7 +266,10 @@ impl Policy {
             )));
         }
         if field("architecture") != ARCHITECTURE {
-            return Err(model_error(format!("architecture {:?}, this cimkit runs {ARCHITECTURE:?}", field("architecture"))));
+            return Err(model_error(format!(
+                "architecture {:?}, this cimkit runs {ARCHITECTURE:?}",
+                field("architecture")
+            )));
         }
         for (key, ours) in [("node_features", &NODE_FEATURES[..]), ("edge_features", &EDGE_FEATURES[..])] {
             let theirs = metadata_list(&meta, key)?;

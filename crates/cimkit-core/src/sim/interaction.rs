@@ -19,7 +19,7 @@ use super::params::VehicleKind;
 use super::state::Vehicles;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
-use crate::rules::{can_stop, padded, travel_time, turning_off_ahead, wait_point, ZONE_MARGIN};
+use crate::rules::{can_stop, travel_time, turning_off_ahead, wait_point, ZONE_MARGIN};
 
 /// Vehicles further apart than this do not interact [m]: at urban speeds the IDM term of a
 /// leader this far ahead is about 1 % of the acceleration, and no conflict is that close in time.
@@ -69,14 +69,52 @@ pub struct YieldMemory {
     holds: Vec<(f64, f64)>,
 }
 
-/// Per-step view of where each vehicle is on its route's lanes.
+/// Per-step view of where each vehicle is on its route's lanes, and a memo of the times each
+/// vehicle needs to reach and to clear each conflict zone: they depend on the vehicle and the
+/// zone alone, not on who asks, so every pair that meets at a zone shares them.
+#[derive(Default)]
 pub struct Placement {
     pub at: Vec<LanePosition>,
+    /// [vehicle][conflict][side]: (as the prioritized one: clear by profile, arrive), (as the
+    /// yielding one: clear, arrive), NaN until computed.
+    memo: Vec<[f64; 4]>,
+    conflicts: usize,
+}
+
+/// Which of the memo's times.
+#[derive(Clone, Copy)]
+enum Memo {
+    OtherClears = 0,
+    OtherArrives = 1,
+    OwnClear = 2,
+    OwnArrival = 3,
 }
 
 impl Placement {
     pub fn of(map: &MapTables, veh: &Vehicles) -> Self {
-        Self { at: (0..veh.len()).map(|i| map.map.route(veh.route[i]).locate(veh.s[i])).collect() }
+        let mut p = Self { at: Vec::new(), memo: Vec::new(), conflicts: 0 };
+        p.refresh(map, veh);
+        p
+    }
+
+    /// This step's placement, reusing the buffers of the last (the step allocates nothing).
+    pub fn refresh(&mut self, map: &MapTables, veh: &Vehicles) {
+        self.conflicts = map.map.conflicts.len();
+        self.at.clear();
+        self.at.extend((0..veh.len()).map(|i| map.map.route(veh.route[i]).locate(veh.s[i])));
+        let cells = veh.len() * self.conflicts * 2;
+        self.memo.clear();
+        self.memo.resize(cells, [f64::NAN; 4]);
+    }
+
+    /// The memoised time `what` of vehicle k at conflict ci on route r (one of its two).
+    #[inline]
+    fn time(&mut self, k: usize, ci: usize, side_a: bool, what: Memo, compute: impl FnOnce() -> f64) -> f64 {
+        let cell = &mut self.memo[(k * self.conflicts + ci) * 2 + usize::from(side_a)][what as usize];
+        if cell.is_nan() {
+            *cell = compute();
+        }
+        *cell
     }
 }
 
@@ -84,7 +122,7 @@ impl Placement {
 pub fn perceive(
     map: &MapTables,
     veh: &Vehicles,
-    place: &Placement,
+    place: &mut Placement,
     i: usize,
     judge: &GapJudgement,
     memory: &mut YieldMemory,
@@ -102,48 +140,52 @@ pub fn perceive(
     still_accepted.clear();
     let stoppable = |stop_s: f64| can_stop(si, vi, stop_s);
     let wait_point = wait_point(map, ri, li);
-    for j in 0..veh.len() {
-        let (dx, dy) = (veh.x[j] - veh.x[i], veh.y[j] - veh.y[i]);
+    // Slices of one length, so that the pair loop below runs without bounds checks.
+    let n = veh.len();
+    let (xs, ys) = (&veh.x[..n], &veh.y[..n]);
+    let at = std::mem::take(&mut place.at);
+    let (routes, lengths, ss, vs, accels, ids) =
+        (&veh.route[..n], &veh.length[..n], &veh.s[..n], &veh.v[..n], &veh.a[..n], &veh.id[..n]);
+    let (xi, yi) = (xs[i], ys[i]);
+    for j in 0..n {
+        let (dx, dy) = (xs[j] - xi, ys[j] - yi);
         if j == i || dx * dx + dy * dy > INTERACTION_RANGE * INTERACTION_RANGE {
             continue;
         }
-        let rj = veh.route[j];
-        let half = 0.5 * (li + veh.length[j]);
+        let rj = routes[j];
+        let half = 0.5 * (li + lengths[j]);
         // Following on shared lanes: j's lane is one of ours, ahead of us.
-        if let Some(sj) = route_i.arc_length_of(place.at[j].lane, place.at[j].lane_s) {
+        if let Some(sj) = route_i.arc_length_of(at[j].lane, at[j].lane_s) {
             if sj > si {
-                out.push(Obstacle::vehicle(sj - si - half, veh.v[j]));
+                out.push(Obstacle::vehicle(sj - si - half, vs[j]));
             }
             continue; // on our path: a leader or behind us, never a conflict
         }
         // A sibling that turned off our path but may still stick into it.
-        if turning_off_ahead(map, ri, rj, si, veh.s[j], place.at[j].slot) {
-            out.push(Obstacle::vehicle(veh.s[j] - si - half, veh.v[j]));
+        if turning_off_ahead(map, ri, rj, si, ss[j], at[j].slot) {
+            out.push(Obstacle::vehicle(ss[j] - si - half, vs[j]));
             continue;
         }
         if occluded {
             continue;
         }
         // Conflicts, with every route j may still take.
-        let candidates: &[usize] =
-            if place.at[j].slot == 0 { &map.siblings[rj] } else { std::slice::from_ref(&veh.route[j]) };
+        let candidates: &[usize] = if at[j].slot == 0 { &map.siblings[rj] } else { std::slice::from_ref(&routes[j]) };
         for &rc in candidates {
-            let Some(ci) = map.conflict[ri][rc] else { continue };
-            let c = &map.map.conflicts[ci];
-            let (zi, zj) = (padded(c.zone_on(ri).unwrap()), padded(c.zone_on(rc).unwrap()));
-            let sj = veh.s[j];
+            let Some(pz) = map.pair_zone(ri, rc) else { continue };
+            let (ci, zi, zj) = (pz.conflict, pz.ours, pz.theirs);
+            let sj = ss[j];
             if si > zi[1] || sj > zj[1] {
                 continue; // one of us is through
             }
             let j_inside = sj >= zj[0];
-            let merging = c.kind == crate::map::conflict::ConflictKind::Merging;
-            if merging && j_inside && zj[1] - sj < zi[1] - si {
+            if pz.merging && j_inside && zj[1] - sj < zi[1] - si {
                 // j joins first: follow it by distance to the join.
-                out.push(Obstacle::vehicle((zi[1] - si) - (zj[1] - sj) - half, veh.v[j]));
+                out.push(Obstacle::vehicle((zi[1] - si) - (zj[1] - sj) - half, vs[j]));
                 continue;
             }
-            let id_j = veh.id[j];
-            let static_yield = c.yielding == ri;
+            let id_j = ids[j];
+            let static_yield = pz.we_yield;
             let i_yields = if judge.must_follow.contains(&Some(id_j)) {
                 true
             } else if judge.goes_before.contains(&Some(id_j)) {
@@ -151,9 +193,9 @@ pub fn perceive(
             } else {
                 static_yield
             };
-            let limit_j = map.tables[rc].speed_limit[map.tables[rc].index(sj)];
+            let (side_j, side_i) = (!pz.ours_is_a, pz.ours_is_a);
             // When j will have left its zone.
-            let t_clear_j = map.time_to(rc, sj, veh.v[j], zj[1]);
+            let t_clear_j = place.time(j, ci, side_j, Memo::OtherClears, || map.time_to(rc, sj, vs[j], zj[1]));
             if j_inside {
                 if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
                     holds.push((zi[0] - ZONE_MARGIN, t_clear_j + judge.safety_time));
@@ -171,14 +213,19 @@ pub fn perceive(
                 still_accepted.push(id_j);
                 continue;
             }
-            let (aj, vj) = (veh.a[j].max(0.0) + 0.5, veh.v[j]);
-            let t_arrive_j = travel_time(zj[0] - sj, vj, aj.min(1.5), limit_j);
+            let t_arrive_j = place.time(j, ci, side_j, Memo::OtherArrives, || {
+                let (aj, vj) = (accels[j].max(0.0) + 0.5, vs[j]);
+                let limit_j = map.tables[rc].speed_limit[map.tables[rc].index(sj)];
+                travel_time(zj[0] - sj, vj, aj.min(1.5), limit_j)
+            });
             let limit_i = map.tables[ri].speed_limit[map.tables[ri].index(zi[1])];
-            let t_clear_i = travel_time(zi[1] - si, vi, judge.accel, limit_i);
+            let t_clear_i =
+                place.time(i, ci, side_i, Memo::OwnClear, || travel_time(zi[1] - si, vi, judge.accel, limit_i));
             let margin = if was_accepted { 0.5 } else { judge.safety_time };
             let ahead_ok = t_arrive_j >= t_clear_i + margin && (was_accepted || t_arrive_j >= judge.critical_gap);
             // j gone before we can get there (we speed up as we would).
-            let t_arrive_i = travel_time(zi[0] - si, vi, judge.accel, limit_i);
+            let t_arrive_i =
+                place.time(i, ci, side_i, Memo::OwnArrival, || travel_time(zi[0] - si, vi, judge.accel, limit_i));
             let behind_ok = t_clear_j + judge.safety_time <= t_arrive_i;
             if ahead_ok {
                 still_accepted.push(id_j);
@@ -187,6 +234,7 @@ pub fn perceive(
             }
         }
     }
+    place.at = at;
     memory.scratch = std::mem::replace(&mut memory.accepted, still_accepted);
     memory.waiting = !holds.is_empty();
     // One stop point per place, holding as long as its longest reason.

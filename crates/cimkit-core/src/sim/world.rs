@@ -72,6 +72,10 @@ pub struct World {
     pub record: Record,
     colliding: Vec<(u32, u32)>,
     obstacles: Vec<Obstacle>,
+    /// Reused buffers of the step: placement, the collision sweep.
+    placement: Placement,
+    sweep: Vec<usize>,
+    candidate_pairs: Vec<(usize, usize)>,
     pub outcome: Outcome,
 }
 
@@ -96,6 +100,9 @@ impl World {
             record: Record::default(),
             colliding: Vec::new(),
             obstacles: Vec::new(),
+            placement: Placement::default(),
+            sweep: Vec::new(),
+            candidate_pairs: Vec::new(),
             outcome: Outcome::Running,
         };
         w.spawn_due();
@@ -254,7 +261,8 @@ impl World {
         }
         self.deliver_maneuvers();
         let n = self.vehicles.len();
-        let place = Placement::of(&self.map, &self.vehicles);
+        let mut place = std::mem::take(&mut self.placement);
+        place.refresh(&self.map, &self.vehicles);
         let mut accel = vec![0.0; n];
         let mut steer = vec![0.0; n];
         let cav_params = self.config.cav;
@@ -286,7 +294,7 @@ impl World {
                     }
                 }
             };
-            perceive(&self.map, &self.vehicles, &place, i, &judge, &mut self.memory[i], &mut self.obstacles);
+            perceive(&self.map, &self.vehicles, &mut place, i, &judge, &mut self.memory[i], &mut self.obstacles);
             let route = self.vehicles.route[i];
             let table = &self.map.tables[route];
             let (s, v) = (self.vehicles.s[i], self.vehicles.v[i]);
@@ -315,6 +323,7 @@ impl World {
                 }
             }
         }
+        self.placement = place;
         self.integrate(&accel, &steer);
         self.t = (self.steps + 1) as f64 * DT;
         self.steps += 1;
@@ -368,9 +377,35 @@ impl World {
     fn detect_collisions(&mut self) {
         let n = self.vehicles.len();
         let boxes: Vec<OrientedBox> = (0..n).map(|i| self.box_of(i)).collect();
+        // Sweep and prune: only boxes whose circumscribed extents overlap in x and y can touch.
+        // The candidate pairs are then tested in (i, j) order, so events come as before.
+        let extent: Vec<[f64; 4]> = boxes
+            .iter()
+            .map(|b| {
+                let r = 0.5 * (b.length * b.length + b.width * b.width).sqrt() + 1e-9;
+                [b.center.x - r, b.center.x + r, b.center.y - r, b.center.y + r]
+            })
+            .collect();
+        let order = &mut self.sweep;
+        order.clear();
+        order.extend(0..n);
+        order.sort_unstable_by(|&a, &b| extent[a][0].total_cmp(&extent[b][0]));
+        let pairs = &mut self.candidate_pairs;
+        pairs.clear();
+        for (k, &i) in order.iter().enumerate() {
+            for &j in &order[k + 1..] {
+                if extent[j][0] > extent[i][1] {
+                    break;
+                }
+                if extent[j][2] <= extent[i][3] && extent[i][2] <= extent[j][3] {
+                    pairs.push((i.min(j), i.max(j)));
+                }
+            }
+        }
+        pairs.sort_unstable();
         let mut now = Vec::new();
-        for i in 0..n {
-            for j in i + 1..n {
+        for &(i, j) in pairs.iter() {
+            {
                 if boxes[i].overlaps(&boxes[j]) {
                     let (a, b) = (self.vehicles.id[i], self.vehicles.id[j]);
                     let pair = (a.min(b), a.max(b));

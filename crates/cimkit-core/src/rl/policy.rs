@@ -279,7 +279,7 @@ impl Policy {
         }
         let size = |k: &str| -> Result<usize, Error> {
             let v = metadata_number(&meta, k)?;
-            if !(v >= 1.0 && v <= 4096.0 && v.fract() == 0.0) {
+            if !((1.0..=4096.0).contains(&v) && v.fract() == 0.0) {
                 return Err(model_error(format!("metadata '{k}' = {v} is not a size")));
             }
             Ok(v as usize)

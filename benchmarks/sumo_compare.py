@@ -1,5 +1,6 @@
 """SUMO side by side: the same Ulm-Lehr junction (built from cimkit's map), the same step of
-50 ms, through libsumo on this machine; prints steps/s and vehicle-steps/s.
+50 ms, through libsumo on this machine, and cimkit's world (HDVs) on the same load in the same
+run; prints steps/s, vehicle-steps/s and cimkit's ratio to SUMO.
 
 Run through benchmarks/sumo_compare.sh, which makes a separate environment with SUMO 1.28.
 The network: one SUMO edge per cimkit approach and exit lane (its centerline as the shape), the
@@ -70,24 +71,14 @@ def write_routes(m: Map, d: Path, load: str) -> Path:
     vtype = '<vType id="car" length="4.8" width="1.85" accel="1.4" decel="1.8" tau="1.3" minGap="2.0" carFollowModel="IDM"/>'
     if load == "8":
         # The paper's start: vehicles 65 m and 80 m before the junction at 8 m/s, on every arm.
-        picks = [
-            ("N_to_E", 0),
-            ("N_to_W", 1),
-            ("N_to_E", 2),
-            ("E_to_W", 0),
-            ("E_to_N", 1),
-            ("E_to_W", 2),
-            ("W_to_N", 0),
-            ("W_to_E", 1),
-        ]
         body = [
             f'<vehicle id="v{k}" type="car" route="{r}" depart="0" '
             f'departPos="{-info[r]["s_min"] - 65 - 15 * slot:.1f}" departSpeed="8"/>'
-            for k, (r, slot) in enumerate(picks)
+            for k, (r, slot) in enumerate(PICKS)
         ]
     else:
         body = [
-            f'<flow id="f_{r}" type="car" route="{r}" begin="0" end="600" period="16" departSpeed="max"/>'
+            f'<flow id="f_{r}" type="car" route="{r}" begin="0" end="600" period="{FLOW_PERIOD:g}" departSpeed="max"/>'
             for r in lanes
         ]
     (d / "j.rou.xml").write_text("<routes>\n" + "\n".join([vtype, *routes, *body]) + "\n</routes>\n")
@@ -121,6 +112,53 @@ def run(net: Path, routes: Path, steps: int) -> tuple[float, float, int]:
     return steps / dt, vehicle_steps / dt, round(vehicle_steps / steps)
 
 
+PICKS = [("N_to_E", 0), ("N_to_W", 1), ("N_to_E", 2), ("E_to_W", 0), ("E_to_N", 1), ("E_to_W", 2), ("W_to_N", 0), ("W_to_E", 1)]
+"""The paper's start: (route, slot) of 8 vehicles, slots 65 m and then every 15 m before the entry."""
+FLOW_PERIOD = 16.0
+"""[s] between vehicles of each route's flow (SUMO's `period`)."""
+
+
+def cimkit_spawns(m: Map, load: str, seconds: float) -> dict[str, np.ndarray]:
+    """The same load for cimkit's world, all HDVs: the 8-vehicle start, or each route's flow
+    entering at its start every FLOW_PERIOD seconds at its first speed limit."""
+    index = {r: k for k, r in enumerate(m.route_ids)}
+    if load == "8":
+        rows = [(index[r], -65.0 - 15.0 * slot, 8.0, 0.0) for r, slot in PICKS]
+    else:
+        rows = [
+            (index[r.id], r.s_min + 4.0, r.speed_limits[0][2], t)
+            for r in m.routes
+            for t in np.arange(0.0, seconds, FLOW_PERIOD)
+        ]
+    return {
+        "id": np.arange(len(rows), dtype=np.uint32),
+        "route": np.array([x[0] for x in rows], dtype=np.uint32),
+        "s": np.array([x[1] for x in rows]),
+        "speed": np.array([x[2] for x in rows]),
+        "is_cav": np.zeros(len(rows), dtype=bool),
+        "t_spawn": np.array([x[3] for x in rows]),
+    }
+
+
+def run_cimkit(m: Map, load: str, steps: int) -> tuple[float, float, int]:
+    """cimkit's world on the same load and steps: timed with recording off; the vehicle-steps
+    counted from a second, recorded run of the same (deterministic) world."""
+    from cimkit import _core
+
+    seconds = steps * _core.SIM_STEP
+    spawns = cimkit_spawns(m, load, seconds)
+    counted = _core.World(m._inner, spawns, record=True, t_max=1e9)
+    counted.run_until(seconds)
+    vehicle_steps = len(counted.result()["record"]["t"])
+    best = float("inf")
+    for _ in range(5):  # the best of five: the machine is shared
+        w = _core.World(m._inner, spawns, record=False, t_max=1e9)
+        started = time.perf_counter()
+        w.run_until(seconds)
+        best = min(best, time.perf_counter() - started)
+    return steps / best, vehicle_steps / best, round(vehicle_steps / steps)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--steps", type=int, default=4000)
@@ -134,6 +172,11 @@ def main() -> None:
             print(
                 f"SUMO {os.environ.get('SUMO_VERSION', '')} libsumo, load {load:>5}: {steps} steps, "
                 f"mean {mean} vehicles: {rate:,.0f} steps/s, {vrate:,.0f} vehicle-steps/s"
+            )
+            c_rate, c_vrate, c_mean = run_cimkit(m, load, steps)
+            print(
+                f"cimkit world (HDVs),   load {load:>5}: {steps} steps, mean {c_mean} vehicles: "
+                f"{c_rate:,.0f} steps/s, {c_vrate:,.0f} vehicle-steps/s: {c_vrate / vrate:.1f}x SUMO's"
             )
 
 

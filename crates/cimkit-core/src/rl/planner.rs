@@ -84,7 +84,7 @@ impl RlPlanner {
                 && vs[j].cav
                 && st.active[i]
                 && st.active[j]
-                && r.index.conflicts(i, j).iter().any(|pc| st.s[i] <= padded(pc.zi)[1] && st.s[j] <= padded(pc.zj)[1])
+                && r.index.conflicts(i, j).iter().any(|pc| st.s[i] <= pc.zi_padded[1] && st.s[j] <= pc.zj_padded[1])
         };
         Ok(!(0..vs.len()).any(|i| (i + 1..vs.len()).any(|j| open(i, j))))
     }

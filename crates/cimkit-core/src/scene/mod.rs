@@ -211,6 +211,9 @@ pub struct PairConflict {
     /// The zone on i's and on j's route [m] (as the map has them; decisions pad them).
     pub zi: [f64; 2],
     pub zj: [f64; 2],
+    /// The same, padded as the interaction rules use them (`rules::padded`).
+    pub zi_padded: [f64; 2],
+    pub zj_padded: [f64; 2],
     pub ri: usize,
     pub rj: usize,
     /// The static rule makes i yield.
@@ -256,10 +259,13 @@ impl SceneIndex {
                     for rj in routes_of(vs[j].routes) {
                         if let Some(ci) = map.conflict[ri][rj] {
                             let c = &map.map.conflicts[ci];
+                            let (zi, zj) = (c.zone_on(ri).unwrap(), c.zone_on(rj).unwrap());
                             out.pairs[i * n + j].push(PairConflict {
                                 kind: c.kind,
-                                zi: c.zone_on(ri).unwrap(),
-                                zj: c.zone_on(rj).unwrap(),
+                                zi,
+                                zj,
+                                zi_padded: padded(zi),
+                                zj_padded: padded(zj),
                                 ri,
                                 rj,
                                 i_yields: c.yielding == ri,
@@ -353,7 +359,7 @@ pub fn interact(
                 }
             }
             for pc in index.conflicts(i, j) {
-                let (zi, zj) = (padded(pc.zi), padded(pc.zj));
+                let (zi, zj) = (pc.zi_padded, pc.zj_padded);
                 if si > zi[1] || sj > zj[1] {
                     continue; // one of us is through
                 }

@@ -19,7 +19,6 @@ use crate::edge::dependency::check_structure;
 use crate::edge::{associate, derive, EmVehicle, Issuer, Maneuver};
 use crate::error::Error;
 use crate::map::MapTables;
-use crate::rules::padded;
 use crate::scene::{GapPolicy, PairOrder, Scene, SceneIndex, SceneState, View};
 
 pub const STEP: f64 = 0.1;

@@ -85,18 +85,7 @@ def test_killing_the_evaluation_half_way_and_restarting_gives_the_same_results(t
 
 def test_a_second_evaluation_on_a_folder_in_use_is_refused_naming_the_first(tmp_path):
     out = tmp_path / "busy"
-    cmd = [
-        sys.executable,
-        "-m",
-        "cimkit.cli",
-        "evaluate",
-        "-o",
-        str(out),
-        "--workers",
-        "1",
-        "--scenario",
-        *MANY,
-    ]
+    cmd = _evaluate_many(out)
     first = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         deadline = time.time() + 60

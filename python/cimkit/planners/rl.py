@@ -20,7 +20,8 @@ from cimkit.planners.base import EnvironmentModel, Maneuver
 PERIOD = 2.0
 """[s] between planning runs (the paper's)."""
 LATENCY = 0.3
-"""[s] fixed planning latency: the paper's framework's budget for a planning run (docs/rl.md)."""
+"""[s] fixed planning latency: chosen above the PyTorch rollout's time and kept now that a run
+takes about 8 ms in the core, so that results stay comparable (docs/rl.md)."""
 POLICY_VARIABLE = "CIMKIT_RL_POLICY"
 """Environment variable naming the policy file `--planner rl` uses (CLI, `cimkit evaluate`)."""
 

@@ -1,0 +1,11 @@
+//! cimkit-edge: what travels between a cimkit edge service, the site's perception and its CAVs.
+//! The message module (`asn1/cimkit-edge-v1.asn`, UPER) in Rust (`messages`), its checked codec
+//! (`codec`), and the mapping between messages and the core's environment model and maneuvers
+//! (`convert`). The planners themselves are cimkit-core's; this crate speaks for them.
+
+pub mod codec;
+pub mod convert;
+pub mod messages;
+
+pub use codec::{decode, encode, MessageError, MAX_MESSAGE_BYTES};
+pub use messages::{EdgeMessage, PROTOCOL_VERSION};

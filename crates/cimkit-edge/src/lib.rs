@@ -6,6 +6,8 @@
 pub mod codec;
 pub mod convert;
 pub mod messages;
+pub mod site;
 
 pub use codec::{decode, encode, MessageError, MAX_MESSAGE_BYTES};
 pub use messages::{EdgeMessage, PROTOCOL_VERSION};
+pub use site::{Site, SitePlanner, Stats};

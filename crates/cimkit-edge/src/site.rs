@@ -1,0 +1,260 @@
+//! One junction's edge service, without a transport: it takes the messages that arrive
+//! (perceived objects from the infrastructure, statuses from the CAVs), keeps the newest word
+//! of each road user, builds the environment model each planning cycle, runs the planner
+//! (`opt` or `rl`, the core's) and answers with one maneuver message per constrained CAV. It
+//! counts what it did and what it dropped, and why. A transport (zenoh, a socket, a test)
+//! hands it bytes and sends what it returns.
+//!
+//! The environment model of a cycle: every CAV by its latest status (with the route its
+//! desired waypoints lie on), every other perceived object as an HDV (route unknown); an object
+//! the perception reports under a CAV's station id is that CAV. What has not been heard of for
+//! `stale_after` is left out, and a message older than what is already known of the same road
+//! user (out of order) is dropped.
+
+use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
+use std::time::Instant;
+
+use cimkit_core::driver::DriverModel;
+use cimkit_core::edge::{EmVehicle, Maneuver};
+use cimkit_core::map::MapTables;
+use cimkit_core::opt::{OptConfig, OptPlanner};
+use cimkit_core::rl::planner::RlPlanner;
+use cimkit_core::rl::policy::Policy;
+
+use crate::codec::{decode, encode, MessageError};
+use crate::convert::{em_from_object, em_from_status, maneuver_message, Clock};
+use crate::messages::{
+    Body, EdgeMessage, PerceivedObject, ProtocolVersion, SiteId, StationType, TimestampMs, VehicleStatus,
+    PROTOCOL_VERSION,
+};
+
+/// A route is a CAV's when its desired waypoints lie this close to the route's centerline [m].
+pub const ROUTE_MATCH_DISTANCE: f64 = 3.0;
+
+/// Which of the core's planners a site runs.
+pub enum SitePlanner {
+    Opt(Box<OptPlanner>),
+    Rl { planner: Box<RlPlanner>, policy: Box<Policy>, horizon: f64 },
+}
+
+impl SitePlanner {
+    /// The paper's planners with the shipped driver model (and policy).
+    pub fn opt(map: Arc<MapTables>) -> Self {
+        SitePlanner::Opt(Box::new(
+            OptPlanner::new(map, DriverModel::builtin(), OptConfig::default()).expect("the default config is valid"),
+        ))
+    }
+
+    pub fn rl(map: Arc<MapTables>) -> Self {
+        SitePlanner::Rl {
+            planner: Box::new(RlPlanner::new(map, DriverModel::builtin())),
+            policy: Box::new(Policy::builtin()),
+            horizon: 15.0,
+        }
+    }
+
+    fn plan(&mut self, em: &[EmVehicle], t: f64) -> Result<Vec<Maneuver>, cimkit_core::Error> {
+        match self {
+            SitePlanner::Opt(p) => p.plan(em, t),
+            SitePlanner::Rl { planner, policy, horizon } => planner.plan(policy, em, t, *horizon).map(|(m, _)| m),
+        }
+    }
+}
+
+/// What a site did, for `cimkit serve --stats` and the fault tests.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Stats {
+    pub messages_in: u64,
+    pub messages_out: u64,
+    pub cycles: u64,
+    /// Wall-clock time of each planning cycle [s].
+    pub planning_seconds: Vec<f64>,
+    /// Messages dropped, by reason (`MessageError::reason`, and `other_site`, `stale`,
+    /// `not_for_the_service`, `plan_failed`).
+    pub dropped: BTreeMap<&'static str, u64>,
+}
+
+impl Stats {
+    fn drop(&mut self, reason: &'static str) {
+        *self.dropped.entry(reason).or_default() += 1;
+    }
+
+    /// The planning time at quantile q in [0, 1] [s] (NaN before the first cycle).
+    pub fn planning_quantile(&self, q: f64) -> f64 {
+        let mut t = self.planning_seconds.clone();
+        if t.is_empty() {
+            return f64::NAN;
+        }
+        t.sort_by(f64::total_cmp);
+        t[((t.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize]
+    }
+}
+
+/// A CAV's position and desired waypoints ([0.01 m]) and the route they were matched to.
+type RouteMatch = (Vec<(i32, i32)>, Option<usize>);
+
+pub struct Site {
+    pub site: u16,
+    map: Arc<MapTables>,
+    planner: SitePlanner,
+    pub clock: Clock,
+    /// Road users not heard of for this long are left out of the environment model [s].
+    pub stale_after: f64,
+    statuses: HashMap<u32, VehicleStatus>,
+    objects: HashMap<u32, PerceivedObject>,
+    /// When each road user was last heard of (site clock).
+    heard: HashMap<u32, TimestampMs>,
+    /// The route each CAV's desired waypoints were matched to, with the waypoints matched.
+    routes: HashMap<u32, RouteMatch>,
+    pub stats: Stats,
+}
+
+impl Site {
+    pub fn new(site: u16, map: Arc<MapTables>, planner: SitePlanner, clock: Clock) -> Self {
+        Self {
+            site,
+            map,
+            planner,
+            clock,
+            stale_after: 1.0,
+            statuses: HashMap::new(),
+            objects: HashMap::new(),
+            heard: HashMap::new(),
+            routes: HashMap::new(),
+            stats: Stats::default(),
+        }
+    }
+
+    /// Takes one message off the wire; what cannot be used is counted and dropped.
+    pub fn receive(&mut self, bytes: &[u8]) {
+        self.stats.messages_in += 1;
+        match decode(bytes) {
+            Ok(m) => self.ingest(m),
+            Err(e) => self.stats.drop(e.reason()),
+        }
+    }
+
+    /// Takes one decoded message.
+    pub fn ingest(&mut self, m: EdgeMessage) {
+        if m.site.0 != self.site {
+            return self.stats.drop("other_site");
+        }
+        match m.body {
+            Body::VehicleStatus(s) => {
+                let id = s.station_id.0;
+                if self.is_older(id, m.timestamp) {
+                    return self.stats.drop("stale");
+                }
+                self.heard.insert(id, m.timestamp);
+                self.statuses.insert(id, s);
+            }
+            Body::EnvironmentModel(em) => {
+                for o in em.objects {
+                    let id = o.object_id.0;
+                    if self.statuses.contains_key(&id) || self.is_older(id, o.measured) {
+                        continue; // a CAV speaks for itself; an older sighting adds nothing
+                    }
+                    self.heard.insert(id, o.measured);
+                    self.objects.insert(id, o);
+                }
+            }
+            Body::Maneuver(_) => self.stats.drop("not_for_the_service"),
+        }
+    }
+
+    fn is_older(&self, id: u32, t: TimestampMs) -> bool {
+        self.heard.get(&id).is_some_and(|&known| t < known)
+    }
+
+    /// The route a CAV's desired waypoints (and its position) lie on, if one is close enough.
+    fn route_of(&mut self, s: &VehicleStatus) -> Option<usize> {
+        let key: Vec<(i32, i32)> =
+            std::iter::once(&s.position).chain(&s.desired_route).map(|p| (p.x.0, p.y.0)).collect();
+        if let Some((known, route)) = self.routes.get(&s.station_id.0) {
+            if *known == key {
+                return *route;
+            }
+        }
+        let map = &self.map.map;
+        let mean_distance = |r: usize| {
+            let d: f64 = key
+                .iter()
+                .map(|&(x, y)| {
+                    map.project_on_route(r, f64::from(x) / 100.0, f64::from(y) / 100.0, None)
+                        .map_or(f64::INFINITY, |p| p.distance)
+                })
+                .sum();
+            d / key.len() as f64
+        };
+        let best = (0..map.routes.len())
+            .map(|r| (r, mean_distance(r)))
+            .filter(|&(_, d)| d < ROUTE_MATCH_DISTANCE)
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(r, _)| r);
+        self.routes.insert(s.station_id.0, (key, best));
+        best
+    }
+
+    /// The environment model at site time `now` (what was heard of within `stale_after`).
+    pub fn environment_model(&mut self, now: TimestampMs) -> Vec<EmVehicle> {
+        let fresh_ms = (self.stale_after * 1e3) as u64;
+        let fresh = |heard: &HashMap<u32, TimestampMs>, id: u32| {
+            heard.get(&id).is_some_and(|t| now.0.saturating_sub(t.0) <= fresh_ms)
+        };
+        let mut ids: Vec<u32> = self.statuses.keys().chain(self.objects.keys()).copied().collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let mut em = Vec::new();
+        for id in ids {
+            if !fresh(&self.heard, id) {
+                continue;
+            }
+            if let Some(s) = self.statuses.get(&id).cloned() {
+                let route =
+                    if s.station_type == StationType::ConnectedAutomatedVehicle { self.route_of(&s) } else { None };
+                em.push(em_from_status(&s, route));
+            } else if let Some(o) = self.objects.get(&id) {
+                em.push(em_from_object(o));
+            }
+        }
+        em
+    }
+
+    /// One planning cycle at site time `now`: the maneuver messages to send, encoded.
+    pub fn plan(&mut self, now: TimestampMs) -> Vec<Vec<u8>> {
+        let started = Instant::now();
+        let em = self.environment_model(now);
+        let t = self.clock.seconds(now);
+        let maneuvers = match self.planner.plan(&em, t) {
+            Ok(m) => m,
+            Err(_) => {
+                self.stats.drop("plan_failed");
+                Vec::new()
+            }
+        };
+        let route: HashMap<u32, usize> = em.iter().filter_map(|v| Some((v.id, v.route?))).collect();
+        let mut out = Vec::new();
+        for m in maneuvers {
+            let Some(&r) = route.get(&m.vehicle) else { continue };
+            let mut participants: Vec<u32> =
+                std::iter::once(m.vehicle).chain(m.preceding()).chain(m.following()).collect();
+            participants.sort_unstable();
+            participants.dedup();
+            let message = maneuver_message(&self.map, r, &m, &participants, self.clock).map(|body| EdgeMessage {
+                version: ProtocolVersion(PROTOCOL_VERSION),
+                site: SiteId(self.site),
+                timestamp: now,
+                body: Body::Maneuver(body),
+            });
+            match message.map_err(|e| MessageError::Unencodable(e.to_string())).and_then(|m| encode(&m)) {
+                Ok(bytes) => out.push(bytes),
+                Err(e) => self.stats.drop(e.reason()),
+            }
+        }
+        self.stats.cycles += 1;
+        self.stats.messages_out += out.len() as u64;
+        self.stats.planning_seconds.push(started.elapsed().as_secs_f64());
+        out
+    }
+}

@@ -47,8 +47,10 @@ def test_the_planners_speak_the_edge_vocabulary():
     from cimkit.planners import PLANNERS, base, make_planner
 
     assert base.Maneuver is edge.Maneuver and base.EnvironmentModel is edge.EnvironmentModel
-    assert set(PLANNERS) == {"none", "opt", "rl"}
-    with pytest.raises(cimkit.CimkitError, match="unknown planner 'fifo' \\(available: none, opt, rl\\)"):
+    assert set(PLANNERS) == {"none", "opt", "rl", "remote"}
+    with pytest.raises(
+        cimkit.CimkitError, match="unknown planner 'fifo' \\(available: none, opt, remote, rl\\)"
+    ):
         make_planner("fifo", cimkit.Map.builtin())
 
 

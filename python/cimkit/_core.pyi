@@ -14,6 +14,7 @@ __all__ = [
     "COMMIT_RANGE",
     "DRAC_CRITICAL",
     "EDGE_FEATURES",
+    "EDGE_PROTOCOL_VERSION",
     "GAP_INPUTS",
     "LEAD_RANGE",
     "MAX_SPAWN_SPEED",
@@ -32,6 +33,7 @@ __all__ = [
     "ConfigError",
     "DriverEnv",
     "DriverModel",
+    "EdgeSite",
     "Map",
     "MapError",
     "ModelError",
@@ -45,6 +47,11 @@ __all__ = [
     "World",
     "__version__",
     "criticality",
+    "edge_frame",
+    "edge_objects",
+    "edge_read_maneuver",
+    "edge_status",
+    "edge_unframe",
     "predict_scene",
     "simulate",
     "ttc_2d",
@@ -429,3 +436,42 @@ class RlPlanner:
     def settled(self) -> bool: ...
     def step(self, accel: _FloatArray) -> None: ...
     def finish(self) -> list[_ManeuverTuple]: ...
+
+# -- the edge service (crates/cimkit-py/src/edge.rs) ------------------------------------------
+
+EDGE_PROTOCOL_VERSION: int
+
+@type_check_only
+class SiteStats(TypedDict):
+    messages_in: int
+    messages_out: int
+    cycles: int
+    planning_p50: float
+    planning_p99: float
+    planning_max: float
+    dropped: dict[str, int]
+
+@final
+class EdgeSite:
+    def __new__(
+        cls, site: int, map: Map, planner: str, epoch_ms: int = 0, stale_after: float = 1.0
+    ) -> EdgeSite: ...
+    def receive(self, message: bytes) -> None: ...
+    def plan(self, now_ms: int) -> list[tuple[int, bytes]]: ...
+    @property
+    def latest_ms(self) -> int: ...
+    @property
+    def stats(self) -> SiteStats: ...
+
+_UserTuple = tuple[int, float, float, float, float, float, float]
+_WaypointOut = tuple[float, float, int, int, int | None, int | None]
+
+def edge_status(
+    site: int, now_ms: int, vehicle: _UserTuple, automated: bool, route: list[tuple[float, float]]
+) -> bytes: ...
+def edge_objects(site: int, now_ms: int, sender: int, users: list[_UserTuple]) -> bytes: ...
+def edge_read_maneuver(
+    message: bytes,
+) -> tuple[int, int, int, list[int], list[_WaypointOut], str | None]: ...
+def edge_frame(messages: list[bytes]) -> bytes: ...
+def edge_unframe(payload: bytes) -> list[bytes]: ...

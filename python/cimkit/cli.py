@@ -145,6 +145,7 @@ def _simulate(args: argparse.Namespace) -> None:
     from cimkit.plotting.run_plot import animate_run, plot_run
 
     scenario, m = _scenario_and_map(args.scenario, args.map)
+    _remote_from_args(args)
     planner = make_planner(args.planner, m)
     cfg = simulation.SimConfig(t_max=args.t_max, measured_latency=args.measured_latency)
     result = simulation.simulate(scenario, args.traffic, m, planner, cfg)
@@ -161,8 +162,42 @@ def _simulate(args: argparse.Namespace) -> None:
     )
 
 
+def _remote_from_args(args: argparse.Namespace) -> None:
+    """`--endpoint` / `--site` reach the remote planner through its environment variables."""
+    import os
+
+    from cimkit.planners import ENDPOINT_VARIABLE, SITE_VARIABLE
+
+    if getattr(args, "endpoint", None):
+        os.environ[ENDPOINT_VARIABLE] = args.endpoint
+    if getattr(args, "site", None) is not None:
+        os.environ[SITE_VARIABLE] = str(args.site)
+
+
+def _serve(args: argparse.Namespace) -> None:
+    from cimkit.edge.transport import EdgeService, ServiceConfig
+
+    cfg = ServiceConfig.load(args.config)
+    if args.listen:
+        cfg = replace(cfg, listen=tuple(args.listen))
+    service = EdgeService(cfg)
+    sites = ", ".join(f"site {s.id} ({s.planner} on {s.map})" for s in cfg.sites)
+    print(
+        f"serving {sites}; zenoh {cfg.mode}, listen {list(cfg.listen)}, connect {list(cfg.connect)}",
+        flush=True,
+    )
+    try:
+        service.run(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        service.close()
+
+
 def _evaluate(args: argparse.Namespace) -> None:
     from cimkit.evaluation import EvalConfig, evaluate
+
+    _remote_from_args(args)
 
     cfg = EvalConfig(
         traffic=tuple(args.traffic),
@@ -280,6 +315,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--measured-latency", action="store_true", help="add the planner's compute time to its latency"
     )
     sim.add_argument("--animate", action="store_true", help="also write run.gif")
+    sim.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote")
+    sim.add_argument("--site", type=int, help="the service's site id, for --planner remote (default 1)")
     sim.add_argument("-o", "--output", type=Path, help="directory (default runs/SCENARIO-TRAFFIC-PLANNER)")
     sim.set_defaults(func=_simulate)
 
@@ -295,7 +332,15 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--workers", type=int, help="local processes (default: all cores)")
     ev.add_argument("--executor", choices=["local", "ray"], default="local")
     ev.add_argument("--address", help="Ray cluster address (with --executor ray)")
+    ev.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote")
+    ev.add_argument("--site", type=int, help="the service's site id, for --planner remote (default 1)")
     ev.set_defaults(func=_evaluate)
+
+    sv = sub.add_parser("serve", help="run the edge service: planners over zenoh for one or more sites")
+    sv.add_argument("--config", type=Path, required=True, help="service file (TOML): [zenoh], [[site]]")
+    sv.add_argument("--listen", action="append", help="zenoh endpoint to listen on (overrides the file)")
+    sv.add_argument("--duration", type=float, help="stop after this many seconds")
+    sv.set_defaults(func=_serve)
 
     tp = sub.add_parser("train", help="train the planners' learned models")
     tsub = tp.add_subparsers(dest="train_command", required=True)

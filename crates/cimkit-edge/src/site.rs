@@ -163,6 +163,12 @@ impl Site {
         }
     }
 
+    /// The latest site time any road user was heard of at (0 before the first): a client whose
+    /// clock starts later is heard as newer.
+    pub fn latest(&self) -> TimestampMs {
+        self.heard.values().copied().max().unwrap_or(TimestampMs(0))
+    }
+
     fn is_older(&self, id: u32, t: TimestampMs) -> bool {
         self.heard.get(&id).is_some_and(|&known| t < known)
     }
@@ -221,8 +227,9 @@ impl Site {
         em
     }
 
-    /// One planning cycle at site time `now`: the maneuver messages to send, encoded.
-    pub fn plan(&mut self, now: TimestampMs) -> Vec<Vec<u8>> {
+    /// One planning cycle at site time `now`: the maneuver messages to send, encoded, each with
+    /// the station it is for.
+    pub fn plan(&mut self, now: TimestampMs) -> Vec<(u32, Vec<u8>)> {
         let started = Instant::now();
         let em = self.environment_model(now);
         let t = self.clock.seconds(now);
@@ -248,7 +255,7 @@ impl Site {
                 body: Body::Maneuver(body),
             });
             match message.map_err(|e| MessageError::Unencodable(e.to_string())).and_then(|m| encode(&m)) {
-                Ok(bytes) => out.push(bytes),
+                Ok(bytes) => out.push((m.vehicle, bytes)),
                 Err(e) => self.stats.drop(e.reason()),
             }
         }

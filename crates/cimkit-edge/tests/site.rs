@@ -105,8 +105,9 @@ fn run(map: &Arc<MapTables>, mut w: World, mut site: Site, period: f64) -> (Vec<
         let now = CLOCK.stamp("t", w.t).unwrap();
         tell(&mut site, &w, map, now);
         let mut maneuvers = Vec::new();
-        for bytes in site.plan(now) {
+        for (station, bytes) in site.plan(now) {
             let Body::Maneuver(m) = decode(&bytes).unwrap().body else { panic!("the site sends maneuvers") };
+            assert_eq!(station, m.target_station.0);
             let k = w.index_of(m.target_station.0).expect("to a vehicle in the world");
             maneuvers.push(convert::maneuver_from_message(map, w.vehicles.route[k], &m, CLOCK).unwrap());
         }

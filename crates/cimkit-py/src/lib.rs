@@ -3,6 +3,7 @@
 
 use pyo3::prelude::*;
 
+mod edge;
 mod errors;
 mod map;
 mod metrics;
@@ -19,5 +20,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     metrics::register(m)?;
     opt::register(m)?;
     rl::register(m)?;
+    edge::register(m)?;
     Ok(())
 }

@@ -4,13 +4,15 @@
 - `opt` (`planners.opt`): the optimization-based planner, priority assignment search over
   scene predictions with the learned driver model (the paper's section III-C);
 - `rl` (`planners.rl`): the RL-based planner, a rollout driven by the trained graph policy
-  (section III-D; the trained policy ships).
+  (section III-D; the trained policy ships);
+- `remote`: whichever planner an edge service (`cimkit serve`) runs, over the network.
 
 The interface every planner meets is `planners.base.Planner`. Planner modules load on first use.
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 from cimkit.errors import CimkitError
@@ -30,8 +32,29 @@ def _rl(map_: Map) -> Planner:
     return RlPlanner(map_)
 
 
-PLANNERS: dict[str, Callable[[Map], Planner] | None] = {"none": None, "opt": _opt, "rl": _rl}
-"""Planner factories by name (`none`: NC CAVs, no planner)."""
+ENDPOINT_VARIABLE, SITE_VARIABLE = "CIMKIT_EDGE_ENDPOINT", "CIMKIT_EDGE_SITE"
+"""Environment variables naming the edge service `remote` talks to (set by `--endpoint`, `--site`)."""
+
+
+def _remote(map_: Map) -> Planner:
+    from cimkit.edge.transport import RemotePlanner
+
+    endpoint = os.environ.get(ENDPOINT_VARIABLE)
+    if not endpoint:
+        raise CimkitError(
+            f"the remote planner needs the service's endpoint: --endpoint or ${ENDPOINT_VARIABLE}"
+        )
+    return RemotePlanner(map_, endpoint, int(os.environ.get(SITE_VARIABLE, "1")))
+
+
+PLANNERS: dict[str, Callable[[Map], Planner] | None] = {
+    "none": None,
+    "opt": _opt,
+    "rl": _rl,
+    "remote": _remote,
+}
+"""Planner factories by name (`none`: NC CAVs, no planner; `remote`: an edge service's over
+zenoh, `cimkit.edge.transport`)."""
 
 
 def make_planner(name: str, map_: Map) -> Planner | None:

@@ -1,0 +1,170 @@
+//! Binding of the edge service's site (`cimkit_edge::site::Site`) and the client helpers
+//! (`cimkit_edge::client`): bytes in, bytes out; the transport is the caller's (zenoh in Python).
+
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+
+use cimkit_edge::client::{self, RoadUser};
+use cimkit_edge::convert::Clock;
+use cimkit_edge::messages::{ManeuverContent, TimestampMs, Waypoints};
+use cimkit_edge::site::{Site, SitePlanner};
+
+use crate::errors::PlanError;
+use crate::map::PyMap;
+
+fn client_err(e: client::ClientError) -> PyErr {
+    PlanError::new_err(e.to_string())
+}
+
+/// One junction's planning service: `receive` the messages that arrive, `plan` every period.
+#[pyclass(name = "EdgeSite", module = "cimkit._core")]
+pub struct PyEdgeSite {
+    inner: Site,
+}
+
+#[pymethods]
+impl PyEdgeSite {
+    #[new]
+    #[pyo3(signature = (site, map, planner, epoch_ms=0, stale_after=1.0))]
+    fn new(site: u16, map: &PyMap, planner: &str, epoch_ms: u64, stale_after: f64) -> PyResult<Self> {
+        let tables = map.tables();
+        let planner = match planner {
+            "opt" => SitePlanner::opt(tables.clone()),
+            "rl" => SitePlanner::rl(tables.clone()),
+            other => return Err(PlanError::new_err(format!("unknown planner '{other}' for a site (opt, rl)"))),
+        };
+        let mut inner = Site::new(site, tables, planner, Clock { epoch_ms });
+        inner.stale_after = stale_after;
+        Ok(Self { inner })
+    }
+
+    /// Takes one message off the wire (what cannot be used is counted in `stats`).
+    fn receive(&mut self, message: &[u8]) {
+        self.inner.receive(message);
+    }
+
+    /// One planning cycle at site time `now_ms`: (station, maneuver message) to send.
+    fn plan<'py>(&mut self, py: Python<'py>, now_ms: u64) -> Vec<(u32, Bound<'py, PyBytes>)> {
+        let out = py.allow_threads(|| self.inner.plan(TimestampMs(now_ms)));
+        out.into_iter().map(|(s, b)| (s, PyBytes::new(py, &b))).collect()
+    }
+
+    /// The latest site time [ms] any road user was heard of at.
+    #[getter]
+    fn latest_ms(&self) -> u64 {
+        self.inner.latest().0
+    }
+
+    /// Counts: messages in and out, cycles, planning time p50 / p99 / max [s], dropped by reason.
+    #[getter]
+    fn stats<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let s = &self.inner.stats;
+        let d = PyDict::new(py);
+        d.set_item("messages_in", s.messages_in)?;
+        d.set_item("messages_out", s.messages_out)?;
+        d.set_item("cycles", s.cycles)?;
+        d.set_item("planning_p50", s.planning_quantile(0.5))?;
+        d.set_item("planning_p99", s.planning_quantile(0.99))?;
+        d.set_item("planning_max", s.planning_quantile(1.0))?;
+        let dropped = PyDict::new(py);
+        for (k, v) in &s.dropped {
+            dropped.set_item(*k, *v)?;
+        }
+        d.set_item("dropped", dropped)?;
+        Ok(d)
+    }
+}
+
+/// (id, x, y, heading, speed, length, width) [m, rad, m/s].
+type UserTuple = (u32, f64, f64, f64, f64, f64, f64);
+
+fn road_user(u: UserTuple) -> RoadUser {
+    RoadUser { id: u.0, x: u.1, y: u.2, heading: u.3, speed: u.4, length: u.5, width: u.6 }
+}
+
+/// A vehicle's status message, with its desired route as (x, y) waypoints [m].
+#[pyfunction]
+fn edge_status<'py>(
+    py: Python<'py>,
+    site: u16,
+    now_ms: u64,
+    vehicle: UserTuple,
+    automated: bool,
+    route: Vec<(f64, f64)>,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let b = client::status_message(site, now_ms, &road_user(vehicle), automated, &route).map_err(client_err)?;
+    Ok(PyBytes::new(py, &b))
+}
+
+/// The perception's message of the road users it sees.
+#[pyfunction]
+fn edge_objects<'py>(
+    py: Python<'py>,
+    site: u16,
+    now_ms: u64,
+    sender: u32,
+    users: Vec<UserTuple>,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let users: Vec<RoadUser> = users.into_iter().map(road_user).collect();
+    let b = client::objects_message(site, now_ms, sender, &users).map_err(client_err)?;
+    Ok(PyBytes::new(py, &b))
+}
+
+/// (x, y, min_arrival_ms, max_arrival_ms, preceding, following).
+type WaypointOut = (f64, f64, u64, u64, Option<u32>, Option<u32>);
+
+/// A maneuver message: (target, maneuver_id, update_id, participants, waypoints, termination).
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn edge_read_maneuver(message: &[u8]) -> PyResult<(u32, u32, u32, Vec<u32>, Vec<WaypointOut>, Option<String>)> {
+    let m = client::read_maneuver(message).map_err(client_err)?;
+    let (waypoints, termination) = match &m.content {
+        ManeuverContent::Waypoints(Waypoints(w)) => (
+            w.iter()
+                .map(|w| {
+                    (
+                        f64::from(w.position.x.0) / 100.0,
+                        f64::from(w.position.y.0) / 100.0,
+                        w.min_arrival.0,
+                        w.max_arrival.0,
+                        w.preceding.map(|s| s.0),
+                        w.following.map(|s| s.0),
+                    )
+                })
+                .collect(),
+            None,
+        ),
+        ManeuverContent::Termination(t) => (Vec::new(), Some(format!("{t:?}"))),
+    };
+    Ok((
+        m.target_station.0,
+        m.maneuver_id.0,
+        m.update_id.0,
+        m.participants.iter().map(|s| s.0).collect(),
+        waypoints,
+        termination,
+    ))
+}
+
+/// Messages as one payload, each behind its length.
+#[pyfunction]
+fn edge_frame<'py>(py: Python<'py>, messages: Vec<Vec<u8>>) -> Bound<'py, PyBytes> {
+    PyBytes::new(py, &client::frame(&messages))
+}
+
+/// The messages of a framed payload.
+#[pyfunction]
+fn edge_unframe<'py>(py: Python<'py>, payload: &[u8]) -> PyResult<Vec<Bound<'py, PyBytes>>> {
+    Ok(client::unframe(payload).map_err(client_err)?.into_iter().map(|m| PyBytes::new(py, m)).collect())
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyEdgeSite>()?;
+    m.add_function(wrap_pyfunction!(edge_status, m)?)?;
+    m.add_function(wrap_pyfunction!(edge_objects, m)?)?;
+    m.add_function(wrap_pyfunction!(edge_read_maneuver, m)?)?;
+    m.add_function(wrap_pyfunction!(edge_frame, m)?)?;
+    m.add_function(wrap_pyfunction!(edge_unframe, m)?)?;
+    m.add("EDGE_PROTOCOL_VERSION", cimkit_edge::PROTOCOL_VERSION)?;
+    Ok(())
+}

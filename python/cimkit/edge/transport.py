@@ -1,0 +1,301 @@
+"""The edge service on the network: zenoh carries the messages of `cimkit-edge-v1.asn` (encoded
+and planned in the core, `_core.EdgeSite`) between the service, the site's perception and its
+CAVs. Key expressions, per site and station:
+
+- `cimkit/site/<site>/status/<station>`: a vehicle's status (vehicle -> service);
+- `cimkit/site/<site>/perception/<sender>`: perceived objects (infrastructure -> service);
+- `cimkit/site/<site>/maneuver/<station>`: a maneuver for one CAV (service -> vehicle), sent
+  every planning period in real-time mode;
+- `cimkit/site/<site>/cycle?t_ms=<t>`: lock-step: a query carrying one cycle's messages
+  (framed), answered with that cycle's maneuvers (framed), planned at site time t;
+- `cimkit/site/<site>/info` and `.../stats`: the site's planner, period and latency; its counts.
+
+Peer to peer on one machine (`listen` on one side, `connect` on the other, multicast scouting
+off), or through a zenoh router across machines (both `connect` to it).
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cimkit import _core
+from cimkit.edge.maneuver import Maneuver, Waypoint
+from cimkit.edge.model import EnvironmentModel
+from cimkit.errors import CimkitError, ConfigError
+from cimkit.map import Map
+from cimkit.planners import opt, rl
+
+PERIODS = {"opt": (opt.PERIOD, opt.LATENCY), "rl": (rl.PERIOD, rl.LATENCY)}
+"""(period, fixed latency) [s] of each planner, the in-process planners' own."""
+CYCLE_TIMEOUT = 10.0
+"""[s] a lock-step client waits for a cycle's answer before it counts the service as gone."""
+PERCEPTION_SENDER = 900
+"""Sender id of the simulator's stand-in for the site's perception."""
+
+
+def _zenoh() -> Any:
+    try:
+        import zenoh
+    except ImportError:
+        raise CimkitError("the edge service needs zenoh: pip install 'cimkit[edge]'") from None
+    return zenoh
+
+
+def key(site: int, *parts: object) -> str:
+    return "/".join(["cimkit", "site", str(site), *map(str, parts)])
+
+
+@dataclass(frozen=True)
+class SiteConfig:
+    id: int
+    map: str = "ulm-lehr"
+    planner: str = "opt"
+    realtime: bool = False
+    """Plan every period on the wall clock and publish the maneuvers (else: on lock-step queries)."""
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.id <= 65535:
+            raise ConfigError(f"site id {self.id} is outside 0..65535")
+        if self.planner not in PERIODS:
+            raise ConfigError(f"site {self.id}: unknown planner '{self.planner}' (opt, rl)")
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    sites: tuple[SiteConfig, ...]
+    mode: str = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+
+    @classmethod
+    def load(cls, path: str | Path) -> ServiceConfig:
+        """A service configuration file (TOML): `[zenoh]` mode, listen, connect; `[[site]]` id,
+        map, planner, realtime. Problems name the file and the field."""
+        p = Path(path)
+        try:
+            raw = tomllib.loads(p.read_text(encoding="utf-8"))
+        except OSError as e:
+            raise ConfigError(f"{p}: cannot read: {e.strerror}") from None
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{p}: not valid TOML: {e}") from None
+        z = raw.get("zenoh", {})
+        sites = raw.get("site")
+        if not isinstance(sites, list) or not sites:
+            raise ConfigError(f"{p}: needs at least one [[site]] with an id")
+        try:
+            return cls(
+                sites=tuple(SiteConfig(**s) for s in sites),
+                mode=str(z.get("mode", "peer")),
+                listen=tuple(z.get("listen", ())),
+                connect=tuple(z.get("connect", ())),
+            )
+        except TypeError as e:
+            raise ConfigError(f"{p}: {e}") from None
+
+
+def session(mode: str = "peer", listen: tuple[str, ...] = (), connect: tuple[str, ...] = ()) -> Any:
+    """A zenoh session on exactly the given endpoints (multicast scouting off)."""
+    zenoh = _zenoh()
+    if mode not in ("peer", "client", "router"):
+        raise ConfigError(f"zenoh mode '{mode}' is not peer, client or router")
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    if listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    if connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    return zenoh.open(conf)
+
+
+@dataclass
+class _Site:
+    config: SiteConfig
+    core: _core.EdgeSite
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+class EdgeService:
+    """The service: one `_core.EdgeSite` per configured site behind zenoh."""
+
+    def __init__(self, config: ServiceConfig) -> None:
+        self.config = config
+        self.sites = {
+            s.id: _Site(s, _core.EdgeSite(s.id, Map.open(s.map)._inner, s.planner)) for s in config.sites
+        }
+        self._session = session(config.mode, config.listen, config.connect)
+        self._declared: list[Any] = []
+        self._stop = threading.Event()
+        for site in self.sites.values():
+            self._declare(site)
+
+    def _declare(self, site: _Site) -> None:
+        sid, z = site.config.id, self._session
+
+        def receive(sample: Any) -> None:
+            with site.lock:
+                site.core.receive(sample.payload.to_bytes())
+
+        def cycle(query: Any) -> None:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            t_ms = query.parameters.get("t_ms")
+            with site.lock:
+                try:
+                    for m in _core.edge_unframe(payload):
+                        site.core.receive(m)
+                except CimkitError:
+                    site.core.receive(payload)  # counted as malformed
+                out = site.core.plan(int(t_ms)) if t_ms and t_ms.isdigit() else []
+            query.reply(key(sid, "cycle"), _core.edge_frame([m for _, m in out]))
+
+        def info(query: Any) -> None:
+            period, latency = PERIODS[site.config.planner]
+            with site.lock:
+                latest = site.core.latest_ms
+            body = {"site": sid, "planner": site.config.planner, "period": period, "latency": latency}
+            body["latest_ms"] = latest
+            query.reply(key(sid, "info"), json.dumps(body))
+
+        def stats(query: Any) -> None:
+            with site.lock:
+                body = site.core.stats
+            query.reply(key(sid, "stats"), json.dumps(body))
+
+        self._declared += [
+            z.declare_subscriber(key(sid, "status", "*"), receive),
+            z.declare_subscriber(key(sid, "perception", "*"), receive),
+            z.declare_queryable(key(sid, "cycle"), cycle),
+            z.declare_queryable(key(sid, "info"), info),
+            z.declare_queryable(key(sid, "stats"), stats),
+        ]
+
+    def run(self, duration: float | None = None) -> None:
+        """Serves until stopped (or for `duration` seconds): real-time sites plan every period."""
+        started = time.monotonic()
+        next_plan = {sid: started for sid in self.sites}
+        while not self._stop.is_set() and (duration is None or time.monotonic() - started < duration):
+            now = time.monotonic()
+            for sid, site in self.sites.items():
+                if site.config.realtime and now >= next_plan[sid]:
+                    with site.lock:
+                        out = site.core.plan(int(time.time() * 1000))
+                    for station, m in out:
+                        self._session.put(key(sid, "maneuver", station), m)
+                    next_plan[sid] += PERIODS[site.config.planner][0]
+            self._stop.wait(0.01)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        self.stop()
+        for d in self._declared:
+            d.undeclare()
+        self._session.close()
+
+
+class RemotePlanner:
+    """The planner slot over the network, lock-step: each period the environment model goes to
+    the service as the site's messages (CAV statuses with their routes ahead as desired
+    waypoints; the HDVs as the perception's objects), and the cycle's maneuvers come back; the
+    simulator applies the service's planner latency in simulated time."""
+
+    name = "remote"
+
+    def __init__(self, map_: Map, endpoint: str, site: int = 1, timeout: float = CYCLE_TIMEOUT) -> None:
+        self.map, self.site, self.timeout = map_, site, timeout
+
+        self._session = session("peer", connect=(endpoint,))
+        info = self._query(key(site, "info"), None, {})
+        if info is None:
+            raise CimkitError(f"no edge service answers for site {site} at {endpoint}")
+        meta = json.loads(info)
+        # Simulated time runs on the site's clock from after the latest word the site has heard
+        # (the service drops what is older than what it knows): a later run's words are newer.
+        self.epoch_ms = max(int(time.time() * 1000), int(meta.get("latest_ms", 0)) + 1000)
+        self.period, self.latency, self.planner = (
+            float(meta["period"]),
+            float(meta["latency"]),
+            meta["planner"],
+        )
+
+    def _query(self, selector: str, payload: bytes | None, params: dict[str, str]) -> bytes | None:
+        if params:
+            selector += "?" + ";".join(f"{k}={v}" for k, v in params.items())
+        for _ in range(3):  # the first query of a new session may go out before the route is known
+            replies = self._session.get(selector, payload=payload, timeout=self.timeout)
+            for reply in replies:
+                if reply.ok is not None:
+                    data: bytes = reply.ok.payload.to_bytes()
+                    return data
+            time.sleep(0.1)
+        return None
+
+    def _route_ahead(self, route: str, s: float) -> list[tuple[float, float]]:
+        ahead = self.map.route_points(route, s + 10.0 * np.arange(1, 13))
+        return list(zip(ahead["x"].tolist(), ahead["y"].tolist(), strict=True))
+
+    def site_ms(self, t: float) -> int:
+        """Simulated time [s] on the site's clock [ms]."""
+        return self.epoch_ms + round(t * 1000)
+
+    def messages(self, em: EnvironmentModel) -> list[bytes]:
+        t_ms = self.site_ms(em.t)
+        out, hdvs = [], []
+        for k in range(len(em.id)):
+            user = (
+                int(em.id[k]),
+                float(em.x[k]),
+                float(em.y[k]),
+                float(em.heading[k]),
+                float(em.speed[k]),
+                float(em.length[k]),
+                float(em.width[k]),
+            )
+            if em.is_cav[k] and em.route[k] >= 0:
+                route = self.map.route_ids[int(em.route[k])]
+                out.append(
+                    _core.edge_status(self.site, t_ms, user, True, self._route_ahead(route, float(em.s[k])))
+                )
+            else:
+                hdvs.append(user)
+        out.append(_core.edge_objects(self.site, t_ms, PERCEPTION_SENDER, hdvs))
+        return out
+
+    def plan(self, em: EnvironmentModel) -> list[Maneuver]:
+        t_ms = self.site_ms(em.t)
+        reply = self._query(key(self.site, "cycle"), _core.edge_frame(self.messages(em)), {"t_ms": str(t_ms)})
+        if reply is None:
+            return []  # the service is silent: the CAVs keep what they have, then fall back
+        routes = {
+            int(em.id[k]): self.map.route_ids[int(em.route[k])] for k in range(len(em.id)) if em.route[k] >= 0
+        }
+        out = []
+        for raw in _core.edge_unframe(reply):
+            target, maneuver_id, update_id, _, waypoints, _ = _core.edge_read_maneuver(raw)
+            route = routes.get(target)
+            if route is None:
+                continue
+            wps = []
+            for x, y, t_min, t_max, preceding, following in waypoints:
+                s = float(self.map.project_on_route(route, [x], [y])["s"][0])
+                t0, t1 = (t_min - self.epoch_ms) / 1000.0, (t_max - self.epoch_ms) / 1000.0
+                wps.append(Waypoint(s, t0, t1, preceding, following))
+            out.append(Maneuver(target, maneuver_id, update_id, tuple(wps)))
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        raw = self._query(key(self.site, "stats"), None, {})
+        result: dict[str, Any] = json.loads(raw) if raw else {}
+        return result
+
+    def close(self) -> None:
+        self._session.close()

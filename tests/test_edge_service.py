@@ -1,0 +1,133 @@
+"""The edge service as a user runs it: `cimkit serve` in one process, the simulator as its client
+over zenoh on loopback in another; garbage on the wire is counted and the service plans on."""
+
+import json
+import socket
+import subprocess
+import sys
+import time
+
+import pytest
+
+from cimkit import Map, errors, metrics
+from cimkit import scenarios as S
+from cimkit import simulation as sim
+
+zenoh = pytest.importorskip("zenoh")
+
+from cimkit.edge.transport import RemotePlanner, ServiceConfig, key, session  # noqa: E402
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory):
+    """A service for site 1 (opt) and site 2 (rl) listening on a loopback port."""
+    d = tmp_path_factory.mktemp("edge")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    (d / "site.toml").write_text(
+        f'[zenoh]\nmode = "peer"\nlisten = ["{endpoint}"]\n\n'
+        '[[site]]\nid = 1\nplanner = "opt"\n\n[[site]]\nid = 2\nplanner = "rl"\n'
+    )
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(d / "site.toml"), "--duration", "300"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    assert "serving site 1 (opt on ulm-lehr), site 2 (rl on ulm-lehr)" in proc.stdout.readline()
+    yield endpoint
+    proc.terminate()
+    proc.wait(timeout=10)
+
+
+def entries(r: sim.SimResult, m: Map) -> dict[int, float]:
+    """When each vehicle entered the intersection [s]."""
+    return {e.vehicle: e.t_entry for e in metrics.efficiency(r, m)}
+
+
+@pytest.mark.parametrize("site", [1, 2])
+def test_over_the_network_nu1_and_nu2_cross_before_nu3_as_in_process(service, ulm_lehr, site):
+    remote = RemotePlanner(ulm_lehr, service, site)
+    try:
+        assert remote.planner == ("opt" if site == 1 else "rl")
+        r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)
+        stats = remote.stats()
+    finally:
+        remote.close()
+    assert r.outcome == "completed" and r.collisions == []
+    t = entries(r, ulm_lehr)
+    assert t[0] < t[2] and t[1] < t[2], t
+    assert stats["cycles"] > 0 and stats["messages_out"] > 0 and not stats["dropped"], stats
+    # Lock-step with the planner's latency in simulated time: the same run as in process.
+    from cimkit.planners import make_planner
+
+    local = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=make_planner(remote.planner, ulm_lehr))
+    assert metrics.crossing_order(metrics.efficiency(local, ulm_lehr)) == metrics.crossing_order(
+        metrics.efficiency(r, ulm_lehr)
+    )
+
+
+def test_the_cli_client_runs_the_pilot_site_through_the_service(service, tmp_path, ulm_lehr):
+    out = tmp_path / "remote"
+    cmd = [sys.executable, "-m", "cimkit.cli", "simulate", "--scenario", "pilot-site", "--planner", "remote"]
+    p = subprocess.run(
+        [*cmd, "--endpoint", service, "-o", str(out)], capture_output=True, text=True, timeout=120
+    )
+    assert p.returncode == 0, p.stderr
+    assert "planner remote: completed" in p.stdout and "0 collisions" in p.stdout
+    t = entries(sim.SimResult.load(out), ulm_lehr)
+    assert t[0] < t[2] and t[1] < t[2]
+
+
+def test_ten_thousand_garbage_messages_are_counted_and_the_service_plans_on(service, ulm_lehr):
+    z = session("peer", connect=(service,))
+    try:
+        time.sleep(0.5)  # let the peers learn each other's interests
+        for k in range(10_000):
+            z.put(
+                key(1, "status", k % 50),
+                bytes((k * 7 + b) % 256 for b in range(k % 40 + 1)),
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
+        deadline = time.time() + 20
+        stats: dict = {}
+        while time.time() < deadline:
+            stats = json.loads(next(iter(z.get(key(1, "stats"), timeout=5))).ok.payload.to_bytes())
+            if sum(stats["dropped"].values()) >= 10_000:
+                break
+            time.sleep(0.2)
+    finally:
+        z.close()
+    assert sum(stats["dropped"].values()) >= 10_000, stats
+    assert set(stats["dropped"]) <= {"malformed", "unknown_version", "empty", "trailing_bytes"}, stats
+    remote = RemotePlanner(ulm_lehr, service, 1)
+    try:
+        r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)
+    finally:
+        remote.close()
+    t = entries(r, ulm_lehr)
+    assert t[0] < t[2] and t[1] < t[2], "still plans"
+
+
+def test_a_service_file_with_problems_names_them(tmp_path):
+    bad = tmp_path / "bad.toml"
+    for text, message in [
+        ("[zenoh]\n", "needs at least one \\[\\[site\\]\\]"),
+        ("[[site]]\nid = 1\nplanner = 'fifo'\n", "site 1: unknown planner 'fifo' \\(opt, rl\\)"),
+        ("[[site]]\nid = 1\ncolour = 'red'\n", "unexpected keyword argument 'colour'"),
+        ("[[site]\n", "not valid TOML"),
+        ("[[site]]\nid = 70000\n", "site id 70000 is outside 0..65535"),
+    ]:
+        bad.write_text(text)
+        with pytest.raises(errors.ConfigError, match=message):
+            ServiceConfig.load(bad)
+
+
+def test_a_remote_planner_without_a_service_says_so(ulm_lehr):
+    with pytest.raises(errors.CimkitError, match="no edge service answers for site 1"):
+        RemotePlanner(ulm_lehr, f"tcp/127.0.0.1:{free_port()}", 1, timeout=0.5)

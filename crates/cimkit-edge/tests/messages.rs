@@ -289,7 +289,7 @@ fn a_cycles_messages_frame_and_unframe_and_a_bad_frame_is_refused() {
     let objects = objects_message(7, 1_000, 900, &[car]).unwrap();
     let framed = frame(&[status.clone(), objects.clone(), vec![]]);
     assert_eq!(unframe(&framed).unwrap(), vec![&status[..], &objects[..], &[][..]]);
-    let one = frame(&[status.clone()]);
+    let one = frame(std::slice::from_ref(&status));
     assert!(unframe(&one[..one.len() - 1]).unwrap_err().to_string().contains("claims"));
     assert!(unframe(&[1, 0]).unwrap_err().to_string().contains("frame header cut off at byte 0"));
     assert!(read_maneuver(&status).unwrap_err().to_string().contains("not a maneuver message"));

@@ -28,7 +28,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         cfg = Path(d) / "site.toml"
         cfg.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n\n[[site]]\nid = 1\nplanner = "opt"\n')
-        serve = subprocess.Popen([sys.executable, "-m", "cimkit.cli", "serve", "--config", str(cfg)], stdout=subprocess.PIPE)
+        serve = subprocess.Popen(
+            [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(cfg)], stdout=subprocess.PIPE
+        )
         try:
             serve.stdout.readline()  # type: ignore[union-attr]
             m = Map.builtin()

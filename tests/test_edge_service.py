@@ -131,3 +131,63 @@ def test_a_service_file_with_problems_names_them(tmp_path):
 def test_a_remote_planner_without_a_service_says_so(ulm_lehr):
     with pytest.raises(errors.CimkitError, match="no edge service answers for site 1"):
         RemotePlanner(ulm_lehr, f"tcp/127.0.0.1:{free_port()}", 1, timeout=0.5)
+
+
+def _serve(config, endpoint: str) -> subprocess.Popen[str]:
+    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n\n[[site]]\nid = 1\nplanner = "opt"\n')
+    cmd = [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(config), "--duration", "120"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert proc.stdout is not None and "serving site 1" in proc.stdout.readline()
+    return proc
+
+
+def test_the_service_killed_and_restarted_mid_run_leaves_no_collision(tmp_path, ulm_lehr):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    procs = [_serve(tmp_path / "site.toml", endpoint)]
+    remote = RemotePlanner(ulm_lehr, endpoint, 1, timeout=0.3)
+    real_plan, cycle = remote.plan, [0]
+
+    def plan(em):
+        cycle[0] += 1
+        if cycle[0] == 15:  # killed three seconds in, while nu_3 is still approaching
+            procs[0].kill()
+            procs[0].wait()
+        if cycle[0] == 25:  # and back two seconds later, knowing nothing
+            procs.append(_serve(tmp_path / "site.toml", endpoint))
+        return real_plan(em)
+
+    remote.plan = plan  # type: ignore[method-assign]
+    try:
+        r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)
+        stats = remote.stats()
+    finally:
+        remote.close()
+        for p in procs:
+            p.kill()
+            p.wait()
+    assert r.outcome == "completed" and r.collisions == []
+    assert remote.silent_cycles >= 10, "the service was down for ten cycles"
+    assert stats.get("cycles", 0) > 0, "the restarted service planned again from the next messages"
+
+
+def test_a_fifth_of_the_cycles_lost_and_300_ms_of_jitter_cause_no_collision(service, ulm_lehr):
+    import random
+
+    rng = random.Random(13)
+    remote = RemotePlanner(ulm_lehr, service, 1)
+    real_plan, base_latency = remote.plan, remote.latency
+
+    def lossy(em):
+        remote.latency = base_latency + rng.uniform(0.0, 0.3)  # late maneuvers
+        out = real_plan(em)
+        return [] if rng.random() < 0.2 else out  # lost answers
+
+    remote.plan = lossy  # type: ignore[method-assign]
+    sample = S.paper_set()[::9][:50]
+    try:
+        for traffic in ("full", "mixed"):
+            for sc in sample[:25] if traffic == "full" else sample[25:]:
+                r = sim.simulate(sc, traffic, ulm_lehr, planner=remote)
+                assert r.outcome == "completed" and r.collisions == [], (sc.id, traffic, r.collisions)
+    finally:
+        remote.close()

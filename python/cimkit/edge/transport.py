@@ -212,6 +212,9 @@ class RemotePlanner:
 
     def __init__(self, map_: Map, endpoint: str, site: int = 1, timeout: float = CYCLE_TIMEOUT) -> None:
         self.map, self.site, self.timeout = map_, site, timeout
+        self.reached = False
+        self.silent_cycles = 0
+        """Cycles the service did not answer (killed, cut off): the CAVs kept what they had."""
 
         self._session = session("peer", connect=(endpoint,))
         info = self._query(key(site, "info"), None, {})
@@ -230,13 +233,17 @@ class RemotePlanner:
     def _query(self, selector: str, payload: bytes | None, params: dict[str, str]) -> bytes | None:
         if params:
             selector += "?" + ";".join(f"{k}={v}" for k, v in params.items())
-        for _ in range(3):  # the first query of a new session may go out before the route is known
+        # A new session's first queries may go out before the service's route is known: retry
+        # those; once the service has answered, a silent cycle is a silent service.
+        for _ in range(1 if self.reached else 3):
             replies = self._session.get(selector, payload=payload, timeout=self.timeout)
             for reply in replies:
                 if reply.ok is not None:
+                    self.reached = True
                     data: bytes = reply.ok.payload.to_bytes()
                     return data
             time.sleep(0.1)
+        self.silent_cycles += 1
         return None
 
     def _route_ahead(self, route: str, s: float) -> list[tuple[float, float]]:

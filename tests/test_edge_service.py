@@ -191,3 +191,46 @@ def test_a_fifth_of_the_cycles_lost_and_300_ms_of_jitter_cause_no_collision(serv
                 assert r.outcome == "completed" and r.collisions == [], (sc.id, traffic, r.collisions)
     finally:
         remote.close()
+
+
+def test_a_cav_client_gets_its_maneuver_answers_it_and_falls_back_when_silent(tmp_path, ulm_lehr):
+    from cimkit.edge.client import Client
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = tmp_path / "site.toml"
+    site = '[[site]]\nid = 1\nplanner = "opt"\nrealtime = true\n'
+    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n\n{site}')
+    cmd = [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(config), "--duration", "60"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert proc.stdout is not None and "serving site 1" in proc.stdout.readline()
+    # The pilot site's start: nu_1 E->W, nu_2 W->E, nu_3 N->E, 65 m before the junction.
+    cavs = {0: "E_to_W", 1: "W_to_E", 2: "N_to_E"}
+
+    def wall_ms() -> float:
+        return time.time() * 1000
+
+    clients = {sid: Client(endpoint, 1, sid, silence_timeout=0.5, clock_ms=wall_ms) for sid in cavs}
+    try:
+        # The search adds one assignment a cycle: wait until nu_3's maneuver names both.
+        deadline, got, preceding = time.time() + 15, None, set()
+        while time.time() < deadline and preceding != {0, 1}:
+            now = int(time.time() * 1000)
+            for sid, route in cavs.items():
+                p = ulm_lehr.route_points(route, [-65.0 + 10.0 * k for k in range(13)])
+                ahead = list(zip(p["x"][1:].tolist(), p["y"][1:].tolist(), strict=True))
+                clients[sid].publish(now, p["x"][0], p["y"][0], p["heading"][0], 8.0, 5.1, 1.89, ahead)
+            time.sleep(0.1)
+            got = clients[2].maneuver(int(time.time() * 1000))
+            preceding = {w[4] for w in got.waypoints if w[4] is not None} if got else set()
+        assert got is not None and preceding == {0, 1}, f"nu_3 lets nu_1 and nu_2 go first: {got}"
+        clients[2].answer(got, "accept")
+        with pytest.raises(errors.QueryError, match="answer 'maybe'"):
+            clients[2].answer(got, "maybe")
+        proc.kill()
+        proc.wait()
+        time.sleep(0.8)
+        assert clients[2].maneuver(int(time.time() * 1000)) is None, "silent service: back to priority rules"
+    finally:
+        for c in clients.values():
+            c.close()
+        proc.kill()

@@ -467,7 +467,12 @@ _UserTuple = tuple[int, float, float, float, float, float, float]
 _WaypointOut = tuple[float, float, int, int, int | None, int | None]
 
 def edge_status(
-    site: int, now_ms: int, vehicle: _UserTuple, automated: bool, route: list[tuple[float, float]]
+    site: int,
+    now_ms: int,
+    vehicle: _UserTuple,
+    automated: bool,
+    route: list[tuple[float, float]],
+    response: tuple[int, int, str] | None = None,
 ) -> bytes: ...
 def edge_objects(site: int, now_ms: int, sender: int, users: list[_UserTuple]) -> bytes: ...
 def edge_read_maneuver(

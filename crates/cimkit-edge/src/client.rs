@@ -6,8 +6,9 @@
 use crate::codec::{decode, encode, MessageError, MAX_MESSAGE_BYTES};
 use crate::convert::{dimension, heading, position, speed, ConvertError};
 use crate::messages::{
-    Body, EdgeMessage, EnvironmentModelInput, ManeuverMessage, ObjectClass, PerceivedObject, ProtocolVersion, SiteId,
-    StationId, StationType, TimestampMs, VehicleStatus, VelocityComponent, PROTOCOL_VERSION,
+    Answer, Body, EdgeMessage, EnvironmentModelInput, ManeuverId, ManeuverMessage, ManeuverResponse, ObjectClass,
+    PerceivedObject, ProtocolVersion, SiteId, StationId, StationType, TimestampMs, VehicleStatus, VelocityComponent,
+    PROTOCOL_VERSION,
 };
 
 /// A message that could not be made or read.
@@ -42,13 +43,18 @@ fn wrap(site: u16, now: u64, body: Body) -> Result<Vec<u8>, ClientError> {
     })?)
 }
 
-/// A vehicle's status: automated or not, with its desired route as waypoints [m].
+/// A vehicle's answer to a maneuver: (maneuver id, update id, the answer).
+pub type Response = (u32, u32, Answer);
+
+/// A vehicle's status: automated or not, with its desired route as waypoints [m], and its
+/// answer to the maneuver it was sent, if any.
 pub fn status_message(
     site: u16,
     now_ms: u64,
     v: &RoadUser,
     automated: bool,
     route: &[(f64, f64)],
+    response: Option<Response>,
 ) -> Result<Vec<u8>, ClientError> {
     let status = VehicleStatus {
         station_id: StationId(v.id),
@@ -59,7 +65,11 @@ pub fn status_message(
         length: dimension("length", v.length)?,
         width: dimension("width", v.width)?,
         desired_route: route.iter().take(128).map(|&(x, y)| position(x, y)).collect::<Result<_, _>>()?,
-        response: None,
+        response: response.map(|(m, u, answer)| ManeuverResponse {
+            maneuver_id: ManeuverId(m),
+            update_id: ManeuverId(u),
+            answer,
+        }),
     };
     wrap(site, now_ms, Body::VehicleStatus(status))
 }

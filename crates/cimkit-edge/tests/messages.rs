@@ -285,7 +285,7 @@ fn values_that_do_not_fit_a_field_are_refused_naming_it() {
 fn a_cycles_messages_frame_and_unframe_and_a_bad_frame_is_refused() {
     use cimkit_edge::client::{frame, objects_message, read_maneuver, status_message, unframe, RoadUser};
     let car = RoadUser { id: 4, x: -65.0, y: 1.5, heading: 0.1, speed: 8.0, length: 4.8, width: 1.85 };
-    let status = status_message(7, 1_000, &car, true, &[(-55.0, 1.5), (-45.0, 1.6)]).unwrap();
+    let status = status_message(7, 1_000, &car, true, &[(-55.0, 1.5), (-45.0, 1.6)], None).unwrap();
     let objects = objects_message(7, 1_000, 900, &[car]).unwrap();
     let framed = frame(&[status.clone(), objects.clone(), vec![]]);
     assert_eq!(unframe(&framed).unwrap(), vec![&status[..], &objects[..], &[][..]]);
@@ -294,5 +294,8 @@ fn a_cycles_messages_frame_and_unframe_and_a_bad_frame_is_refused() {
     assert!(unframe(&[1, 0]).unwrap_err().to_string().contains("frame header cut off at byte 0"));
     assert!(read_maneuver(&status).unwrap_err().to_string().contains("not a maneuver message"));
     let fast = RoadUser { speed: 1e9, ..car };
-    assert!(status_message(7, 1_000, &fast, true, &[]).unwrap_err().to_string().contains("speed = 1000000000 m/s"));
+    assert!(status_message(7, 1_000, &fast, true, &[], None)
+        .unwrap_err()
+        .to_string()
+        .contains("speed = 1000000000 m/s"));
 }

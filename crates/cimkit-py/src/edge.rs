@@ -6,7 +6,7 @@ use pyo3::types::{PyBytes, PyDict};
 
 use cimkit_edge::client::{self, RoadUser};
 use cimkit_edge::convert::Clock;
-use cimkit_edge::messages::{ManeuverContent, TimestampMs, Waypoints};
+use cimkit_edge::messages::{Answer, ManeuverContent, TimestampMs, Waypoints};
 use cimkit_edge::site::{Site, SitePlanner};
 
 use crate::errors::PlanError;
@@ -82,8 +82,10 @@ fn road_user(u: UserTuple) -> RoadUser {
     RoadUser { id: u.0, x: u.1, y: u.2, heading: u.3, speed: u.4, length: u.5, width: u.6 }
 }
 
-/// A vehicle's status message, with its desired route as (x, y) waypoints [m].
+/// A vehicle's status message, with its desired route as (x, y) waypoints [m] and its answer
+/// (maneuver id, update id, "accept" | "reject" | "pending") to a maneuver.
 #[pyfunction]
+#[pyo3(signature = (site, now_ms, vehicle, automated, route, response=None))]
 fn edge_status<'py>(
     py: Python<'py>,
     site: u16,
@@ -91,8 +93,23 @@ fn edge_status<'py>(
     vehicle: UserTuple,
     automated: bool,
     route: Vec<(f64, f64)>,
+    response: Option<(u32, u32, String)>,
 ) -> PyResult<Bound<'py, PyBytes>> {
-    let b = client::status_message(site, now_ms, &road_user(vehicle), automated, &route).map_err(client_err)?;
+    let response = match response {
+        None => None,
+        Some((m, u, a)) => Some((
+            m,
+            u,
+            match a.as_str() {
+                "accept" => Answer::Accept,
+                "reject" => Answer::Reject,
+                "pending" => Answer::Pending,
+                other => return Err(PlanError::new_err(format!("answer '{other}' is not accept, reject or pending"))),
+            },
+        )),
+    };
+    let b =
+        client::status_message(site, now_ms, &road_user(vehicle), automated, &route, response).map_err(client_err)?;
     Ok(PyBytes::new(py, &b))
 }
 

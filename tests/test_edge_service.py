@@ -174,23 +174,28 @@ def test_a_fifth_of_the_cycles_lost_and_300_ms_of_jitter_cause_no_collision(serv
     import random
 
     rng = random.Random(13)
-    remote = RemotePlanner(ulm_lehr, service, 1)
-    real_plan, base_latency = remote.plan, remote.latency
-
-    def lossy(em):
-        remote.latency = base_latency + rng.uniform(0.0, 0.3)  # late maneuvers
-        out = real_plan(em)
-        return [] if rng.random() < 0.2 else out  # lost answers
-
-    remote.plan = lossy  # type: ignore[method-assign]
     sample = S.paper_set()[::9][:50]
-    try:
-        for traffic in ("full", "mixed"):
-            for sc in sample[:25] if traffic == "full" else sample[25:]:
-                r = sim.simulate(sc, traffic, ulm_lehr, planner=remote)
-                assert r.outcome == "completed" and r.collisions == [], (sc.id, traffic, r.collisions)
-    finally:
-        remote.close()
+    cooperated = 0
+    for k, sc in enumerate(sample):
+        traffic = "full" if k < 25 else "mixed"
+        remote = RemotePlanner(ulm_lehr, service, 1)  # one client per run, as the evaluation makes them
+        real_plan, base_latency = remote.plan, remote.latency
+        sent: list = []
+
+        def lossy(em, real_plan=real_plan, base_latency=base_latency, remote=remote, sent=sent):
+            remote.latency = base_latency + rng.uniform(0.0, 0.3)  # late maneuvers
+            out = real_plan(em)
+            sent.extend(out)
+            return [] if rng.random() < 0.2 else out  # lost answers
+
+        remote.plan = lossy  # type: ignore[method-assign]
+        try:
+            r = sim.simulate(sc, traffic, ulm_lehr, planner=remote)
+        finally:
+            remote.close()
+        assert r.outcome == "completed" and r.collisions == [], (sc.id, traffic, r.collisions)
+        cooperated += bool(sent)
+    assert cooperated >= 10, f"the service planned maneuvers in {cooperated} of the 50 runs"
 
 
 def test_a_cav_client_gets_its_maneuver_answers_it_and_falls_back_when_silent(tmp_path, ulm_lehr):

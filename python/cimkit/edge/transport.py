@@ -116,6 +116,10 @@ def session(mode: str = "peer", listen: tuple[str, ...] = (), connect: tuple[str
     return zenoh.open(conf)
 
 
+def _new_core(s: SiteConfig) -> _core.EdgeSite:
+    return _core.EdgeSite(s.id, Map.open(s.map)._inner, s.planner)
+
+
 @dataclass
 class _Site:
     config: SiteConfig
@@ -128,9 +132,7 @@ class EdgeService:
 
     def __init__(self, config: ServiceConfig) -> None:
         self.config = config
-        self.sites = {
-            s.id: _Site(s, _core.EdgeSite(s.id, Map.open(s.map)._inner, s.planner)) for s in config.sites
-        }
+        self.sites = {s.id: _Site(s, _new_core(s)) for s in config.sites}
         self._session = session(config.mode, config.listen, config.connect)
         self._declared: list[Any] = []
         self._stop = threading.Event()
@@ -148,6 +150,8 @@ class EdgeService:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             t_ms = query.parameters.get("t_ms")
             with site.lock:
+                if query.parameters.get("reset") == "1":  # a new simulation run: a fresh planner
+                    site.core = _new_core(site.config)
                 try:
                     for m in _core.edge_unframe(payload):
                         site.core.receive(m)
@@ -213,6 +217,7 @@ class RemotePlanner:
     def __init__(self, map_: Map, endpoint: str, site: int = 1, timeout: float = CYCLE_TIMEOUT) -> None:
         self.map, self.site, self.timeout = map_, site, timeout
         self.reached = False
+        self._fresh = True
         self.silent_cycles = 0
         """Cycles the service did not answer (killed, cut off): the CAVs kept what they had."""
 
@@ -279,7 +284,11 @@ class RemotePlanner:
 
     def plan(self, em: EnvironmentModel) -> list[Maneuver]:
         t_ms = self.site_ms(em.t)
-        reply = self._query(key(self.site, "cycle"), _core.edge_frame(self.messages(em)), {"t_ms": str(t_ms)})
+        params = {"t_ms": str(t_ms)}
+        if self._fresh:  # this planner's first cycle: the site starts this run afresh
+            params["reset"] = "1"
+            self._fresh = False
+        reply = self._query(key(self.site, "cycle"), _core.edge_frame(self.messages(em)), params)
         if reply is None:
             return []  # the service is silent: the CAVs keep what they have, then fall back
         routes = {

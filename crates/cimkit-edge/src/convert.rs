@@ -99,12 +99,17 @@ pub fn maneuver_message(
 ) -> Result<ManeuverMessage, ConvertError> {
     let bad = |what: String| ConvertError::Maneuver { vehicle: m.vehicle, maneuver_id: m.maneuver_id, what };
     m.validate().map_err(|e| bad(e.to_string()))?;
-    let table = map.tables.get(route).ok_or_else(|| bad(format!("unknown route index {route}")))?;
+    if route >= map.map.routes.len() {
+        return Err(bad(format!("unknown route index {route}")));
+    }
     let waypoints = m
         .waypoints
         .iter()
         .map(|w| {
-            let (x, y, _) = table.pose(w.s);
+            // The centerline's exact point (not the runtime table's interpolation): the receiver
+            // projects it back onto its route, to within the 0.01 m of the message.
+            let p = map.map.route_point(route, w.s);
+            let (x, y) = (p.x, p.y);
             Ok(Waypoint {
                 position: position(x, y)?,
                 min_arrival: clock.stamp("t_min", w.t_min)?,

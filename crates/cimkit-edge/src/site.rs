@@ -204,7 +204,13 @@ impl Site {
 
     /// The environment model at site time `now` (what was heard of within `stale_after`).
     pub fn environment_model(&mut self, now: TimestampMs) -> Vec<EmVehicle> {
-        let fresh_ms = (self.stale_after * 1e3) as u64;
+        self.environment_model_within(now, self.stale_after)
+    }
+
+    /// The environment model of what was heard of within `fresh` seconds of `now` (0: only
+    /// what was stamped `now`, a lock-step cycle's complete picture).
+    pub fn environment_model_within(&mut self, now: TimestampMs, fresh: f64) -> Vec<EmVehicle> {
+        let fresh_ms = (fresh.max(0.0) * 1e3) as u64;
         let fresh = |heard: &HashMap<u32, TimestampMs>, id: u32| {
             heard.get(&id).is_some_and(|t| now.0.saturating_sub(t.0) <= fresh_ms)
         };
@@ -230,8 +236,14 @@ impl Site {
     /// One planning cycle at site time `now`: the maneuver messages to send, encoded, each with
     /// the station it is for.
     pub fn plan(&mut self, now: TimestampMs) -> Vec<(u32, Vec<u8>)> {
+        self.plan_within(now, self.stale_after)
+    }
+
+    /// `plan` on the road users heard of within `fresh` seconds of `now` (see
+    /// `environment_model_within`).
+    pub fn plan_within(&mut self, now: TimestampMs, fresh: f64) -> Vec<(u32, Vec<u8>)> {
         let started = Instant::now();
-        let em = self.environment_model(now);
+        let em = self.environment_model_within(now, fresh);
         let t = self.clock.seconds(now);
         let maneuvers = match self.planner.plan(&em, t) {
             Ok(m) => m,

@@ -43,9 +43,14 @@ impl PyEdgeSite {
         self.inner.receive(message);
     }
 
-    /// One planning cycle at site time `now_ms`: (station, maneuver message) to send.
-    fn plan<'py>(&mut self, py: Python<'py>, now_ms: u64) -> Vec<(u32, Bound<'py, PyBytes>)> {
-        let out = py.allow_threads(|| self.inner.plan(TimestampMs(now_ms)));
+    /// One planning cycle at site time `now_ms`: (station, maneuver message) to send; on what was
+    /// heard of within `fresh` seconds (default: the site's `stale_after`; 0: a lock-step
+    /// cycle's own messages only).
+    #[pyo3(signature = (now_ms, fresh=None))]
+    fn plan<'py>(&mut self, py: Python<'py>, now_ms: u64, fresh: Option<f64>) -> Vec<(u32, Bound<'py, PyBytes>)> {
+        let site = &mut self.inner;
+        let fresh = fresh.unwrap_or(site.stale_after);
+        let out = py.allow_threads(|| site.plan_within(TimestampMs(now_ms), fresh));
         out.into_iter().map(|(s, b)| (s, PyBytes::new(py, &b))).collect()
     }
 

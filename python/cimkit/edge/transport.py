@@ -157,7 +157,9 @@ class EdgeService:
                         site.core.receive(m)
                 except CimkitError:
                     site.core.receive(payload)  # counted as malformed
-                out = site.core.plan(int(t_ms)) if t_ms and t_ms.isdigit() else []
+                # The cycle's messages are the whole picture at t: plan on them alone (no road
+                # user who has left lingers as a ghost for stale_after).
+                out = site.core.plan(int(t_ms), 0.0) if t_ms and t_ms.isdigit() else []
             query.reply(key(sid, "cycle"), _core.edge_frame([m for _, m in out]))
 
         def info(query: Any) -> None:

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from cimkit import Map, errors, metrics
+from cimkit import Map, _core, errors, metrics
 from cimkit import scenarios as S
 from cimkit import simulation as sim
 
@@ -239,3 +239,37 @@ def test_a_cav_client_gets_its_maneuver_answers_it_and_falls_back_when_silent(tm
         for c in clients.values():
             c.close()
         proc.kill()
+
+
+def test_a_burst_of_10000_messages_in_a_second_does_not_stop_the_planning_period(tmp_path, ulm_lehr):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = tmp_path / "site.toml"
+    site = '[[site]]\nid = 1\nplanner = "opt"\nrealtime = true\n'
+    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n\n{site}')
+    cmd = [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(config), "--duration", "60"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert proc.stdout is not None and "serving site 1" in proc.stdout.readline()
+    z = session("peer", connect=(endpoint,))
+
+    def stats() -> dict:
+        return json.loads(next(iter(z.get(key(1, "stats"), timeout=5))).ok.payload.to_bytes())
+
+    try:
+        time.sleep(0.5)
+        p = ulm_lehr.route_points("N_to_E", [-60.0 + 10.0 * k for k in range(13)])
+        ahead = list(zip(p["x"][1:].tolist(), p["y"][1:].tolist(), strict=True))
+        before, started = stats(), time.monotonic()
+        for k in range(10_000):  # 50 stations, 200 statuses each, as fast as they go out
+            user = (k % 50, float(p["x"][0]), float(p["y"][0]) + (k % 50) * 8.0, 0.0, 8.0, 4.6, 1.8)
+            z.put(key(1, "status", k % 50), _core.edge_status(1, int(time.time() * 1000), user, True, ahead))
+        burst = time.monotonic() - started
+        time.sleep(max(0.0, 2.0 - burst))
+        after, elapsed = stats(), time.monotonic() - started
+    finally:
+        z.close()
+        proc.kill()
+        proc.wait()
+    assert burst < 1.0, f"the burst took {burst:.2f} s: not 10,000 a second"
+    assert after["messages_in"] - before["messages_in"] >= 9_000, (before, after)
+    cycles = after["cycles"] - before["cycles"]
+    assert cycles >= int(elapsed / 0.2) - 2, f"{cycles} cycles in {elapsed:.1f} s: the 5 Hz period held"

@@ -273,3 +273,51 @@ def test_a_burst_of_10000_messages_in_a_second_does_not_stop_the_planning_period
     assert after["messages_in"] - before["messages_in"] >= 9_000, (before, after)
     cycles = after["cycles"] - before["cycles"]
     assert cycles >= int(elapsed / 0.2) - 2, f"{cycles} cycles in {elapsed:.1f} s: the 5 Hz period held"
+
+
+def test_mutual_tls_lets_only_peers_with_a_site_certificate_reach_the_service(tmp_path, ulm_lehr):
+    from pathlib import Path
+
+    from cimkit.edge.transport import Tls
+
+    make_ca = Path(__file__).resolve().parents[1] / "scripts" / "site-ca.sh"
+    for ca in ("site", "rogue"):
+        subprocess.run(
+            ["bash", str(make_ca), str(tmp_path / ca), "simulator"], check=True, capture_output=True
+        )
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    (tmp_path / "site" / "site.toml").write_text(
+        f'[zenoh]\nlisten = ["{endpoint}"]\n\n'
+        '[tls]\nca = "ca.pem"\ncert = "service.pem"\nkey = "service.key"\n\n'
+        '[[site]]\nid = 1\nplanner = "opt"\n'
+    )
+    cmd = [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(tmp_path / "site" / "site.toml")]
+    proc = subprocess.Popen(
+        [*cmd, "--duration", "60"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
+    )
+    assert proc.stdout is not None and "serving site 1" in proc.stdout.readline()
+
+    def tls(ca: str) -> Tls:
+        d = tmp_path / ca
+        return Tls(str(d / "ca.pem"), str(d / "simulator.pem"), str(d / "simulator.key"))
+
+    try:
+        remote = RemotePlanner(ulm_lehr, endpoint, 1, tls=tls("site"))
+        try:
+            r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)
+        finally:
+            remote.close()
+        t = entries(r, ulm_lehr)
+        assert t[0] < t[2] and t[1] < t[2], "with the site's certificate, the service plans"
+        for who in (None, tls("rogue")):  # no certificate; one from another CA
+            with pytest.raises(errors.CimkitError, match="no edge service answers"):
+                RemotePlanner(ulm_lehr, endpoint, 1, timeout=0.5, tls=who)
+    finally:
+        proc.kill()
+        proc.wait()
+    with pytest.raises(errors.ConfigError, match="tls cert: no file at"):
+        Tls(
+            str(tmp_path / "site" / "ca.pem"),
+            str(tmp_path / "missing.pem"),
+            str(tmp_path / "site" / "service.key"),
+        )

@@ -69,16 +69,33 @@ class SiteConfig:
 
 
 @dataclass(frozen=True)
+class Tls:
+    """Mutual TLS from a site CA (`scripts/site-ca.sh`): this side's certificate and key, and
+    the CA every peer's certificate must be signed by. Endpoints are then `tls/<host>:<port>`."""
+
+    ca: str
+    cert: str
+    key: str
+
+    def __post_init__(self) -> None:
+        for name in ("ca", "cert", "key"):
+            if not Path(getattr(self, name)).is_file():
+                raise ConfigError(f"tls {name}: no file at {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
 class ServiceConfig:
     sites: tuple[SiteConfig, ...]
     mode: str = "peer"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
+    tls: Tls | None = None
 
     @classmethod
     def load(cls, path: str | Path) -> ServiceConfig:
-        """A service configuration file (TOML): `[zenoh]` mode, listen, connect; `[[site]]` id,
-        map, planner, realtime. Problems name the file and the field."""
+        """A service configuration file (TOML): `[zenoh]` mode, listen, connect; `[tls]` ca,
+        cert, key (relative to the file); `[[site]]` id, map, planner, realtime. Problems name
+        the file and the field."""
         p = Path(path)
         try:
             raw = tomllib.loads(p.read_text(encoding="utf-8"))
@@ -87,6 +104,7 @@ class ServiceConfig:
         except tomllib.TOMLDecodeError as e:
             raise ConfigError(f"{p}: not valid TOML: {e}") from None
         z = raw.get("zenoh", {})
+        tls = raw.get("tls")
         sites = raw.get("site")
         if not isinstance(sites, list) or not sites:
             raise ConfigError(f"{p}: needs at least one [[site]] with an id")
@@ -96,13 +114,17 @@ class ServiceConfig:
                 mode=str(z.get("mode", "peer")),
                 listen=tuple(z.get("listen", ())),
                 connect=tuple(z.get("connect", ())),
+                tls=Tls(**{k: str(p.parent / v) for k, v in tls.items()}) if tls else None,
             )
         except TypeError as e:
             raise ConfigError(f"{p}: {e}") from None
 
 
-def session(mode: str = "peer", listen: tuple[str, ...] = (), connect: tuple[str, ...] = ()) -> Any:
-    """A zenoh session on exactly the given endpoints (multicast scouting off)."""
+def session(
+    mode: str = "peer", listen: tuple[str, ...] = (), connect: tuple[str, ...] = (), tls: Tls | None = None
+) -> Any:
+    """A zenoh session on exactly the given endpoints (multicast scouting off); with `tls`, its
+    TLS links demand a certificate from the site CA of every peer (mutual TLS)."""
     zenoh = _zenoh()
     if mode not in ("peer", "client", "router"):
         raise ConfigError(f"zenoh mode '{mode}' is not peer, client or router")
@@ -113,6 +135,16 @@ def session(mode: str = "peer", listen: tuple[str, ...] = (), connect: tuple[str
         conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     if connect:
         conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    if tls is not None:
+        link = {
+            "root_ca_certificate": tls.ca,
+            "enable_mtls": True,
+            "listen_certificate": tls.cert,
+            "listen_private_key": tls.key,
+            "connect_certificate": tls.cert,
+            "connect_private_key": tls.key,
+        }
+        conf.insert_json5("transport/link/tls", json.dumps(link))
     return zenoh.open(conf)
 
 
@@ -133,7 +165,7 @@ class EdgeService:
     def __init__(self, config: ServiceConfig) -> None:
         self.config = config
         self.sites = {s.id: _Site(s, _new_core(s)) for s in config.sites}
-        self._session = session(config.mode, config.listen, config.connect)
+        self._session = session(config.mode, config.listen, config.connect, config.tls)
         self._declared: list[Any] = []
         self._stop = threading.Event()
         for site in self.sites.values():
@@ -216,14 +248,16 @@ class RemotePlanner:
 
     name = "remote"
 
-    def __init__(self, map_: Map, endpoint: str, site: int = 1, timeout: float = CYCLE_TIMEOUT) -> None:
+    def __init__(
+        self, map_: Map, endpoint: str, site: int = 1, timeout: float = CYCLE_TIMEOUT, tls: Tls | None = None
+    ) -> None:
         self.map, self.site, self.timeout = map_, site, timeout
         self.reached = False
         self._fresh = True
         self.silent_cycles = 0
         """Cycles the service did not answer (killed, cut off): the CAVs kept what they had."""
 
-        self._session = session("peer", connect=(endpoint,))
+        self._session = session("peer", connect=(endpoint,), tls=tls)
         info = self._query(key(site, "info"), None, {})
         if info is None:
             raise CimkitError(f"no edge service answers for site {site} at {endpoint}")

@@ -133,8 +133,10 @@ def test_a_remote_planner_without_a_service_says_so(ulm_lehr):
         RemotePlanner(ulm_lehr, f"tcp/127.0.0.1:{free_port()}", 1, timeout=0.5)
 
 
-def _serve(config, endpoint: str) -> subprocess.Popen[str]:
-    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n\n[[site]]\nid = 1\nplanner = "opt"\n')
+def _serve(config, endpoint: str, realtime: bool = False, tls: str = "") -> subprocess.Popen[str]:
+    """`cimkit serve` for site 1 on opt, written to `config` (with a `[tls]` table if given)."""
+    site = '[[site]]\nid = 1\nplanner = "opt"\n' + ("realtime = true\n" if realtime else "")
+    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n\n{tls}{site}')
     cmd = [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(config), "--duration", "120"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert proc.stdout is not None and "serving site 1" in proc.stdout.readline()
@@ -202,12 +204,7 @@ def test_a_cav_client_gets_its_maneuver_answers_it_and_falls_back_when_silent(tm
     from cimkit.edge.client import Client
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    config = tmp_path / "site.toml"
-    site = '[[site]]\nid = 1\nplanner = "opt"\nrealtime = true\n'
-    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n\n{site}')
-    cmd = [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(config), "--duration", "60"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    assert proc.stdout is not None and "serving site 1" in proc.stdout.readline()
+    proc = _serve(tmp_path / "site.toml", endpoint, realtime=True)
     # The pilot site's start: nu_1 E->W, nu_2 W->E, nu_3 N->E, 65 m before the junction.
     cavs = {0: "E_to_W", 1: "W_to_E", 2: "N_to_E"}
 
@@ -243,12 +240,7 @@ def test_a_cav_client_gets_its_maneuver_answers_it_and_falls_back_when_silent(tm
 
 def test_a_burst_of_10000_messages_in_a_second_does_not_stop_the_planning_period(tmp_path, ulm_lehr):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    config = tmp_path / "site.toml"
-    site = '[[site]]\nid = 1\nplanner = "opt"\nrealtime = true\n'
-    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n\n{site}')
-    cmd = [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(config), "--duration", "60"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    assert proc.stdout is not None and "serving site 1" in proc.stdout.readline()
+    proc = _serve(tmp_path / "site.toml", endpoint, realtime=True)
     z = session("peer", connect=(endpoint,))
 
     def stats() -> dict:
@@ -286,16 +278,8 @@ def test_mutual_tls_lets_only_peers_with_a_site_certificate_reach_the_service(tm
             ["bash", str(make_ca), str(tmp_path / ca), "simulator"], check=True, capture_output=True
         )
     endpoint = f"tls/127.0.0.1:{free_port()}"
-    (tmp_path / "site" / "site.toml").write_text(
-        f'[zenoh]\nlisten = ["{endpoint}"]\n\n'
-        '[tls]\nca = "ca.pem"\ncert = "service.pem"\nkey = "service.key"\n\n'
-        '[[site]]\nid = 1\nplanner = "opt"\n'
-    )
-    cmd = [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(tmp_path / "site" / "site.toml")]
-    proc = subprocess.Popen(
-        [*cmd, "--duration", "60"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True
-    )
-    assert proc.stdout is not None and "serving site 1" in proc.stdout.readline()
+    tls_table = '[tls]\nca = "ca.pem"\ncert = "service.pem"\nkey = "service.key"\n\n'
+    proc = _serve(tmp_path / "site" / "site.toml", endpoint, tls=tls_table)
 
     def tls(ca: str) -> Tls:
         d = tmp_path / ca

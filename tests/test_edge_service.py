@@ -305,3 +305,52 @@ def test_mutual_tls_lets_only_peers_with_a_site_certificate_reach_the_service(tm
             str(tmp_path / "missing.pem"),
             str(tmp_path / "site" / "service.key"),
         )
+
+
+def test_a_station_may_only_speak_for_itself_and_only_site_certificates_get_in(tmp_path, ulm_lehr):
+    from pathlib import Path
+
+    from cimkit.edge.client import Client
+    from cimkit.edge.transport import Tls
+
+    make_ca = Path(__file__).resolve().parents[1] / "scripts" / "site-ca.sh"
+    names = ["simulator", "station-3", "station-4"]
+    subprocess.run(["bash", str(make_ca), str(tmp_path), *names], check=True, capture_output=True)
+    endpoint = f"tls/127.0.0.1:{free_port()}"
+    tls_table = '[tls]\nca = "ca.pem"\ncert = "service.pem"\nkey = "service.key"\n\n'
+    access = '[access]\nstations = [3]\nsimulators = ["simulator"]\n\n'
+    proc = _serve(tmp_path / "site.toml", endpoint, tls=tls_table + access)
+
+    def tls(name: str) -> Tls:
+        return Tls(str(tmp_path / "ca.pem"), str(tmp_path / f"{name}.pem"), str(tmp_path / f"{name}.key"))
+
+    def heard(remote: RemotePlanner) -> int:
+        return int(remote.stats()["messages_in"])
+
+    try:
+        remote = RemotePlanner(ulm_lehr, endpoint, 1, tls=tls("simulator"))
+        r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)
+        t = entries(r, ulm_lehr)
+        assert t[0] < t[2] and t[1] < t[2], "the simulator's cycles are served"
+        p = ulm_lehr.route_points("N_to_E", [-65.0, -55.0])
+        pose = (float(p["x"][0]), float(p["y"][0]), float(p["heading"][0]), 8.0, 4.6, 1.8)
+        for station, cert, counted in (
+            (3, "station-3", True),
+            (4, "station-3", False),
+            (4, "station-4", False),
+        ):
+            client = Client(endpoint, 1, station, tls=tls(cert))
+            time.sleep(0.5)
+            before = heard(remote)
+            client.publish(int(time.time() * 1000), *pose, [(float(p["x"][1]), float(p["y"][1]))])
+            time.sleep(0.5)
+            client.close()
+            assert (heard(remote) > before) == counted, f"station {station} with {cert}'s certificate"
+        remote.close()
+    finally:
+        proc.kill()
+        proc.wait()
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[access]\nstations = [3]\n\n[[site]]\nid = 1\n")
+    with pytest.raises(errors.ConfigError, match="needs \\[tls\\]"):
+        ServiceConfig.load(bad)

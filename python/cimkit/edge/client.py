@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cimkit import _core
-from cimkit.edge.transport import key, session
+from cimkit.edge.transport import Tls, key, session
 
 SILENCE_TIMEOUT = 1.0
 """[s] without a word from the service after which a CAV drops its maneuver (five opt periods)."""
@@ -42,6 +42,7 @@ class Client:
         station: int,
         silence_timeout: float = SILENCE_TIMEOUT,
         clock_ms: Any = None,
+        tls: Tls | None = None,
     ) -> None:
         """`clock_ms` gives the site clock [ms] when a maneuver arrives (default: the clock of
         the last `publish`)."""
@@ -54,7 +55,7 @@ class Client:
         self._response: tuple[int, int, str] | None = None
         self.dropped = 0
         """Messages for this station that could not be read (counted, never raised)."""
-        self._session = session("peer", connect=(endpoint,))
+        self._session = session("peer", connect=(endpoint,), tls=tls)
         self._subscriber = self._session.declare_subscriber(key(site, "maneuver", station), self._receive)
 
     def _receive(self, sample: Any) -> None:

@@ -84,12 +84,92 @@ class Tls:
 
 
 @dataclass(frozen=True)
+class Access:
+    """Who may say what, by the common name of the peer's site certificate (with `[tls]`):
+    `station-<id>` for each id in `stations` may publish only its own status and hear only its
+    own maneuvers; the names in `perception` may publish perceived objects; those in
+    `simulators` may run lock-step cycles. Everything else is refused (zenoh's access control)."""
+
+    stations: tuple[int, ...] = ()
+    perception: tuple[str, ...] = ()
+    simulators: tuple[str, ...] = ()
+
+    def rules(self, sites: tuple[int, ...]) -> dict[str, Any]:
+        """zenoh's `access_control` configuration for these sites."""
+        rules, subjects, policies = [], [], []
+
+        def allow(rule: str, messages: list[str], flows: list[str], keys: list[str]) -> str:
+            rules.append(
+                {"id": rule, "messages": messages, "flows": flows, "permission": "allow", "key_exprs": keys}
+            )
+            return rule
+
+        def grant(name: str, granted: list[str]) -> None:
+            subjects.append({"id": name, "cert_common_names": [name]})
+            policies.append({"rules": granted, "subjects": [name]})
+
+        for sid in self.stations:
+            granted = []
+            for s in sites:
+                granted += [
+                    allow(f"s{s}-status-{sid}", ["put"], ["ingress"], [key(s, "status", sid)]),
+                    allow(
+                        f"s{s}-status-route-{sid}",
+                        ["declare_subscriber"],
+                        ["egress"],
+                        [key(s, "status", "*")],
+                    ),
+                    allow(
+                        f"s{s}-maneuver-{sid}",
+                        ["put", "declare_subscriber"],
+                        ["ingress", "egress"],
+                        [key(s, "maneuver", sid)],
+                    ),
+                ]
+            grant(f"station-{sid}", granted)
+        for name in self.perception:
+            granted = []
+            for s in sites:
+                granted += [
+                    allow(f"s{s}-perception-{name}", ["put"], ["ingress"], [key(s, "perception", "*")]),
+                    allow(
+                        f"s{s}-perception-route-{name}",
+                        ["declare_subscriber"],
+                        ["egress"],
+                        [key(s, "perception", "*")],
+                    ),
+                ]
+            grant(name, granted)
+        for name in self.simulators:
+            keys = [key(s, q) for s in sites for q in ("cycle", "info", "stats")]
+            grant(
+                name,
+                [
+                    allow(f"query-{name}", ["query"], ["ingress"], keys),
+                    allow(f"reply-{name}", ["reply", "declare_queryable"], ["egress"], keys),
+                ],
+            )
+        return {
+            "enabled": True,
+            "default_permission": "deny",
+            "rules": rules,
+            "subjects": subjects,
+            "policies": policies,
+        }
+
+
+@dataclass(frozen=True)
 class ServiceConfig:
     sites: tuple[SiteConfig, ...]
     mode: str = "peer"
     listen: tuple[str, ...] = ()
     connect: tuple[str, ...] = ()
     tls: Tls | None = None
+    access: Access | None = None
+
+    def __post_init__(self) -> None:
+        if self.access is not None and self.tls is None:
+            raise ConfigError("[access] names certificate holders: it needs [tls]")
 
     @classmethod
     def load(cls, path: str | Path) -> ServiceConfig:
@@ -104,7 +184,7 @@ class ServiceConfig:
         except tomllib.TOMLDecodeError as e:
             raise ConfigError(f"{p}: not valid TOML: {e}") from None
         z = raw.get("zenoh", {})
-        tls = raw.get("tls")
+        tls, access = raw.get("tls"), raw.get("access")
         sites = raw.get("site")
         if not isinstance(sites, list) or not sites:
             raise ConfigError(f"{p}: needs at least one [[site]] with an id")
@@ -115,13 +195,18 @@ class ServiceConfig:
                 listen=tuple(z.get("listen", ())),
                 connect=tuple(z.get("connect", ())),
                 tls=Tls(**{k: str(p.parent / v) for k, v in tls.items()}) if tls else None,
+                access=Access(**{k: tuple(v) for k, v in access.items()}) if access else None,
             )
         except TypeError as e:
             raise ConfigError(f"{p}: {e}") from None
 
 
 def session(
-    mode: str = "peer", listen: tuple[str, ...] = (), connect: tuple[str, ...] = (), tls: Tls | None = None
+    mode: str = "peer",
+    listen: tuple[str, ...] = (),
+    connect: tuple[str, ...] = (),
+    tls: Tls | None = None,
+    access: dict[str, Any] | None = None,
 ) -> Any:
     """A zenoh session on exactly the given endpoints (multicast scouting off); with `tls`, its
     TLS links demand a certificate from the site CA of every peer (mutual TLS)."""
@@ -145,6 +230,8 @@ def session(
             "connect_private_key": tls.key,
         }
         conf.insert_json5("transport/link/tls", json.dumps(link))
+    if access is not None:
+        conf.insert_json5("access_control", json.dumps(access))
     return zenoh.open(conf)
 
 
@@ -165,7 +252,8 @@ class EdgeService:
     def __init__(self, config: ServiceConfig) -> None:
         self.config = config
         self.sites = {s.id: _Site(s, _new_core(s)) for s in config.sites}
-        self._session = session(config.mode, config.listen, config.connect, config.tls)
+        access = config.access.rules(tuple(s.id for s in config.sites)) if config.access else None
+        self._session = session(config.mode, config.listen, config.connect, config.tls, access)
         self._declared: list[Any] = []
         self._stop = threading.Event()
         for site in self.sites.values():

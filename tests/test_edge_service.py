@@ -6,6 +6,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -16,6 +17,10 @@ from cimkit import simulation as sim
 zenoh = pytest.importorskip("zenoh")
 
 from cimkit.edge.transport import RemotePlanner, ServiceConfig, key, session  # noqa: E402
+
+SITE_CA = Path(__file__).resolve().parents[1] / "scripts" / "site-ca.sh"
+# The service's own certificate, as scripts/site-ca.sh writes it into the site folder.
+TLS_TABLE = '[tls]\nca = "ca.pem"\ncert = "service.pem"\nkey = "service.key"\n\n'
 
 
 def free_port() -> int:
@@ -45,9 +50,10 @@ def service(tmp_path_factory):
     proc.wait(timeout=10)
 
 
-def entries(r: sim.SimResult, m: Map) -> dict[int, float]:
-    """When each vehicle entered the intersection [s]."""
-    return {e.vehicle: e.t_entry for e in metrics.efficiency(r, m)}
+def assert_nu1_and_nu2_cross_before_nu3(r: sim.SimResult, m: Map, why: str = "") -> None:
+    """The pilot-site maneuver's outcome: both CAVs enter the intersection before the HDV."""
+    t = {e.vehicle: e.t_entry for e in metrics.efficiency(r, m)}
+    assert t[0] < t[2] and t[1] < t[2], f"{why} {t}"
 
 
 @pytest.mark.parametrize("site", [1, 2])
@@ -60,8 +66,7 @@ def test_over_the_network_nu1_and_nu2_cross_before_nu3_as_in_process(service, ul
     finally:
         remote.close()
     assert r.outcome == "completed" and r.collisions == []
-    t = entries(r, ulm_lehr)
-    assert t[0] < t[2] and t[1] < t[2], t
+    assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr)
     assert stats["cycles"] > 0 and stats["messages_out"] > 0 and not stats["dropped"], stats
     # Lock-step with the planner's latency in simulated time: the same run as in process.
     from cimkit.planners import make_planner
@@ -80,8 +85,7 @@ def test_the_cli_client_runs_the_pilot_site_through_the_service(service, tmp_pat
     )
     assert p.returncode == 0, p.stderr
     assert "planner remote: completed" in p.stdout and "0 collisions" in p.stdout
-    t = entries(sim.SimResult.load(out), ulm_lehr)
-    assert t[0] < t[2] and t[1] < t[2]
+    assert_nu1_and_nu2_cross_before_nu3(sim.SimResult.load(out), ulm_lehr)
 
 
 def test_ten_thousand_garbage_messages_are_counted_and_the_service_plans_on(service, ulm_lehr):
@@ -110,8 +114,7 @@ def test_ten_thousand_garbage_messages_are_counted_and_the_service_plans_on(serv
         r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)
     finally:
         remote.close()
-    t = entries(r, ulm_lehr)
-    assert t[0] < t[2] and t[1] < t[2], "still plans"
+    assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr, "still plans")
 
 
 def test_a_service_file_with_problems_names_them(tmp_path):
@@ -268,18 +271,14 @@ def test_a_burst_of_10000_messages_in_a_second_does_not_stop_the_planning_period
 
 
 def test_mutual_tls_lets_only_peers_with_a_site_certificate_reach_the_service(tmp_path, ulm_lehr):
-    from pathlib import Path
-
     from cimkit.edge.transport import Tls
 
-    make_ca = Path(__file__).resolve().parents[1] / "scripts" / "site-ca.sh"
     for ca in ("site", "rogue"):
         subprocess.run(
-            ["bash", str(make_ca), str(tmp_path / ca), "simulator"], check=True, capture_output=True
+            ["bash", str(SITE_CA), str(tmp_path / ca), "simulator"], check=True, capture_output=True
         )
     endpoint = f"tls/127.0.0.1:{free_port()}"
-    tls_table = '[tls]\nca = "ca.pem"\ncert = "service.pem"\nkey = "service.key"\n\n'
-    proc = _serve(tmp_path / "site" / "site.toml", endpoint, tls=tls_table)
+    proc = _serve(tmp_path / "site" / "site.toml", endpoint, tls=TLS_TABLE)
 
     def tls(ca: str) -> Tls:
         d = tmp_path / ca
@@ -291,8 +290,7 @@ def test_mutual_tls_lets_only_peers_with_a_site_certificate_reach_the_service(tm
             r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)
         finally:
             remote.close()
-        t = entries(r, ulm_lehr)
-        assert t[0] < t[2] and t[1] < t[2], "with the site's certificate, the service plans"
+        assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr, "with the site's certificate, the service plans")
         for who in (None, tls("rogue")):  # no certificate; one from another CA
             with pytest.raises(errors.CimkitError, match="no edge service answers"):
                 RemotePlanner(ulm_lehr, endpoint, 1, timeout=0.5, tls=who)
@@ -308,18 +306,14 @@ def test_mutual_tls_lets_only_peers_with_a_site_certificate_reach_the_service(tm
 
 
 def test_a_station_may_only_speak_for_itself_and_only_site_certificates_get_in(tmp_path, ulm_lehr):
-    from pathlib import Path
-
     from cimkit.edge.client import Client
     from cimkit.edge.transport import Tls
 
-    make_ca = Path(__file__).resolve().parents[1] / "scripts" / "site-ca.sh"
     names = ["simulator", "station-3", "station-4"]
-    subprocess.run(["bash", str(make_ca), str(tmp_path), *names], check=True, capture_output=True)
+    subprocess.run(["bash", str(SITE_CA), str(tmp_path), *names], check=True, capture_output=True)
     endpoint = f"tls/127.0.0.1:{free_port()}"
-    tls_table = '[tls]\nca = "ca.pem"\ncert = "service.pem"\nkey = "service.key"\n\n'
     access = '[access]\nstations = [3]\nsimulators = ["simulator"]\n\n'
-    proc = _serve(tmp_path / "site.toml", endpoint, tls=tls_table + access)
+    proc = _serve(tmp_path / "site.toml", endpoint, tls=TLS_TABLE + access)
 
     def tls(name: str) -> Tls:
         return Tls(str(tmp_path / "ca.pem"), str(tmp_path / f"{name}.pem"), str(tmp_path / f"{name}.key"))
@@ -330,8 +324,7 @@ def test_a_station_may_only_speak_for_itself_and_only_site_certificates_get_in(t
     try:
         remote = RemotePlanner(ulm_lehr, endpoint, 1, tls=tls("simulator"))
         r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)
-        t = entries(r, ulm_lehr)
-        assert t[0] < t[2] and t[1] < t[2], "the simulator's cycles are served"
+        assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr, "the simulator's cycles are served")
         p = ulm_lehr.route_points("N_to_E", [-65.0, -55.0])
         pose = (float(p["x"][0]), float(p["y"][0]), float(p["heading"][0]), 8.0, 4.6, 1.8)
         for station, cert, counted in (

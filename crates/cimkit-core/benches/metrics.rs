@@ -52,7 +52,6 @@ fn bench(c: &mut Criterion) {
     w.run();
     let rec = &w.record;
     let route: Vec<u32> = rec.route.clone();
-    let is_cav: Vec<bool> = rec.kind.iter().map(|k| *k == VehicleKind::Cav).collect();
     let tr = Trajectories {
         t: &rec.t,
         id: &rec.id,
@@ -62,7 +61,6 @@ fn bench(c: &mut Criterion) {
         x: &rec.x,
         y: &rec.y,
         heading: &rec.heading,
-        is_cav: &is_cav,
         length: &rec.length,
         width: &rec.width,
     };

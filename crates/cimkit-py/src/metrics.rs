@@ -78,8 +78,6 @@ pub struct RecordArrays<'py> {
     #[pyo3(item)]
     heading: F<'py>,
     #[pyo3(item)]
-    is_cav: PyReadonlyArray1<'py, bool>,
-    #[pyo3(item)]
     length: F<'py>,
     #[pyo3(item)]
     width: F<'py>,
@@ -97,7 +95,6 @@ pub fn criticality<'py>(py: Python<'py>, map: &PyMap, record: RecordArrays<'py>)
         x: record.x.as_slice()?,
         y: record.y.as_slice()?,
         heading: record.heading.as_slice()?,
-        is_cav: record.is_cav.as_slice()?,
         length: record.length.as_slice()?,
         width: record.width.as_slice()?,
     };

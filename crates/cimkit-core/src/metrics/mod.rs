@@ -28,7 +28,6 @@ pub struct Trajectories<'a> {
     pub x: &'a [f64],
     pub y: &'a [f64],
     pub heading: &'a [f64],
-    pub is_cav: &'a [bool],
     /// Each row's vehicle box [m].
     pub length: &'a [f64],
     pub width: &'a [f64],
@@ -47,7 +46,6 @@ impl Trajectories<'_> {
             ("x", self.x.len()),
             ("y", self.y.len()),
             ("heading", self.heading.len()),
-            ("is_cav", self.is_cav.len()),
             ("length", self.length.len()),
             ("width", self.width.len()),
         ];
@@ -260,7 +258,6 @@ mod tests {
         x: Vec<f64>,
         y: Vec<f64>,
         heading: Vec<f64>,
-        is_cav: Vec<bool>,
         length: Vec<f64>,
         width: Vec<f64>,
     }
@@ -283,7 +280,6 @@ mod tests {
                 o.x.push(p.x);
                 o.y.push(p.y);
                 o.heading.push(p.heading);
-                o.is_cav.push(true);
                 o.length.push(cav.length);
                 o.width.push(cav.width);
             }
@@ -297,7 +293,6 @@ mod tests {
             x: &o.x,
             y: &o.y,
             heading: &o.heading,
-            is_cav: &o.is_cav,
             length: &o.length,
             width: &o.width,
         };

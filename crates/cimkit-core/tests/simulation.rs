@@ -146,3 +146,50 @@ fn bad_spawns_are_refused_with_a_reason() {
     let config = SimConfig { t_max: f64::NAN, ..SimConfig::default() };
     assert!(matches!(World::new(sm(), config, vec![]), Err(cimkit_core::Error::Config(_))));
 }
+
+#[test]
+fn a_vehicle_driven_by_another_simulator_moves_only_by_sync_and_the_world_cav_stops_behind_it() {
+    let map = ulm_lehr();
+    let mut w = World::new(
+        MapTables::new(map.clone()),
+        SimConfig::default(),
+        vec![spawn(&map, 0, "E_to_W", -40.0, VehicleKind::Hdv), spawn(&map, 1, "E_to_W", -70.0, VehicleKind::Cav)],
+    )
+    .unwrap();
+    w.drive_externally(0).unwrap();
+    // The other simulator holds vehicle 0 standing 20 m before the junction, pose off by 0.5 m.
+    let (x, y, h) = w.map.tables[map.route_index("E_to_W").unwrap()].pose(-20.0);
+    let (ox, oy) = (x - 0.5 * h.sin(), y + 0.5 * h.cos());
+    for _ in 0..400 {
+        w.sync(0, (ox, oy, h), 0.0, 0.0).unwrap();
+        w.step();
+    }
+    let (lead, cav) = (w.index_of(0).unwrap(), w.index_of(1).unwrap());
+    assert!((w.vehicles.s[lead] + 20.0).abs() < 1e-6, "synced arc length {}", w.vehicles.s[lead]);
+    assert_eq!((w.vehicles.x[lead], w.vehicles.y[lead]), (ox, oy), "the world never moves it");
+    let gap = w.vehicles.s[lead] - w.vehicles.s[cav] - 0.5 * (w.vehicles.length[lead] + w.vehicles.length[cav]);
+    assert!(w.vehicles.v[cav] < 0.1 && (0.5..6.0).contains(&gap), "CAV at {} m/s, gap {gap} m", w.vehicles.v[cav]);
+    assert!(w.command(0, Some(1.0)).is_err(), "an externally driven vehicle takes no command");
+    w.remove_vehicle(0).unwrap();
+    assert!(w.index_of(0).is_none() && w.events.last().unwrap().kind == EventKind::Left);
+}
+
+#[test]
+fn sync_refuses_unknown_vehicles_non_finite_states_and_poses_off_the_route() {
+    let map = ulm_lehr();
+    let mut w = World::new(
+        MapTables::new(map.clone()),
+        SimConfig::default(),
+        vec![spawn(&map, 0, "N_to_E", -40.0, VehicleKind::Hdv)],
+    )
+    .unwrap();
+    let (x, y, h) = (w.vehicles.x[0], w.vehicles.y[0], w.vehicles.heading[0]);
+    let msg = |r: Result<(), cimkit_core::Error>| r.unwrap_err().to_string();
+    assert_eq!(msg(w.sync(7, (x, y, h), 1.0, 0.0)), "unknown vehicle 7");
+    assert!(msg(w.sync(0, (x, f64::NAN, h), 1.0, 0.0)).contains("non-finite y"));
+    assert!(msg(w.sync(0, (x, y, h), -1.0, 0.0)).contains("negative"));
+    let off = msg(w.sync(0, (x + 10.0 * h.sin(), y - 10.0 * h.cos(), h), 1.0, 0.0));
+    assert!(off.contains("m off its route N_to_E"), "{off}");
+    assert_eq!(w.vehicles.x[0], x, "a refused sync changes nothing");
+    assert!(w.remove_vehicle(7).is_err());
+}

@@ -200,6 +200,45 @@ impl PyWorld {
     fn result<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         result_dict(py, &self.inner)
     }
+
+    /// Hands vehicle `id` to another simulator (co-simulation): it moves only by `sync`.
+    fn drive_externally(&mut self, id: u32) -> PyResult<()> {
+        self.inner.drive_externally(id).map_err(to_py)
+    }
+
+    /// Sets vehicles' poses, speeds and accelerations as another simulator has them (one array
+    /// per field, one entry per vehicle); stops at the first vehicle it refuses.
+    fn sync(&mut self, state: SyncArrays<'_>) -> PyResult<()> {
+        let (id, x, y, h) = (state.id.as_slice()?, state.x.as_slice()?, state.y.as_slice()?, state.heading.as_slice()?);
+        let (v, a) = (state.speed.as_slice()?, state.accel.as_slice()?);
+        let n = same_length("sync", &[id.len(), x.len(), y.len(), h.len(), v.len(), a.len()])?;
+        for k in 0..n {
+            self.inner.sync(id[k], (x[k], y[k], h[k]), v[k], a[k]).map_err(to_py)?;
+        }
+        Ok(())
+    }
+
+    /// Takes vehicle `id` out (it left the other simulator).
+    fn remove_vehicle(&mut self, id: u32) -> PyResult<()> {
+        self.inner.remove_vehicle(id).map_err(to_py)
+    }
+}
+
+/// The state `World.sync` takes from another simulator.
+#[derive(FromPyObject)]
+pub struct SyncArrays<'py> {
+    #[pyo3(item)]
+    id: PyReadonlyArray1<'py, u32>,
+    #[pyo3(item)]
+    x: PyReadonlyArray1<'py, f64>,
+    #[pyo3(item)]
+    y: PyReadonlyArray1<'py, f64>,
+    #[pyo3(item)]
+    heading: PyReadonlyArray1<'py, f64>,
+    #[pyo3(item)]
+    speed: PyReadonlyArray1<'py, f64>,
+    #[pyo3(item)]
+    accel: PyReadonlyArray1<'py, f64>,
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -208,5 +247,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("SIM_STEP", cimkit_core::sim::DT)?;
     m.add("MAX_SPAWN_SPEED", cimkit_core::sim::state::MAX_SPAWN_SPEED)?;
     m.add("SPAWN_MARGIN", cimkit_core::sim::state::SPAWN_MARGIN)?;
+    m.add("HDV_SIZE", (cimkit_core::sim::HDV_LENGTH, cimkit_core::sim::HDV_WIDTH))?;
+    let cav = cimkit_core::sim::CavParams::default();
+    m.add("CAV_SIZE", (cav.length, cav.width))?;
     Ok(())
 }

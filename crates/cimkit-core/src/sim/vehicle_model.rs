@@ -46,6 +46,11 @@ impl SingleTrack {
         self.advance(a, delta, p);
     }
 
+    /// Puts the car where another simulator has it; the commands in flight stay in flight.
+    pub fn sync(&mut self, x: f64, y: f64, heading: f64, v: f64) {
+        (self.x, self.y, self.heading, self.v) = (x, y, heading, v);
+    }
+
     /// Where the car will be one dead time from now: the commands already sent, rolled forward
     /// (a Smith predictor), so the controller steers for the pose its new command will meet.
     pub fn predicted(&self, p: &CavParams) -> SingleTrack {

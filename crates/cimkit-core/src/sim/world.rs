@@ -15,6 +15,7 @@ use super::state::{check_spawns, Event, EventKind, Outcome, Record, VehicleSpawn
 use super::vehicle_model::{control, SingleTrack};
 use crate::edge::Maneuver;
 use crate::error::{Error, QueryError};
+use crate::map::profile::RouteTable;
 use crate::map::MapTables;
 
 #[derive(Debug, Clone, PartialEq)]
@@ -52,6 +53,21 @@ impl Default for SimConfig {
 enum Model {
     Hdv(Box<HdvState>),
     Cav(Box<CavState>),
+    /// Driven by another simulator (co-simulation): its state comes only from `World::sync`;
+    /// the world neither moves it nor lets it perceive, but everyone else sees it.
+    External,
+}
+
+/// How far a synced pose may lie from its vehicle's route before it is refused [m].
+pub const SYNC_OFF_ROUTE: f64 = 3.0;
+
+/// Arc length of pose (x, y) on `table`'s route, by projection from a nearby guess `s`.
+fn project_near(table: &RouteTable, mut s: f64, x: f64, y: f64) -> f64 {
+    for _ in 0..2 {
+        let (px, py, ph) = table.pose(s);
+        s += (x - px) * ph.cos() + (y - py) * ph.sin();
+    }
+    s
 }
 
 /// Braking a later-entering vehicle must be able to stop with behind the one ahead [m/s^2].
@@ -184,10 +200,61 @@ impl World {
                 c.command = accel;
                 Ok(())
             }
-            Model::Hdv(_) => {
-                Err(QueryError::Invalid(format!("vehicle {id} is an HDV: only CAVs take commands")).into())
+            Model::Hdv(_) | Model::External => Err(QueryError::Invalid(format!(
+                "vehicle {id} is an HDV or driven by another simulator: only the world's CAVs take commands"
+            ))
+            .into()),
+        }
+    }
+
+    /// Hands vehicle `id` to another simulator: from now on its state comes only from `sync`.
+    pub fn drive_externally(&mut self, id: u32) -> Result<(), Error> {
+        let i = self.index_of(id).ok_or(QueryError::UnknownVehicle(id))?;
+        self.models[i] = Model::External;
+        Ok(())
+    }
+
+    /// Sets vehicle `id`'s pose, speed and acceleration as another simulator has them; its arc
+    /// length comes from projecting the pose onto its route near the last one. A CAV the world
+    /// still drives takes the pose and speed into its vehicle model and plans on from there.
+    pub fn sync(&mut self, id: u32, (x, y, heading): (f64, f64, f64), speed: f64, accel: f64) -> Result<(), Error> {
+        let i = self.index_of(id).ok_or(QueryError::UnknownVehicle(id))?;
+        for (what, value) in [("x", x), ("y", y), ("heading", heading), ("speed", speed), ("acceleration", accel)] {
+            if !value.is_finite() {
+                return Err(QueryError::NonFinite { what, value }.into());
             }
         }
+        if speed < 0.0 {
+            return Err(QueryError::Invalid(format!("vehicle {id}: speed {speed} m/s is negative")).into());
+        }
+        let route = self.vehicles.route[i];
+        let table = &self.map.tables[route];
+        let s = project_near(table, self.vehicles.s[i], x, y);
+        let (px, py, _) = table.pose(s);
+        let off = (x - px).hypot(y - py);
+        if off > SYNC_OFF_ROUTE {
+            return Err(QueryError::Invalid(format!(
+                "vehicle {id} at ({x:.2}, {y:.2}) is {off:.2} m off its route {} (at most {SYNC_OFF_ROUTE} m)",
+                self.map.map.route(route).id
+            ))
+            .into());
+        }
+        let v = &mut self.vehicles;
+        (v.x[i], v.y[i], v.heading[i], v.s[i], v.v[i], v.a[i]) = (x, y, heading, s, speed, accel);
+        if let Model::Cav(c) = &mut self.models[i] {
+            c.car.sync(x, y, heading, speed);
+        }
+        Ok(())
+    }
+
+    /// Takes vehicle `id` out of the world (it left the other simulator).
+    pub fn remove_vehicle(&mut self, id: u32) -> Result<(), Error> {
+        let i = self.index_of(id).ok_or(QueryError::UnknownVehicle(id))?;
+        self.events.push(Event { t: self.t, vehicle: id, kind: EventKind::Left });
+        self.vehicles.remove(i);
+        self.models.remove(i);
+        self.memory.remove(i);
+        Ok(())
     }
 
     pub fn index_of(&self, id: u32) -> Option<usize> {
@@ -268,6 +335,7 @@ impl World {
         let cav_params = self.config.cav;
         for i in 0..n {
             let judge = match &self.models[i] {
+                Model::External => continue,
                 Model::Hdv(h) => GapJudgement {
                     accel: h.params.accel,
                     safety_time: 1.0,
@@ -304,6 +372,7 @@ impl World {
                     h.waited = if self.memory[i].waiting && v < 0.5 { h.waited + DT } else { h.waited };
                     accel[i] = h.accel(table, s, v, self.vehicles.length[i], occluded, &self.obstacles);
                 }
+                Model::External => {}
                 Model::Cav(c) if c.command.is_some() => {
                     let a = c.command.unwrap();
                     (accel[i], steer[i]) = control(&c.car, s, a, v, table, &c.kappa_ff, &cav_params);
@@ -349,6 +418,7 @@ impl World {
             let table = &self.map.tables[self.vehicles.route[i]];
             let v = &mut self.vehicles;
             match &mut self.models[i] {
+                Model::External => {}
                 Model::Hdv(_) => {
                     let a = accel[i];
                     let dv = (a * DT).max(-v.v[i]);
@@ -360,12 +430,7 @@ impl World {
                 Model::Cav(c) => {
                     c.car.step(accel[i], steer[i], &cav_params);
                     // Arc length by projecting the new pose onto the route near the old one.
-                    let mut s = v.s[i] + c.car.v * DT;
-                    for _ in 0..2 {
-                        let (px, py, ph) = table.pose(s);
-                        s += (c.car.x - px) * ph.cos() + (c.car.y - py) * ph.sin();
-                    }
-                    v.s[i] = s;
+                    v.s[i] = project_near(table, v.s[i] + c.car.v * DT, c.car.x, c.car.y);
                     v.v[i] = c.car.v;
                     v.a[i] = c.car.a;
                     (v.x[i], v.y[i], v.heading[i]) = (c.car.x, c.car.y, c.car.heading);

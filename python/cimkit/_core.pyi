@@ -11,11 +11,13 @@ import numpy.typing as npt
 __all__ = [
     "ACCEL_RANGE",
     "ACC_INPUTS",
+    "CAV_SIZE",
     "COMMIT_RANGE",
     "DRAC_CRITICAL",
     "EDGE_FEATURES",
     "EDGE_PROTOCOL_VERSION",
     "GAP_INPUTS",
+    "HDV_SIZE",
     "LEAD_RANGE",
     "MAX_SPAWN_SPEED",
     "MAX_VEHICLES",
@@ -135,6 +137,10 @@ class Map:
 SIM_STEP: float
 MAX_SPAWN_SPEED: float
 SPAWN_MARGIN: float
+HDV_SIZE: tuple[float, float]
+"""An HDV's length and width [m]."""
+CAV_SIZE: tuple[float, float]
+"""A CAV's length and width [m] (the research vehicle's)."""
 
 @type_check_only
 class SpawnArrays(TypedDict):
@@ -218,6 +224,20 @@ class World:
     def snapshot(self) -> Snapshot: ...
     def submit_maneuvers(self, maneuvers: list[_ManeuverTuple], extra_latency: float = 0.0) -> None: ...
     def result(self) -> RunResult: ...
+    def drive_externally(self, id: int) -> None: ...
+    def sync(self, state: SyncArrays) -> None: ...
+    def remove_vehicle(self, id: int) -> None: ...
+
+@type_check_only
+class SyncArrays(TypedDict):
+    """Vehicles' state from another simulator, for `World.sync` (one entry per vehicle)."""
+
+    id: _U32Array
+    x: _FloatArray
+    y: _FloatArray
+    heading: _FloatArray
+    speed: _FloatArray
+    accel: _FloatArray
 
 # -- metrics ------------------------------------------------------------------------------
 

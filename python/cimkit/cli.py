@@ -162,6 +162,43 @@ def _simulate(args: argparse.Namespace) -> None:
     )
 
 
+def _sumo(args: argparse.Namespace) -> None:
+    from cimkit.metrics import criticality, crossing_order, efficiency
+    from cimkit.planners import make_planner
+    from cimkit.plotting.run_plot import plot_run
+    from cimkit.sumo.cosim import Cosimulation, SumoConfig
+
+    scenario, m = _scenario_and_map(args.scenario, args.map)
+    out = Path(args.output or f"runs/sumo-{scenario.id}-{args.traffic}-{args.planner}")
+    cosim = Cosimulation(m, out)
+    if args.export_only:
+        from cimkit.sumo.routes import write_routes
+
+        routes = write_routes(
+            scenario.with_traffic(args.traffic), m, cosim.network, out / f"{scenario.id}.rou.xml"
+        )
+        print(f"wrote {cosim.network.net} and {routes}")
+        return
+    _remote_from_args(args)
+    run = cosim.run(scenario, args.traffic, make_planner(args.planner, m), SumoConfig(t_max=args.t_max))
+    r = run.result
+    r.save(out)
+    plot_run(r, m, out / "run.png")
+    order = crossing_order(efficiency(r, m))
+    names = {v: k for k, v in scenario.meta.get("nu", {}).items()}
+    crit = criticality(r, m)
+    print(
+        f"{scenario.id} in SUMO: {args.traffic} traffic, planner {args.planner}: {r.outcome}"
+        f" at t = {r.t_end:.1f} s, {sum(1 for e in r.events if e[2] == 'left')}/{len(scenario.vehicles)}"
+        f" vehicles left, {len(r.collisions)} SUMO collisions, {run.teleports} teleports"
+        f" ({run.seconds:.2f} s)\n"
+        f"crossing order: {', '.join(names.get(v, str(v)) for v in order)}\n"
+        f"SUMO SSM: TTC min {run.ssm['ttc_min']:.2f} s, DRAC max {run.ssm['drac_max']:.2f} m/s², PET min"
+        f" {run.ssm['pet_min']:.2f} s; cimkit on the same trajectories: TTC min {crit['ttc_min']:.2f} s,"
+        f" DRAC max {crit['drac_max']:.2f} m/s², PET min {crit['pet_min']:.2f} s -> {out}/"
+    )
+
+
 def _remote_from_args(args: argparse.Namespace) -> None:
     """`--endpoint` / `--site` reach the remote planner through its environment variables."""
     import os
@@ -205,6 +242,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         scenarios=tuple(args.scenario),
         map=args.map,
         t_max=args.t_max,
+        simulator=args.simulator,
     )
     path = evaluate(cfg, args.output, workers=args.workers, executor=args.executor, address=args.address)
     print(f"wrote {path}")
@@ -299,6 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
     sd.add_argument("-o", "--output", type=Path, required=True)
     sd.set_defaults(func=_scenarios_dump)
 
+    from cimkit.evaluation import SIMULATORS
     from cimkit.planners import PLANNERS
 
     sim = sub.add_parser("simulate", help="run one scenario; writes trajectories, events and a picture")
@@ -334,7 +373,31 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--address", help="Ray cluster address (with --executor ray)")
     ev.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote")
     ev.add_argument("--site", type=int, help="the service's site id, for --planner remote (default 1)")
+    ev.add_argument(
+        "--simulator",
+        choices=SIMULATORS,
+        default="cimkit",
+        help="cimkit's simulator, or SUMO co-simulation (needs cimkit[sumo])",
+    )
     ev.set_defaults(func=_evaluate)
+
+    su = sub.add_parser(
+        "sumo", help="run one scenario in SUMO (co-simulation: SUMO's traffic, cimkit's CAVs and planner)"
+    )
+    su.add_argument("--scenario", required=True, help="scenario id or scenario file")
+    su.add_argument("--traffic", choices=traffic_modes, default=Traffic.FULL.value)
+    su.add_argument("--planner", choices=sorted(PLANNERS), default="none", help="none: non-cooperative CAVs")
+    su.add_argument("--map", help=f"built-in map name or map file (default: {DEFAULT_MAP})")
+    su.add_argument("--t-max", type=float, default=120.0, help="timeout [s] of simulated time")
+    su.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote")
+    su.add_argument("--site", type=int, help="the service's site id, for --planner remote (default 1)")
+    su.add_argument(
+        "--export-only", action="store_true", help="only write the SUMO network and the scenario's routes"
+    )
+    su.add_argument(
+        "-o", "--output", type=Path, help="directory (default runs/sumo-SCENARIO-TRAFFIC-PLANNER)"
+    )
+    su.set_defaults(func=_sumo)
 
     sv = sub.add_parser("serve", help="run the edge service: planners over zenoh for one or more sites")
     sv.add_argument("--config", type=Path, required=True, help="service file (TOML): [zenoh], [[site]]")

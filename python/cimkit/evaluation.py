@@ -33,9 +33,11 @@ from cimkit.map import DEFAULT_MAP, Map
 from cimkit.metrics import criticality, crossing_order, efficiency
 from cimkit.planners import PLANNERS, make_planner
 from cimkit.scenarios import SCENARIO_SET_VERSION, Traffic, by_id, paper_set
-from cimkit.simulation import SimConfig, simulate
+from cimkit.simulation import SimConfig, SimResult, simulate
 
 TRAFFIC_MODES = tuple(t.value for t in Traffic)
+SIMULATORS = ("cimkit", "sumo")
+"""cimkit's own simulator, or SUMO co-simulation (`cimkit.sumo`, the `sumo` extra)."""
 JOURNAL = "journal.jsonl"
 RESULTS = "results.parquet"
 CONFIG = "config.json"
@@ -64,11 +66,14 @@ class EvalConfig:
     """Scenario ids; empty means the paper's 480."""
     map: str = DEFAULT_MAP
     t_max: float = 120.0
+    simulator: str = "cimkit"
     scenario_set: str = SCENARIO_SET_VERSION
     cimkit: str = __version__
     code: str = field(default_factory=code_fingerprint)
 
     def __post_init__(self) -> None:
+        if self.simulator not in SIMULATORS:
+            raise CimkitError(f"unknown simulator '{self.simulator}' (known: {', '.join(SIMULATORS)})")
         bad = [t for t in self.traffic if t not in TRAFFIC_MODES]
         if bad:
             raise CimkitError(f"unknown traffic mode(s) {', '.join(bad)} (known: {', '.join(TRAFFIC_MODES)})")
@@ -100,10 +105,31 @@ class _Worker:
     config: EvalConfig
     map: Map | None = None
     scenarios: dict[str, Any] = field(default_factory=dict)
+    cosim: Any = None
+    """The worker's SUMO co-simulation (its exported network), made on its first SUMO run."""
+
+    def _simulate(
+        self, scenario: Any, traffic: str, m: Map, planner: Any
+    ) -> tuple[SimResult, dict[str, Any]]:
+        """One run in the configured simulator, and the columns only that simulator has."""
+        if self.config.simulator == "cimkit":
+            return simulate(scenario, traffic, m, planner, SimConfig(t_max=self.config.t_max)), {}
+        from cimkit.sumo.cosim import Cosimulation, SumoConfig
+
+        if self.cosim is None:
+            self.cosim = Cosimulation(m)
+        run = self.cosim.run(scenario, traffic, planner, SumoConfig(t_max=self.config.t_max))
+        extra = {f"ssm_{k}": v for k, v in run.ssm.items()}
+        return run.result, {**extra, "teleports": run.teleports}
 
     def run(self, task: tuple[str, str, str]) -> dict[str, Any]:
         traffic, planner_name, scenario_id = task
-        row: dict[str, Any] = {"traffic": traffic, "planner": planner_name, "scenario": scenario_id}
+        row: dict[str, Any] = {
+            "traffic": traffic,
+            "planner": planner_name,
+            "scenario": scenario_id,
+            "simulator": self.config.simulator,
+        }
         try:
             if self.map is None:
                 self.map = Map.open(self.config.map)
@@ -113,7 +139,7 @@ class _Worker:
             scenario = self.scenarios.get(scenario_id) or by_id(scenario_id)
             planner = make_planner(planner_name, m)
             started = time.perf_counter()
-            r = simulate(scenario, traffic, m, planner, SimConfig(t_max=self.config.t_max))
+            r, extra = self._simulate(scenario, traffic, m, planner)
             effs = efficiency(r, m)
             crit = criticality(r, m)
             row.update(
@@ -135,6 +161,7 @@ class _Worker:
                 stopped=[e.stopped for e in effs],
                 avg_speed=[e.avg_speed for e in effs],
                 maneuvers=sum(1 for e in r.events if e[2] == "maneuver_received"),
+                **extra,
             )
         except Exception as e:  # a failed run is a result to record, not a crash of the evaluation
             row.update(status="failed", reason=f"{type(e).__name__}: {e}")
@@ -355,6 +382,7 @@ def write_results(d: Path) -> Path:
         "traffic",
         "planner",
         "scenario",
+        "simulator",
         "status",
         "reason",
         "seconds",
@@ -365,6 +393,10 @@ def write_results(d: Path) -> Path:
         "drac_max",
         "pet_min",
         "maneuvers",
+        "ssm_ttc_min",
+        "ssm_drac_max",
+        "ssm_pet_min",
+        "teleports",
         "order",
         "vehicle",
         "route",

@@ -1,0 +1,191 @@
+"""SUMO co-simulation: the exported network against cimkit's map, the routes, runs of the
+pilot-site maneuver with SUMO driving the traffic, SSM next to cimkit's metrics, and the
+evaluation on SUMO. Real SUMO (the `sumo` extra, installed by the test setup) and real files."""
+
+import itertools
+import json
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sumolib
+
+from cimkit import CimkitError, scenarios
+from cimkit.evaluation import EvalConfig, evaluate
+from cimkit.metrics import crossing_order, efficiency
+from cimkit.planners import make_planner
+from cimkit.report import load_rows
+from cimkit.scenarios import Scenario, VehicleKind, VehicleSpawn
+from cimkit.sumo.cosim import Cosimulation, SumoConfig, parse_ssm
+from cimkit.sumo.network import lane_deviation, route_lanes
+from cimkit.sumo.routes import write_routes
+
+
+@pytest.fixture(scope="module")
+def cosim(ulm_lehr, tmp_path_factory):
+    return Cosimulation(ulm_lehr, tmp_path_factory.mktemp("sumo"))
+
+
+def test_sumo_lanes_lie_within_30_cm_of_cimkit_centerlines_and_cover_every_route(ulm_lehr, cosim):
+    deviation = lane_deviation(ulm_lehr, cosim.network)
+    assert set(deviation) == set(ulm_lehr.route_ids)
+    assert max(deviation.values()) < 0.3, deviation
+    net = sumolib.net.readNet(str(cosim.network.net), withInternal=True)
+    for r in ulm_lehr.routes:
+        shapes = [np.asarray(net.getLane(lane).getShape()) for lane in route_lanes(cosim.network, r.id)]
+        for a, b in itertools.pairwise(shapes):
+            assert np.linalg.norm(a[-1] - b[0]) < 0.05, f"{r.id}: lanes do not join"
+        ends = ulm_lehr.project_on_route(
+            r.id, [shapes[0][0, 0], shapes[-1][-1, 0]], [shapes[0][0, 1], shapes[-1][-1, 1]]
+        )
+        assert abs(ends["s"][0] - r.s_min) < 0.5 and abs(ends["s"][1] - r.s_max) < 0.5, (r.id, ends["s"])
+
+
+def test_sumo_gives_way_as_the_map_says_on_every_conflict(ulm_lehr, cosim):
+    net = sumolib.net.readNet(str(cosim.network.net), withInternal=True)
+    link = {r: net.getEdge(a).getOutgoing()[net.getEdge(e)][0] for r, (a, e) in cosim.network.edges.items()}
+    junction = net.getNode("C")
+    for c in ulm_lehr.conflicts:
+        assert junction.forbids(link[c.priority], link[c.yielding]), c
+        assert not junction.forbids(link[c.yielding], link[c.priority]), c
+
+
+def test_routes_put_each_vehicle_where_the_scenario_starts_it(ulm_lehr, cosim, tmp_path):
+    sc = scenarios.by_id("enum-010").with_traffic("mixed")
+    root = ET.parse(write_routes(sc, ulm_lehr, cosim.network, tmp_path / "r.rou.xml")).getroot()
+    vehicles = {int(v.get("id")): v for v in root.iter("vehicle")}
+    assert set(vehicles) == {v.id for v in sc.vehicles}
+    for v in sc.vehicles:
+        x = vehicles[v.id]
+        assert x.get("type") == ("cav" if v.kind is VehicleKind.CAV else "hdv")
+        assert float(x.get("departSpeed")) == pytest.approx(v.speed)
+        length = 5.1 if v.kind is VehicleKind.CAV else 4.8
+        assert float(x.get("departPos")) == pytest.approx(
+            v.s + length / 2 - ulm_lehr.route(v.route).s_min, abs=1e-3
+        )
+    inside = Scenario("bad", (VehicleSpawn(0, "N_to_E", 0, 5.0, 8.0),))
+    with pytest.raises(CimkitError, match=r"route N_to_E: a start at s = 5.0 m is not on the approach lane"):
+        write_routes(inside, ulm_lehr, cosim.network, tmp_path / "bad.rou.xml")
+
+
+def _pilot(cosim, ulm_lehr, planner):
+    run = cosim.run(
+        scenarios.pilot_site(), "full", make_planner(planner, ulm_lehr) if planner != "none" else None
+    )
+    return run, crossing_order(efficiency(run.result, ulm_lehr))
+
+
+@pytest.mark.parametrize("planner", ["opt", "rl"])
+def test_in_sumo_nu1_and_nu2_cross_before_nu3_with_a_planner(cosim, ulm_lehr, planner):
+    run, order = _pilot(cosim, ulm_lehr, planner)
+    assert order.index(0) < order.index(2) and order.index(1) < order.index(2), order
+    assert run.result.outcome == "completed" and not run.result.collisions and run.teleports == 0
+    assert any(e[2] == "maneuver_received" for e in run.result.events)
+
+
+def test_in_sumo_without_a_planner_nu3_is_not_last_and_the_record_is_sumos(cosim, ulm_lehr):
+    run, order = _pilot(cosim, ulm_lehr, "none")
+    assert order[-1] != 2, order
+    r = run.result
+    assert r.config["simulator"] == "sumo" and r.vehicles == [0, 1, 2]
+    # Every step of every vehicle, 50 ms apart, until each left SUMO.
+    for v in r.vehicles:
+        t = r.of(v)["t"]
+        assert np.allclose(np.diff(t), 0.05) and t[0] == 0.0
+    # SSM ran and logged the encounters; its values are in range.
+    assert np.isfinite(run.ssm["ttc_min"]) and np.isfinite(run.ssm["pet_min"]) and run.ssm["drac_max"] > 0
+    assert parse_ssm(Path(run.files["ssm"])) == run.ssm
+
+
+def test_hdvs_in_sumo_follow_sumos_models_not_cimkits(cosim, ulm_lehr):
+    """In pure HDV traffic the world drives nobody: the trajectories are SUMO's own, which differ
+    from cimkit's drivers on the same scenario (their speed factors, IDM without reaction time)."""
+    from cimkit import simulation
+
+    sc = scenarios.by_id("enum-000")
+    sumo = cosim.run(sc, "hdv").result
+    own = simulation.simulate(sc, "hdv", ulm_lehr)
+    assert not sumo.collisions and sumo.outcome == "completed"
+    t_sumo = {v: sumo.of(v)["t"][-1] for v in sumo.vehicles}
+    t_own = {v: own.of(v)["t"][-1] for v in own.vehicles}
+    assert t_sumo.keys() == t_own.keys() and t_sumo != t_own
+
+
+def test_bad_scenarios_are_refused_before_sumo_starts(cosim):
+    late = Scenario("late", (VehicleSpawn(0, "N_to_E", 0, -65.0, 8.0, t_spawn=3.0),))
+    with pytest.raises(CimkitError, match="co-simulation starts every vehicle at t = 0"):
+        cosim.run(late)
+    with pytest.raises(CimkitError, match="invalid SUMO co-simulation config"):
+        SumoConfig(t_max=-1.0)
+
+
+def test_ssm_output_is_read_for_its_extremes_and_na_is_skipped(tmp_path):
+    f = tmp_path / "ssm.xml"
+    f.write_text(
+        '<SSMLog><conflict begin="1" end="3" ego="0" foe="1"><minTTC time="2" value="2.5"/>'
+        '<maxDRAC time="2" value="1.5"/><PET time="3" value="NA"/></conflict>'
+        '<conflict begin="1" end="3" ego="1" foe="2"><minTTC time="2" value="NA"/>'
+        '<maxDRAC time="2" value="0.5"/><PET time="3" value="0.8"/></conflict></SSMLog>'
+    )
+    assert parse_ssm(f) == {"ttc_min": 2.5, "drac_max": 1.5, "pet_min": 0.8}
+    assert parse_ssm(tmp_path / "absent.xml") == {"ttc_min": np.inf, "drac_max": 0.0, "pet_min": np.inf}
+
+
+def test_evaluation_on_sumo_writes_ssm_beside_cimkits_metrics(tmp_path):
+    cfg = EvalConfig(
+        traffic=("hdv", "mixed"),
+        planners=("none", "opt"),
+        scenarios=("enum-000", "rand-001"),
+        simulator="sumo",
+    )
+    evaluate(cfg, tmp_path, workers=1, progress=False)
+    rows = load_rows(tmp_path)
+    assert len(rows) == 6 and all(r["status"] == "ok" and r["simulator"] == "sumo" for r in rows)
+    assert all(r["teleports"] == 0 and r["collisions"] == 0 for r in rows)
+    assert all(r["ssm_drac_max"] is not None and r["ttc_min"] is not None for r in rows)
+    assert json.loads((tmp_path / "config.json").read_text())["simulator"] == "sumo"
+    with pytest.raises(CimkitError, match="unknown simulator 'vissim'"):
+        EvalConfig(simulator="vissim")
+
+
+def test_cimkit_sumo_command_reports_the_pilot_site_order_and_writes_its_files(tmp_path):
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cimkit.cli",
+            "sumo",
+            "--scenario",
+            "pilot-site",
+            "--planner",
+            "opt",
+            "-o",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert "crossing order: nu_1, nu_2, nu_3" in out and "0 SUMO collisions" in out
+    for name in ("ulm-lehr.net.xml", "pilot-site-full-opt.rou.xml", "pilot-site-full-opt.ssm.xml", "run.png"):
+        assert (tmp_path / name).exists(), name
+    exported = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "cimkit.cli",
+            "sumo",
+            "--scenario",
+            "enum-003",
+            "--export-only",
+            "-o",
+            str(tmp_path / "x"),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert (tmp_path / "x" / "enum-003.rou.xml").exists() and "wrote" in exported

@@ -17,7 +17,7 @@ from cimkit import CimkitError, scenarios
 from cimkit.evaluation import EvalConfig, evaluate
 from cimkit.metrics import crossing_order, efficiency
 from cimkit.planners import make_planner
-from cimkit.report import load_rows
+from cimkit.report import load_rows, report
 from cimkit.scenarios import Scenario, VehicleKind, VehicleSpawn
 from cimkit.sumo.cosim import Cosimulation, SumoConfig, parse_ssm
 from cimkit.sumo.network import lane_deviation, route_lanes
@@ -98,6 +98,9 @@ def test_in_sumo_without_a_planner_nu3_is_not_last_and_the_record_is_sumos(cosim
     # SSM ran and logged the encounters; its values are in range.
     assert np.isfinite(run.ssm["ttc_min"]) and np.isfinite(run.ssm["pet_min"]) and run.ssm["drac_max"] > 0
     assert parse_ssm(Path(run.files["ssm"])) == run.ssm
+    # PET, defined alike at crossings, agrees pair by pair with SSM's on the same trajectories.
+    ((a, b, ours, ssm),) = run.crossing_pets(ulm_lehr)  # nu_1 (E to W) crosses nu_3 (N to E)
+    assert (a, b) == (0, 2) and abs(ours - ssm) < 0.5, (ours, ssm)
 
 
 def test_hdvs_in_sumo_follow_sumos_models_not_cimkits(cosim, ulm_lehr):
@@ -134,21 +137,57 @@ def test_ssm_output_is_read_for_its_extremes_and_na_is_skipped(tmp_path):
     assert parse_ssm(tmp_path / "absent.xml") == {"ttc_min": np.inf, "drac_max": 0.0, "pet_min": np.inf}
 
 
-def test_evaluation_on_sumo_writes_ssm_beside_cimkits_metrics(tmp_path):
-    cfg = EvalConfig(
-        traffic=("hdv", "mixed"),
-        planners=("none", "opt"),
-        scenarios=("enum-000", "rand-001"),
-        simulator="sumo",
-    )
-    evaluate(cfg, tmp_path, workers=1, progress=False)
-    rows = load_rows(tmp_path)
-    assert len(rows) == 6 and all(r["status"] == "ok" and r["simulator"] == "sumo" for r in rows)
+GRID = {
+    "traffic": ("hdv", "full", "mixed"),
+    "planners": ("none", "opt"),
+    "scenarios": ("enum-000", "rand-001"),
+}
+
+
+@pytest.fixture(scope="module")
+def both_results(tmp_path_factory):
+    """The same small grid evaluated in cimkit's simulator and in SUMO."""
+    out = {}
+    for simulator in ("cimkit", "sumo"):
+        d = tmp_path_factory.mktemp(simulator)
+        evaluate(EvalConfig(**GRID, simulator=simulator), d, workers=1, progress=False)
+        out[simulator] = d
+    return out
+
+
+def test_evaluation_on_sumo_writes_ssm_beside_cimkits_metrics(both_results):
+    rows = load_rows(both_results["sumo"])
+    assert len(rows) == 10 and all(r["status"] == "ok" and r["simulator"] == "sumo" for r in rows)
     assert all(r["teleports"] == 0 and r["collisions"] == 0 for r in rows)
     assert all(r["ssm_drac_max"] is not None and r["ttc_min"] is not None for r in rows)
-    assert json.loads((tmp_path / "config.json").read_text())["simulator"] == "sumo"
+    assert json.loads((both_results["sumo"] / "config.json").read_text())["simulator"] == "sumo"
+    assert all(
+        r["simulator"] == "cimkit" and r["ssm_pet_min"] is None for r in load_rows(both_results["cimkit"])
+    )
     with pytest.raises(CimkitError, match="unknown simulator 'vissim'"):
         EvalConfig(simulator="vissim")
+
+
+def test_report_puts_cimkit_and_sumo_side_by_side(both_results, tmp_path):
+    md = report(both_results["cimkit"], tmp_path, sumo=both_results["sumo"]).read_text()
+    section = md[md.index("## cimkit's simulator and SUMO side by side") :]
+    for mode in ("full", "mixed"):
+        assert f"![cimkit](efficiency-{mode}-cimkit.png) | ![SUMO](efficiency-{mode}-sumo.png)" in section
+        assert (tmp_path / f"efficiency-{mode}-sumo.png").exists()
+    # The deviation counts are those of the two results tables.
+    deviates = {}
+    for simulator, d in both_results.items():
+        rows = load_rows(d)
+        nc = {r["scenario"]: r["order"] for r in rows if r["traffic"] == "full" and r["planner"] == "none"}
+        deviates[simulator] = sum(
+            1
+            for r in rows
+            if r["traffic"] == "full" and r["planner"] == "opt" and r["order"] != nc[r["scenario"]]
+        )
+    full = section[section.index("### Fully automated") : section.index("### Mixed")]
+    assert f"| Opt | {deviates['cimkit']} / {deviates['sumo']} |" in full
+    assert "| sumo | 10 | 0 | 0 | 0 |" in section.replace("SUMO", "sumo")
+    assert "| PET |" in section and "same at crossings: compared pair by pair" in section
 
 
 def test_cimkit_sumo_command_reports_the_pilot_site_order_and_writes_its_files(tmp_path):

@@ -251,7 +251,7 @@ def _evaluate(args: argparse.Namespace) -> None:
 def _report(args: argparse.Namespace) -> None:
     from cimkit.report import report
 
-    print(f"wrote {report(args.results, args.output)}")
+    print(f"wrote {report(args.results, args.output, sumo=args.sumo)}")
 
 
 def _train_driver_model(args: argparse.Namespace) -> None:
@@ -437,6 +437,9 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("results", type=Path, help="results folder or results.parquet")
     rp.add_argument(
         "-o", "--output", type=Path, help="folder for report.md and figures (default: beside results)"
+    )
+    rp.add_argument(
+        "--sumo", type=Path, help="results of the same grid in SUMO (evaluate --simulator sumo): side by side"
     )
     rp.set_defaults(func=_report)
     return p

@@ -120,7 +120,8 @@ class _Worker:
             self.cosim = Cosimulation(m)
         run = self.cosim.run(scenario, traffic, planner, SumoConfig(t_max=self.config.t_max))
         extra = {f"ssm_{k}": v for k, v in run.ssm.items()}
-        return run.result, {**extra, "teleports": run.teleports}
+        pets = [[cimkit, ssm] for _, _, cimkit, ssm in run.crossing_pets(m)]
+        return run.result, {**extra, "teleports": run.teleports, "crossing_pets": pets}
 
     def run(self, task: tuple[str, str, str]) -> dict[str, Any]:
         traffic, planner_name, scenario_id = task
@@ -397,6 +398,7 @@ def write_results(d: Path) -> Path:
         "ssm_drac_max",
         "ssm_pet_min",
         "teleports",
+        "crossing_pets",
         "order",
         "vehicle",
         "route",
@@ -406,7 +408,7 @@ def write_results(d: Path) -> Path:
         "stopped",
         "avg_speed",
     ]
-    lists = {"order", "vehicle", "route", "road", "kind", "duration", "stopped", "avg_speed"}
+    lists = {"order", "vehicle", "route", "road", "kind", "duration", "stopped", "avg_speed", "crossing_pets"}
     cols = {k: [r.get(k, [] if k in lists else None) for r in rows] for k in keys}
     pq.write_table(pa.table(cols), d / RESULTS)
     return d / RESULTS

@@ -78,6 +78,21 @@ class SumoRun:
     seconds: float
     """Wall-clock time of the run [s]."""
     files: dict[str, str] = field(default_factory=dict)
+    ssm_pets: dict[tuple[int, int], float] = field(default_factory=dict)
+    """SSM's PET per pair of vehicles (lower id first) [s]; SSM computes PET at crossings only."""
+
+    def crossing_pets(self, m: Map) -> list[tuple[int, int, float, float]]:
+        """(vehicle, vehicle, cimkit's PET, SSM's PET) for every pair that crossed paths and
+        both measured: the one measure the two define alike, pair by pair."""
+        from cimkit.metrics import criticality
+
+        kind = {frozenset(c.routes): c.kind for c in m.conflicts}
+        r, out = self.result, []
+        for a, b, pet in criticality(r, m)["pets"]:
+            pair = (min(a, b), max(a, b))
+            if kind.get(frozenset((r.route_of(a), r.route_of(b)))) == "crossing" and pair in self.ssm_pets:
+                out.append((*pair, pet, self.ssm_pets[pair]))
+        return out
 
 
 def _heading(angle_deg: float) -> float:
@@ -90,18 +105,27 @@ CLEARANCE = 0.5
 
 
 class _WaitingCavs:
-    """SUMO's drivers give way to anyone already inside the junction; cimkit's CAVs may hold
-    inside it, before a conflict zone, for a vehicle with the right of way. Left alone the two
-    wait for each other for ever. A driver sees a car standing clear of its path, so each SUMO
-    HDV ignores (`junctionModel.ignoreIDs`) the CAVs that stand inside the junction with every
-    corner at least `CLEARANCE` beside the HDV's path (its route's centerline plus half its
-    width), on one side; SUMO's collision detection stays on to show if that were ever wrong."""
+    """SUMO's drivers keep clear of a vehicle that ignores the right of way (a CAV: its speed is
+    cimkit's, SUMO's junction model does not hold it) and of anyone already inside the junction,
+    also while it stands still waiting for them; cimkit's CAVs wait for those with the right of
+    way, at the stop line or inside the junction before a conflict zone. Left alone both would
+    wait for ever. A driver sees a car standing still clear of its path, so each SUMO HDV
+    ignores (`junctionModel.ignoreIDs`) the CAVs that stand still (below the stop speed), must
+    give it the right of way by the map's rules, and have every corner at least `CLEARANCE`
+    beside the HDV's path (its route's centerline plus half its width), on one side, until they
+    move; SUMO's collision detection stays on."""
 
     def __init__(self, m: Map) -> None:
         self.map = m
         self.routes = m.route_ids
-        self.entry = {r.id: r.entry_s for r in m.routes}
+        self.yields_to = {(c.yielding, c.priority) for c in m.conflicts}
+        """(route, route it gives way to) by the map's right of way."""
+        self.conflicting = {frozenset(c.routes) for c in m.conflicts}
         self.ignoring: dict[int, str] = {}
+
+    def _may_ignore(self, cav_route: str, hdv_route: str) -> bool:
+        pair = frozenset((cav_route, hdv_route))
+        return pair not in self.conflicting or (cav_route, hdv_route) in self.yields_to
 
     def _clear_of(self, snap: Any, k: int, route: str) -> bool:
         """Whether vehicle k's box lies beside `route`'s path, on one side."""
@@ -120,21 +144,38 @@ class _WaitingCavs:
 
     def update(self, ls: Any, snap: Any) -> None:
         route = [self.routes[r] for r in snap["route"]]
-        waiting = [
-            k
-            for k in range(len(route))
-            if snap["is_cav"][k]
-            and snap["speed"][k] < _core.STOP_SPEED
-            and snap["s"][k] > self.entry[route[k]]
-        ]
+        waiting = [k for k in range(len(route)) if snap["is_cav"][k] and snap["speed"][k] < _core.STOP_SPEED]
         for k in range(len(route)):
             if snap["is_cav"][k]:
                 continue
-            ids = " ".join(str(snap["id"][j]) for j in waiting if self._clear_of(snap, j, route[k]))
+            ids = " ".join(
+                str(snap["id"][j])
+                for j in waiting
+                if self._may_ignore(route[j], route[k]) and self._clear_of(snap, j, route[k])
+            )
             hdv = int(snap["id"][k])
             if self.ignoring.get(hdv, "") != ids:
                 ls.vehicle.setParameter(str(hdv), "junctionModel.ignoreIDs", ids)
                 self.ignoring[hdv] = ids
+
+
+def _value(el: ET.Element | None) -> float | None:
+    value = None if el is None else el.get("value")
+    return None if value in (None, "NA", "") else float(value)
+
+
+def ssm_pets(path: Path) -> dict[tuple[int, int], float]:
+    """SSM's lowest PET per pair of vehicles (lower id first) in an SSM output file."""
+    out: dict[tuple[int, int], float] = {}
+    if not path.exists():
+        return out
+    for conflict in ET.parse(path).getroot().iter("conflict"):
+        pet = _value(conflict.find("PET"))
+        if pet is not None:
+            a, b = int(conflict.get("ego", -1)), int(conflict.get("foe", -1))
+            pair = (min(a, b), max(a, b))
+            out[pair] = min(pet, out.get(pair, math.inf))
+    return out
 
 
 def parse_ssm(path: Path) -> dict[str, float]:
@@ -148,10 +189,9 @@ def parse_ssm(path: Path) -> dict[str, float]:
             ("maxDRAC", "drac_max", max),
             ("PET", "pet_min", min),
         ):
-            el = conflict.find(tag)
-            value = None if el is None else el.get("value")
-            if value not in (None, "NA", ""):
-                out[key] = better(out[key], float(value))
+            value = _value(conflict.find(tag))
+            if value is not None:
+                out[key] = better(out[key], value)
     return out
 
 
@@ -191,9 +231,9 @@ class Cosimulation:
             result, teleports = self._loop(sc, mode, planner, config)
         finally:
             self._ls.close()  # writes the SSM output
-        ssm = parse_ssm(ssm_file) if config.ssm else {}
+        ssm, pets = (parse_ssm(ssm_file), ssm_pets(ssm_file)) if config.ssm else ({}, {})
         files = {"routes": str(routes), "net": str(self.network.net), "ssm": str(ssm_file)}
-        return SumoRun(result, ssm, teleports, time.perf_counter() - started, files)
+        return SumoRun(result, ssm, teleports, time.perf_counter() - started, files, pets)
 
     def _start(self, routes: Path, ssm_file: Path, config: SumoConfig, seed: int) -> None:
         """Starts SUMO on the routes; its random numbers (its drivers' speed factors) come from
@@ -240,6 +280,7 @@ class Cosimulation:
         rows: dict[str, list[Any]] = {k: [] for k in _RECORD_FIELDS}
         sumo_events: list[tuple[float, int, str, int | None, str]] = []
         teleports, t_next = 0, 0.0
+        colliding: set[tuple[int, int]] = set()
         in_world = set(inserted)
         waiting = _WaitingCavs(m)
         while True:
@@ -269,8 +310,13 @@ class Cosimulation:
             for k in _RECORD_FIELDS:
                 rows[k].append(np.full(len(snap["id"]), world.t) if k == "t" else snap[k])  # type: ignore[literal-required]
             t = world.t
-            for c in ls.simulation.getCollisions():
-                sumo_events.append((t, int(c.collider), "collision", int(c.victim), f"sumo {c.type}"))
+            touching = set()
+            for c in ls.simulation.getCollisions():  # reported every step the two overlap
+                pair = (min(int(c.collider), int(c.victim)), max(int(c.collider), int(c.victim)))
+                touching.add(pair)
+                if pair not in colliding:  # one event per contact, as cimkit's world counts
+                    sumo_events.append((t, pair[0], "collision", pair[1], f"sumo {c.type}"))
+            colliding = touching
             teleports += len(ls.simulation.getStartingTeleportIDList())
             if world.outcome != "running" or len(snap["id"]) == 0:
                 break

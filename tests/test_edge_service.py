@@ -77,6 +77,20 @@ def test_over_the_network_nu1_and_nu2_cross_before_nu3_as_in_process(service, ul
     )
 
 
+def test_on_the_real_time_clock_the_service_answers_beside_the_running_simulation(service, ulm_lehr):
+    """Paced to the wall clock (four times as fast), the simulator keeps stepping while the
+    service plans; the measured round trip is the latency, and the pilot-site order holds."""
+    remote = RemotePlanner(ulm_lehr, service, 1)
+    try:
+        r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote, config=sim.SimConfig(realtime=4.0))
+    finally:
+        remote.close()
+    assert r.outcome == "completed" and r.collisions == []
+    assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr, "real time")
+    clock = r.config["clock"]
+    assert clock["cycles"] > 50 and clock["latency_p50"] >= sim.DT - 1e-9, clock
+
+
 def test_the_cli_client_runs_the_pilot_site_through_the_service(service, tmp_path, ulm_lehr):
     out = tmp_path / "remote"
     cmd = [sys.executable, "-m", "cimkit.cli", "simulate", "--scenario", "pilot-site", "--planner", "remote"]

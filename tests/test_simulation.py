@@ -256,3 +256,28 @@ def test_a_maneuver_without_waypoints_withdraws_it(ulm_lehr):
     held = entry_times(sim.simulate(sc, "full", ulm_lehr, planner=HoldBack()), ulm_lehr)[2]
     freed = entry_times(sim.simulate(sc, "full", ulm_lehr, planner=HoldThenWithdraw()), ulm_lehr)[2]
     assert freed < 12.0 <= held + 0.2 and abs(freed - base) < 1.0, (base, held, freed)
+
+
+def test_a_real_time_run_is_paced_to_the_wall_clock_with_the_planner_beside_it(ulm_lehr):
+    """Paced four times as fast as the wall clock, the planner in its own thread: the run takes
+    at least its simulated time over the pace, each cycle's maneuvers apply when they come back
+    (a measured latency of at least one step), and the pilot-site order holds."""
+    import time
+
+    from cimkit.metrics import crossing_order, efficiency
+    from cimkit.planners import make_planner
+
+    started = time.perf_counter()
+    r = sim.simulate(
+        S.pilot_site(), "full", ulm_lehr, make_planner("opt", ulm_lehr), sim.SimConfig(realtime=4.0)
+    )
+    wall = time.perf_counter() - started
+    clock = r.config["clock"]
+    assert wall >= 0.95 * r.t_end / 4.0, (wall, r.t_end)
+    assert clock["pace"] == 4.0 and clock["cycles"] >= 0.9 * r.t_end / 0.2
+    assert clock["latency_p50"] >= sim.DT - 1e-9
+    order = crossing_order(efficiency(r, ulm_lehr))
+    assert order.index(0) < order.index(2) and order.index(1) < order.index(2), order
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(cimkit.CimkitError, match="realtime pace must be a finite factor > 0"):
+            sim.SimConfig(realtime=bad)

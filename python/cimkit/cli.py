@@ -147,7 +147,9 @@ def _simulate(args: argparse.Namespace) -> None:
     scenario, m = _scenario_and_map(args.scenario, args.map)
     _remote_from_args(args)
     planner = make_planner(args.planner, m)
-    cfg = simulation.SimConfig(t_max=args.t_max, measured_latency=args.measured_latency)
+    cfg = simulation.SimConfig(
+        t_max=args.t_max, measured_latency=args.measured_latency, realtime=args.realtime
+    )
     result = simulation.simulate(scenario, args.traffic, m, planner, cfg)
     out = Path(args.output or f"runs/{scenario.id}-{args.traffic}-{args.planner}")
     result.save(out)
@@ -160,6 +162,13 @@ def _simulate(args: argparse.Namespace) -> None:
         f" at t = {result.t_end:.1f} s, {left}/{len(scenario.vehicles)} vehicles left,"
         f" {len(result.collisions)} collisions -> {out}/"
     )
+    if "clock" in result.config:
+        c = result.config["clock"]
+        print(
+            f"real time x{c['pace']:g}: {c['cycles']} planner cycles ({c['skipped_cycles']} skipped),"
+            f" latency p50 {1000 * c['latency_p50']:.0f} ms, max {1000 * c['latency_max']:.0f} ms"
+            f" (simulated time), at most {1000 * c['behind_max']:.0f} ms behind the clock"
+        )
 
 
 def _sumo(args: argparse.Namespace) -> None:
@@ -352,6 +361,14 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--t-max", type=float, default=120.0, help="timeout [s] of simulated time")
     sim.add_argument(
         "--measured-latency", action="store_true", help="add the planner's compute time to its latency"
+    )
+    sim.add_argument(
+        "--realtime",
+        type=float,
+        nargs="?",
+        const=1.0,
+        metavar="PACE",
+        help="pace the run to the wall clock (PACE times as fast, default 1), the planner beside it",
     )
     sim.add_argument("--animate", action="store_true", help="also write run.gif")
     sim.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote")

@@ -13,7 +13,9 @@ communication latency. Planners by name are in `cimkit.planners`.
 from __future__ import annotations
 
 import json
+import math
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -43,10 +45,20 @@ class SimConfig:
     measured_latency: bool = False
     """Add the planner's measured compute time to its latency (non-deterministic)."""
     record: bool = True
+    realtime: float | None = None
+    """Pace the run to the wall clock, as the paper's framework runs (1.0: a 50 ms step takes
+    50 ms; 4.0: four times as fast), the planner beside it: a cycle's maneuvers apply when the
+    planner answers, so the latency is the measured one (in simulated time at this pace) plus
+    the link's, and a planner slower than its period skips cycles. None: lock-step (the planner's
+    stated latency in simulated time; deterministic)."""
 
     def __post_init__(self) -> None:
         if not (self.t_max > 0 and self.comm_latency >= 0):
             raise CimkitError(f"invalid simulation config: {self}")
+        if self.realtime is not None and not (math.isfinite(self.realtime) and self.realtime > 0):
+            raise CimkitError(
+                f"realtime pace must be a finite factor > 0 (1.0 is the wall clock), not {self.realtime}"
+            )
 
 
 @dataclass
@@ -178,6 +190,60 @@ def spawn_arrays(scenario: Scenario, map_: Map) -> SpawnArrays:
     }
 
 
+def _run_lockstep(world: _core.World, planner: Planner, config: SimConfig) -> dict[str, float]:
+    """The world waits for each cycle's answer; the planner's latency applies in simulated time."""
+    t_next = 0.0
+    while world.run_until(t_next) == "running":
+        em = EnvironmentModel.from_snapshot(world.snapshot())
+        started = time.perf_counter()
+        maneuvers = planner.plan(em)
+        compute = time.perf_counter() - started
+        latency = planner.latency + (compute if config.measured_latency else 0.0)
+        world.submit_maneuvers([m.to_core() for m in maneuvers], extra_latency=latency)
+        t_next += planner.period
+    return {}
+
+
+def _run_paced(world: _core.World, planner: Planner, pace: float) -> dict[str, float]:
+    """The world steps on the wall clock (`pace` times as fast) while the planner works beside it
+    in a thread: each period a cycle starts on the world as it is then, unless the last one is
+    still running; its maneuvers go out in the step its answer arrives. Returns what the clock
+    measured: cycles, latencies [s of simulated time], how far the world fell behind [s]."""
+    latencies: list[float] = []
+    behind = 0.0
+    pending: tuple[float, Future[list[Any]]] | None = None
+    t_next, skipped = 0.0, 0
+    with ThreadPoolExecutor(1, thread_name_prefix="planner") as pool:
+        started = time.perf_counter()
+        while world.outcome == "running":
+            if pending is not None and pending[1].done():
+                world.submit_maneuvers([m.to_core() for m in pending[1].result()], extra_latency=0.0)
+                latencies.append(world.t - pending[0])
+                pending = None
+            if world.t >= t_next - 1e-9:
+                if pending is None:
+                    em = EnvironmentModel.from_snapshot(world.snapshot())
+                    pending = (world.t, pool.submit(planner.plan, em))
+                else:
+                    skipped += 1
+                t_next += planner.period
+            world.run_until(world.t + DT)
+            ahead = started + world.t / pace - time.perf_counter()
+            if ahead > 0:
+                time.sleep(ahead)
+            else:
+                behind = max(behind, -ahead * pace)
+    lat = np.array(latencies) if latencies else np.array([np.nan])
+    return {
+        "pace": pace,
+        "cycles": len(latencies),
+        "skipped_cycles": skipped,
+        "latency_p50": float(np.median(lat)),
+        "latency_max": float(np.max(lat)),
+        "behind_max": behind,
+    }
+
+
 def simulate(
     scenario: Scenario,
     traffic: Traffic | str = Traffic.FULL,
@@ -196,18 +262,16 @@ def simulate(
         name = "none"
     else:
         world = _core.World(map_._inner, spawn, sc.seed, config.t_max, config.comm_latency, config.record)
-        t_next = 0.0
-        while world.run_until(t_next) == "running":
-            em = EnvironmentModel.from_snapshot(world.snapshot())
-            started = time.perf_counter()
-            maneuvers = planner.plan(em)
-            compute = time.perf_counter() - started
-            latency = planner.latency + (compute if config.measured_latency else 0.0)
-            world.submit_maneuvers([m.to_core() for m in maneuvers], extra_latency=latency)
-            t_next += planner.period
+        clock = (
+            _run_paced(world, planner, config.realtime)
+            if config.realtime
+            else _run_lockstep(world, planner, config)
+        )
         out = world.result()
         name = planner.name
     resolved = {**asdict(config), "seed": sc.seed, "map": map_.name}
+    if planner is not None and config.realtime:
+        resolved["clock"] = clock
     return SimResult(
         sc.id,
         mode.value,

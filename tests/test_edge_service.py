@@ -255,6 +255,39 @@ def test_a_cav_client_gets_its_maneuver_answers_it_and_falls_back_when_silent(tm
         proc.kill()
 
 
+@pytest.mark.parametrize("simulator", ["cimkit", "sumo"])
+def test_every_cav_as_its_own_client_of_a_real_time_service_gets_the_pilot_site_order(
+    tmp_path, ulm_lehr, simulator
+):
+    """The simulator talks to the service as the junction's vehicles and sensors do: each CAV a
+    vehicle-side client on its own keys, the HDVs as perception, the service on its own clock;
+    in cimkit's simulator and with SUMO's vehicles alike."""
+    from cimkit.edge.fleet import ClientFleet
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = _serve(tmp_path / "site.toml", endpoint, realtime=True)
+    fleet = ClientFleet(ulm_lehr, endpoint, 1)
+    try:
+        with pytest.raises(errors.CimkitError, match="runs on the wall clock"):
+            sim.simulate(S.pilot_site(), "full", ulm_lehr, fleet)
+        if simulator == "cimkit":
+            r = sim.simulate(S.pilot_site(), "full", ulm_lehr, fleet, sim.SimConfig(realtime=1.0))
+        else:
+            from cimkit.sumo.cosim import Cosimulation, SumoConfig
+
+            cosim = Cosimulation(ulm_lehr, tmp_path / "sumo")
+            r = cosim.run(S.pilot_site(), "full", fleet, SumoConfig(realtime=1.0)).result
+            assert r.config["simulator"] == "sumo"
+        assert fleet.opened == 3 and len(fleet.clients) <= 1, "one client per CAV, closed once it left"
+    finally:
+        fleet.close()
+        proc.kill()
+    assert r.outcome == "completed" and r.collisions == []
+    assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr, f"clients in {simulator}")
+    assert sum(1 for e in r.events if e[2] == "maneuver_received") >= 2
+    assert r.config["clock"]["pace"] == 1.0
+
+
 def test_a_burst_of_10000_messages_in_a_second_does_not_stop_the_planning_period(tmp_path, ulm_lehr):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = _serve(tmp_path / "site.toml", endpoint, realtime=True)

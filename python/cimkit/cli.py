@@ -141,16 +141,16 @@ def _scenario_and_map(spec: str, map_spec: str | None) -> tuple[Any, Map]:
 
 def _simulate(args: argparse.Namespace) -> None:
     from cimkit import simulation
-    from cimkit.planners import make_planner
+    from cimkit.planners import opened_planner
     from cimkit.plotting.run_plot import animate_run, plot_run
 
     scenario, m = _scenario_and_map(args.scenario, args.map)
     _remote_from_args(args)
-    planner = make_planner(args.planner, m)
     cfg = simulation.SimConfig(
         t_max=args.t_max, measured_latency=args.measured_latency, realtime=args.realtime
     )
-    result = simulation.simulate(scenario, args.traffic, m, planner, cfg)
+    with opened_planner(args.planner, m) as planner:
+        result = simulation.simulate(scenario, args.traffic, m, planner, cfg)
     out = Path(args.output or f"runs/{scenario.id}-{args.traffic}-{args.planner}")
     result.save(out)
     plot_run(result, m, out / "run.png")
@@ -173,7 +173,7 @@ def _simulate(args: argparse.Namespace) -> None:
 
 def _sumo(args: argparse.Namespace) -> None:
     from cimkit.metrics import criticality, crossing_order, efficiency
-    from cimkit.planners import make_planner
+    from cimkit.planners import opened_planner
     from cimkit.plotting.run_plot import plot_run
     from cimkit.sumo.cosim import Cosimulation, SumoConfig
 
@@ -189,7 +189,8 @@ def _sumo(args: argparse.Namespace) -> None:
         print(f"wrote {cosim.network.net} and {routes}")
         return
     _remote_from_args(args)
-    run = cosim.run(scenario, args.traffic, make_planner(args.planner, m), SumoConfig(t_max=args.t_max))
+    with opened_planner(args.planner, m) as planner:
+        run = cosim.run(scenario, args.traffic, planner, SumoConfig(t_max=args.t_max, realtime=args.realtime))
     r = run.result
     r.save(out)
     plot_run(r, m, out / "run.png")
@@ -406,6 +407,14 @@ def build_parser() -> argparse.ArgumentParser:
     su.add_argument("--planner", choices=sorted(PLANNERS), default="none", help="none: non-cooperative CAVs")
     su.add_argument("--map", help=f"built-in map name or map file (default: {DEFAULT_MAP})")
     su.add_argument("--t-max", type=float, default=120.0, help="timeout [s] of simulated time")
+    su.add_argument(
+        "--realtime",
+        type=float,
+        nargs="?",
+        const=1.0,
+        metavar="PACE",
+        help="pace to the wall clock (PACE times as fast, default 1); --planner clients needs it",
+    )
     su.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote")
     su.add_argument("--site", type=int, help="the service's site id, for --planner remote (default 1)")
     su.add_argument(

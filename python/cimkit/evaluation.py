@@ -31,7 +31,7 @@ from cimkit import __version__
 from cimkit.errors import CimkitError
 from cimkit.map import DEFAULT_MAP, Map
 from cimkit.metrics import criticality, crossing_order, efficiency
-from cimkit.planners import PLANNERS, make_planner
+from cimkit.planners import PLANNERS, opened_planner
 from cimkit.scenarios import SCENARIO_SET_VERSION, Traffic, by_id, paper_set
 from cimkit.simulation import SimConfig, SimResult, simulate
 
@@ -138,9 +138,9 @@ class _Worker:
             m = self.map
             # The paper's set is generated once per worker; other ids (pilot-site[-N]) by name.
             scenario = self.scenarios.get(scenario_id) or by_id(scenario_id)
-            planner = make_planner(planner_name, m)
-            started = time.perf_counter()
-            r, extra = self._simulate(scenario, traffic, m, planner)
+            with opened_planner(planner_name, m) as planner:
+                started = time.perf_counter()
+                r, extra = self._simulate(scenario, traffic, m, planner)
             effs = efficiency(r, m)
             crit = criticality(r, m)
             row.update(

@@ -204,44 +204,74 @@ def _run_lockstep(world: _core.World, planner: Planner, config: SimConfig) -> di
     return {}
 
 
-def _run_paced(world: _core.World, planner: Planner, pace: float) -> dict[str, float]:
-    """The world steps on the wall clock (`pace` times as fast) while the planner works beside it
-    in a thread: each period a cycle starts on the world as it is then, unless the last one is
-    still running; its maneuvers go out in the step its answer arrives. Returns what the clock
-    measured: cycles, latencies [s of simulated time], how far the world fell behind [s]."""
-    latencies: list[float] = []
-    behind = 0.0
-    pending: tuple[float, Future[list[Any]]] | None = None
-    t_next, skipped = 0.0, 0
-    with ThreadPoolExecutor(1, thread_name_prefix="planner") as pool:
-        started = time.perf_counter()
-        while world.outcome == "running":
-            if pending is not None and pending[1].done():
-                world.submit_maneuvers([m.to_core() for m in pending[1].result()], extra_latency=0.0)
-                latencies.append(world.t - pending[0])
-                pending = None
-            if world.t >= t_next - 1e-9:
-                if pending is None:
-                    em = EnvironmentModel.from_snapshot(world.snapshot())
-                    pending = (world.t, pool.submit(planner.plan, em))
-                else:
-                    skipped += 1
-                t_next += planner.period
-            world.run_until(world.t + DT)
-            ahead = started + world.t / pace - time.perf_counter()
-            if ahead > 0:
-                time.sleep(ahead)
+class PacedCycles:
+    """The planner on the real-time clock: the world steps on the wall clock (`pace` times as
+    fast) while the planner works beside it in a thread. Each period a cycle starts on the world
+    as it is then, unless the last one is still out (skipped, counted); its maneuvers go out in
+    the step its answer arrives. Call `poll` before and `wait` after each world step."""
+
+    def __init__(self, planner: Planner, pace: float) -> None:
+        self.planner, self.pace = planner, pace
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="planner")
+        self._pending: tuple[float, Future[list[Any]]] | None = None
+        self._started = time.perf_counter()
+        self._t_next = 0.0
+        self.latencies: list[float] = []
+        self.skipped = 0
+        self.behind = 0.0
+
+    def poll(self, world: _core.World) -> None:
+        if self._pending is not None and self._pending[1].done():
+            world.submit_maneuvers([m.to_core() for m in self._pending[1].result()], extra_latency=0.0)
+            self.latencies.append(world.t - self._pending[0])
+            self._pending = None
+        if world.t >= self._t_next - 1e-9:
+            if self._pending is None:
+                em = EnvironmentModel.from_snapshot(world.snapshot())
+                self._pending = (world.t, self._pool.submit(self.planner.plan, em))
             else:
-                behind = max(behind, -ahead * pace)
-    lat = np.array(latencies) if latencies else np.array([np.nan])
-    return {
-        "pace": pace,
-        "cycles": len(latencies),
-        "skipped_cycles": skipped,
-        "latency_p50": float(np.median(lat)),
-        "latency_max": float(np.max(lat)),
-        "behind_max": behind,
-    }
+                self.skipped += 1
+            self._t_next += self.planner.period
+
+    def wait(self, world: _core.World) -> None:
+        ahead = self._started + world.t / self.pace - time.perf_counter()
+        if ahead > 0:
+            time.sleep(ahead)
+        else:
+            self.behind = max(self.behind, -ahead * self.pace)
+
+    def close(self) -> dict[str, float]:
+        """Stops the planner thread; what the clock measured: cycles, latencies [s of simulated
+        time], how far the world fell behind the clock [s]."""
+        self._pool.shutdown(wait=True)
+        lat = np.array(self.latencies) if self.latencies else np.array([np.nan])
+        return {
+            "pace": self.pace,
+            "cycles": len(self.latencies),
+            "skipped_cycles": self.skipped,
+            "latency_p50": float(np.median(lat)),
+            "latency_max": float(np.max(lat)),
+            "behind_max": self.behind,
+        }
+
+
+def check_clock(planner: Planner | None, realtime: float | None) -> None:
+    """A planner that lives on the wall clock (vehicle clients of a real-time service) runs only
+    in real time."""
+    if planner is not None and getattr(planner, "wall_clock", False) and realtime != 1.0:
+        raise CimkitError(f"planner {planner.name} runs on the wall clock: use realtime = 1.0 (--realtime)")
+
+
+def _run_paced(world: _core.World, planner: Planner, pace: float) -> dict[str, float]:
+    clock = PacedCycles(planner, pace)
+    try:
+        while world.outcome == "running":
+            clock.poll(world)
+            world.run_until(world.t + DT)
+            clock.wait(world)
+    finally:
+        stats = clock.close()
+    return stats
 
 
 def simulate(
@@ -257,6 +287,7 @@ def simulate(
     mode = Traffic(traffic)
     sc = scenario.with_traffic(mode)
     spawn = spawn_arrays(sc, map_)
+    check_clock(planner, config.realtime)
     if planner is None:
         out = _core.simulate(map_._inner, spawn, sc.seed, config.t_max, config.comm_latency, config.record)
         name = "none"

@@ -328,6 +328,12 @@ class EdgeService:
         self._session.close()
 
 
+def route_ahead(m: Map, route: str, s: float) -> list[tuple[float, float]]:
+    """A CAV's desired route as its status carries it: 12 points every 10 m ahead of arc length s."""
+    ahead = m.route_points(route, s + 10.0 * np.arange(1, 13))
+    return list(zip(ahead["x"].tolist(), ahead["y"].tolist(), strict=True))
+
+
 class RemotePlanner:
     """The planner slot over the network, lock-step: each period the environment model goes to
     the service as the site's messages (CAV statuses with their routes ahead as desired
@@ -375,10 +381,6 @@ class RemotePlanner:
         self.silent_cycles += 1
         return None
 
-    def _route_ahead(self, route: str, s: float) -> list[tuple[float, float]]:
-        ahead = self.map.route_points(route, s + 10.0 * np.arange(1, 13))
-        return list(zip(ahead["x"].tolist(), ahead["y"].tolist(), strict=True))
-
     def site_ms(self, t: float) -> int:
         """Simulated time [s] on the site's clock [ms]."""
         return self.epoch_ms + round(t * 1000)
@@ -399,7 +401,9 @@ class RemotePlanner:
             if em.is_cav[k] and em.route[k] >= 0:
                 route = self.map.route_ids[int(em.route[k])]
                 out.append(
-                    _core.edge_status(self.site, t_ms, user, True, self._route_ahead(route, float(em.s[k])))
+                    _core.edge_status(
+                        self.site, t_ms, user, True, route_ahead(self.map, route, float(em.s[k]))
+                    )
                 )
             else:
                 hdvs.append(user)

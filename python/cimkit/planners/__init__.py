@@ -5,15 +5,18 @@
   scene predictions with the learned driver model (the paper's section III-C);
 - `rl` (`planners.rl`): the RL-based planner, a rollout driven by the trained graph policy
   (section III-D; the trained policy ships);
-- `remote`: whichever planner an edge service (`cimkit serve`) runs, over the network.
+- `remote`: whichever planner an edge service (`cimkit serve`) runs, over the network;
+- `clients`: every CAV as its own vehicle-side client of a real-time service site, the HDVs as
+  its perception (`cimkit.edge.fleet`; on the real-time clock only).
 
 The interface every planner meets is `planners.base.Planner`. Planner modules load on first use.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 from cimkit.errors import CimkitError
 from cimkit.map import Map
@@ -36,15 +39,25 @@ ENDPOINT_VARIABLE, SITE_VARIABLE = "CIMKIT_EDGE_ENDPOINT", "CIMKIT_EDGE_SITE"
 """Environment variables naming the edge service `remote` talks to (set by `--endpoint`, `--site`)."""
 
 
-def _remote(map_: Map) -> Planner:
-    from cimkit.edge.transport import RemotePlanner
-
+def _endpoint(planner: str) -> tuple[str, int]:
     endpoint = os.environ.get(ENDPOINT_VARIABLE)
     if not endpoint:
         raise CimkitError(
-            f"the remote planner needs the service's endpoint: --endpoint or ${ENDPOINT_VARIABLE}"
+            f"the {planner} planner needs the service's endpoint: --endpoint or ${ENDPOINT_VARIABLE}"
         )
-    return RemotePlanner(map_, endpoint, int(os.environ.get(SITE_VARIABLE, "1")))
+    return endpoint, int(os.environ.get(SITE_VARIABLE, "1"))
+
+
+def _remote(map_: Map) -> Planner:
+    from cimkit.edge.transport import RemotePlanner
+
+    return RemotePlanner(map_, *_endpoint("remote"))
+
+
+def _clients(map_: Map) -> Planner:
+    from cimkit.edge.fleet import ClientFleet
+
+    return ClientFleet(map_, *_endpoint("clients"))
 
 
 PLANNERS: dict[str, Callable[[Map], Planner] | None] = {
@@ -52,6 +65,7 @@ PLANNERS: dict[str, Callable[[Map], Planner] | None] = {
     "opt": _opt,
     "rl": _rl,
     "remote": _remote,
+    "clients": _clients,
 }
 """Planner factories by name (`none`: NC CAVs, no planner; `remote`: an edge service's over
 zenoh, `cimkit.edge.transport`)."""
@@ -65,4 +79,17 @@ def make_planner(name: str, map_: Map) -> Planner | None:
     return factory(map_) if factory else None
 
 
-__all__ = ["PLANNERS", "Planner", "make_planner"]
+@contextlib.contextmanager
+def opened_planner(name: str, map_: Map) -> Iterator[Planner | None]:
+    """`make_planner`, closed when done: a planner on the network holds sessions that would
+    otherwise keep the process from exiting."""
+    planner = make_planner(name, map_)
+    try:
+        yield planner
+    finally:
+        close = getattr(planner, "close", None)
+        if close is not None:
+            close()
+
+
+__all__ = ["PLANNERS", "Planner", "make_planner", "opened_planner"]

@@ -6,7 +6,9 @@ Every 50 ms step, both ways through libsumo:
    car-following and junction models move them; cimkit only sees them.
 2. Every planner period the environment model is taken from that world, that is from SUMO's
    state, and the planner's maneuvers (in process, or `remote` through the edge service) reach
-   the CAVs after the planner's latency plus the link's, as in `cimkit.simulation`.
+   the CAVs after the planner's latency plus the link's, as in `cimkit.simulation`. On the
+   real-time clock (`SumoConfig.realtime`) the planner works beside the running co-simulation;
+   with `clients` every SUMO CAV is its own vehicle-side client of a real-time service.
 3. The world's CAVs plan and move one step (the CAV trajectory planner that honours maneuvers,
    path tracking, dead time); each CAV's new speed is commanded to SUMO (`setSpeed`, speed mode
    0: SUMO applies it as is, collision detection stays on), and SUMO steps.
@@ -34,7 +36,7 @@ from cimkit.edge import EnvironmentModel
 from cimkit.errors import CimkitError
 from cimkit.map import Map
 from cimkit.scenarios import Scenario, Traffic, VehicleKind
-from cimkit.simulation import DT, SimResult, spawn_arrays
+from cimkit.simulation import DT, PacedCycles, SimResult, check_clock, spawn_arrays
 from cimkit.sumo.install import libsumo, sumo_binary
 from cimkit.sumo.network import SumoNetwork, export_network
 from cimkit.sumo.routes import write_routes
@@ -59,9 +61,14 @@ class SumoConfig:
     """Planner to CAV link [s]."""
     ssm: bool = True
     """Run SUMO's SSM device on every vehicle."""
+    realtime: float | None = None
+    """Pace the co-simulation to the wall clock with the planner beside it, as
+    `cimkit.simulation.SimConfig.realtime` (1.0 for vehicle clients of a real-time service)."""
 
     def __post_init__(self) -> None:
-        if not (self.t_max > 0 and self.comm_latency >= 0):
+        if not (self.t_max > 0 and self.comm_latency >= 0) or (
+            self.realtime is not None and not (math.isfinite(self.realtime) and self.realtime > 0)
+        ):
             raise CimkitError(f"invalid SUMO co-simulation config: {self}")
 
 
@@ -280,6 +287,8 @@ class Cosimulation:
         rows: dict[str, list[Any]] = {k: [] for k in _RECORD_FIELDS}
         sumo_events: list[tuple[float, int, str, int | None, str]] = []
         teleports, t_next = 0, 0.0
+        check_clock(planner, config.realtime)
+        clock = PacedCycles(planner, config.realtime) if planner is not None and config.realtime else None
         colliding: set[tuple[int, int]] = set()
         in_world = set(inserted)
         waiting = _WaitingCavs(m)
@@ -320,7 +329,9 @@ class Cosimulation:
             teleports += len(ls.simulation.getStartingTeleportIDList())
             if world.outcome != "running" or len(snap["id"]) == 0:
                 break
-            if planner is not None and t >= t_next - 1e-9:
+            if clock is not None:
+                clock.poll(world)
+            elif planner is not None and t >= t_next - 1e-9:
                 em = EnvironmentModel.from_snapshot(snap)
                 maneuvers = planner.plan(em)
                 world.submit_maneuvers([mv.to_core() for mv in maneuvers], extra_latency=planner.latency)
@@ -336,12 +347,16 @@ class Cosimulation:
                 ls.vehicle.unsubscribe(str(vid))
             in_world -= gone
             ls.simulationStep()
+            if clock is not None:
+                clock.wait(world)
         out = world.result()
         record = {k: np.concatenate(v) if v else np.array([]) for k, v in rows.items()}
         events = [e for e in out["events"] if e[2] != "collision"] + sumo_events
         events.sort(key=lambda e: e[0])
         outcome = "completed" if len(world.snapshot()["id"]) == 0 else "timeout"
         resolved = {**asdict(config), "simulator": "sumo", "seed": sc.seed, "map": m.name}
+        if clock is not None:
+            resolved["clock"] = clock.close()
         return (
             SimResult(
                 sc.id,

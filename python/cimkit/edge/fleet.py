@@ -1,0 +1,104 @@
+"""Every CAV of a simulation as its own vehicle-side client of a real-time site, and the HDVs as
+the infrastructure's perception: the simulator then talks to the edge service exactly as the
+vehicles and sensors at a junction do. Each CAV publishes its status on its own key and hears
+only its own maneuvers (`cimkit.edge.client.Client`), falls back to the priority rules when the
+service is silent, and the service plans on its own wall-clock period.
+
+It fills the planner slot on the real-time clock (`SimConfig(realtime=1.0)`,
+`cimkit simulate --planner clients --realtime`): each call publishes the world's statuses and
+returns what changed in the maneuvers the CAVs hold (new revisions; a withdrawal where a CAV's
+maneuver ended or the service fell silent). Simulated time is the site's clock from the start.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from cimkit import _core
+from cimkit.edge.client import Client, ReceivedManeuver
+from cimkit.edge.maneuver import Maneuver, Waypoint
+from cimkit.edge.model import EnvironmentModel
+from cimkit.edge.transport import PERCEPTION_SENDER, Tls, key, route_ahead, session
+from cimkit.map import Map
+
+STATUS_PERIOD = 0.1
+"""How often each CAV and the perception publish [s] (10 Hz, a CAM's top rate)."""
+
+
+class ClientFleet:
+    name = "clients"
+    wall_clock = True
+    """The service plans on its own wall-clock period: this runs only in real time."""
+    period = STATUS_PERIOD
+    latency = 0.0
+    """None modelled: on the real-time clock the latency is what the network and the service take."""
+
+    def __init__(self, map_: Map, endpoint: str, site: int = 1, tls: Tls | None = None) -> None:
+        self.map, self.endpoint, self.site, self.tls = map_, endpoint, site, tls
+        self.epoch_ms = int(time.time() * 1000)
+        """The site clock [ms] at simulated t = 0."""
+        self.clients: dict[int, Client] = {}
+        self.opened = 0
+        """Clients opened so far: one per CAV that appeared."""
+        self._held: dict[int, tuple[int, int]] = {}
+        """(maneuver id, update id) each CAV was last handed."""
+        self._perception = session("peer", connect=(endpoint,), tls=tls)
+
+    def _site_ms(self, t: float) -> int:
+        return self.epoch_ms + round(t * 1000)
+
+    def _to_world(self, vehicle: int, route: str, m: ReceivedManeuver) -> Maneuver:
+        wps = []
+        for x, y, t_min, t_max, preceding, following in m.waypoints:
+            s = float(self.map.project_on_route(route, [x], [y])["s"][0])
+            t0, t1 = (t_min - self.epoch_ms) / 1000.0, (t_max - self.epoch_ms) / 1000.0
+            wps.append(Waypoint(s, t0, t1, preceding, following))
+        return Maneuver(vehicle, m.maneuver_id, m.update_id, tuple(wps))
+
+    def plan(self, em: EnvironmentModel) -> list[Maneuver]:
+        now = self._site_ms(em.t)
+        out, hdvs, present = [], [], set()
+        for k in range(len(em.id)):
+            vid = int(em.id[k])
+            pose = (float(em.x[k]), float(em.y[k]), float(em.heading[k]))
+            size = (float(em.length[k]), float(em.width[k]))
+            user = (vid, *pose, float(em.speed[k]), *size)
+            if not (em.is_cav[k] and em.route[k] >= 0):
+                hdvs.append(user)
+                continue
+            present.add(vid)
+            route = self.map.route_ids[int(em.route[k])]
+            client = self.clients.get(vid)
+            if client is None:
+                client = self.clients[vid] = Client(self.endpoint, self.site, vid, tls=self.tls)
+                self.opened += 1
+            client.publish(
+                now, *pose, float(em.speed[k]), *size, route=route_ahead(self.map, route, float(em.s[k]))
+            )
+            m = client.maneuver(now)
+            held = self._held.get(vid)
+            if m is not None and (m.maneuver_id, m.update_id) != held:
+                client.answer(m, "accept")
+                out.append(self._to_world(vid, route, m))
+                self._held[vid] = (m.maneuver_id, m.update_id)
+            elif m is None and held is not None:  # ended, or the service fell silent: priority rules
+                out.append(Maneuver(vid, held[0], held[1], ()))
+                del self._held[vid]
+        self._perception.put(
+            key(self.site, "perception", PERCEPTION_SENDER),
+            _core.edge_objects(self.site, now, PERCEPTION_SENDER, hdvs),
+        )
+        for vid in set(self.clients) - present:  # left the junction
+            self.clients.pop(vid).close()
+            self._held.pop(vid, None)
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        return {"clients": len(self.clients), "dropped": sum(c.dropped for c in self.clients.values())}
+
+    def close(self) -> None:
+        for c in self.clients.values():
+            c.close()
+        self.clients.clear()
+        self._perception.close()

@@ -288,6 +288,34 @@ def test_every_cav_as_its_own_client_of_a_real_time_service_gets_the_pilot_site_
     assert r.config["clock"]["pace"] == 1.0
 
 
+def test_rust_vehicle_clients_get_their_maneuvers_from_the_python_service(tmp_path, ulm_lehr):
+    """`cimkit-vehicle` (the Rust client a CAV stack embeds) against `cimkit serve`: the pilot
+    site's three CAVs as Rust clients; nu_3's maneuver lets nu_1 and nu_2 go first."""
+    import shutil
+
+    cargo = shutil.which("cargo")
+    if cargo is None:
+        pytest.skip("no Rust toolchain to build the Rust client")
+    root = Path(__file__).resolve().parents[1]
+    build = [cargo, "build", "--quiet", "--workspace", "--example", "pilot_site"]
+    subprocess.run(build, cwd=root, check=True, timeout=900)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = _serve(tmp_path / "site.toml", endpoint, realtime=True)
+    try:
+        out = subprocess.run(
+            [str(root / "target" / "debug" / "examples" / "pilot_site"), endpoint, "1", "8"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            check=True,
+        ).stdout
+    finally:
+        proc.kill()
+    held = [json.loads(line) for line in out.splitlines()]
+    assert {m["station"] for m in held} == {0, 1, 2}, out
+    assert any(m["station"] == 2 and set(m["preceding"]) == {0, 1} for m in held), out
+
+
 def test_a_burst_of_10000_messages_in_a_second_does_not_stop_the_planning_period(tmp_path, ulm_lehr):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = _serve(tmp_path / "site.toml", endpoint, realtime=True)

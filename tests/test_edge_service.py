@@ -288,9 +288,11 @@ def test_every_cav_as_its_own_client_of_a_real_time_service_gets_the_pilot_site_
     assert r.config["clock"]["pace"] == 1.0
 
 
-def test_rust_vehicle_clients_get_their_maneuvers_from_the_python_service(tmp_path, ulm_lehr):
-    """`cimkit-vehicle` (the Rust client a CAV stack embeds) against `cimkit serve`: the pilot
-    site's three CAVs as Rust clients; nu_3's maneuver lets nu_1 and nu_2 go first."""
+@pytest.mark.parametrize("link", ["tcp", "tls"])
+def test_rust_vehicle_clients_get_their_maneuvers_from_the_python_service(tmp_path, ulm_lehr, link):
+    """`cimkit-vehicle` (the Rust client a CAV stack embeds) against `cimkit serve`, over TCP and
+    over mutual TLS with a site certificate: the pilot site's three CAVs as Rust clients; nu_3's
+    maneuver lets nu_1 and nu_2 go first."""
     import shutil
 
     cargo = shutil.which("cargo")
@@ -299,11 +301,15 @@ def test_rust_vehicle_clients_get_their_maneuvers_from_the_python_service(tmp_pa
     root = Path(__file__).resolve().parents[1]
     build = [cargo, "build", "--quiet", "--workspace", "--example", "pilot_site"]
     subprocess.run(build, cwd=root, check=True, timeout=900)
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    proc = _serve(tmp_path / "site.toml", endpoint, realtime=True)
+    endpoint, files, config, tls = f"{link}/127.0.0.1:{free_port()}", [], tmp_path / "site.toml", ""
+    if link == "tls":
+        subprocess.run(["bash", str(SITE_CA), str(tmp_path), "cav"], check=True, capture_output=True)
+        files = [str(tmp_path / f) for f in ("ca.pem", "cav.pem", "cav.key")]
+        tls = TLS_TABLE
+    proc = _serve(config, endpoint, realtime=True, tls=tls)
     try:
         out = subprocess.run(
-            [str(root / "target" / "debug" / "examples" / "pilot_site"), endpoint, "1", "8"],
+            [str(root / "target" / "debug" / "examples" / "pilot_site"), endpoint, "1", "8", *files],
             capture_output=True,
             text=True,
             timeout=60,

@@ -3,6 +3,7 @@
 //! every new maneuver it holds as one JSON line, for `--seconds` seconds.
 //!
 //!     cargo run -p cimkit-vehicle --example pilot_site -- tcp/127.0.0.1:7447 [site] [seconds]
+//!     cargo run -p cimkit-vehicle --example pilot_site -- tls/127.0.0.1:7447 1 10 ca.pem cav.pem cav.key
 
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -10,18 +11,23 @@ use cimkit_core::map::builtin::builtin_map;
 use cimkit_core::map::MapTables;
 use cimkit_edge::client::RoadUser;
 use cimkit_edge::messages::Answer;
-use cimkit_vehicle::{ClientConfig, VehicleClient};
+use cimkit_vehicle::{ClientConfig, TlsFiles, VehicleClient};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
     let endpoint = args.get(1).ok_or("usage: pilot_site ENDPOINT [SITE] [SECONDS]")?;
     let site: u16 = args.get(2).map_or(Ok(1), |s| s.parse())?;
     let seconds: f64 = args.get(3).map_or(Ok(10.0), |s| s.parse())?;
+    let tls = match &args[4.min(args.len())..] {
+        [ca, cert, key, ..] => Some(TlsFiles { ca: ca.clone(), cert: cert.clone(), key: key.clone() }),
+        _ => None,
+    };
+    let config = ClientConfig { tls, ..ClientConfig::default() };
     let map = MapTables::new(builtin_map("ulm-lehr")?);
     let cavs = [(0u32, "E_to_W"), (1, "W_to_E"), (2, "N_to_E")];
     let clients = cavs
         .iter()
-        .map(|&(id, _)| VehicleClient::connect(endpoint, site, id, ClientConfig::default()))
+        .map(|&(id, _)| VehicleClient::connect(endpoint, site, id, config.clone()))
         .collect::<Result<Vec<_>, _>>()?;
     let mut held = vec![None; cavs.len()];
     let until = Instant::now() + Duration::from_secs_f64(seconds);

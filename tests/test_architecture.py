@@ -47,9 +47,9 @@ def test_the_planners_speak_the_edge_vocabulary():
     from cimkit.planners import PLANNERS, base, make_planner
 
     assert base.Maneuver is edge.Maneuver and base.EnvironmentModel is edge.EnvironmentModel
-    assert set(PLANNERS) == {"none", "opt", "rl", "remote"}
+    assert set(PLANNERS) == {"none", "opt", "rl", "remote", "clients"}
     with pytest.raises(
-        cimkit.CimkitError, match="unknown planner 'fifo' \\(available: none, opt, remote, rl\\)"
+        cimkit.CimkitError, match="unknown planner 'fifo' \\(available: clients, none, opt, remote, rl\\)"
     ):
         make_planner("fifo", cimkit.Map.builtin())
 

@@ -181,3 +181,16 @@ def test_the_progress_line_is_redrawn_on_a_timer_even_while_no_run_finishes(caps
     assert len(lines) >= 6, lines
     assert lines[0].startswith("evaluate [") and "2/10" in lines[0] and "? " in lines[0]
     assert "3/10" in lines[-1] and "runs/s" in lines[-1] and "s left" in lines[-1]
+
+
+def test_the_margin_study_writes_its_figure_and_one_row_per_margin_and_traffic(tmp_path):
+    from cimkit.studies import margin_sweep
+
+    md = margin_sweep(
+        tmp_path, margins=(0.0, 2.0), workers=1, progress=False, scenarios=("enum-010", "rand-003")
+    )
+    text = md.read_text()
+    assert (tmp_path / "margin.png").exists() and "![margin sweep](margin.png)" in text
+    rows = [line for line in text.splitlines() if line.startswith(("| full |", "| mixed |"))]
+    assert len(rows) == 4 and rows[0].startswith("| full | 0 |") and rows[-1].startswith("| mixed | 2 |")
+    assert json.loads((tmp_path / "margin-2" / "config.json").read_text())["opt_margin"] == 2.0

@@ -94,3 +94,28 @@ def test_the_planner_refuses_a_broken_environment_model(ulm_lehr):
     em.speed[1] = np.nan
     with pytest.raises(sim.CimkitError, match="vehicle 1: non-finite"):
         OptPlanner(ulm_lehr).plan(em)
+
+
+def test_the_safety_margin_keeps_pets_apart_and_bad_margins_are_refused(ulm_lehr):
+    """The planner's margin (time kept between a prioritized CAV leaving a zone and the CAV it
+    goes before entering it): 0 s is the paper's planner; 1 s leaves fewer scenarios with a PET
+    under 1 s on a sample of the paper's set, fully automated."""
+    from cimkit import CimkitError
+    from cimkit.planners import make_planner
+
+    sample = S.paper_set()[::10]
+    critical = {}
+    for margin in (0.0, 1.0):
+        pets = [
+            metrics.criticality(
+                sim.simulate(s, "full", ulm_lehr, make_planner("opt", ulm_lehr, margin)), ulm_lehr
+            )["pet_min"]
+            for s in sample
+        ]
+        critical[margin] = int(np.sum(np.array(pets) < 1.0))
+    assert critical[1.0] < critical[0.0], critical
+    for bad in (-0.5, float("nan"), 11.0):
+        with pytest.raises(CimkitError, match=r"safety margin .* is not within \[0, 10\] s"):
+            make_planner("opt", ulm_lehr, bad)
+    with pytest.raises(CimkitError, match="a safety margin applies to the opt planner, not to rl"):
+        make_planner("rl", ulm_lehr, 1.0)

@@ -360,6 +360,7 @@ class OptPlanner:
         max_candidates: int = 100,
         horizon: float = 15.0,
         dt: float = 0.1,
+        margin: float = 0.0,
     ) -> OptPlanner: ...
     def plan(self, em: EmArrays, t: float) -> list[_ManeuverTuple]: ...
     @property

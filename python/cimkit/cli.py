@@ -253,9 +253,16 @@ def _evaluate(args: argparse.Namespace) -> None:
         map=args.map,
         t_max=args.t_max,
         simulator=args.simulator,
+        opt_margin=args.opt_margin,
     )
     path = evaluate(cfg, args.output, workers=args.workers, executor=args.executor, address=args.address)
     print(f"wrote {path}")
+
+
+def _study_margin(args: argparse.Namespace) -> None:
+    from cimkit.studies import margin_sweep
+
+    print(f"wrote {margin_sweep(args.output, tuple(args.margins), workers=args.workers)}")
 
 
 def _report(args: argparse.Namespace) -> None:
@@ -392,6 +399,12 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote")
     ev.add_argument("--site", type=int, help="the service's site id, for --planner remote (default 1)")
     ev.add_argument(
+        "--opt-margin",
+        type=float,
+        default=0.0,
+        help="the opt planner's safety margin [s] around conflict zones (the paper's: 0)",
+    )
+    ev.add_argument(
         "--simulator",
         choices=SIMULATORS,
         default="cimkit",
@@ -456,6 +469,14 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--seed", type=int)
     rl.add_argument("--resume", action="store_true", help="continue from OUTPUT/checkpoint.pt")
     rl.set_defaults(func=_train_rl)
+
+    st = sub.add_parser("study", help="studies over the evaluation grid")
+    stsub = st.add_subparsers(dest="study_command", required=True)
+    sm = stsub.add_parser("margin", help="opt's safety margin against efficiency and criticality (a figure)")
+    sm.add_argument("-o", "--output", type=Path, default=Path("results/margin"), help="results folder")
+    sm.add_argument("--margins", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5, 2.0], help="[s]")
+    sm.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    sm.set_defaults(func=_study_margin)
 
     rp = sub.add_parser(
         "report", help="write the report (figures 5/6 panels, tables II/III) of an evaluation"

@@ -67,6 +67,8 @@ class EvalConfig:
     map: str = DEFAULT_MAP
     t_max: float = 120.0
     simulator: str = "cimkit"
+    opt_margin: float = 0.0
+    """The `opt` planner's safety margin [s] (the paper's: 0)."""
     scenario_set: str = SCENARIO_SET_VERSION
     cimkit: str = __version__
     code: str = field(default_factory=code_fingerprint)
@@ -138,7 +140,8 @@ class _Worker:
             m = self.map
             # The paper's set is generated once per worker; other ids (pilot-site[-N]) by name.
             scenario = self.scenarios.get(scenario_id) or by_id(scenario_id)
-            with opened_planner(planner_name, m) as planner:
+            margin = self.config.opt_margin if planner_name == "opt" else 0.0
+            with opened_planner(planner_name, m, margin) as planner:
                 started = time.perf_counter()
                 r, extra = self._simulate(scenario, traffic, m, planner)
             effs = efficiency(r, m)

@@ -68,11 +68,11 @@ fn prediction_drives_free_vehicles_near_the_limit_and_keeps_assigned_orders() {
     // Minor W->E and major N->E arriving together: assigned <W->E, N->E>, N->E waits for it.
     let sc = scene(&map, &[("W_to_E", -40.0, 8.0, true), ("N_to_E", -40.0, 8.0, true)]);
     let p = predictor.predict(&sc, &[(0, 1)], false);
-    assert!(p.is_valid(), "{p:?}");
+    assert!(p.is_valid(0.0), "{p:?}");
     assert!(p.order[0].0 <= p.order[0].1 && p.order[0].0.is_finite());
     // Without the assignment the minor CAV waits for the major one: N->E reaches the join first.
     let base = predictor.predict(&sc, &[], true);
-    assert!(base.is_valid());
+    assert!(base.is_valid(0.0));
     let tr = base.trajectories.unwrap();
     let join_w = (0..=150).find(|&k| tr.s[2 * k] >= 18.2).unwrap_or(999);
     let join_n = (0..=150).find(|&k| tr.s[2 * k + 1] >= 27.5).unwrap_or(999);

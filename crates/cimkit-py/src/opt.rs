@@ -134,9 +134,16 @@ pub struct PyOptPlanner {
 #[pymethods]
 impl PyOptPlanner {
     #[new]
-    #[pyo3(signature = (map, model=None, max_candidates=100, horizon=15.0, dt=0.1))]
-    fn new(map: &PyMap, model: Option<&PyDriverModel>, max_candidates: usize, horizon: f64, dt: f64) -> PyResult<Self> {
-        let config = OptConfig { max_candidates, horizon, dt };
+    #[pyo3(signature = (map, model=None, max_candidates=100, horizon=15.0, dt=0.1, margin=0.0))]
+    fn new(
+        map: &PyMap,
+        model: Option<&PyDriverModel>,
+        max_candidates: usize,
+        horizon: f64,
+        dt: f64,
+        margin: f64,
+    ) -> PyResult<Self> {
+        let config = OptConfig { max_candidates, horizon, dt, margin };
         OptPlanner::new(map.tables(), model_or_builtin(model), config).map(|inner| Self { inner }).map_err(to_py)
     }
 
@@ -213,7 +220,7 @@ fn predict_scene<'py>(
     let shape = |x: &Vec<f64>| PyArray2::from_vec2(py, &x.chunks(n.max(1)).map(<[f64]>::to_vec).collect::<Vec<_>>());
     let d = PyDict::new(py);
     d.set_item("efficiency", pred.efficiency)?;
-    d.set_item("valid", pred.is_valid())?;
+    d.set_item("valid", pred.is_valid(0.0))?;
     d.set_item("violation", pred.violation.map(|(t, i, j)| (t, id[i], id[j])))?;
     d.set_item("order", pred.order.clone())?;
     if n > 0 {

@@ -23,10 +23,10 @@ from cimkit.map import Map
 from cimkit.planners.base import Planner
 
 
-def _opt(map_: Map) -> Planner:
+def _opt(map_: Map, margin: float = 0.0) -> Planner:
     from cimkit.planners.opt import OptPlanner
 
-    return OptPlanner(map_)
+    return OptPlanner(map_, margin=margin)
 
 
 def _rl(map_: Map) -> Planner:
@@ -60,7 +60,7 @@ def _clients(map_: Map) -> Planner:
     return ClientFleet(map_, *_endpoint("clients"))
 
 
-PLANNERS: dict[str, Callable[[Map], Planner] | None] = {
+PLANNERS: dict[str, Callable[..., Planner] | None] = {
     "none": None,
     "opt": _opt,
     "rl": _rl,
@@ -71,19 +71,26 @@ PLANNERS: dict[str, Callable[[Map], Planner] | None] = {
 zenoh, `cimkit.edge.transport`)."""
 
 
-def make_planner(name: str, map_: Map) -> Planner | None:
-    """The planner of this name on `map_` (None for `none`)."""
+def make_planner(name: str, map_: Map, margin: float = 0.0) -> Planner | None:
+    """The planner of this name on `map_` (None for `none`); `margin` [s] is the `opt` planner's
+    safety margin (`planners.opt.OptPlanner`)."""
     if name not in PLANNERS:
         raise CimkitError(f"unknown planner '{name}' (available: {', '.join(sorted(PLANNERS))})")
     factory = PLANNERS[name]
-    return factory(map_) if factory else None
+    if factory is None:
+        return None
+    if name == "opt":
+        return factory(map_, margin=margin)
+    if margin:
+        raise CimkitError(f"a safety margin applies to the opt planner, not to {name}")
+    return factory(map_)
 
 
 @contextlib.contextmanager
-def opened_planner(name: str, map_: Map) -> Iterator[Planner | None]:
+def opened_planner(name: str, map_: Map, margin: float = 0.0) -> Iterator[Planner | None]:
     """`make_planner`, closed when done: a planner on the network holds sessions that would
     otherwise keep the process from exiting."""
-    planner = make_planner(name, map_)
+    planner = make_planner(name, map_, margin)
     try:
         yield planner
     finally:

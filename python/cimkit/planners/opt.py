@@ -27,9 +27,12 @@ class OptPlanner:
         period: float = PERIOD,
         latency: float = LATENCY,
         max_candidates: int = 100,
+        margin: float = 0.0,
     ) -> None:
-        self.period, self.latency = period, latency
-        self._core = _core.OptPlanner(map_._inner, model, max_candidates)
+        """`margin` [s]: the safety margin kept between a prioritized CAV leaving a conflict zone
+        and the CAV it goes before entering it (the paper's planner: 0, a PET of 0 s)."""
+        self.period, self.latency, self.margin = period, latency, margin
+        self._core = _core.OptPlanner(map_._inner, model, max_candidates, margin=margin)
         self.cycles: list[dict[str, Any]] = []
         """What each cycle did: candidates, valid ones, the chosen assignments (ids)."""
 

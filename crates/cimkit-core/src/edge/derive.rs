@@ -24,8 +24,16 @@ pub struct Constraints {
 
 /// Constraints per constrained CAV (by vehicle id order), for assignments `p` whose prioritized
 /// vehicle is predicted to leave its zone at `order[k].0` after scene time `scene.t` [s] (the
-/// prediction's, or a rollout's). The rules guarantee at most two of each kind per CAV.
-pub fn derive(map: &MapTables, scene: &Scene, p: &Assignments, order: &[(f64, f64)], horizon: f64) -> Vec<Constraints> {
+/// prediction's, or a rollout's); the other may enter `margin` seconds after that at the earliest
+/// (the planner's safety margin). The rules guarantee at most two of each kind per CAV.
+pub fn derive(
+    map: &MapTables,
+    scene: &Scene,
+    p: &Assignments,
+    order: &[(f64, f64)],
+    horizon: f64,
+    margin: f64,
+) -> Vec<Constraints> {
     let t0 = scene.t;
     // (entry s, earliest time, preceding id) and (exit s, latest time, following id) per vehicle.
     let mut entries: Vec<Vec<(f64, f64, u32)>> = vec![Vec::new(); scene.vehicles.len()];
@@ -35,7 +43,7 @@ pub fn derive(map: &MapTables, scene: &Scene, p: &Assignments, order: &[(f64, f6
         let leave = t0 + leave_a.min(horizon);
         // b's waypoint is its mark (at a merge the join), padded on the side away from a.
         let at_b = o.b_mark() + if o.merging { ZONE_PAD } else { -ZONE_PAD };
-        entries[b].push((at_b, leave, scene.vehicles[a].id));
+        entries[b].push((at_b, leave + margin, scene.vehicles[a].id));
         exits[a].push((o.a_through() + ZONE_PAD, leave + EXIT_SLACK, scene.vehicles[b].id));
     }
     let mut out = Vec::new();
@@ -117,7 +125,7 @@ mod tests {
     #[test]
     fn the_pilot_site_maneuver_waits_at_the_crossing_and_at_the_join() {
         let (map, scene) = setup(&["E_to_W", "W_to_E", "N_to_E"]);
-        let out = derive(&map, &scene, &[(0, 2), (1, 2)], &[(5.0, 6.0), (7.0, 8.0)], 15.0);
+        let out = derive(&map, &scene, &[(0, 2), (1, 2)], &[(5.0, 6.0), (7.0, 8.0)], 15.0, 0.0);
         let nu3 = out.iter().find(|c| c.vehicle == 12).unwrap();
         assert_eq!((nu3.preceding.clone(), nu3.following.clone()), (vec![10, 11], vec![]));
         let [cross, join] = nu3.waypoints[..] else { panic!("{:?}", nu3.waypoints) };
@@ -130,6 +138,12 @@ mod tests {
             let [exit] = c.waypoints[..] else { panic!() };
             assert_eq!((exit.following, exit.t_max), (Some(12), leave + EXIT_SLACK));
         }
+        // A safety margin delays each entry by as much, and nothing else.
+        let later = derive(&map, &scene, &[(0, 2), (1, 2)], &[(5.0, 6.0), (7.0, 8.0)], 15.0, 1.5);
+        let nu3_later = later.iter().find(|c| c.vehicle == 12).unwrap();
+        for (a, b) in nu3.waypoints.iter().zip(&nu3_later.waypoints) {
+            assert_eq!((b.s, b.t_min), (a.s, a.t_min + 1.5));
+        }
     }
 
     #[test]
@@ -137,7 +151,7 @@ mod tests {
         // W->N waits for N->E and E->N and goes before E->W.
         let (map, scene) = setup(&["W_to_N", "N_to_E", "E_to_N", "E_to_W"]);
         let p = [(1, 0), (2, 0), (0, 3)];
-        let out = derive(&map, &scene, &p, &[(4.0, 5.0), (6.0, 7.0), (8.0, 9.0)], 15.0);
+        let out = derive(&map, &scene, &p, &[(4.0, 5.0), (6.0, 7.0), (8.0, 9.0)], 15.0, 0.0);
         let c = out.iter().find(|c| c.vehicle == 10).unwrap();
         assert_eq!(c.waypoints.len(), 2);
         let pre: Vec<u32> = c.waypoints.iter().filter_map(|w| w.preceding).collect();

@@ -192,7 +192,7 @@ impl DriverEnv {
                 Some(m) => GapPolicy::Model(m),
                 None => GapPolicy::Rule { margin: 1.5 },
             };
-            let rules = Rules { assignments: &[], gap, cav_order: CavOrder::Assigned };
+            let rules = Rules { assignments: &[], gap, cav_order: CavOrder::Assigned, pet_margin: 0.0 };
             interact(map, &world.scene, &world.index, &mut world.st, rules, &mut world.views);
             for k in 0..self.slots {
                 let on = world.st.active[k];

@@ -18,11 +18,18 @@ pub struct OptConfig {
     pub max_candidates: usize,
     pub horizon: f64,
     pub dt: f64,
+    /// Safety margin [s]: time kept between a prioritized CAV leaving a conflict zone and the CAV
+    /// it goes before entering it, in the prediction, the validity check and the maneuvers. The
+    /// paper's planner assumes a PET of 0 s to be sufficiently safe (its future work: this).
+    pub margin: f64,
 }
+
+/// The largest safety margin accepted [s].
+pub const MAX_MARGIN: f64 = 10.0;
 
 impl Default for OptConfig {
     fn default() -> Self {
-        Self { max_candidates: MAX_CANDIDATES, horizon: HORIZON, dt: STEP }
+        Self { max_candidates: MAX_CANDIDATES, horizon: HORIZON, dt: STEP, margin: 0.0 }
     }
 }
 
@@ -65,6 +72,12 @@ impl OptPlanner {
                 config.max_candidates, config.dt, config.horizon
             )));
         }
+        if !(0.0..=MAX_MARGIN).contains(&config.margin) {
+            return Err(Error::Config(format!(
+                "planner: safety margin {} s is not within [0, {MAX_MARGIN}] s",
+                config.margin
+            )));
+        }
         Ok(Self { map, model, config, previous: Vec::new(), issuer: Issuer::default(), last: CycleReport::default() })
     }
 
@@ -78,7 +91,7 @@ impl OptPlanner {
         let scene = associate(&self.map, em, t)?;
         let index: HashMap<u32, usize> = scene.vehicles.iter().enumerate().map(|(i, v)| (v.id, i)).collect();
         let mut predictor = Predictor::new(&self.map, &self.model);
-        (predictor.horizon, predictor.dt) = (self.config.horizon, self.config.dt);
+        (predictor.horizon, predictor.dt, predictor.margin) = (self.config.horizon, self.config.dt, self.config.margin);
         let pairs = conflicting_cav_pairs(&predictor, &scene);
         let previous: Vec<(usize, usize)> =
             self.previous.iter().filter_map(|(a, b)| Some((*index.get(a)?, *index.get(b)?))).collect();
@@ -106,6 +119,7 @@ impl OptPlanner {
             &chosen.assignments,
             &chosen.prediction.as_ref().unwrap().order,
             predictor.horizon,
+            self.config.margin,
         );
         self.previous = self.last.chosen.clone();
         Ok(self.issuer.issue(&scene, constraints))

@@ -19,7 +19,10 @@ pub fn conflicting_cav_pairs(predictor: &Predictor<'_>, scene: &Scene) -> Vec<As
         for j in i + 1..vs.len() {
             if vs[i].cav && vs[j].cav {
                 if let Some((zi, zj)) = pair_zones(predictor.map, scene, i, j) {
-                    if vs[i].s <= zi[1] && vs[j].s <= zj[1] {
+                    // Through once past the zone by its speed times the safety margin (see
+                    // `Rules::pet_margin`): until then the other may still have to wait.
+                    let m = predictor.margin;
+                    if vs[i].s <= zi[1] + vs[i].v * m && vs[j].s <= zj[1] + vs[j].v * m {
                         out.push((i, j));
                     }
                 }
@@ -102,7 +105,7 @@ pub fn judge_all(predictor: &Predictor<'_>, scene: &Scene, cands: Vec<Vec<Assign
             let pred = predictions.next().expect("one prediction per sound candidate");
             let invalid = if let Some((t, i, j)) = pred.violation {
                 Some(format!("violation of {} and {} at +{t:.1} s", scene.vehicles[i].id, scene.vehicles[j].id))
-            } else if !pred.is_valid() {
+            } else if !pred.is_valid(predictor.margin) {
                 Some("assigned order not kept".to_string())
             } else {
                 check_prediction(&p, &pred).err().map(|(r, q)| rule(r, q))

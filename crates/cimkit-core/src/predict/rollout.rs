@@ -35,9 +35,10 @@ pub struct Prediction {
 }
 
 impl Prediction {
-    /// Free of violations, and every assignment's order holds.
-    pub fn is_valid(&self) -> bool {
-        self.violation.is_none() && self.order.iter().all(|&(leave_a, enter_b)| leave_a <= enter_b)
+    /// Free of violations, and every assignment's order holds with `margin` seconds between the
+    /// prioritized vehicle leaving and the other entering (the paper's planner: 0).
+    pub fn is_valid(&self, margin: f64) -> bool {
+        self.violation.is_none() && self.order.iter().all(|&(leave_a, enter_b)| leave_a + margin <= enter_b)
     }
 }
 
@@ -90,11 +91,13 @@ pub struct Predictor<'a> {
     pub model: &'a DriverModel,
     pub horizon: f64,
     pub dt: f64,
+    /// The planner's safety margin [s]: see `Rules::pet_margin`.
+    pub margin: f64,
 }
 
 impl<'a> Predictor<'a> {
     pub fn new(map: &'a MapTables, model: &'a DriverModel) -> Self {
-        Self { map, model, horizon: HORIZON, dt: STEP }
+        Self { map, model, horizon: HORIZON, dt: STEP, margin: 0.0 }
     }
 
     pub fn steps(&self) -> usize {
@@ -167,7 +170,14 @@ impl<'a> Predictor<'a> {
             if k == steps {
                 break;
             }
-            interact(map, scene, index, &mut st, Rules { assignments, gap, cav_order: CavOrder::Assigned }, &mut views);
+            interact(
+                map,
+                scene,
+                index,
+                &mut st,
+                Rules { assignments, gap, cav_order: CavOrder::Assigned, pet_margin: self.margin },
+                &mut views,
+            );
             for i in 0..n {
                 if !st.active[i] {
                     out.efficiency += dt;

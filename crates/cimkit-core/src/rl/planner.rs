@@ -166,7 +166,7 @@ impl RlPlanner {
                 }
             }
         }
-        let constraints = derive(map, &r.scene, &p, &order, horizon);
+        let constraints = derive(map, &r.scene, &p, &order, horizon, 0.0);
         Ok(self.issuer.issue(&r.scene, constraints))
     }
 }

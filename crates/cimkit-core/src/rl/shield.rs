@@ -39,7 +39,14 @@ pub fn caps(
     views: &mut Vec<View>,
     period: f64,
 ) -> Vec<f64> {
-    interact(map, scene, index, st, Rules { assignments: &[], gap, cav_order: CavOrder::Claimed }, views);
+    interact(
+        map,
+        scene,
+        index,
+        st,
+        Rules { assignments: &[], gap, cav_order: CavOrder::Claimed, pet_margin: 0.0 },
+        views,
+    );
     let vs = &scene.vehicles;
     (0..vs.len())
         .map(|i| {

@@ -88,6 +88,11 @@ pub struct Rules<'a> {
     /// For HDVs that must yield.
     pub gap: GapPolicy<'a>,
     pub cav_order: CavOrder,
+    /// How long after its prioritized CAV has left their zone an assigned CAV still waits [s]
+    /// (the planner's safety margin; the paper's is 0). In the rollout the zone counts as held
+    /// until the prioritized one is its current speed times the margin past the exit: later than
+    /// the margin when it speeds up, the validity check takes care of the rest.
+    pub pet_margin: f64,
 }
 
 /// The evolving state of a scene.
@@ -326,7 +331,7 @@ pub fn interact(
     rules: Rules<'_>,
     out: &mut Vec<View>,
 ) {
-    let Rules { assignments, gap, cav_order } = rules;
+    let Rules { assignments, gap, cav_order, pet_margin } = rules;
     out.clear();
     out.resize(scene.vehicles.len(), View::default());
     for (i, out_i) in out.iter_mut().enumerate() {
@@ -358,9 +363,10 @@ pub fn interact(
                     continue; // on our path: a leader or behind us, never a conflict
                 }
             }
+            let held_after = if assignments.contains(&(j, i)) { st.v[j] * pet_margin } else { 0.0 };
             for pc in index.conflicts(i, j) {
                 let (zi, zj) = (pc.zi_padded, pc.zj_padded);
-                if si > zi[1] || sj > zj[1] {
+                if si > zi[1] || sj > zj[1] + held_after {
                     continue; // one of us is through
                 }
                 let j_inside = sj >= zj[0];

@@ -14,7 +14,8 @@ $cimkit map show -o results/ulm-lehr-map.png
 $cimkit scenarios list --json > results/scenarios.json
 echo "scenario set: $(.venv/bin/python -c 'import json; d = json.load(open("results/scenarios.json")); print(d["version"], len(d["scenarios"]), "scenarios")')"
 $cimkit evaluate -o results/evaluation --planner none opt rl
-$cimkit report results/evaluation
+$cimkit study pilot-site -o results/pilot-site
+$cimkit report results/evaluation --pilot results/pilot-site/pilot.json
 $cimkit simulate --scenario pilot-site --traffic full --animate -o results/pilot-site-nc
 $cimkit simulate --scenario pilot-site --traffic full --planner opt --animate -o results/pilot-site-opt
 $cimkit simulate --scenario pilot-site --traffic full --planner rl --animate -o results/pilot-site-rl

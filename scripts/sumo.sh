@@ -10,7 +10,8 @@ scripts/setup.sh sumo
 cimkit=.venv/bin/cimkit
 $cimkit evaluate -o results/evaluation --planner none opt rl
 $cimkit evaluate -o results/sumo --simulator sumo --planner none opt rl
-$cimkit report results/evaluation -o results/sumo --sumo results/sumo
+$cimkit study pilot-site -o results/pilot-site
+$cimkit report results/evaluation -o results/sumo --sumo results/sumo --pilot results/pilot-site/pilot.json
 for planner in none opt rl; do
   $cimkit sumo --scenario pilot-site --planner "$planner" -o "results/sumo-pilot-site-$planner"
 done

@@ -194,3 +194,28 @@ def test_the_margin_study_writes_its_figure_and_one_row_per_margin_and_traffic(t
     rows = [line for line in text.splitlines() if line.startswith(("| full |", "| mixed |"))]
     assert len(rows) == 4 and rows[0].startswith("| full | 0 |") and rows[-1].startswith("| mixed | 2 |")
     assert json.loads((tmp_path / "margin-2" / "config.json").read_text())["opt_margin"] == 2.0
+
+
+def test_the_report_tests_the_papers_claims_against_the_results_and_the_pilot_study(tmp_path):
+    """The fidelity table: one row per claim of sections V and VI, its numbers taken from the
+    results (here a small grid) and from a pilot-site study, holds or not."""
+    from cimkit.fidelity import claims
+    from cimkit.studies import pilot_site_study
+
+    grid = E.EvalConfig(traffic=("hdv", "full", "mixed"), planners=("none", "opt", "rl"), scenarios=SOME)
+    rows = R.load_rows(E.evaluate(grid, tmp_path / "ev", workers=1, progress=False))
+    pilot = pilot_site_study(tmp_path / "pilot", {"baseline": 2, "opt": 2, "rl": 2})
+    summary = json.loads(pilot.read_text())
+    assert set(summary["median_gain"]) == {"opt", "rl"} and (tmp_path / "pilot" / "pilot-site.png").exists()
+    found = claims(rows, summary)
+    assert all(c.holds is not None for c in found), [c for c in found if c.holds is None]
+    nc = {r["scenario"]: r["order"] for r in rows if r["traffic"] == "full" and r["planner"] == "none"}
+    opt = [r for r in rows if r["traffic"] == "full" and r["planner"] == "opt"]
+    share = 100.0 * sum(r["order"] != nc[r["scenario"]] for r in opt) / len(opt)
+    (majority,) = [c for c in found if "vast majority" in c.says]
+    assert majority.ours.startswith(f"Opt {share:.0f} %")
+    speed = next(c for c in found if "mean speed" in c.says)
+    assert f"opt {summary['mean_speed']['opt']:.1f}" in speed.ours
+    md = R.report(tmp_path / "ev", tmp_path / "rep", pilot=pilot).read_text()
+    table = md[md.index("## Fidelity to the paper") :]
+    assert table.count("\n| V") >= 15 and "| VI-B |" in table

@@ -259,6 +259,13 @@ def _evaluate(args: argparse.Namespace) -> None:
     print(f"wrote {path}")
 
 
+def _study_pilot_site(args: argparse.Namespace) -> None:
+    from cimkit.studies import pilot_site_study
+
+    drives = {"baseline": args.baseline, "opt": args.opt, "rl": args.rl}
+    print(f"wrote {pilot_site_study(args.output, drives)}")
+
+
 def _study_margin(args: argparse.Namespace) -> None:
     from cimkit.studies import margin_sweep
 
@@ -268,7 +275,7 @@ def _study_margin(args: argparse.Namespace) -> None:
 def _report(args: argparse.Namespace) -> None:
     from cimkit.report import report
 
-    print(f"wrote {report(args.results, args.output, sumo=args.sumo)}")
+    print(f"wrote {report(args.results, args.output, sumo=args.sumo, pilot=args.pilot)}")
 
 
 def _train_driver_model(args: argparse.Namespace) -> None:
@@ -477,6 +484,14 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--margins", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5, 2.0], help="[s]")
     sm.add_argument("--workers", type=int, help="local processes (default: all cores)")
     sm.set_defaults(func=_study_margin)
+    sp_ = stsub.add_parser(
+        "pilot-site", help="the pilot-site maneuver driven as often as the paper's drives: figures 8 and 9"
+    )
+    sp_.add_argument("-o", "--output", type=Path, default=Path("results/pilot-site"), help="results folder")
+    sp_.add_argument("--baseline", type=int, default=5, help="runs by priority rules (the paper's 5)")
+    sp_.add_argument("--opt", type=int, default=12, help="runs with opt (the paper's 12)")
+    sp_.add_argument("--rl", type=int, default=20, help="runs with rl (the paper's 20)")
+    sp_.set_defaults(func=_study_pilot_site)
 
     rp = sub.add_parser(
         "report", help="write the report (figures 5/6 panels, tables II/III) of an evaluation"
@@ -487,6 +502,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument(
         "--sumo", type=Path, help="results of the same grid in SUMO (evaluate --simulator sumo): side by side"
+    )
+    rp.add_argument(
+        "--pilot", type=Path, help="a pilot-site study's pilot.json (study pilot-site): its rows too"
     )
     rp.set_defaults(func=_report)
     return p

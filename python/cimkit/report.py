@@ -362,9 +362,20 @@ def _side_by_side(rows: list[dict[str, Any]], sumo_rows: list[dict[str, Any]], d
     return parts
 
 
-def report(results: str | Path, out: str | Path | None = None, sumo: str | Path | None = None) -> Path:
-    """Writes report.md and its figures next to the results (or into `out`); with `sumo`, the
-    results of the same grid in SUMO (`cimkit evaluate --simulator sumo`) side by side."""
+def report(
+    results: str | Path,
+    out: str | Path | None = None,
+    sumo: str | Path | None = None,
+    pilot: str | Path | None = None,
+) -> Path:
+    """Writes report.md and its figures next to the results (or into `out`): the fidelity table
+    (the paper's claims against ours; with `pilot`, a pilot-site study's `pilot.json`, its
+    section VI rows too), then the panels and tables; with `sumo`, the results of the same grid
+    in SUMO (`cimkit evaluate --simulator sumo`) side by side."""
+    import json
+
+    from cimkit.fidelity import fidelity_table
+
     src = Path(results)
     rows = load_rows(src)
     folder = src if src.is_dir() else src.parent
@@ -379,6 +390,13 @@ def report(results: str | Path, out: str | Path | None = None, sumo: str | Path 
         "```json",
         config.strip(),
         "```",
+        "",
+        "## Fidelity to the paper",
+        "",
+        "Every claim of the paper's sections V and VI that these results can test: the paper's words and"
+        " number, ours, and whether it holds (docs/evaluation.md says why where it does not).",
+        "",
+        fidelity_table(rows, json.loads(Path(pilot).read_text()) if pilot else None),
         "",
     ]
     for mode in ("full", "mixed"):

@@ -121,3 +121,148 @@ def margin_sweep(
     md = d / "margin.md"
     md.write_text("\n".join(lines))
     return md
+
+
+PILOT_DRIVES = {"baseline": 5, "opt": 12, "rl": 20}
+"""The paper's drives of the pilot-site maneuver: 5 by priority rules, 12 with opt, 20 with rl."""
+EM_NOISE = (0.3, 0.02, 0.2)
+"""Environment-model noise of the study (sd of position [m], heading [rad], speed [m/s]): our
+assumption for an infrastructure track; the paper gives none."""
+PAPER_PILOT = {"gain": 7.0, "nu_3_loss": 2.0, "speed_coop": 7.5, "speed_baseline": 5.0}
+"""Section VI-B: nu_1 and nu_2 gain roughly 7 s, nu_3 rarely loses more than 2 s; mean speed
+about 7.5 m/s cooperative, below 5 m/s by priority rules."""
+NU = ("nu_1", "nu_2", "nu_3")
+ENGAGE = 75.0
+"""[m] before the entry where the study's drives start (the nominal pilot site's 65 m plus the
++-5 m of variation plus room for a car length: every start lies before the 60 m segment)."""
+
+
+class NoisyEnvironment:
+    """A planner that sees the environment model with Gaussian noise, as from real tracking."""
+
+    def __init__(self, planner: Any, noise: tuple[float, float, float], seed: int) -> None:
+        self.planner, self.noise = planner, noise
+        self.name, self.period, self.latency = planner.name, planner.period, planner.latency
+        self._rng = np.random.default_rng(seed)
+
+    def plan(self, em: Any) -> Any:
+        import dataclasses
+
+        pos, heading, speed = self.noise
+        n = len(em.id)
+        noisy = dataclasses.replace(
+            em,
+            x=em.x + self._rng.normal(0.0, pos, n),
+            y=em.y + self._rng.normal(0.0, pos, n),
+            heading=em.heading + self._rng.normal(0.0, heading, n),
+            speed=np.maximum(em.speed + self._rng.normal(0.0, speed, n), 0.0),
+        )
+        return self.planner.plan(noisy)
+
+
+def pilot_site_study(
+    out: str | Path, drives: dict[str, int] | None = None, noise: tuple[float, float, float] = EM_NOISE
+) -> Path:
+    """The pilot-site maneuver driven as often as the paper's real drives, each with its own
+    start (`scenarios.pilot_site(k)`: timing +-5 m, speed +-1 m/s, engaged `ENGAGE` m before the
+    entry so that every start lies before the evaluation segment), the site's 15 ms link and a
+    noisy environment model; a run that does not complete is counted and left out. Writes figure
+    8 (duration per vehicle relative to the median baseline) and figure 9 (average speed over all
+    CAVs) with the paper's values beside, `pilot.md` and the summary `pilot.json` (what the
+    report's fidelity table reads). Returns `pilot.json`."""
+    import json
+
+    from cimkit.map import Map
+    from cimkit.metrics import efficiency
+    from cimkit.planners import make_planner
+    from cimkit.scenarios import SlotLayout, pilot_site
+    from cimkit.simulation import SimConfig, simulate
+
+    d = Path(out)
+    d.mkdir(parents=True, exist_ok=True)
+    m = Map.builtin()
+    drives = drives or PILOT_DRIVES
+    durations: dict[str, dict[str, list[float]]] = {c: {nu: [] for nu in NU} for c in drives}
+    speeds: dict[str, list[float]] = {c: [] for c in drives}
+    failed = {c: 0 for c in drives}
+    layout = SlotLayout(first_slot=ENGAGE)
+    for config, n in drives.items():
+        for k in range(1, n + 1):
+            sc = pilot_site(k, layout)
+            planner = (
+                None if config == "baseline" else NoisyEnvironment(make_planner(config, m), noise, seed=k)
+            )
+            r = simulate(sc, "full", m, planner, SimConfig(comm_latency=0.015))
+            if r.outcome != "completed":
+                failed[config] += 1
+                continue
+            names = {v: nu for nu, v in sc.meta["nu"].items()}
+            for e in efficiency(r, m):
+                durations[config][names[e.vehicle]].append(e.duration)
+                speeds[config].append(e.avg_speed)
+
+    def median(values: list[float]) -> float:  # a start inside the segment leaves a vehicle out
+        return float(np.median(values)) if values else float("nan")
+
+    base = {nu: median(durations["baseline"][nu]) for nu in NU}
+    fig, (a, b) = plt.subplots(1, 2, figsize=(14, 4.8), gridspec_kw={"width_ratios": [2, 1]})
+    configs = list(drives)
+    width = 0.8 / len(configs)
+    for i, config in enumerate(configs):
+        data = [np.array(durations[config][nu]) - base[nu] for nu in NU]
+        pos = np.arange(len(NU)) + (i - (len(configs) - 1) / 2) * width
+        box = a.boxplot(data, positions=pos, widths=0.8 * width, patch_artist=True, manage_ticks=False)
+        for patch in box["boxes"]:
+            patch.set_facecolor(f"C{i}")
+        a.plot([], [], "s", color=f"C{i}", label=f"{config} ({drives[config]} runs)")
+    a.axhline(0.0, color="k", lw=0.8)
+    a.plot([-0.4, 1.4], [-PAPER_PILOT["gain"]] * 2, "k--", lw=1, label="paper: nu_1, nu_2 about -7 s")
+    a.plot([1.6, 2.4], [PAPER_PILOT["nu_3_loss"]] * 2, "k:", lw=1, label="paper: nu_3 rarely above +2 s")
+    a.set_xticks(range(len(NU)), list(NU))
+    a.set_ylabel("duration - median baseline duration [s]")
+    a.set_title("(fig. 8) maneuver duration per CAV relative to the median baseline")
+    a.legend(fontsize=8)
+    b.boxplot([speeds[c] for c in configs], tick_labels=configs)
+    b.axhline(PAPER_PILOT["speed_coop"], color="k", ls="--", lw=1, label="paper: cooperative about 7.5 m/s")
+    b.axhline(PAPER_PILOT["speed_baseline"], color="k", ls=":", lw=1, label="paper: baseline below 5 m/s")
+    b.set_ylabel("average speed over the segment [m/s]")
+    b.set_title("(fig. 9) average speed over all CAVs")
+    b.legend(fontsize=8)
+    fig.suptitle(
+        f"pilot-site maneuver in simulation: varied starts, 15 ms link, environment-model noise "
+        f"(sd {noise[0]:g} m, {noise[1]:g} rad, {noise[2]:g} m/s)"
+    )
+    png = save_figure(fig, d / "pilot-site.png", dpi=110)
+    summary: dict[str, Any] = {
+        "drives": drives,
+        "failed": failed,
+        "noise": list(noise),
+        "baseline_median": base,
+        "median_gain": {
+            c: {nu: base[nu] - float(np.median(durations[c][nu])) for nu in NU}
+            for c in configs
+            if c != "baseline"
+        },
+        "mean_speed": {c: float(np.mean(speeds[c])) if speeds[c] else float("nan") for c in configs},
+    }
+    (d / "pilot.json").write_text(json.dumps(summary, indent=2))
+    lines = [
+        "# The pilot-site maneuver, as the paper drove it (section VI-B)",
+        "",
+        f"![figures 8 and 9]({png.name})",
+        "",
+        "| | nu_1 gain [s] | nu_2 gain [s] | nu_3 gain [s] | mean speed [m/s] |",
+        "| --- | --- | --- | --- | --- |",
+        *(
+            f"| {c} | {g['nu_1']:.1f} | {g['nu_2']:.1f} | {g['nu_3']:.1f} | {summary['mean_speed'][c]:.1f} |"
+            for c, g in summary["median_gain"].items()
+        ),
+        f"| baseline | 0 | 0 | 0 | {summary['mean_speed']['baseline']:.1f} |",
+        "| paper | about 7 | about 7 | rarely below -2 | about 7.5 (baseline below 5) |",
+        "",
+        "Gain: median baseline duration minus the configuration's median duration (positive: faster)."
+        f" Runs that did not complete, left out: {', '.join(f'{c} {n}' for c, n in failed.items())}.",
+        "",
+    ]
+    (d / "pilot.md").write_text("\n".join(lines))
+    return d / "pilot.json"

@@ -73,23 +73,12 @@ def margin_sweep(
         ax.set_ylabel("delay [s]", color="tab:blue")
         ax.axhline(0.0, color="k", lw=0.6)
         right = ax.twinx()
-        right.plot(
-            margins, [x["p_pet"] for x in t], "s-", color="tab:red", label=f"p_PET (PET < {PET_CRITICAL:g} s)"
-        )
-        right.plot(
-            margins,
-            [x["p_drac"] for x in t],
-            "^-",
-            color="tab:orange",
-            label=f"p_DRAC (> {DRAC_CRITICAL:g} m/s²)",
-        )
-        right.plot(
-            margins,
-            [x["deviating"] for x in t],
-            "d--",
-            color="tab:green",
-            label="scenarios deviating from NC",
-        )
+        for key, style, color, label in (
+            ("p_pet", "s-", "tab:red", f"p_PET (PET < {PET_CRITICAL:g} s)"),
+            ("p_drac", "^-", "tab:orange", f"p_DRAC (> {DRAC_CRITICAL:g} m/s²)"),
+            ("deviating", "d--", "tab:green", "scenarios deviating from NC"),
+        ):
+            right.plot(margins, [x[key] for x in t], style, color=color, label=label)
         right.axhline(t[0]["nc_p_pet"], color="tab:red", ls=":", lw=1, label="NC p_PET")
         right.set_ylabel("share [%]")
         ax.set_title("fully automated" if mode == "full" else "mixed (50 % CAVs)")

@@ -35,6 +35,7 @@ from cimkit import _core
 from cimkit.edge import EnvironmentModel
 from cimkit.errors import CimkitError
 from cimkit.map import Map
+from cimkit.metrics import criticality
 from cimkit.scenarios import Scenario, Traffic, VehicleKind
 from cimkit.simulation import DT, PacedCycles, SimResult, check_clock, spawn_arrays
 from cimkit.sumo.install import libsumo, sumo_binary
@@ -91,8 +92,6 @@ class SumoRun:
     def crossing_pets(self, m: Map) -> list[tuple[int, int, float, float]]:
         """(vehicle, vehicle, cimkit's PET, SSM's PET) for every pair that crossed paths and
         both measured: the one measure the two define alike, pair by pair."""
-        from cimkit.metrics import criticality
-
         kind = {frozenset(c.routes): c.kind for c in m.conflicts}
         r, out = self.result, []
         for a, b, pet in criticality(r, m)["pets"]:

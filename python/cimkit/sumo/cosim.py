@@ -239,6 +239,10 @@ class Cosimulation:
             self._ls.close()  # writes the SSM output
         ssm, pets = (parse_ssm(ssm_file), ssm_pets(ssm_file)) if config.ssm else ({}, {})
         files = {"routes": str(routes), "net": str(self.network.net), "ssm": str(ssm_file)}
+        if self._tmp is not None:  # a scratch folder: an evaluation's thousands of runs leave nothing
+            routes.unlink()
+            ssm_file.unlink(missing_ok=True)
+            files = {"net": str(self.network.net)}
         return SumoRun(result, ssm, teleports, time.perf_counter() - started, files, pets)
 
     def _start(self, routes: Path, ssm_file: Path, config: SumoConfig, seed: int) -> None:

@@ -281,3 +281,12 @@ def test_a_real_time_run_is_paced_to_the_wall_clock_with_the_planner_beside_it(u
     for bad in (0.0, -1.0, float("nan")):
         with pytest.raises(cimkit.CimkitError, match="realtime pace must be a finite factor > 0"):
             sim.SimConfig(realtime=bad)
+
+
+@pytest.mark.parametrize("variation", [1, 2])
+def test_a_left_turner_standing_short_of_the_zone_does_not_block_the_oncoming_car(ulm_lehr, variation):
+    """pilot_site(1) and (2) with NC CAVs: nu_1, turning left, brakes late and stands in the
+    zone's padding, short of the geometric zone; the oncoming nu_3 with the right of way goes
+    (it used to wait for nu_1 while nu_1 waited for it, until the timeout)."""
+    r = sim.simulate(S.pilot_site(variation), "full", ulm_lehr)
+    assert r.outcome == "completed" and r.collisions == [], (r.outcome, r.collisions)

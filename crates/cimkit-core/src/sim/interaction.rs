@@ -19,11 +19,13 @@ use super::params::VehicleKind;
 use super::state::Vehicles;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
-use crate::rules::{can_stop, travel_time, turning_off_ahead, wait_point, ZONE_MARGIN};
+use crate::rules::{can_stop, travel_time, turning_off_ahead, wait_point, ZONE_MARGIN, ZONE_PAD};
 
 /// Vehicles further apart than this do not interact [m]: at urban speeds the IDM term of a
 /// leader this far ahead is about 1 % of the acceleration, and no conflict is that close in time.
 pub const INTERACTION_RANGE: f64 = 250.0;
+/// Below this speed a vehicle counts as standing where it is, for the right of way [m/s].
+pub const HOLDING_SPEED: f64 = 0.1;
 /// Humans on the minor road see the junction only from this far before the entry [m].
 pub const VIEW_DISTANCE: f64 = 2.0;
 
@@ -178,13 +180,19 @@ pub fn perceive(
             if si > zi[1] || sj > zj[1] {
                 continue; // one of us is through
             }
-            let j_inside = sj >= zj[0];
+            let id_j = ids[j];
+            // A vehicle standing in the padding, short of the geometric zone, that must let us go
+            // first does not occupy the zone: waiting for it would wait for ever (it waits for us).
+            let holds_short = vs[j] < HOLDING_SPEED
+                && sj < zj[0] + ZONE_PAD
+                && !pz.we_yield
+                && !judge.must_follow.contains(&Some(id_j));
+            let j_inside = sj >= zj[0] && !holds_short;
             if pz.merging && j_inside && zj[1] - sj < zi[1] - si {
                 // j joins first: follow it by distance to the join.
                 out.push(Obstacle::vehicle((zi[1] - si) - (zj[1] - sj) - half, vs[j]));
                 continue;
             }
-            let id_j = ids[j];
             let static_yield = pz.we_yield;
             let i_yields = if judge.must_follow.contains(&Some(id_j)) {
                 true

@@ -15,7 +15,14 @@ from typing import Any
 
 import numpy as np
 
-from cimkit.report import PAPER_CRITICALITY, Efficiency, _mode_rows, criticality_figures, efficiency_figures
+from cimkit.report import (
+    PAPER_CRITICALITY,
+    Efficiency,
+    _median,
+    _mode_rows,
+    criticality_figures,
+    efficiency_figures,
+)
 
 # Indices into criticality_figures(...): m_TTC, p_TTC, m_DRAC, p_DRAC, m_PET, p_PET.
 P_TTC, P_DRAC, P_PET = 1, 3, 5
@@ -34,10 +41,6 @@ class Claim:
 
 def _pct(x: float) -> str:
     return f"{x:.0f} %"
-
-
-def _median(values: list[float]) -> float:
-    return float(np.median(values)) if values else float("nan")
 
 
 def _mode_claims(rows: list[dict[str, Any]], mode: str) -> list[Claim]:

@@ -17,7 +17,7 @@ import numpy as np
 from cimkit.evaluation import EvalConfig, evaluate
 from cimkit.metrics import DRAC_CRITICAL, PET_CRITICAL
 from cimkit.plotting import save_figure
-from cimkit.report import _mode_rows, criticality_figures, efficiency_figures, load_rows
+from cimkit.report import _median, _mode_rows, criticality_figures, efficiency_figures, load_rows
 
 MARGINS = (0.0, 0.5, 1.0, 1.5, 2.0)
 """[s] the sweep's margins (the issue's)."""
@@ -190,10 +190,7 @@ def pilot_site_study(
                 durations[config][names[e.vehicle]].append(e.duration)
                 speeds[config].append(e.avg_speed)
 
-    def median(values: list[float]) -> float:  # a start inside the segment leaves a vehicle out
-        return float(np.median(values)) if values else float("nan")
-
-    base = {nu: median(durations["baseline"][nu]) for nu in NU}
+    base = {nu: _median(durations["baseline"][nu]) for nu in NU}
     fig, (a, b) = plt.subplots(1, 2, figsize=(14, 4.8), gridspec_kw={"width_ratios": [2, 1]})
     configs = list(drives)
     width = 0.8 / len(configs)
@@ -228,9 +225,7 @@ def pilot_site_study(
         "noise": list(noise),
         "baseline_median": base,
         "median_gain": {
-            c: {nu: base[nu] - float(np.median(durations[c][nu])) for nu in NU}
-            for c in configs
-            if c != "baseline"
+            c: {nu: base[nu] - _median(durations[c][nu]) for nu in NU} for c in configs if c != "baseline"
         },
         "mean_speed": {c: float(np.mean(speeds[c])) if speeds[c] else float("nan") for c in configs},
     }

@@ -16,10 +16,18 @@ import time
 from typing import Any
 
 from cimkit import _core
-from cimkit.edge.client import Client, ReceivedManeuver
-from cimkit.edge.maneuver import Maneuver, Waypoint
+from cimkit.edge.client import Client
+from cimkit.edge.maneuver import Maneuver
 from cimkit.edge.model import EnvironmentModel
-from cimkit.edge.transport import PERCEPTION_SENDER, Tls, key, route_ahead, session
+from cimkit.edge.transport import (
+    PERCEPTION_SENDER,
+    Tls,
+    key,
+    road_user,
+    route_ahead,
+    session,
+    waypoints_on_route,
+)
 from cimkit.map import Map
 
 STATUS_PERIOD = 0.1
@@ -48,22 +56,12 @@ class ClientFleet:
     def _site_ms(self, t: float) -> int:
         return self.epoch_ms + round(t * 1000)
 
-    def _to_world(self, vehicle: int, route: str, m: ReceivedManeuver) -> Maneuver:
-        wps = []
-        for x, y, t_min, t_max, preceding, following in m.waypoints:
-            s = float(self.map.project_on_route(route, [x], [y])["s"][0])
-            t0, t1 = (t_min - self.epoch_ms) / 1000.0, (t_max - self.epoch_ms) / 1000.0
-            wps.append(Waypoint(s, t0, t1, preceding, following))
-        return Maneuver(vehicle, m.maneuver_id, m.update_id, tuple(wps))
-
     def plan(self, em: EnvironmentModel) -> list[Maneuver]:
         now = self._site_ms(em.t)
         out, hdvs, present = [], [], set()
         for k in range(len(em.id)):
-            vid = int(em.id[k])
-            pose = (float(em.x[k]), float(em.y[k]), float(em.heading[k]))
-            size = (float(em.length[k]), float(em.width[k]))
-            user = (vid, *pose, float(em.speed[k]), *size)
+            user = road_user(em, k)
+            vid = user[0]
             if not (em.is_cav[k] and em.route[k] >= 0):
                 hdvs.append(user)
                 continue
@@ -73,14 +71,13 @@ class ClientFleet:
             if client is None:
                 client = self.clients[vid] = Client(self.endpoint, self.site, vid, tls=self.tls)
                 self.opened += 1
-            client.publish(
-                now, *pose, float(em.speed[k]), *size, route=route_ahead(self.map, route, float(em.s[k]))
-            )
+            client.publish(now, *user[1:], route=route_ahead(self.map, route, float(em.s[k])))
             m = client.maneuver(now)
             held = self._held.get(vid)
             if m is not None and (m.maneuver_id, m.update_id) != held:
                 client.answer(m, "accept")
-                out.append(self._to_world(vid, route, m))
+                wps = waypoints_on_route(self.map, route, m.waypoints, self.epoch_ms)
+                out.append(Maneuver(vid, m.maneuver_id, m.update_id, wps))
                 self._held[vid] = (m.maneuver_id, m.update_id)
             elif m is None and held is not None:  # ended, or the service fell silent: priority rules
                 out.append(Maneuver(vid, held[0], held[1], ()))

@@ -328,6 +328,26 @@ class EdgeService:
         self._session.close()
 
 
+def road_user(em: EnvironmentModel, k: int) -> tuple[int, float, float, float, float, float, float]:
+    """Road user k of an environment model as the messages carry it: (id, x, y, heading, speed,
+    length, width)."""
+    fields = (em.x, em.y, em.heading, em.speed, em.length, em.width)
+    x, y, heading, speed, length, width = (float(a[k]) for a in fields)
+    return int(em.id[k]), x, y, heading, speed, length, width
+
+
+def waypoints_on_route(m: Map, route: str, waypoints: Any, epoch_ms: int) -> tuple[Waypoint, ...]:
+    """A received maneuver's waypoints (positions, arrival windows on the site clock) as the
+    simulator's: arc lengths on the CAV's route, seconds since `epoch_ms`."""
+    out = []
+    for x, y, t_min, t_max, preceding, following in waypoints:
+        s = float(m.project_on_route(route, [x], [y])["s"][0])
+        out.append(
+            Waypoint(s, (t_min - epoch_ms) / 1000.0, (t_max - epoch_ms) / 1000.0, preceding, following)
+        )
+    return tuple(out)
+
+
 def route_ahead(m: Map, route: str, s: float) -> list[tuple[float, float]]:
     """A CAV's desired route as its status carries it: 12 points every 10 m ahead of arc length s."""
     ahead = m.route_points(route, s + 10.0 * np.arange(1, 13))
@@ -389,15 +409,7 @@ class RemotePlanner:
         t_ms = self.site_ms(em.t)
         out, hdvs = [], []
         for k in range(len(em.id)):
-            user = (
-                int(em.id[k]),
-                float(em.x[k]),
-                float(em.y[k]),
-                float(em.heading[k]),
-                float(em.speed[k]),
-                float(em.length[k]),
-                float(em.width[k]),
-            )
+            user = road_user(em, k)
             if em.is_cav[k] and em.route[k] >= 0:
                 route = self.map.route_ids[int(em.route[k])]
                 out.append(
@@ -428,12 +440,8 @@ class RemotePlanner:
             route = routes.get(target)
             if route is None:
                 continue
-            wps = []
-            for x, y, t_min, t_max, preceding, following in waypoints:
-                s = float(self.map.project_on_route(route, [x], [y])["s"][0])
-                t0, t1 = (t_min - self.epoch_ms) / 1000.0, (t_max - self.epoch_ms) / 1000.0
-                wps.append(Waypoint(s, t0, t1, preceding, following))
-            out.append(Maneuver(target, maneuver_id, update_id, tuple(wps)))
+            wps = waypoints_on_route(self.map, route, waypoints, self.epoch_ms)
+            out.append(Maneuver(target, maneuver_id, update_id, wps))
         return out
 
     def stats(self) -> dict[str, Any]:

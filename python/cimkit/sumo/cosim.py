@@ -170,25 +170,13 @@ def _value(el: ET.Element | None) -> float | None:
     return None if value in (None, "NA", "") else float(value)
 
 
-def ssm_pets(path: Path) -> dict[tuple[int, int], float]:
-    """SSM's lowest PET per pair of vehicles (lower id first) in an SSM output file."""
-    out: dict[tuple[int, int], float] = {}
+def read_ssm(path: Path) -> tuple[dict[str, float], dict[tuple[int, int], float]]:
+    """An SSM output file, read once: the most critical TTC, DRAC and PET, and the lowest PET per
+    pair of vehicles (lower id first)."""
+    extremes = {"ttc_min": math.inf, "drac_max": 0.0, "pet_min": math.inf}
+    pets: dict[tuple[int, int], float] = {}
     if not path.exists():
-        return out
-    for conflict in ET.parse(path).getroot().iter("conflict"):
-        pet = _value(conflict.find("PET"))
-        if pet is not None:
-            a, b = int(conflict.get("ego", -1)), int(conflict.get("foe", -1))
-            pair = (min(a, b), max(a, b))
-            out[pair] = min(pet, out.get(pair, math.inf))
-    return out
-
-
-def parse_ssm(path: Path) -> dict[str, float]:
-    """The most critical TTC, DRAC and PET in an SSM output file."""
-    out = {"ttc_min": math.inf, "drac_max": 0.0, "pet_min": math.inf}
-    if not path.exists():
-        return out
+        return extremes, pets
     for conflict in ET.parse(path).getroot().iter("conflict"):
         for tag, key, better in (
             ("minTTC", "ttc_min", min),
@@ -197,8 +185,18 @@ def parse_ssm(path: Path) -> dict[str, float]:
         ):
             value = _value(conflict.find(tag))
             if value is not None:
-                out[key] = better(out[key], value)
-    return out
+                extremes[key] = better(extremes[key], value)
+        pet = _value(conflict.find("PET"))
+        if pet is not None:
+            a, b = int(conflict.get("ego", -1)), int(conflict.get("foe", -1))
+            pair = (min(a, b), max(a, b))
+            pets[pair] = min(pet, pets.get(pair, math.inf))
+    return extremes, pets
+
+
+def parse_ssm(path: Path) -> dict[str, float]:
+    """The most critical TTC, DRAC and PET in an SSM output file."""
+    return read_ssm(path)[0]
 
 
 class Cosimulation:
@@ -237,7 +235,7 @@ class Cosimulation:
             result, teleports = self._loop(sc, mode, planner, config)
         finally:
             self._ls.close()  # writes the SSM output
-        ssm, pets = (parse_ssm(ssm_file), ssm_pets(ssm_file)) if config.ssm else ({}, {})
+        ssm, pets = read_ssm(ssm_file) if config.ssm else ({}, {})
         files = {"routes": str(routes), "net": str(self.network.net), "ssm": str(ssm_file)}
         if self._tmp is not None:  # a scratch folder: an evaluation's thousands of runs leave nothing
             routes.unlink()

@@ -16,7 +16,7 @@ use cimkit_core::map::MapTables;
 use cimkit_core::opt::search::{candidates, conflicting_cav_pairs, judge_all, MAX_CANDIDATES};
 use cimkit_core::opt::{OptConfig, OptPlanner};
 use cimkit_core::predict::Predictor;
-use cimkit_core::scene::{Scene, SceneVehicle};
+use cimkit_core::scene::{Scene, SceneIndex, SceneVehicle};
 
 /// Eight CAVs on all six routes, 50 to 100 m before the junction.
 fn scene(map: &MapTables) -> Scene {
@@ -80,11 +80,18 @@ fn bench(c: &mut Criterion) {
     let cands = hundred(&pairs);
     assert_eq!(cands.len(), MAX_CANDIDATES, "{} conflicting pairs", pairs.len());
     let steps = predictor.steps() * scene.vehicles.len();
+    let index = SceneIndex::new(&map, &scene);
+    let mut rollouts: Vec<Vec<(usize, usize)>> = cands.iter().map(|p| predictor.acting(&scene, &index, p)).collect();
+    rollouts.iter_mut().for_each(|p| p.sort_unstable());
+    rollouts.sort();
+    rollouts.dedup();
     println!(
-        "{} vehicles, {} conflicting pairs, {} candidates, {steps} vehicle-steps each",
+        "{} vehicles, {} conflicting pairs, {} candidates ({} rollouts: the rest only confirm the static order), \
+         {steps} vehicle-steps each",
         scene.vehicles.len(),
         pairs.len(),
-        cands.len()
+        cands.len(),
+        rollouts.len()
     );
     percentiles(c, "predict one candidate (8 vehicles, 15 s)", || {
         black_box(predictor.predict(&scene, &cands[1], false));

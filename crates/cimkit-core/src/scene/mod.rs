@@ -225,6 +225,36 @@ pub struct PairConflict {
     pub i_yields: bool,
 }
 
+impl PairConflict {
+    /// Whether i at si and j at sj occupy the zone at once (at a merge: side by side in it).
+    #[inline]
+    pub fn clash(&self, si: f64, sj: f64, half: f64) -> bool {
+        let (zi, zj) = (self.zi, self.zj);
+        let inside = si >= zi[0] && si <= zi[1] && sj >= zj[0] && sj <= zj[1];
+        match self.kind {
+            ConflictKind::Crossing => inside,
+            ConflictKind::Merging => inside && ((zi[1] - si) - (zj[1] - sj)).abs() < half,
+        }
+    }
+}
+
+/// Whether j, ahead of i on i's path at `sj_on_i`, overlaps it (`half`: half their lengths).
+#[inline]
+fn overlaps(si: f64, sj_on_i: f64, half: f64) -> bool {
+    sj_on_i >= si && sj_on_i - si < half - 0.05
+}
+
+/// The first of a step's `clashes` (see `interact_noting_clashes`: pairs of active vehicles
+/// that occupy one conflict zone at once, collision-free being defined on zones, or overlap on a
+/// shared lane) that a maneuver answers for: two CAVs, or a CAV of `involved` (a bit set of
+/// vehicles with assignments) and anyone. What humans do among themselves, or with a CAV that
+/// keeps to the rules, no maneuver changes.
+pub fn first_answered(scene: &Scene, clashes: &[(usize, usize)], involved: u64) -> Option<(usize, usize)> {
+    let vs = &scene.vehicles;
+    let answers = |k: usize| vs[k].cav && involved & (1u64 << k) != 0;
+    clashes.iter().copied().find(|&(i, j)| (vs[i].cav && vs[j].cav) || answers(i) || answers(j))
+}
+
 /// What does not change while a scene is rolled out: which pairs of vehicles can meet where.
 /// Built once per scene and shared by every candidate's prediction.
 #[derive(Debug, Clone, Default)]
@@ -237,6 +267,10 @@ pub struct SceneIndex {
     /// neighbours[i]: the vehicles that share a lane or a conflict with i; no one else can
     /// affect it.
     neighbours: Vec<Vec<usize>>,
+    /// path_offset[i * n + j][slot]: where the lane in that slot of j's route starts on i's
+    /// route (NaN: not one of i's lanes); empty unless they share a lane. Placing j on i's path
+    /// is then one lookup a step, not a search of i's lanes.
+    path_offset: Vec<Box<[f64]>>,
     wait: Vec<f64>,
 }
 
@@ -249,6 +283,7 @@ impl SceneIndex {
             pairs: vec![Vec::new(); n * n],
             shares: vec![false; n * n],
             neighbours: vec![Vec::new(); n],
+            path_offset: vec![Box::default(); n * n],
             wait: Vec::new(),
         };
         out.wait = vs.iter().map(|v| wait_point(map, v.route, v.length)).collect();
@@ -260,6 +295,16 @@ impl SceneIndex {
                 let lanes_i = &map.map.route(vs[i].route).lanes;
                 out.shares[i * n + j] =
                     routes_of(vs[j].routes).any(|r| map.map.route(r).lanes.iter().any(|l| lanes_i.contains(l)));
+                if out.shares[i * n + j] {
+                    let route_i = map.map.route(vs[i].route);
+                    out.path_offset[i * n + j] = map
+                        .map
+                        .route(vs[j].route)
+                        .lanes
+                        .iter()
+                        .map(|&l| route_i.arc_length_of(l, 0.0).unwrap_or(f64::NAN))
+                        .collect();
+                }
                 for ri in routes_of(vs[i].routes) {
                     for rj in routes_of(vs[j].routes) {
                         if let Some(ci) = map.conflict[ri][rj] {
@@ -297,29 +342,33 @@ impl SceneIndex {
         self.wait[i]
     }
 
+    /// The vehicles that share a lane or a conflict with i.
+    pub fn neighbours(&self, i: usize) -> &[usize] {
+        &self.neighbours[i]
+    }
+
     pub fn conflicts(&self, i: usize, j: usize) -> &[PairConflict] {
         &self.pairs[i * self.n + j]
     }
 }
 
 /// The nearest vehicle ahead of i on its path, and the bumper gap to it [m].
-pub fn leader(map: &MapTables, scene: &Scene, index: &SceneIndex, st: &SceneState, i: usize) -> Option<(usize, f64)> {
+pub fn leader(scene: &Scene, index: &SceneIndex, st: &SceneState, i: usize) -> Option<(usize, f64)> {
     let (vs, si) = (&scene.vehicles, st.s[i]);
     index.neighbours[i]
         .iter()
         .filter(|&&j| st.active[j] && index.shares(i, j))
         .filter_map(|&j| {
-            on_path(map, scene, st, i, j)
-                .filter(|&sj| sj > si)
-                .map(|sj| (j, sj - si - 0.5 * (vs[i].length + vs[j].length)))
+            on_path(index, st, i, j).filter(|&sj| sj > si).map(|sj| (j, sj - si - 0.5 * (vs[i].length + vs[j].length)))
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
-/// Where j is on i's path, if it is on one of i's lanes now.
+/// Where j is on i's path, if it is on one of i's lanes now (they share a lane).
 #[inline]
-fn on_path(map: &MapTables, scene: &Scene, st: &SceneState, i: usize, j: usize) -> Option<f64> {
-    map.map.route(scene.vehicles[i].route).arc_length_of(st.at[j].lane, st.at[j].lane_s)
+fn on_path(index: &SceneIndex, st: &SceneState, i: usize, j: usize) -> Option<f64> {
+    let start = index.path_offset[i * index.n + j][st.at[j].slot];
+    (!start.is_nan()).then(|| start + st.at[j].lane_s)
 }
 
 /// Computes every vehicle's view for this step (into `out`), updating gap commitments.
@@ -331,6 +380,24 @@ pub fn interact(
     rules: Rules<'_>,
     out: &mut Vec<View>,
 ) {
+    interact_noting_clashes(map, scene, index, st, rules, out, None);
+}
+
+/// `interact`, and with `clashes`, every pair of active vehicles that occupy one conflict zone
+/// at once or overlap on a shared lane, in `first_violation`'s order (it visits the same pairs:
+/// the prediction checks the state it computes the views of in one pass).
+pub fn interact_noting_clashes(
+    map: &MapTables,
+    scene: &Scene,
+    index: &SceneIndex,
+    st: &mut SceneState,
+    rules: Rules<'_>,
+    out: &mut Vec<View>,
+    mut clashes: Option<&mut Vec<(usize, usize)>>,
+) {
+    if let Some(c) = clashes.as_deref_mut() {
+        c.clear();
+    }
     let Rules { assignments, gap, cav_order, pet_margin } = rules;
     out.clear();
     out.resize(scene.vehicles.len(), View::default());
@@ -356,15 +423,21 @@ pub fn interact(
             let half = 0.5 * (vi_.length + vj_.length);
             let sj = st.s[j];
             if index.shares(i, j) {
-                if let Some(sj_on_i) = on_path(map, scene, st, i, j) {
+                if let Some(sj_on_i) = on_path(index, st, i, j) {
                     if sj_on_i > si {
                         keep(sj_on_i - si - half, st.v[j], None);
+                    }
+                    if let Some(c) = clashes.as_deref_mut().filter(|_| overlaps(si, sj_on_i, half)) {
+                        c.push((i, j));
                     }
                     continue; // on our path: a leader or behind us, never a conflict
                 }
             }
             let held_after = if assignments.contains(&(j, i)) { st.v[j] * pet_margin } else { 0.0 };
             for pc in index.conflicts(i, j) {
+                if let Some(c) = clashes.as_deref_mut().filter(|_| j > i && pc.clash(si, sj, half)) {
+                    c.push((i, j));
+                }
                 let (zi, zj) = (pc.zi_padded, pc.zj_padded);
                 if si > zi[1] || sj > zj[1] + held_after {
                     continue; // one of us is through
@@ -435,56 +508,4 @@ pub fn interact(
         }
         *out_i = view;
     }
-}
-
-/// The first pair of active vehicles that occupy one conflict zone at once (collision-free is
-/// defined on zones) or overlap on a shared lane, among the pairs a maneuver answers for: two
-/// CAVs, or a CAV of `involved` (a bit set of vehicles with assignments) and anyone. What
-/// humans do among themselves, or with a CAV that keeps to the rules, no maneuver changes.
-pub fn first_violation(
-    map: &MapTables,
-    scene: &Scene,
-    index: &SceneIndex,
-    st: &SceneState,
-    involved: u64,
-) -> Option<(usize, usize)> {
-    let answers = |k: usize| scene.vehicles[k].cav && involved & (1u64 << k) != 0;
-    let n = scene.vehicles.len();
-    for i in 0..n {
-        if !st.active[i] {
-            continue;
-        }
-        let vi_ = &scene.vehicles[i];
-        for &j in &index.neighbours[i] {
-            let vj_ = &scene.vehicles[j];
-            if !st.active[j] || !((vi_.cav && vj_.cav) || answers(i) || answers(j)) {
-                continue;
-            }
-            let half = 0.5 * (vi_.length + vj_.length);
-            let (si, sj) = (st.s[i], st.s[j]);
-            if index.shares(i, j) {
-                if let Some(sj_on_i) = on_path(map, scene, st, i, j) {
-                    if sj_on_i >= si && sj_on_i - si < half - 0.05 {
-                        return Some((i, j));
-                    }
-                    continue;
-                }
-            }
-            if j < i {
-                continue;
-            }
-            for pc in index.conflicts(i, j) {
-                let (zi, zj) = (pc.zi, pc.zj);
-                let inside = si >= zi[0] && si <= zi[1] && sj >= zj[0] && sj <= zj[1];
-                let clash = match pc.kind {
-                    ConflictKind::Crossing => inside,
-                    ConflictKind::Merging => inside && ((zi[1] - si) - (zj[1] - sj)).abs() < half,
-                };
-                if clash {
-                    return Some((i, j));
-                }
-            }
-        }
-    }
-    None
 }

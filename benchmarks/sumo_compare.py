@@ -5,7 +5,9 @@ run; prints steps/s, vehicle-steps/s and cimkit's ratio to SUMO.
 Run through benchmarks/sumo_compare.sh, which makes a separate environment with SUMO 1.28.
 The network: one SUMO edge per cimkit approach and exit lane (its centerline as the shape), the
 junction's internal lanes left to netconvert, main road priority 2 and minor road 1. Loads: the
-8-vehicle start of the paper's scenarios, and flows holding about 28 vehicles in the network (REFERENCE.md section 6).
+8-vehicle start of the paper's scenarios; the 28-vehicle start of `cargo bench --bench
+world_step` (the load of REFERENCE.md section 6: ten vehicles on each approach 13 m apart from
+65 m out, 28 of them); and flows entering every route every 16 s.
 """
 
 from __future__ import annotations
@@ -69,12 +71,13 @@ def write_routes(m: Map, d: Path, load: str) -> Path:
     lanes = {r: i["lanes"] for r, i in info.items()}
     routes = [f'<route id="{r}" edges="{ls[0]} {ls[-1]}"/>' for r, ls in lanes.items()]
     vtype = '<vType id="car" length="4.8" width="1.85" accel="1.4" decel="1.8" tau="1.3" minGap="2.0" carFollowModel="IDM"/>'
-    if load == "8":
-        # The paper's start: vehicles 65 m and 80 m before the junction at 8 m/s, on every arm.
+    if load in STARTS:
+        # Everyone at t = 0 where the load puts it, at 8 m/s; SUMO's insertion checks off (its
+        # drivers would not accept the spacing at once, and the load is the same in both).
         body = [
-            f'<vehicle id="v{k}" type="car" route="{r}" depart="0" '
-            f'departPos="{-info[r]["s_min"] - 65 - 15 * slot:.1f}" departSpeed="8"/>'
-            for k, (r, slot) in enumerate(PICKS)
+            f'<vehicle id="v{k}" type="car" route="{r}" depart="0" departPos="{s - info[r]["s_min"]:.1f}" '
+            f'departSpeed="8" insertionChecks="none"/>'
+            for k, (r, s) in enumerate(STARTS[load](m))
         ]
     else:
         body = [
@@ -114,16 +117,35 @@ def run(net: Path, routes: Path, steps: int) -> tuple[float, float, int]:
 
 PICKS = [("N_to_E", 0), ("N_to_W", 1), ("N_to_E", 2), ("E_to_W", 0), ("E_to_N", 1), ("E_to_W", 2), ("W_to_N", 0), ("W_to_E", 1)]
 """The paper's start: (route, slot) of 8 vehicles, slots 65 m and then every 15 m before the entry."""
+
+
+def paper_start(m: Map) -> list[tuple[str, float]]:
+    return [(r, -65.0 - 15.0 * slot) for r, slot in PICKS]
+
+
+def bench_start(m: Map) -> list[tuple[str, float]]:
+    """The world_step bench's 28 vehicles: per arm in map order, its routes taken in turn, 65 m
+    out and then every 13 m, ten per arm, the first 28."""
+    routes = m.info()["routes"]
+    out = []
+    for arm in [a["id"] for a in m.info()["arms"]]:
+        own = [r["id"] for r in routes if r["from_arm"] == arm]
+        out += [(own[k % len(own)], -65.0 - 13.0 * k) for k in range(10)]
+    return out[:28]
+
+
+STARTS = {"8": paper_start, "28": bench_start}
+"""Loads that start everyone at t = 0: (route, s) of each vehicle."""
 FLOW_PERIOD = 16.0
 """[s] between vehicles of each route's flow (SUMO's `period`)."""
 
 
 def cimkit_spawns(m: Map, load: str, seconds: float) -> dict[str, np.ndarray]:
-    """The same load for cimkit's world, all HDVs: the 8-vehicle start, or each route's flow
+    """The same load for cimkit's world, all HDVs: a start of `STARTS`, or each route's flow
     entering at its start every FLOW_PERIOD seconds at its first speed limit."""
     index = {r: k for k, r in enumerate(m.route_ids)}
-    if load == "8":
-        rows = [(index[r], -65.0 - 15.0 * slot, 8.0, 0.0) for r, slot in PICKS]
+    if load in STARTS:
+        rows = [(index[r], s, 8.0, 0.0) for r, s in STARTS[load](m)]
     else:
         rows = [
             (index[r.id], r.s_min + 4.0, r.speed_limits[0][2], t)
@@ -167,7 +189,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         net = write_network(m, d)
-        for load, steps in (("8", 200), ("flows", args.steps)):
+        for load, steps in (("8", 200), ("28", 200), ("flows", args.steps)):
             rate, vrate, mean = run(net, write_routes(m, d, load), steps)
             print(
                 f"SUMO {os.environ.get('SUMO_VERSION', '')} libsumo, load {load:>5}: {steps} steps, "

@@ -282,7 +282,7 @@ fn look(map: &MapTables, w: &mut EnvWorld, config: &TrafficConfig, outcome: Opti
             let jerk = (accel[k] - a_before) / dt;
             reward[1][k] = -0.01 * jerk * jerk * dt;
             reward[2][k] = if o.hit.contains(&v.id) { -COLLISION_PENALTY } else { 0.0 };
-            let free = leader(&scene, &index, &st, k).is_none_or(|(_, gap)| gap > STOP_FREE_GAP);
+            let free = leader(map, &scene, &index, &st, k).is_none_or(|(_, gap)| gap > STOP_FREE_GAP);
             reward[3][k] = if st.v[k] < 0.5 && free { -STOP_PENALTY * dt } else { 0.0 };
             let cut = o.cut.iter().find(|(id, _)| *id == v.id).map_or(0.0, |x| x.1);
             reward[4][k] = -SHIELD_PENALTY * cut * cut * dt;

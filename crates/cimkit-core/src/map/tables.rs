@@ -1,6 +1,7 @@
 //! What the simulator precomputes from a map once: route tables, a route-pair conflict matrix,
 //! the routes a vehicle on an approach lane may still take, and where a yielding vehicle waits.
 
+use crate::map::route::LanePosition;
 use crate::map::spec::LaneKind;
 use crate::map::Map;
 
@@ -31,6 +32,10 @@ pub struct MapTables {
     /// pair[a * routes + b]: the conflict of routes a and b as a vehicle on a sees it (the hot
     /// path of every driver's step looks it up for each other vehicle).
     pair: Vec<Option<PairZone>>,
+    /// path_start[a * routes + b][slot]: where the lane in that slot of route b starts on route a
+    /// (NaN: not one of a's lanes). Placing another vehicle on one's path is then one lookup,
+    /// not a search of one's lanes.
+    path_start: Vec<Box<[f64]>>,
 }
 
 /// The conflict of route a (ours) with route b (theirs), zones padded by `rules::ZONE_PAD`.
@@ -109,7 +114,40 @@ impl MapTables {
                 })
             })
             .collect();
-        Self { map, tables, conflict, siblings, diverge_clear, first_zone, major, leave_s, ref_speed, ref_time, pair }
+        let path_start = (0..n * n)
+            .map(|k| {
+                let (a, b) = (&map.routes[k / n], &map.routes[k % n]);
+                b.lanes.iter().map(|&l| a.arc_length_of(l, 0.0).unwrap_or(f64::NAN)).collect()
+            })
+            .collect();
+        Self {
+            map,
+            tables,
+            conflict,
+            siblings,
+            diverge_clear,
+            first_zone,
+            major,
+            leave_s,
+            ref_speed,
+            ref_time,
+            pair,
+            path_start,
+        }
+    }
+
+    /// The routes that conflict with route b, each with the conflict as a vehicle on it sees it.
+    pub fn pair_zones_with(&self, b: usize) -> impl Iterator<Item = (usize, &PairZone)> + '_ {
+        let n = self.tables.len();
+        (0..n).filter_map(move |a| self.pair_zone(a, b).map(|pz| (a, pz)))
+    }
+
+    /// Where a vehicle at `at` on route b is on route a, if it is on one of a's lanes: the same
+    /// as `map.route(a).arc_length_of(at.lane, at.lane_s)`.
+    #[inline]
+    pub fn on_route(&self, a: usize, b: usize, at: LanePosition) -> Option<f64> {
+        let start = self.path_start[a * self.tables.len() + b][at.slot];
+        (!start.is_nan()).then_some(start + at.lane_s)
     }
 
     /// The conflict of route a with route b as a vehicle on a sees it, if they conflict.

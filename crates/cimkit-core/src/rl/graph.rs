@@ -162,7 +162,7 @@ pub fn scene_graph(
         if !st.active[i] {
             continue;
         }
-        if let Some((j, gap)) = leader(scene, index, st, i) {
+        if let Some((j, gap)) = leader(map, scene, index, st, i) {
             let (_, sin, cos) = bearing(i, j);
             push(&mut g, j, i, SAME_LANE, [gap / D, sin, cos, (st.v[j] - st.v[i]) / V, 0.0, 0.0, 1.0, 0.0, 0.0]);
         }

@@ -267,10 +267,6 @@ pub struct SceneIndex {
     /// neighbours[i]: the vehicles that share a lane or a conflict with i; no one else can
     /// affect it.
     neighbours: Vec<Vec<usize>>,
-    /// path_offset[i * n + j][slot]: where the lane in that slot of j's route starts on i's
-    /// route (NaN: not one of i's lanes); empty unless they share a lane. Placing j on i's path
-    /// is then one lookup a step, not a search of i's lanes.
-    path_offset: Vec<Box<[f64]>>,
     wait: Vec<f64>,
 }
 
@@ -283,7 +279,6 @@ impl SceneIndex {
             pairs: vec![Vec::new(); n * n],
             shares: vec![false; n * n],
             neighbours: vec![Vec::new(); n],
-            path_offset: vec![Box::default(); n * n],
             wait: Vec::new(),
         };
         out.wait = vs.iter().map(|v| wait_point(map, v.route, v.length)).collect();
@@ -295,16 +290,6 @@ impl SceneIndex {
                 let lanes_i = &map.map.route(vs[i].route).lanes;
                 out.shares[i * n + j] =
                     routes_of(vs[j].routes).any(|r| map.map.route(r).lanes.iter().any(|l| lanes_i.contains(l)));
-                if out.shares[i * n + j] {
-                    let route_i = map.map.route(vs[i].route);
-                    out.path_offset[i * n + j] = map
-                        .map
-                        .route(vs[j].route)
-                        .lanes
-                        .iter()
-                        .map(|&l| route_i.arc_length_of(l, 0.0).unwrap_or(f64::NAN))
-                        .collect();
-                }
                 for ri in routes_of(vs[i].routes) {
                     for rj in routes_of(vs[j].routes) {
                         if let Some(ci) = map.conflict[ri][rj] {
@@ -353,22 +338,23 @@ impl SceneIndex {
 }
 
 /// The nearest vehicle ahead of i on its path, and the bumper gap to it [m].
-pub fn leader(scene: &Scene, index: &SceneIndex, st: &SceneState, i: usize) -> Option<(usize, f64)> {
+pub fn leader(map: &MapTables, scene: &Scene, index: &SceneIndex, st: &SceneState, i: usize) -> Option<(usize, f64)> {
     let (vs, si) = (&scene.vehicles, st.s[i]);
     index.neighbours[i]
         .iter()
         .filter(|&&j| st.active[j] && index.shares(i, j))
         .filter_map(|&j| {
-            on_path(index, st, i, j).filter(|&sj| sj > si).map(|sj| (j, sj - si - 0.5 * (vs[i].length + vs[j].length)))
+            on_path(map, scene, st, i, j)
+                .filter(|&sj| sj > si)
+                .map(|sj| (j, sj - si - 0.5 * (vs[i].length + vs[j].length)))
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))
 }
 
-/// Where j is on i's path, if it is on one of i's lanes now (they share a lane).
+/// Where j is on i's path, if it is on one of i's lanes now.
 #[inline]
-fn on_path(index: &SceneIndex, st: &SceneState, i: usize, j: usize) -> Option<f64> {
-    let start = index.path_offset[i * index.n + j][st.at[j].slot];
-    (!start.is_nan()).then(|| start + st.at[j].lane_s)
+fn on_path(map: &MapTables, scene: &Scene, st: &SceneState, i: usize, j: usize) -> Option<f64> {
+    map.on_route(scene.vehicles[i].route, scene.vehicles[j].route, st.at[j])
 }
 
 /// Computes every vehicle's view for this step (into `out`), updating gap commitments.
@@ -423,7 +409,7 @@ pub fn interact_noting_clashes(
             let half = 0.5 * (vi_.length + vj_.length);
             let sj = st.s[j];
             if index.shares(i, j) {
-                if let Some(sj_on_i) = on_path(index, st, i, j) {
+                if let Some(sj_on_i) = on_path(map, scene, st, i, j) {
                     if sj_on_i > si {
                         keep(sj_on_i - si - half, st.v[j], None);
                     }

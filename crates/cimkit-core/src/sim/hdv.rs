@@ -26,6 +26,10 @@ pub struct HdvState {
     history_len: usize,
     next: usize,
     error: f64,
+    /// The estimation error's decay per step and the weight of its innovation (constants of the
+    /// Ornstein-Uhlenbeck process, computed once).
+    decay: f64,
+    innovation: f64,
     rng: Rng,
     /// Time spent held at a stop point [s] (impatience).
     pub waited: f64,
@@ -34,7 +38,10 @@ pub struct HdvState {
 impl HdvState {
     pub fn new(params: HdvParams, table: &RouteTable, rng: Rng) -> Self {
         let delay_steps = (params.reaction_time / DT).round().max(0.0) as usize;
+        let decay = (-DT / params.error_correlation).exp();
         Self {
+            decay,
+            innovation: (1.0 - decay * decay).sqrt(),
             profile: table.speed_profile(params.speed_factor, params.lateral_accel, params.decel),
             params,
             history: Vec::with_capacity(delay_steps + 1),
@@ -99,8 +106,7 @@ impl HdvState {
         let oldest = if self.history.len() < len { 0 } else { self.next };
         let (g_old, vl_old, v_old, v0_old) = self.history[oldest];
         // Ornstein-Uhlenbeck estimation error on the gap.
-        let decay = (-DT / p.error_correlation).exp();
-        self.error = self.error * decay + (1.0 - decay * decay).sqrt() * self.rng.normal();
+        self.error = self.error * self.decay + self.innovation * self.rng.normal();
         let delayed = if g_old.is_finite() {
             let g = (g_old + p.reaction_time * (vl_old - v_old)).max(0.1) * (p.gap_error * self.error).exp();
             idm_of(g, vl_old, v_old, v0_old)

@@ -69,6 +69,7 @@ pub struct YieldMemory {
     pub waiting: bool,
     scratch: Vec<u32>,
     holds: Vec<(f64, f64)>,
+    visit: Vec<u64>,
 }
 
 /// Per-step view of where each vehicle is on its route's lanes, and a memo of the times each
@@ -81,6 +82,110 @@ pub struct Placement {
     /// yielding one: clear, arrive), NaN until computed.
     memo: Vec<[f64; 4]>,
     conflicts: usize,
+    relevant: Relevant,
+    /// Look at every vehicle, as before the relevance sets (tests compare the two).
+    #[cfg(test)]
+    pub(crate) everyone: bool,
+}
+
+/// Who can matter to whom this step, as bit sets over vehicle indices (`words` u64 per set): a
+/// superset of the vehicles for which `perceive`'s pair body does anything, so the pair loop
+/// visits only those, still in index order (obstacles come in the same order as over all).
+#[derive(Default)]
+struct Relevant {
+    words: usize,
+    /// [lane]: the vehicles on that lane (followed by whoever drives it).
+    on_lane: Vec<u64>,
+    /// [route]: vehicles on a sibling route that have left the shared approach lane.
+    turned_off: Vec<u64>,
+    /// [route]: vehicles on a route it yields to by the static rule, not through their zone.
+    yielded_to: Vec<u64>,
+    /// [route]: vehicles inside a zone they share with it (everyone waits for those).
+    in_zone: Vec<u64>,
+    /// [route]: vehicles on a conflicting route, not through their zone (a maneuver may make
+    /// a CAV yield to any of them).
+    conflicting: Vec<u64>,
+}
+
+impl Relevant {
+    fn refresh(&mut self, map: &MapTables, veh: &Vehicles, at: &[LanePosition]) {
+        let (n, routes) = (veh.len(), map.tables.len());
+        self.words = n.div_ceil(64);
+        let w = self.words;
+        for set in [&mut self.turned_off, &mut self.yielded_to, &mut self.in_zone, &mut self.conflicting] {
+            set.clear();
+            set.resize(routes * w, 0);
+        }
+        self.on_lane.clear();
+        self.on_lane.resize(map.map.lanes.len() * w, 0);
+        for (j, at_j) in at.iter().enumerate().take(n) {
+            let (bit, word) = (1u64 << (j % 64), j / 64);
+            let (rj, sj) = (veh.route[j], veh.s[j]);
+            self.on_lane[at_j.lane * w + word] |= bit;
+            let candidates: &[usize] = if at_j.slot == 0 { &map.siblings[rj] } else { std::slice::from_ref(&rj) };
+            if at_j.slot > 0 {
+                for &r in map.siblings[rj].iter().filter(|&&r| r != rj) {
+                    self.turned_off[r * w + word] |= bit;
+                }
+            }
+            for &rc in candidates {
+                for (r, pz) in map.pair_zones_with(rc) {
+                    // pz is route r's view: `theirs` is the zone on rc.
+                    if sj > pz.theirs[1] {
+                        continue;
+                    }
+                    self.conflicting[r * w + word] |= bit;
+                    if pz.we_yield {
+                        self.yielded_to[r * w + word] |= bit;
+                    }
+                    if sj >= pz.theirs[0] {
+                        self.in_zone[r * w + word] |= bit;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The vehicles that vehicle i on route `ri` must look at, into `out`: those on its lanes,
+    /// siblings turned off, and unless it cannot see the junction yet, those of its conflicts
+    /// that can hold it (all of them when a maneuver may make it yield to anyone).
+    fn of(&self, map: &MapTables, ri: usize, occluded: bool, any_conflict: bool, out: &mut Vec<u64>) {
+        let w = self.words;
+        out.clear();
+        out.extend_from_slice(&self.turned_off[ri * w..(ri + 1) * w]);
+        for &lane in &map.map.route(ri).lanes {
+            for (o, m) in out.iter_mut().zip(&self.on_lane[lane * w..(lane + 1) * w]) {
+                *o |= m;
+            }
+        }
+        if occluded {
+            return;
+        }
+        let range = ri * w..(ri + 1) * w;
+        if any_conflict {
+            for (o, m) in out.iter_mut().zip(&self.conflicting[range]) {
+                *o |= m;
+            }
+        } else {
+            for ((o, y), z) in out.iter_mut().zip(&self.yielded_to[range.clone()]).zip(&self.in_zone[range]) {
+                *o |= y | z;
+            }
+        }
+    }
+}
+
+/// The set bits of `words`, lowest first.
+fn members(words: &[u64]) -> impl Iterator<Item = usize> + '_ {
+    words.iter().enumerate().flat_map(|(k, &word)| {
+        let mut rest = word;
+        std::iter::from_fn(move || {
+            (rest != 0).then(|| {
+                let b = rest.trailing_zeros() as usize;
+                rest &= rest - 1;
+                k * 64 + b
+            })
+        })
+    })
 }
 
 /// Which of the memo's times.
@@ -94,7 +199,7 @@ enum Memo {
 
 impl Placement {
     pub fn of(map: &MapTables, veh: &Vehicles) -> Self {
-        let mut p = Self { at: Vec::new(), memo: Vec::new(), conflicts: 0 };
+        let mut p = Self::default();
         p.refresh(map, veh);
         p
     }
@@ -107,6 +212,7 @@ impl Placement {
         let cells = veh.len() * self.conflicts * 2;
         self.memo.clear();
         self.memo.resize(cells, [f64::NAN; 4]);
+        self.relevant.refresh(map, veh, &self.at);
     }
 
     /// The memoised time `what` of vehicle k at conflict ci on route r (one of its two).
@@ -132,7 +238,6 @@ pub fn perceive(
 ) {
     out.clear();
     let ri = veh.route[i];
-    let route_i = map.map.route(ri);
     let (si, vi, li) = (veh.s[i], veh.v[i], veh.length[i]);
     let occluded = veh.kind[i] == VehicleKind::Hdv && !map.major[ri] && si + 0.5 * li < -VIEW_DISTANCE;
     // (stop point [m], predicted release [s]); reused buffers keep the step free of allocation.
@@ -149,7 +254,17 @@ pub fn perceive(
     let (routes, lengths, ss, vs, accels, ids) =
         (&veh.route[..n], &veh.length[..n], &veh.s[..n], &veh.v[..n], &veh.a[..n], &veh.id[..n]);
     let (xi, yi) = (xs[i], ys[i]);
-    for j in 0..n {
+    let mut visit = std::mem::take(&mut memory.visit);
+    let any_conflict = judge.must_follow.iter().any(Option::is_some);
+    place.relevant.of(map, ri, occluded, any_conflict, &mut visit);
+    #[cfg(test)]
+    if place.everyone {
+        visit
+            .iter_mut()
+            .enumerate()
+            .for_each(|(k, w)| *w = if n - 64 * k >= 64 { u64::MAX } else { (1 << (n - 64 * k)) - 1 });
+    }
+    for j in members(&visit) {
         let (dx, dy) = (xs[j] - xi, ys[j] - yi);
         if j == i || dx * dx + dy * dy > INTERACTION_RANGE * INTERACTION_RANGE {
             continue;
@@ -157,7 +272,7 @@ pub fn perceive(
         let rj = routes[j];
         let half = 0.5 * (li + lengths[j]);
         // Following on shared lanes: j's lane is one of ours, ahead of us.
-        if let Some(sj) = route_i.arc_length_of(at[j].lane, at[j].lane_s) {
+        if let Some(sj) = map.on_route(ri, rj, at[j]) {
             if sj > si {
                 out.push(Obstacle::vehicle(sj - si - half, vs[j]));
             }
@@ -202,11 +317,14 @@ pub fn perceive(
                 static_yield
             };
             let (side_j, side_i) = (!pz.ours_is_a, pz.ours_is_a);
-            // When j will have left its zone.
-            let t_clear_j = place.time(j, ci, side_j, Memo::OtherClears, || map.time_to(rc, sj, vs[j], zj[1]));
+            // When j will have left its zone: asked only where it matters (most pairs never get
+            // that far), and memoised like the other times.
+            let t_clear_j = |place: &mut Placement| {
+                place.time(j, ci, side_j, Memo::OtherClears, || map.time_to(rc, sj, vs[j], zj[1]))
+            };
             if j_inside {
                 if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
-                    holds.push((zi[0] - ZONE_MARGIN, t_clear_j + judge.safety_time));
+                    holds.push((zi[0] - ZONE_MARGIN, t_clear_j(place) + judge.safety_time));
                 }
                 continue;
             }
@@ -234,6 +352,7 @@ pub fn perceive(
             // j gone before we can get there (we speed up as we would).
             let t_arrive_i =
                 place.time(i, ci, side_i, Memo::OwnArrival, || travel_time(zi[0] - si, vi, judge.accel, limit_i));
+            let t_clear_j = t_clear_j(place);
             let behind_ok = t_clear_j + judge.safety_time <= t_arrive_i;
             if ahead_ok {
                 still_accepted.push(id_j);
@@ -243,6 +362,7 @@ pub fn perceive(
         }
     }
     place.at = at;
+    memory.visit = visit;
     memory.scratch = std::mem::replace(&mut memory.accepted, still_accepted);
     memory.waiting = !holds.is_empty();
     // One stop point per place, holding as long as its longest reason.

@@ -117,7 +117,7 @@ impl Vehicles {
 }
 
 /// Every recorded step of every vehicle, one array per field.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Record {
     pub t: Vec<f64>,
     pub id: Vec<u32>,

@@ -92,6 +92,10 @@ pub struct World {
     placement: Placement,
     sweep: Vec<usize>,
     candidate_pairs: Vec<(usize, usize)>,
+    boxes: Vec<OrientedBox>,
+    extents: Vec<[f64; 4]>,
+    /// This step's accelerations and steering angles.
+    controls: (Vec<f64>, Vec<f64>),
     pub outcome: Outcome,
 }
 
@@ -119,6 +123,9 @@ impl World {
             placement: Placement::default(),
             sweep: Vec::new(),
             candidate_pairs: Vec::new(),
+            boxes: Vec::new(),
+            extents: Vec::new(),
+            controls: (Vec::new(), Vec::new()),
             outcome: Outcome::Running,
         };
         w.spawn_due();
@@ -330,8 +337,11 @@ impl World {
         let n = self.vehicles.len();
         let mut place = std::mem::take(&mut self.placement);
         place.refresh(&self.map, &self.vehicles);
-        let mut accel = vec![0.0; n];
-        let mut steer = vec![0.0; n];
+        let (mut accel, mut steer) = std::mem::take(&mut self.controls);
+        accel.clear();
+        accel.resize(n, 0.0);
+        steer.clear();
+        steer.resize(n, 0.0);
         let cav_params = self.config.cav;
         for i in 0..n {
             let judge = match &self.models[i] {
@@ -394,6 +404,7 @@ impl World {
         }
         self.placement = place;
         self.integrate(&accel, &steer);
+        self.controls = (accel, steer);
         self.t = (self.steps + 1) as f64 * DT;
         self.steps += 1;
         self.detect_collisions();
@@ -441,16 +452,17 @@ impl World {
 
     fn detect_collisions(&mut self) {
         let n = self.vehicles.len();
-        let boxes: Vec<OrientedBox> = (0..n).map(|i| self.box_of(i)).collect();
+        let mut boxes = std::mem::take(&mut self.boxes);
+        boxes.clear();
+        boxes.extend((0..n).map(|i| self.box_of(i)));
         // Sweep and prune: only boxes whose circumscribed extents overlap in x and y can touch.
         // The candidate pairs are then tested in (i, j) order, so events come as before.
-        let extent: Vec<[f64; 4]> = boxes
-            .iter()
-            .map(|b| {
-                let r = 0.5 * (b.length * b.length + b.width * b.width).sqrt() + 1e-9;
-                [b.center.x - r, b.center.x + r, b.center.y - r, b.center.y + r]
-            })
-            .collect();
+        let extent = &mut self.extents;
+        extent.clear();
+        extent.extend(boxes.iter().map(|b| {
+            let r = 0.5 * (b.length * b.length + b.width * b.width).sqrt() + 1e-9;
+            [b.center.x - r, b.center.x + r, b.center.y - r, b.center.y + r]
+        }));
         let order = &mut self.sweep;
         order.clear();
         order.extend(0..n);
@@ -488,6 +500,7 @@ impl World {
             }
         }
         self.colliding = now;
+        self.boxes = boxes;
     }
 
     fn record_step(&mut self) {
@@ -532,5 +545,83 @@ impl World {
 
     pub fn run(&mut self) -> Outcome {
         self.run_until(f64::INFINITY)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::builder::JunctionParams;
+    use crate::map::builtin::ulm_lehr;
+    use crate::Map;
+
+    /// `per_arm` vehicles on each approach, every `spacing` m from 60 m out, routes and kinds
+    /// taken in turn, a few entering later.
+    fn traffic(map: &Map, per_arm: usize, spacing: f64) -> Vec<VehicleSpawn> {
+        let mut out = Vec::new();
+        for arm in 0..map.arms.len() {
+            let routes: Vec<usize> = (0..map.routes.len()).filter(|&r| map.routes[r].from_arm == arm).collect();
+            for k in 0..per_arm {
+                let id = out.len() as u32;
+                out.push(VehicleSpawn {
+                    id,
+                    route: routes[k % routes.len()],
+                    s: -60.0 - spacing * (k % 4) as f64,
+                    speed: 8.0,
+                    kind: if id.is_multiple_of(3) { VehicleKind::Cav } else { VehicleKind::Hdv },
+                    t_spawn: 4.0 * (k / 4) as f64,
+                });
+            }
+        }
+        out
+    }
+
+    /// The pair loop of `perceive` looks only at the vehicles that can matter this step; a run
+    /// that looks at everyone is bit for bit the same (HDVs and CAVs, queues, later entries).
+    #[test]
+    fn looking_only_at_the_vehicles_that_can_matter_changes_nothing() {
+        let mut four_way = JunctionParams::four_way([0.0, 90.0, 180.0, 270.0], 13.9);
+        four_way.arm_length = 300.0;
+        let four_way = Map::build(four_way.build_spec().unwrap()).unwrap();
+        let ulm = ulm_lehr();
+        let mut cases = vec![(four_way, 20, 14.0, 1)];
+        for seed in 1..=8 {
+            cases.extend([(ulm.clone(), 8, 14.0, seed), (ulm.clone(), 8, 30.0, seed)]);
+        }
+        let mut cases: Vec<(Map, Vec<VehicleSpawn>, u64)> = cases
+            .into_iter()
+            .map(|(map, per_arm, spacing, seed)| (map.clone(), traffic(&map, per_arm, spacing), seed))
+            .collect();
+        // At each conflict, one who must yield has stopped inside the zone, and one with the
+        // right of way comes up to it (it waits: the rarest reason to look at someone).
+        for c in &ulm.conflicts {
+            let priority = if c.yielding == c.route_a { c.route_b } else { c.route_a };
+            let at = |r: usize| c.zone_on(r).unwrap()[0];
+            let spawn = |id: u32, route: usize, s: f64, speed: f64| VehicleSpawn {
+                id,
+                route,
+                s,
+                speed,
+                kind: VehicleKind::Hdv,
+                t_spawn: 0.0,
+            };
+            cases.push((
+                ulm.clone(),
+                vec![spawn(0, c.yielding, at(c.yielding) + 0.5, 0.0), spawn(1, priority, at(priority) - 30.0, 8.0)],
+                1,
+            ));
+        }
+        for (map, spawns, seed) in cases {
+            let tables = Arc::new(MapTables::new(map));
+            let run = |everyone: bool| {
+                let config = SimConfig { t_max: 60.0, seed, ..SimConfig::default() };
+                let mut w = World::new(tables.clone(), config, spawns.clone()).unwrap();
+                w.placement.everyone = everyone;
+                w.run();
+                (w.record, w.events)
+            };
+            let (relevant, all) = (run(false), run(true));
+            assert!(relevant == all, "the runs differ");
+        }
     }
 }

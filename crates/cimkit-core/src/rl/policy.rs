@@ -58,6 +58,24 @@ impl Linear {
 
     /// y = W x + b for each of the `x.len() / inputs` rows of x.
     fn forward(&self, x: &[f32]) -> Vec<f32> {
+        #[cfg(target_arch = "x86_64")]
+        if avx2() {
+            // SAFETY: the CPU has AVX2 (checked at run time, once).
+            return unsafe { self.forward_avx2(x) };
+        }
+        self.forward_portable(x)
+    }
+
+    /// The same arithmetic compiled for AVX2: eight lanes a register instead of four, the same
+    /// operations in the same order on each (no fused multiply-add), so the same results.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn forward_avx2(&self, x: &[f32]) -> Vec<f32> {
+        self.forward_portable(x)
+    }
+
+    #[inline(always)]
+    fn forward_portable(&self, x: &[f32]) -> Vec<f32> {
         let n = x.len() / self.inputs;
         let mut y = Vec::with_capacity(n * self.outputs);
         for row in x.chunks_exact(self.inputs) {
@@ -73,6 +91,12 @@ impl Linear {
         }
         y
     }
+}
+
+#[cfg(target_arch = "x86_64")]
+fn avx2() -> bool {
+    static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *HAS.get_or_init(|| is_x86_feature_detected!("avx2"))
 }
 
 fn relu(v: &mut [f32]) {

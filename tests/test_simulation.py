@@ -290,3 +290,24 @@ def test_a_left_turner_standing_short_of_the_zone_does_not_block_the_oncoming_ca
     (it used to wait for nu_1 while nu_1 waited for it, until the timeout)."""
     r = sim.simulate(S.pilot_site(variation), "full", ulm_lehr)
     assert r.outcome == "completed" and r.collisions == [], (r.outcome, r.collisions)
+
+
+def test_a_cav_told_to_let_others_go_first_keeps_its_follow_time_after_them(ulm_lehr):
+    """nu_3 lets nu_1 and nu_2 go first (opt); with a follow time of 0 it enters as soon as the
+    plan allows, with the default 1 s its own safety time later; refused when not a time."""
+    from cimkit.planners import make_planner
+
+    def nu_3_entry(follow_time: float) -> float:
+        config = sim.SimConfig(follow_time=follow_time)
+        r = sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr, make_planner("opt", ulm_lehr), config)
+        assert r.collisions == [] and r.outcome == "completed"
+        return entry_times(r, ulm_lehr)[2]
+
+    plan_alone, own_time = nu_3_entry(0.0), nu_3_entry(1.0)
+    assert plan_alone + 0.5 < own_time, (plan_alone, own_time)
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(cimkit.CimkitError):
+            sim.SimConfig(follow_time=bad)
+    with pytest.raises(cimkit.CimkitError, match="follow_time"):
+        spawn = sim.spawn_arrays(S.by_id("pilot-site"), ulm_lehr)
+        cimkit._core.World(ulm_lehr._inner, spawn, follow_time=-1.0)

@@ -203,6 +203,7 @@ def simulate(
     t_max: float = 120.0,
     maneuver_latency: float = 0.015,
     record: bool = True,
+    follow_time: float = 1.0,
 ) -> RunResult: ...
 
 @final
@@ -215,6 +216,7 @@ class World:
         t_max: float = 120.0,
         maneuver_latency: float = 0.015,
         record: bool = True,
+        follow_time: float = 1.0,
     ) -> World: ...
     @property
     def t(self) -> float: ...

@@ -241,6 +241,12 @@ def _serve(args: argparse.Namespace) -> None:
         service.close()
 
 
+FOLLOW_HELP = (
+    "[s] a CAV keeps after a vehicle its maneuver says to let go first has left their zone "
+    "(default 1: its own safety time on top of the planner's window; 0: the plan alone)"
+)
+
+
 def _evaluate(args: argparse.Namespace) -> None:
     from cimkit.evaluation import EvalConfig, evaluate
 
@@ -254,6 +260,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         t_max=args.t_max,
         simulator=args.simulator,
         opt_margin=args.opt_margin,
+        follow_time=args.cav_follow_time,
     )
     path = evaluate(cfg, args.output, workers=args.workers, executor=args.executor, address=args.address)
     print(f"wrote {path}")
@@ -263,7 +270,7 @@ def _study_pilot_site(args: argparse.Namespace) -> None:
     from cimkit.studies import pilot_site_study
 
     drives = {"baseline": args.baseline, "opt": args.opt, "rl": args.rl}
-    print(f"wrote {pilot_site_study(args.output, drives)}")
+    print(f"wrote {pilot_site_study(args.output, drives, follow_time=args.cav_follow_time)}")
 
 
 def _study_margin(args: argparse.Namespace) -> None:
@@ -411,6 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="the opt planner's safety margin [s] around conflict zones (the paper's: 0)",
     )
+    ev.add_argument("--cav-follow-time", type=float, default=1.0, help=FOLLOW_HELP)
     ev.add_argument(
         "--simulator",
         choices=SIMULATORS,
@@ -491,6 +499,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp_.add_argument("--baseline", type=int, default=5, help="runs by priority rules (the paper's 5)")
     sp_.add_argument("--opt", type=int, default=12, help="runs with opt (the paper's 12)")
     sp_.add_argument("--rl", type=int, default=20, help="runs with rl (the paper's 20)")
+    sp_.add_argument("--cav-follow-time", type=float, default=1.0, help=FOLLOW_HELP)
     sp_.set_defaults(func=_study_pilot_site)
 
     rp = sub.add_parser(

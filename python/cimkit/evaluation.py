@@ -69,6 +69,9 @@ class EvalConfig:
     simulator: str = "cimkit"
     opt_margin: float = 0.0
     """The `opt` planner's safety margin [s] (the paper's: 0)."""
+    follow_time: float = 1.0
+    """[s] CAVs keep after a vehicle their maneuver says to let go first has left their zone
+    (`cimkit.simulation.SimConfig.follow_time`)."""
     scenario_set: str = SCENARIO_SET_VERSION
     cimkit: str = __version__
     code: str = field(default_factory=code_fingerprint)
@@ -115,12 +118,14 @@ class _Worker:
     ) -> tuple[SimResult, dict[str, Any]]:
         """One run in the configured simulator, and the columns only that simulator has."""
         if self.config.simulator == "cimkit":
-            return simulate(scenario, traffic, m, planner, SimConfig(t_max=self.config.t_max)), {}
+            config = SimConfig(t_max=self.config.t_max, follow_time=self.config.follow_time)
+            return simulate(scenario, traffic, m, planner, config), {}
         from cimkit.sumo.cosim import Cosimulation, SumoConfig
 
         if self.cosim is None:
             self.cosim = Cosimulation(m)
-        run = self.cosim.run(scenario, traffic, planner, SumoConfig(t_max=self.config.t_max))
+        sumo = SumoConfig(t_max=self.config.t_max, follow_time=self.config.follow_time)
+        run = self.cosim.run(scenario, traffic, planner, sumo)
         extra = {f"ssm_{k}": v for k, v in run.ssm.items()}
         pets = [[cimkit, ssm] for _, _, cimkit, ssm in run.crossing_pets(m)]
         return run.result, {**extra, "teleports": run.teleports, "crossing_pets": pets}

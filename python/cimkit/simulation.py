@@ -51,9 +51,13 @@ class SimConfig:
     planner answers, so the latency is the measured one (in simulated time at this pace) plus
     the link's, and a planner slower than its period skips cycles. None: lock-step (the planner's
     stated latency in simulated time; deterministic)."""
+    follow_time: float = 1.0
+    """[s] a CAV keeps after a vehicle its maneuver says to let go first has left their zone:
+    its own safety time on top of the planner's window (1.0), or the planner's plan alone (0.0,
+    the paper's opt plans with a PET of 0 s); docs/evaluation.md measures both."""
 
     def __post_init__(self) -> None:
-        if not (self.t_max > 0 and self.comm_latency >= 0):
+        if not (self.t_max > 0 and self.comm_latency >= 0 and 0 <= self.follow_time < math.inf):
             raise CimkitError(f"invalid simulation config: {self}")
         if self.realtime is not None and not (math.isfinite(self.realtime) and self.realtime > 0):
             raise CimkitError(
@@ -289,10 +293,14 @@ def simulate(
     spawn = spawn_arrays(sc, map_)
     check_clock(planner, config.realtime)
     if planner is None:
-        out = _core.simulate(map_._inner, spawn, sc.seed, config.t_max, config.comm_latency, config.record)
+        out = _core.simulate(
+            map_._inner, spawn, sc.seed, config.t_max, config.comm_latency, config.record, config.follow_time
+        )
         name = "none"
     else:
-        world = _core.World(map_._inner, spawn, sc.seed, config.t_max, config.comm_latency, config.record)
+        world = _core.World(
+            map_._inner, spawn, sc.seed, config.t_max, config.comm_latency, config.record, config.follow_time
+        )
         clock = (
             _run_paced(world, planner, config.realtime)
             if config.realtime

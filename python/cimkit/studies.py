@@ -150,7 +150,10 @@ class NoisyEnvironment:
 
 
 def pilot_site_study(
-    out: str | Path, drives: dict[str, int] | None = None, noise: tuple[float, float, float] = EM_NOISE
+    out: str | Path,
+    drives: dict[str, int] | None = None,
+    noise: tuple[float, float, float] = EM_NOISE,
+    follow_time: float = 1.0,
 ) -> Path:
     """The pilot-site maneuver driven as often as the paper's real drives, each with its own
     start (`scenarios.pilot_site(k)`: timing +-5 m, speed +-1 m/s, engaged `ENGAGE` m before the
@@ -158,7 +161,8 @@ def pilot_site_study(
     noisy environment model; a run that does not complete is counted and left out. Writes figure
     8 (duration per vehicle relative to the median baseline) and figure 9 (average speed over all
     CAVs) with the paper's values beside, `pilot.md` and the summary `pilot.json` (what the
-    report's fidelity table reads). Returns `pilot.json`."""
+    report's fidelity table reads). `follow_time`: `cimkit.simulation.SimConfig.follow_time`.
+    Returns `pilot.json`."""
     import json
 
     from cimkit.map import Map
@@ -181,7 +185,7 @@ def pilot_site_study(
             planner = (
                 None if config == "baseline" else NoisyEnvironment(make_planner(config, m), noise, seed=k)
             )
-            r = simulate(sc, "full", m, planner, SimConfig(comm_latency=0.015))
+            r = simulate(sc, "full", m, planner, SimConfig(comm_latency=0.015, follow_time=follow_time))
             if r.outcome != "completed":
                 failed[config] += 1
                 continue
@@ -216,13 +220,14 @@ def pilot_site_study(
     b.legend(fontsize=8)
     fig.suptitle(
         f"pilot-site maneuver in simulation: varied starts, 15 ms link, environment-model noise "
-        f"(sd {noise[0]:g} m, {noise[1]:g} rad, {noise[2]:g} m/s)"
+        f"(sd {noise[0]:g} m, {noise[1]:g} rad, {noise[2]:g} m/s), CAV follow time {follow_time:g} s"
     )
     png = save_figure(fig, d / "pilot-site.png", dpi=110)
     summary: dict[str, Any] = {
         "drives": drives,
         "failed": failed,
         "noise": list(noise),
+        "follow_time": follow_time,
         "baseline_median": base,
         "median_gain": {
             c: {nu: base[nu] - _median(durations[c][nu]) for nu in NU} for c in configs if c != "baseline"

@@ -6,6 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use cimkit_core::edge::{Maneuver, Waypoint};
+use cimkit_core::error::Error;
 use cimkit_core::sim::{EventKind, Outcome, SimConfig, VehicleKind, VehicleSpawn, World};
 
 use crate::errors::{same_length, to_py};
@@ -50,8 +51,13 @@ fn spawns(a: &SpawnArrays<'_>) -> PyResult<Vec<VehicleSpawn>> {
         .collect())
 }
 
-fn config(seed: u64, t_max: f64, maneuver_latency: f64, record: bool) -> SimConfig {
-    SimConfig { seed, t_max, maneuver_latency, record, ..SimConfig::default() }
+fn config(seed: u64, t_max: f64, maneuver_latency: f64, record: bool, follow_time: f64) -> PyResult<SimConfig> {
+    if !(follow_time.is_finite() && follow_time >= 0.0) {
+        return Err(to_py(Error::Config(format!("follow_time must be a finite time >= 0 s, not {follow_time}"))));
+    }
+    let mut cfg = SimConfig { seed, t_max, maneuver_latency, record, ..SimConfig::default() };
+    cfg.cav.follow_time = follow_time;
+    Ok(cfg)
 }
 
 fn outcome_str(o: Outcome) -> &'static str {
@@ -109,7 +115,8 @@ fn new_world(map: &PyMap, sp: Vec<VehicleSpawn>, cfg: SimConfig) -> PyResult<Wor
 
 /// Runs one scenario to its end (all vehicles left, or t_max).
 #[pyfunction]
-#[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true))]
+#[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true, follow_time=1.0))]
+#[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
     map: &PyMap,
@@ -118,8 +125,9 @@ pub fn simulate<'py>(
     t_max: f64,
     maneuver_latency: f64,
     record: bool,
+    follow_time: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut w = new_world(map, spawns(&spawn)?, config(seed, t_max, maneuver_latency, record))?;
+    let mut w = new_world(map, spawns(&spawn)?, config(seed, t_max, maneuver_latency, record, follow_time)?)?;
     py.allow_threads(|| w.run());
     result_dict(py, &w)
 }
@@ -132,7 +140,7 @@ pub struct PyWorld {
 #[pymethods]
 impl PyWorld {
     #[new]
-    #[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true))]
+    #[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true, follow_time=1.0))]
     fn new(
         map: &PyMap,
         spawn: SpawnArrays<'_>,
@@ -140,8 +148,10 @@ impl PyWorld {
         t_max: f64,
         maneuver_latency: f64,
         record: bool,
+        follow_time: f64,
     ) -> PyResult<Self> {
-        Ok(Self { inner: new_world(map, spawns(&spawn)?, config(seed, t_max, maneuver_latency, record))? })
+        let cfg = config(seed, t_max, maneuver_latency, record, follow_time)?;
+        Ok(Self { inner: new_world(map, spawns(&spawn)?, cfg)? })
     }
 
     #[getter]

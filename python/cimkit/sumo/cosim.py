@@ -65,9 +65,12 @@ class SumoConfig:
     realtime: float | None = None
     """Pace the co-simulation to the wall clock with the planner beside it, as
     `cimkit.simulation.SimConfig.realtime` (1.0 for vehicle clients of a real-time service)."""
+    follow_time: float = 1.0
+    """[s] the world's CAVs keep after a vehicle their maneuver says to let go first has left
+    their zone (`cimkit.simulation.SimConfig.follow_time`)."""
 
     def __post_init__(self) -> None:
-        if not (self.t_max > 0 and self.comm_latency >= 0) or (
+        if not (self.t_max > 0 and self.comm_latency >= 0 and 0 <= self.follow_time < math.inf) or (
             self.realtime is not None and not (math.isfinite(self.realtime) and self.realtime > 0)
         ):
             raise CimkitError(f"invalid SUMO co-simulation config: {self}")
@@ -269,7 +272,15 @@ class Cosimulation:
 
         ls, m = self._ls, self.map
         variables = [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_ACCELERATION]
-        world = _core.World(m._inner, spawn_arrays(sc, m), sc.seed, config.t_max, config.comm_latency, False)
+        world = _core.World(
+            m._inner,
+            spawn_arrays(sc, m),
+            sc.seed,
+            config.t_max,
+            config.comm_latency,
+            record=False,
+            follow_time=config.follow_time,
+        )
         kinds = {v.id: v.kind for v in sc.vehicles}
         length = {
             v.id: (_core.CAV_SIZE if v.kind is VehicleKind.CAV else _core.HDV_SIZE)[0] for v in sc.vehicles

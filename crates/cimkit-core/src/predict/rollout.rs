@@ -24,7 +24,7 @@ pub struct Prediction {
     /// Sum over vehicles of the integral of v / v_max over the horizon [s] (a vehicle that has
     /// left counts as driving at the limit).
     pub efficiency: f64,
-    /// First zone violation or overlap the maneuver answers for (see `scene::first_violation`):
+    /// First zone violation or overlap the maneuver answers for (see `scene::first_answered`):
     /// (time after t [s], vehicle indices).
     pub violation: Option<(f64, usize, usize)>,
     /// Per assignment <a, b>: when a leaves their conflict zone and when b enters it (at a merge:
@@ -272,7 +272,7 @@ fn normalised(mut p: Vec<Assignment>) -> Vec<Assignment> {
 }
 
 /// CAVs that meet an HDV in the scene: only for them does it matter whether a candidate's
-/// assignments involve them (`first_violation` holds a CAV answerable for an HDV only then).
+/// assignments involve them (`first_answered` holds a CAV answerable for an HDV only then).
 fn exposed_cavs(scene: &Scene, index: &SceneIndex) -> u64 {
     let vs = &scene.vehicles;
     let mut out = 0u64;

@@ -369,9 +369,9 @@ pub fn interact(
     interact_noting_clashes(map, scene, index, st, rules, out, None);
 }
 
-/// `interact`, and with `clashes`, every pair of active vehicles that occupy one conflict zone
-/// at once or overlap on a shared lane, in `first_violation`'s order (it visits the same pairs:
-/// the prediction checks the state it computes the views of in one pass).
+/// `interact`, and with `clashes`, every pair (i, j) of active vehicles that occupy one conflict
+/// zone at once or overlap on a shared lane, by i and then i's neighbours: the prediction checks
+/// the state it computes the views of in the same pass (`first_answered` picks from them).
 pub fn interact_noting_clashes(
     map: &MapTables,
     scene: &Scene,

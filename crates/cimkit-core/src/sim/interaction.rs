@@ -54,6 +54,8 @@ pub struct GapJudgement {
     pub accel: f64,
     /// Time kept between clearing the zone and the other arriving [s].
     pub safety_time: f64,
+    /// Time kept after a vehicle of `must_follow` has left the zone [s] (CAVs only).
+    pub follow_time: f64,
     /// Human critical gap, already reduced by impatience [s] (0 for CAVs).
     pub critical_gap: f64,
     /// Vehicles it must let go first / it goes before, by maneuver (CAVs only).
@@ -316,6 +318,8 @@ pub fn perceive(
             } else {
                 static_yield
             };
+            // How long after j has left i still keeps off the zone.
+            let after = if judge.must_follow.contains(&Some(id_j)) { judge.follow_time } else { judge.safety_time };
             let (side_j, side_i) = (!pz.ours_is_a, pz.ours_is_a);
             // When j will have left its zone: asked only where it matters (most pairs never get
             // that far), and memoised like the other times.
@@ -324,7 +328,7 @@ pub fn perceive(
             };
             if j_inside {
                 if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
-                    holds.push((zi[0] - ZONE_MARGIN, t_clear_j(place) + judge.safety_time));
+                    holds.push((zi[0] - ZONE_MARGIN, t_clear_j(place) + after));
                 }
                 continue;
             }
@@ -353,11 +357,11 @@ pub fn perceive(
             let t_arrive_i =
                 place.time(i, ci, side_i, Memo::OwnArrival, || travel_time(zi[0] - si, vi, judge.accel, limit_i));
             let t_clear_j = t_clear_j(place);
-            let behind_ok = t_clear_j + judge.safety_time <= t_arrive_i;
+            let behind_ok = t_clear_j + after <= t_arrive_i;
             if ahead_ok {
                 still_accepted.push(id_j);
             } else if !behind_ok && stoppable(stop_at) {
-                holds.push((stop_at, t_clear_j + judge.safety_time));
+                holds.push((stop_at, t_clear_j + after));
             }
         }
     }

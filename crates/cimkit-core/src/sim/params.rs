@@ -109,6 +109,11 @@ pub struct CavParams {
     pub lateral_accel: f64,
     /// Time gap kept to a priority vehicle when crossing ahead of it [s].
     pub safety_time: f64,
+    /// Time kept after a vehicle that its maneuver says to let go first has left their zone
+    /// [s]. The default keeps its own `safety_time` on top of the planner's window; 0 follows
+    /// the planner's plan alone (the paper's opt plans with a PET of 0 s), measured in
+    /// docs/evaluation.md.
+    pub follow_time: f64,
     /// Acceleration it counts on for itself when judging whether it clears a zone in time [m/s^2].
     pub crossing_accel: f64,
     /// Path tracking: feedback on heading error [-] and on lateral offset [1/s] (Stanley gain).
@@ -137,6 +142,7 @@ impl Default for CavParams {
             decel: 1.5,
             lateral_accel: 2.0,
             safety_time: 1.0,
+            follow_time: 1.0,
             crossing_accel: 1.5,
             steer_heading_gain: 1.0,
             steer_offset_gain: 8.0,

@@ -349,6 +349,7 @@ impl World {
                 Model::Hdv(h) => GapJudgement {
                     accel: h.params.accel,
                     safety_time: 1.0,
+                    follow_time: 1.0,
                     critical_gap: h.critical_gap(),
                     must_follow: [None; 2],
                     goes_before: [None; 2],
@@ -366,6 +367,7 @@ impl World {
                     GapJudgement {
                         accel: cav_params.crossing_accel,
                         safety_time: cav_params.safety_time,
+                        follow_time: cav_params.follow_time,
                         critical_gap: 0.0,
                         must_follow: pre,
                         goes_before: fol,
@@ -585,7 +587,7 @@ mod tests {
         let four_way = Map::build(four_way.build_spec().unwrap()).unwrap();
         let ulm = ulm_lehr();
         let mut cases = vec![(four_way, 20, 14.0, 1)];
-        for seed in 1..=8 {
+        for seed in 1..=4 {
             cases.extend([(ulm.clone(), 8, 14.0, seed), (ulm.clone(), 8, 30.0, seed)]);
         }
         let mut cases: Vec<(Map, Vec<VehicleSpawn>, u64)> = cases

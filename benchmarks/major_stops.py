@@ -1,0 +1,90 @@
+"""Where the major-road stops that `opt` adds in fully automated traffic come from (issue 15,
+docs/evaluation.md): every one of the paper's 480 scenarios with `opt` next to its NC run; for
+each major-road vehicle that stops on its evaluation segment with `opt` and not in NC, whether
+a maneuver told it to let a vehicle go first (a waypoint with a preceding vehicle), from which
+road that vehicle came, and where (median position while standing) and how long it stood (over its whole run).
+
+    .venv/bin/python benchmarks/major_stops.py [--follow-time 1.0] [--workers 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+import numpy as np
+
+from cimkit import Map, _core, simulation
+from cimkit.metrics import STOP_SPEED, efficiency
+from cimkit.planners.opt import OptPlanner
+from cimkit.scenarios import paper_set
+
+
+class Recording(OptPlanner):
+    """The opt planner, keeping for each CAV the vehicles its maneuvers told it to follow."""
+
+    def __init__(self, m: Map) -> None:
+        super().__init__(m)
+        self.follows: dict[int, set[int]] = collections.defaultdict(set)
+
+    def plan(self, em: Any) -> Any:
+        out = super().plan(em)
+        for mv in out:
+            self.follows[mv.vehicle].update(w.preceding for w in mv.waypoints if w.preceding is not None)
+        return out
+
+
+def run(task: tuple[str, float]) -> list[dict[str, Any]]:
+    scenario_id, follow_time = task
+    m = Map.builtin()
+    sc = next(s for s in paper_set(m) if s.id == scenario_id)
+    config = simulation.SimConfig(follow_time=follow_time)
+    nc = {e.vehicle: e for e in efficiency(simulation.simulate(sc, "full", m, config=config), m)}
+    planner = Recording(m)
+    r = simulation.simulate(sc, "full", m, planner, config)
+    road = {e.vehicle: e.road for e in efficiency(r, m)}
+    out = []
+    for e in efficiency(r, m):
+        if e.road != "major" or not e.stopped or nc[e.vehicle].stopped:
+            continue
+        d = r.of(e.vehicle)
+        standing = d["speed"] < STOP_SPEED
+        follows = planner.follows.get(e.vehicle, set())
+        out.append(
+            {
+                "told to follow": bool(follows),
+                "after a minor-road vehicle": any(road.get(v) == "minor" for v in follows),
+                "stood [s]": float(standing.sum() * _core.SIM_STEP),
+                "where [m past the entry]": float(np.median(d["s"][standing])),
+            }
+        )
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--follow-time", type=float, default=1.0, help="SimConfig.follow_time [s]")
+    ap.add_argument("--workers", type=int, default=2)
+    args = ap.parse_args()
+    tasks = [(s.id, args.follow_time) for s in paper_set()]
+    with ProcessPoolExecutor(args.workers) as pool:
+        stops = [x for rows in pool.map(run, tasks, chunksize=8) for x in rows]
+    told = [x for x in stops if x["told to follow"]]
+    n, ft = len(stops), args.follow_time
+    print(f"fully automated, follow time {ft:g} s: {n} major-road vehicles stop with opt, not in NC")
+    print(f"  told by a maneuver to let a vehicle go first: {len(told)}")
+    print(f"    of them after a minor-road vehicle: {sum(x['after a minor-road vehicle'] for x in told)}")
+    for name, group in (
+        ("told to follow", told),
+        ("not told", [x for x in stops if not x["told to follow"]]),
+    ):
+        if group:
+            stood = np.median([x["stood [s]"] for x in group])
+            where = np.median([x["where [m past the entry]"] for x in group])
+            print(f"  {name}: median standstill {stood:.1f} s, {where:.1f} m past the entry")
+
+
+if __name__ == "__main__":
+    main()

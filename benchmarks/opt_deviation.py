@@ -1,7 +1,9 @@
 """Why the optimization-based planner keeps the NC crossing order where it does (issue 15, the
 paper's "vast majority" and "about one third"; docs/evaluation.md): every one of the paper's 480
 scenarios with `opt`, fully automated and mixed, next to its NC run; for each scenario where opt
-keeps the NC order, what its planning cycles saw, from the judged candidates of every cycle:
+keeps the NC order, what its planning cycles saw, from the judged candidates of every cycle
+(and first, in how many NC runs a vehicle that must yield already went before a prioritized one
+it conflicts with: the paper's scenarios have "no gaps"):
 
 - no open pair: never two CAVs with a conflict zone ahead of both (nothing to assign);
 - every change invalid: no candidate that changes the prediction was valid in any cycle (the
@@ -69,16 +71,37 @@ def classify(judged: list[Judged], sent: bool) -> dict[str, Any]:
     return {"class": "not worth its cost", "gain": best_gain, "reasons": reasons}
 
 
+def gap_taken(m: Map, order: tuple[int, ...], route: dict[int, str]) -> bool:
+    """Whether a vehicle that must yield entered before a prioritized vehicle it conflicts with
+    (the NC order then differs from the static one: "gaps in main road traffic can be used")."""
+    rank = {v: k for k, v in enumerate(order)}
+    prioritized = {
+        frozenset(c.routes): (c.routes[0] if c.yielding == c.routes[1] else c.routes[1]) for c in m.conflicts
+    }
+    for a in order:
+        for b in order:
+            p = prioritized.get(frozenset((route[a], route[b])))
+            if p is not None and route[a] != route[b] and route[b] == p and rank[a] < rank[b]:
+                return True
+    return False
+
+
 def run(task: tuple[str, str]) -> dict[str, Any]:
     traffic, scenario_id = task
     m = Map.builtin()
     sc = next(s for s in paper_set(m) if s.id == scenario_id)
-    nc = crossing_order(efficiency(simulation.simulate(sc, traffic, m), m))
+    nc_effs = efficiency(simulation.simulate(sc, traffic, m), m)
+    nc = crossing_order(nc_effs)
     planner = Recording(m)
     r = simulation.simulate(sc, traffic, m, planner)
     order = crossing_order(efficiency(r, m))
     sent = any(e[2] == "maneuver_received" for e in r.events)
-    out = {"traffic": traffic, "scenario": scenario_id, "deviates": order != nc}
+    out = {
+        "traffic": traffic,
+        "scenario": scenario_id,
+        "deviates": order != nc,
+        "nc_gap": gap_taken(m, nc, {e.vehicle: e.route for e in nc_effs}),
+    }
     if order == nc:
         out.update(classify(planner.judged, sent))
     return out
@@ -96,7 +119,8 @@ def main() -> None:
     for traffic in args.traffic:
         mine = [r for r in rows if r["traffic"] == traffic]
         kept = [r for r in mine if not r["deviates"]]
-        n_dev = len(mine) - len(kept)
+        n_dev, gaps = len(mine) - len(kept), sum(r["nc_gap"] for r in mine)
+        print(f"{traffic}: in NC a yielding vehicle goes before a prioritized one in {gaps} of {len(mine)}")
         print(f"{traffic}: opt deviates in {n_dev} of {len(mine)}, keeps NC's order in {len(kept)}:")
         for cls, n in collections.Counter(r["class"] for r in kept).most_common():
             group = [r for r in kept if r["class"] == cls]

@@ -16,7 +16,7 @@ use cimkit_core::map::MapTables;
 use cimkit_core::opt::search::{candidates, conflicting_cav_pairs, judge_all, MAX_CANDIDATES};
 use cimkit_core::opt::{OptConfig, OptPlanner};
 use cimkit_core::predict::Predictor;
-use cimkit_core::scene::{Scene, SceneIndex, SceneVehicle};
+use cimkit_core::scene::{normalised, Scene, SceneIndex, SceneVehicle};
 
 /// Eight CAVs on all six routes, 50 to 100 m before the junction.
 fn scene(map: &MapTables) -> Scene {
@@ -81,8 +81,8 @@ fn bench(c: &mut Criterion) {
     assert_eq!(cands.len(), MAX_CANDIDATES, "{} conflicting pairs", pairs.len());
     let steps = predictor.steps() * scene.vehicles.len();
     let index = SceneIndex::new(&map, &scene);
-    let mut rollouts: Vec<Vec<(usize, usize)>> = cands.iter().map(|p| predictor.acting(&scene, &index, p)).collect();
-    rollouts.iter_mut().for_each(|p| p.sort_unstable());
+    let mut rollouts: Vec<Vec<(usize, usize)>> =
+        cands.iter().map(|p| normalised(predictor.acting(&scene, &index, p))).collect();
     rollouts.sort();
     rollouts.dedup();
     println!(

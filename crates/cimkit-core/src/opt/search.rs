@@ -4,7 +4,7 @@
 
 use crate::edge::dependency::{check_prediction, check_structure, pair_zones, Rule};
 use crate::predict::{Prediction, Predictor};
-use crate::scene::{Assignment, Scene};
+use crate::scene::{normalised, Assignment, Scene};
 
 /// The paper's limit on candidates per cycle.
 pub const MAX_CANDIDATES: usize = 100;
@@ -30,11 +30,6 @@ pub fn conflicting_cav_pairs(predictor: &Predictor<'_>, scene: &Scene) -> Vec<As
         }
     }
     out
-}
-
-fn normalised(mut p: Vec<Assignment>) -> Vec<Assignment> {
-    p.sort_unstable();
-    p
 }
 
 /// The candidates of one cycle: the previous list (kept to pairs still open), the empty list,

@@ -4,8 +4,8 @@
 use crate::driver::DriverModel;
 use crate::map::MapTables;
 use crate::scene::{
-    first_answered, interact_noting_clashes, Assignment, Assignments, CavOrder, GapPolicy, PairOrder, Rules, Scene,
-    SceneIndex, SceneState, View,
+    first_answered, interact_noting_clashes, normalised, Assignment, Assignments, CavOrder, GapPolicy, PairOrder,
+    Rules, Scene, SceneIndex, SceneState, View,
 };
 
 pub const HORIZON: f64 = 15.0;
@@ -264,11 +264,6 @@ impl<'a> Predictor<'a> {
         }
         out.into_iter().map(|p| p.expect("every candidate is in one group")).collect()
     }
-}
-
-fn normalised(mut p: Vec<Assignment>) -> Vec<Assignment> {
-    p.sort_unstable();
-    p
 }
 
 /// CAVs that meet an HDV in the scene: only for them does it matter whether a candidate's

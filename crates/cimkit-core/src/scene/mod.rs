@@ -81,6 +81,12 @@ pub type Assignment = (usize, usize);
 /// A list of priority assignments (the paper's P).
 pub type Assignments = [Assignment];
 
+/// A list of assignments in one order, so that lists with the same entries compare equal.
+pub fn normalised(mut p: Vec<Assignment>) -> Vec<Assignment> {
+    p.sort_unstable();
+    p
+}
+
 /// How the vehicles of a scene decide who goes first.
 #[derive(Debug, Clone, Copy)]
 pub struct Rules<'a> {

@@ -20,6 +20,8 @@ use super::state::Vehicles;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
 use crate::rules::{can_stop, travel_time, turning_off_ahead, wait_point, ZONE_MARGIN, ZONE_PAD};
+// A bit set's members, lowest first (the scene's route sets are bit sets too).
+use crate::scene::routes_of;
 
 /// Vehicles further apart than this do not interact [m]: at urban speeds the IDM term of a
 /// leader this far ahead is about 1 % of the acceleration, and no conflict is that close in time.
@@ -178,16 +180,7 @@ impl Relevant {
 
 /// The set bits of `words`, lowest first.
 fn members(words: &[u64]) -> impl Iterator<Item = usize> + '_ {
-    words.iter().enumerate().flat_map(|(k, &word)| {
-        let mut rest = word;
-        std::iter::from_fn(move || {
-            (rest != 0).then(|| {
-                let b = rest.trailing_zeros() as usize;
-                rest &= rest - 1;
-                k * 64 + b
-            })
-        })
-    })
+    words.iter().enumerate().flat_map(|(k, &word)| routes_of(word).map(move |b| k * 64 + b))
 }
 
 /// Which of the memo's times.
@@ -298,12 +291,10 @@ pub fn perceive(
                 continue; // one of us is through
             }
             let id_j = ids[j];
+            let follows_j = judge.must_follow.contains(&Some(id_j));
             // A vehicle standing in the padding, short of the geometric zone, that must let us go
             // first does not occupy the zone: waiting for it would wait for ever (it waits for us).
-            let holds_short = vs[j] < HOLDING_SPEED
-                && sj < zj[0] + ZONE_PAD
-                && !pz.we_yield
-                && !judge.must_follow.contains(&Some(id_j));
+            let holds_short = vs[j] < HOLDING_SPEED && sj < zj[0] + ZONE_PAD && !pz.we_yield && !follows_j;
             let j_inside = sj >= zj[0] && !holds_short;
             if pz.merging && j_inside && zj[1] - sj < zi[1] - si {
                 // j joins first: follow it by distance to the join.
@@ -311,7 +302,7 @@ pub fn perceive(
                 continue;
             }
             let static_yield = pz.we_yield;
-            let i_yields = if judge.must_follow.contains(&Some(id_j)) {
+            let i_yields = if follows_j {
                 true
             } else if judge.goes_before.contains(&Some(id_j)) {
                 false
@@ -319,7 +310,7 @@ pub fn perceive(
                 static_yield
             };
             // How long after j has left i still keeps off the zone.
-            let after = if judge.must_follow.contains(&Some(id_j)) { judge.follow_time } else { judge.safety_time };
+            let after = if follows_j { judge.follow_time } else { judge.safety_time };
             let (side_j, side_i) = (!pz.ours_is_a, pz.ours_is_a);
             // When j will have left its zone: asked only where it matters (most pairs never get
             // that far), and memoised like the other times.

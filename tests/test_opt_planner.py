@@ -39,7 +39,7 @@ def test_over_varied_pilot_timings_nu1_and_nu2_mostly_cross_first(ulm_lehr):
     assert first >= 6, first
 
 
-SAMPLE = [s for k, s in enumerate(S.paper_set()) if k % 12 == 0]
+SAMPLE = [s for k, s in enumerate(S.paper_set()) if k % 7 == 0]
 
 
 def test_in_automated_traffic_it_changes_the_order_and_helps_the_minor_road(ulm_lehr):

@@ -74,7 +74,10 @@ def test_the_pilot_site_maneuver_and_its_variations():
     assert all(v.kind is S.VehicleKind.CAV for v in nominal.vehicles)
     varied = [S.pilot_site(k) for k in range(10)]
     assert len({v.vehicles[0].s for v in varied}) == 10
-    assert all(abs(v.s + 65) <= 5 and abs(v.speed - 8) <= 1 for p in varied for v in p.vehicles)
+    assert [v.s for v in nominal.vehicles] == [-65.0, -65.0, -65.0 - S.PILOT_NU_3_BEHIND]
+    for p in varied:
+        for v, n in zip(p.vehicles, nominal.vehicles, strict=True):
+            assert abs(v.s - n.s) <= 5 and abs(v.speed - 8) <= 1
 
 
 def test_unknown_scenarios_and_bad_layouts_are_refused():

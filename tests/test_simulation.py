@@ -1,5 +1,7 @@
 """The simulator on the paper's scenarios, as the paper describes the traffic (section IV)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -62,6 +64,37 @@ def test_in_nc_traffic_the_minor_road_yields_to_the_main_road(ulm_lehr):
     t_minor_in = minor["t"][np.argmax(minor["s"] >= z_minor[0])]
     t_major_out = major["t"][np.argmax(major["s"] >= z_major[1])]
     assert t_minor_in > t_major_out
+
+
+@pytest.mark.parametrize(
+    ("major_start", "arrival_gap", "minor_first"),
+    [
+        (-65.0, 5.0, False),  # the main-road car would arrive 2 s after it: no gap (the paper's "no gaps")
+        (-65.0, 0.0, True),  # ...which the 1 s safety time alone would take
+        (-125.0, 5.0, True),  # 60 m further out it arrives more than 5 s later: a gap
+    ],
+)
+def test_a_nc_cav_takes_a_gap_only_if_the_prioritized_car_arrives_5_s_after_it(
+    ulm_lehr, major_start, arrival_gap, minor_first
+):
+    """uulm-mrm/tpl's rule: a CAV that must yield goes first only with a lead of 5 s at the zone."""
+    sc = S.Scenario(
+        "x", (S.VehicleSpawn(0, "W_to_E", 0, -65.0, 8.0), S.VehicleSpawn(1, "N_to_E", 0, major_start, 8.0))
+    )
+    r = sim.simulate(sc, "full", ulm_lehr, config=sim.SimConfig(arrival_gap=arrival_gap))
+    assert r.collisions == [] and r.outcome == "completed"
+    t = entry_times(r, ulm_lehr)
+    assert (t[0] < t[1]) == minor_first, t
+
+
+def test_bad_cav_times_are_refused_naming_them(ulm_lehr):
+    spawn = sim.spawn_arrays(S.by_id("pilot-site"), ulm_lehr)
+    for name in ("follow_time", "arrival_gap"):
+        for bad in (-1.0, float("nan"), float("inf")):
+            with pytest.raises(cimkit.CimkitError, match=name):
+                sim.SimConfig(**{name: bad})
+            with pytest.raises(cimkit.CimkitError, match=name):
+                cimkit._core.World(ulm_lehr._inner, spawn, **{name: bad})
 
 
 def test_in_nc_traffic_the_left_turn_from_the_east_yields_to_the_north_arm(ulm_lehr):
@@ -293,21 +326,17 @@ def test_a_left_turner_standing_short_of_the_zone_does_not_block_the_oncoming_ca
 
 
 def test_a_cav_told_to_let_others_go_first_keeps_its_follow_time_after_them(ulm_lehr):
-    """nu_3 lets nu_1 and nu_2 go first (opt); with a follow time of 0 it enters as soon as the
-    plan allows, with the default 1 s its own safety time later; refused when not a time."""
+    """nu_3 lets nu_1 and nu_2 go first (opt), all three starting 65 m out; with the default
+    follow time of 0 it enters as soon as the plan allows, with 1 s its own safety time later."""
     from cimkit.planners import make_planner
+
+    abreast = S.Scenario("abreast", tuple(replace(v, s=-65.0) for v in S.by_id("pilot-site").vehicles))
 
     def nu_3_entry(follow_time: float) -> float:
         config = sim.SimConfig(follow_time=follow_time)
-        r = sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr, make_planner("opt", ulm_lehr), config)
+        r = sim.simulate(abreast, "full", ulm_lehr, make_planner("opt", ulm_lehr), config)
         assert r.collisions == [] and r.outcome == "completed"
         return entry_times(r, ulm_lehr)[2]
 
     plan_alone, own_time = nu_3_entry(0.0), nu_3_entry(1.0)
     assert plan_alone + 0.5 < own_time, (plan_alone, own_time)
-    for bad in (-1.0, float("nan"), float("inf")):
-        with pytest.raises(cimkit.CimkitError):
-            sim.SimConfig(follow_time=bad)
-    with pytest.raises(cimkit.CimkitError, match="follow_time"):
-        spawn = sim.spawn_arrays(S.by_id("pilot-site"), ulm_lehr)
-        cimkit._core.World(ulm_lehr._inner, spawn, follow_time=-1.0)

@@ -203,7 +203,8 @@ def simulate(
     t_max: float = 120.0,
     maneuver_latency: float = 0.015,
     record: bool = True,
-    follow_time: float = 1.0,
+    follow_time: float = 0.0,
+    arrival_gap: float = 5.0,
 ) -> RunResult: ...
 
 @final
@@ -216,7 +217,8 @@ class World:
         t_max: float = 120.0,
         maneuver_latency: float = 0.015,
         record: bool = True,
-        follow_time: float = 1.0,
+        follow_time: float = 0.0,
+        arrival_gap: float = 5.0,
     ) -> World: ...
     @property
     def t(self) -> float: ...

@@ -241,10 +241,22 @@ def _serve(args: argparse.Namespace) -> None:
         service.close()
 
 
-FOLLOW_HELP = (
-    "[s] a CAV keeps after a vehicle its maneuver says to let go first has left their zone "
-    "(default 1: its own safety time on top of the planner's window; 0: the plan alone)"
-)
+def _add_cav_times(p: argparse.ArgumentParser) -> None:
+    """The CAV behaviour a run may set (`cimkit.simulation.SimConfig`)."""
+    p.add_argument(
+        "--cav-follow-time",
+        type=float,
+        default=0.0,
+        help="[s] a CAV keeps after a vehicle its maneuver says to let go first has left their zone "
+        "(default 0: the planner's plan alone, as the paper's; 1: its own safety time on top)",
+    )
+    p.add_argument(
+        "--cav-arrival-gap",
+        type=float,
+        default=5.0,
+        help="[s] a CAV goes before a prioritized vehicle only if that one would reach their zone this "
+        "long after it (default 5, uulm-mrm/tpl's rule; 0: any gap its 1 s safety time allows)",
+    )
 
 
 def _evaluate(args: argparse.Namespace) -> None:
@@ -261,16 +273,19 @@ def _evaluate(args: argparse.Namespace) -> None:
         simulator=args.simulator,
         opt_margin=args.opt_margin,
         follow_time=args.cav_follow_time,
+        arrival_gap=args.cav_arrival_gap,
     )
     path = evaluate(cfg, args.output, workers=args.workers, executor=args.executor, address=args.address)
     print(f"wrote {path}")
 
 
 def _study_pilot_site(args: argparse.Namespace) -> None:
+    from cimkit.simulation import SimConfig
     from cimkit.studies import pilot_site_study
 
     drives = {"baseline": args.baseline, "opt": args.opt, "rl": args.rl}
-    print(f"wrote {pilot_site_study(args.output, drives, follow_time=args.cav_follow_time)}")
+    cav = SimConfig(follow_time=args.cav_follow_time, arrival_gap=args.cav_arrival_gap)
+    print(f"wrote {pilot_site_study(args.output, drives, sim_config=cav)}")
 
 
 def _study_margin(args: argparse.Namespace) -> None:
@@ -418,7 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="the opt planner's safety margin [s] around conflict zones (the paper's: 0)",
     )
-    ev.add_argument("--cav-follow-time", type=float, default=1.0, help=FOLLOW_HELP)
+    _add_cav_times(ev)
     ev.add_argument(
         "--simulator",
         choices=SIMULATORS,
@@ -499,7 +514,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp_.add_argument("--baseline", type=int, default=5, help="runs by priority rules (the paper's 5)")
     sp_.add_argument("--opt", type=int, default=12, help="runs with opt (the paper's 12)")
     sp_.add_argument("--rl", type=int, default=20, help="runs with rl (the paper's 20)")
-    sp_.add_argument("--cav-follow-time", type=float, default=1.0, help=FOLLOW_HELP)
+    _add_cav_times(sp_)
     sp_.set_defaults(func=_study_pilot_site)
 
     rp = sub.add_parser(

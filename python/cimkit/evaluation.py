@@ -69,9 +69,9 @@ class EvalConfig:
     simulator: str = "cimkit"
     opt_margin: float = 0.0
     """The `opt` planner's safety margin [s] (the paper's: 0)."""
-    follow_time: float = 1.0
-    """[s] CAVs keep after a vehicle their maneuver says to let go first has left their zone
-    (`cimkit.simulation.SimConfig.follow_time`)."""
+    follow_time: float = 0.0
+    arrival_gap: float = 5.0
+    """[s] the CAVs' `cimkit.simulation.SimConfig.follow_time` and `.arrival_gap`."""
     scenario_set: str = SCENARIO_SET_VERSION
     cimkit: str = __version__
     code: str = field(default_factory=code_fingerprint)
@@ -118,13 +118,15 @@ class _Worker:
     ) -> tuple[SimResult, dict[str, Any]]:
         """One run in the configured simulator, and the columns only that simulator has."""
         if self.config.simulator == "cimkit":
-            config = SimConfig(t_max=self.config.t_max, follow_time=self.config.follow_time)
+            c = self.config
+            config = SimConfig(t_max=c.t_max, follow_time=c.follow_time, arrival_gap=c.arrival_gap)
             return simulate(scenario, traffic, m, planner, config), {}
         from cimkit.sumo.cosim import Cosimulation, SumoConfig
 
         if self.cosim is None:
             self.cosim = Cosimulation(m)
-        sumo = SumoConfig(t_max=self.config.t_max, follow_time=self.config.follow_time)
+        c = self.config
+        sumo = SumoConfig(t_max=c.t_max, follow_time=c.follow_time, arrival_gap=c.arrival_gap)
         run = self.cosim.run(scenario, traffic, planner, sumo)
         extra = {f"ssm_{k}": v for k, v in run.ssm.items()}
         pets = [[cimkit, ssm] for _, _, cimkit, ssm in run.crossing_pets(m)]

@@ -12,7 +12,8 @@ all at the same initial speed.
   all, at least one conflicting pair (our choice: a scenario without one has nothing to plan).
 - Traffic modes: `hdv` (all human), `full` (all CAVs), `mixed` (50 % CAVs: vehicles shuffled
   with a per-scenario seed, the first half CAVs, the second HDVs, the odd one drawn at random).
-- `pilot-site`: the real-world maneuver of section VI, CAVs nu_1 E->W, nu_2 W->E, nu_3 N->E.
+- `pilot-site`: the real-world maneuver of section VI, CAVs nu_1 E->W, nu_2 W->E, nu_3 N->E
+  (nu_3 `PILOT_NU_3_BEHIND` further out).
 """
 
 from __future__ import annotations
@@ -191,6 +192,15 @@ def paper_set(map_: Map | None = None, layout: SlotLayout | None = None) -> list
     return enumerated(map_, layout) + random_set(map_=map_, layout=layout)
 
 
+PILOT_NU_3_BEHIND = 10.0
+"""[m] nu_3 starts this much further out than nu_1 and nu_2. The paper shows the start only as a
+picture; its words fix the timing: nu_3 "possibly slows down while approaching" and "should not
+be required to stop" when it waives its right of way, so it arrives a little after the other
+two, and by the priority rules those two "might" stop for it, so its lead stays below the 5 s
+gap a CAV needs to go first (`SimConfig.arrival_gap`). 10 m is 1.2 s at 8 m/s; docs/evaluation.md
+measures 0 to 40 m."""
+
+
 def pilot_site(variation: int | None = None, layout: SlotLayout | None = None) -> Scenario:
     """The real-world maneuver (section VI): nu_1 E->W, nu_2 W->E, nu_3 N->E, all CAVs.
 
@@ -200,10 +210,10 @@ def pilot_site(variation: int | None = None, layout: SlotLayout | None = None) -
     layout = layout or SlotLayout()
     rng = random.Random(f"{SCENARIO_SET_VERSION}/pilot/{variation}") if variation is not None else None
     vehicles = []
-    for i, route in enumerate(("E_to_W", "W_to_E", "N_to_E")):
+    for i, (route, behind) in enumerate((("E_to_W", 0.0), ("W_to_E", 0.0), ("N_to_E", PILOT_NU_3_BEHIND))):
         ds = rng.uniform(-5.0, 5.0) if rng else 0.0
         dv = rng.uniform(-1.0, 1.0) if rng else 0.0
-        vehicles.append(VehicleSpawn(i, route, 0, layout.s(0) + ds, layout.initial_speed + dv))
+        vehicles.append(VehicleSpawn(i, route, 0, layout.s(0) - behind + ds, layout.initial_speed + dv))
     name = "pilot-site" if variation is None else f"pilot-site-{variation}"
     return Scenario(
         name, tuple(vehicles), seed=variation or 0, meta={"nu": {"nu_1": 0, "nu_2": 1, "nu_3": 2}}

@@ -51,13 +51,19 @@ class SimConfig:
     planner answers, so the latency is the measured one (in simulated time at this pace) plus
     the link's, and a planner slower than its period skips cycles. None: lock-step (the planner's
     stated latency in simulated time; deterministic)."""
-    follow_time: float = 1.0
+    follow_time: float = 0.0
     """[s] a CAV keeps after a vehicle its maneuver says to let go first has left their zone:
-    its own safety time on top of the planner's window (1.0), or the planner's plan alone (0.0,
-    the paper's opt plans with a PET of 0 s); docs/evaluation.md measures both."""
+    the planner's plan alone (0.0: the paper's opt "assumes a PET of 0 s to be sufficiently
+    safe"), or its own safety time on top of the planner's window (1.0); docs/evaluation.md
+    measures both."""
+    arrival_gap: float = 5.0
+    """[s] a CAV goes before a prioritized vehicle only if that one would reach their zone this
+    long after it (uulm-mrm/tpl's gap rule; an accepted gap is given up below 3 s while it can
+    still stop); 0 takes any gap its 1 s safety time allows. docs/evaluation.md measures both."""
 
     def __post_init__(self) -> None:
-        if not (self.t_max > 0 and self.comm_latency >= 0 and 0 <= self.follow_time < math.inf):
+        times = (self.follow_time, self.arrival_gap)
+        if not (self.t_max > 0 and self.comm_latency >= 0 and all(0 <= t < math.inf for t in times)):
             raise CimkitError(f"invalid simulation config: {self}")
         if self.realtime is not None and not (math.isfinite(self.realtime) and self.realtime > 0):
             raise CimkitError(
@@ -292,15 +298,13 @@ def simulate(
     sc = scenario.with_traffic(mode)
     spawn = spawn_arrays(sc, map_)
     check_clock(planner, config.realtime)
+    setup = (map_._inner, spawn, sc.seed, config.t_max, config.comm_latency, config.record)
+    cav = (config.follow_time, config.arrival_gap)
     if planner is None:
-        out = _core.simulate(
-            map_._inner, spawn, sc.seed, config.t_max, config.comm_latency, config.record, config.follow_time
-        )
+        out = _core.simulate(*setup, *cav)
         name = "none"
     else:
-        world = _core.World(
-            map_._inner, spawn, sc.seed, config.t_max, config.comm_latency, config.record, config.follow_time
-        )
+        world = _core.World(*setup, *cav)
         clock = (
             _run_paced(world, planner, config.realtime)
             if config.realtime

@@ -8,6 +8,7 @@ folder; the figure and the table come from their results.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +19,7 @@ from cimkit.evaluation import EvalConfig, evaluate
 from cimkit.metrics import DRAC_CRITICAL, PET_CRITICAL
 from cimkit.plotting import save_figure
 from cimkit.report import _median, _mode_rows, criticality_figures, efficiency_figures, load_rows
+from cimkit.simulation import SimConfig
 
 MARGINS = (0.0, 0.5, 1.0, 1.5, 2.0)
 """[s] the sweep's margins (the issue's)."""
@@ -153,7 +155,7 @@ def pilot_site_study(
     out: str | Path,
     drives: dict[str, int] | None = None,
     noise: tuple[float, float, float] = EM_NOISE,
-    follow_time: float = 1.0,
+    sim_config: SimConfig | None = None,
 ) -> Path:
     """The pilot-site maneuver driven as often as the paper's real drives, each with its own
     start (`scenarios.pilot_site(k)`: timing +-5 m, speed +-1 m/s, engaged `ENGAGE` m before the
@@ -161,16 +163,17 @@ def pilot_site_study(
     noisy environment model; a run that does not complete is counted and left out. Writes figure
     8 (duration per vehicle relative to the median baseline) and figure 9 (average speed over all
     CAVs) with the paper's values beside, `pilot.md` and the summary `pilot.json` (what the
-    report's fidelity table reads). `follow_time`: `cimkit.simulation.SimConfig.follow_time`.
-    Returns `pilot.json`."""
+    report's fidelity table reads). `sim_config`: the runs' CAV behaviour (its `follow_time` and
+    `arrival_gap`; the link is the site's). Returns `pilot.json`."""
     import json
 
     from cimkit.map import Map
     from cimkit.metrics import efficiency
     from cimkit.planners import make_planner
     from cimkit.scenarios import SlotLayout, pilot_site
-    from cimkit.simulation import SimConfig, simulate
+    from cimkit.simulation import simulate
 
+    sim = replace(sim_config or SimConfig(), comm_latency=0.015)
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
     m = Map.builtin()
@@ -185,7 +188,7 @@ def pilot_site_study(
             planner = (
                 None if config == "baseline" else NoisyEnvironment(make_planner(config, m), noise, seed=k)
             )
-            r = simulate(sc, "full", m, planner, SimConfig(comm_latency=0.015, follow_time=follow_time))
+            r = simulate(sc, "full", m, planner, sim)
             if r.outcome != "completed":
                 failed[config] += 1
                 continue
@@ -220,14 +223,16 @@ def pilot_site_study(
     b.legend(fontsize=8)
     fig.suptitle(
         f"pilot-site maneuver in simulation: varied starts, 15 ms link, environment-model noise "
-        f"(sd {noise[0]:g} m, {noise[1]:g} rad, {noise[2]:g} m/s), CAV follow time {follow_time:g} s"
+        f"(sd {noise[0]:g} m, {noise[1]:g} rad, {noise[2]:g} m/s), CAV follow time "
+        f"{sim.follow_time:g} s, arrival gap {sim.arrival_gap:g} s"
     )
     png = save_figure(fig, d / "pilot-site.png", dpi=110)
     summary: dict[str, Any] = {
         "drives": drives,
         "failed": failed,
         "noise": list(noise),
-        "follow_time": follow_time,
+        "follow_time": sim.follow_time,
+        "arrival_gap": sim.arrival_gap,
         "baseline_median": base,
         "median_gain": {
             c: {nu: base[nu] - _median(durations[c][nu]) for nu in NU} for c in configs if c != "baseline"

@@ -8,6 +8,8 @@ use crate::map::MapTables;
 pub const HARD_BRAKE: f64 = 6.0;
 /// Distance kept before a zone when waiting for it [m].
 pub const ZONE_MARGIN: f64 = 0.5;
+/// Below this speed a vehicle counts as standing where it is, for the right of way [m/s].
+pub const HOLDING_SPEED: f64 = 0.1;
 pub use crate::map::conflict::ZONE_PAD;
 
 /// A conflict zone as the interaction rules use it: the map's, padded by ZONE_PAD on both ends.

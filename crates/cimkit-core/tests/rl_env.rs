@@ -10,7 +10,7 @@ use cimkit_core::rl::{scene_graph, shield, ShieldView, CROSSING, NODE_FEATURES, 
 use cimkit_core::scene::{GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle};
 use cimkit_core::sim::{SimConfig, VehicleKind, VehicleSpawn, World};
 
-const RULE: GapPolicy<'static> = GapPolicy::Rule { margin: 1.0 };
+const RULE: GapPolicy<'static> = GapPolicy::Rule { margin: 1.0, arrival_gap: 0.0 };
 
 fn ulm_lehr() -> Arc<MapTables> {
     Arc::new(MapTables::new(builtin_map("ulm-lehr").unwrap()))

@@ -6,7 +6,6 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use cimkit_core::edge::{Maneuver, Waypoint};
-use cimkit_core::error::Error;
 use cimkit_core::sim::{EventKind, Outcome, SimConfig, VehicleKind, VehicleSpawn, World};
 
 use crate::errors::{same_length, to_py};
@@ -51,13 +50,15 @@ fn spawns(a: &SpawnArrays<'_>) -> PyResult<Vec<VehicleSpawn>> {
         .collect())
 }
 
-fn config(seed: u64, t_max: f64, maneuver_latency: f64, record: bool, follow_time: f64) -> PyResult<SimConfig> {
-    if !(follow_time.is_finite() && follow_time >= 0.0) {
-        return Err(to_py(Error::Config(format!("follow_time must be a finite time >= 0 s, not {follow_time}"))));
-    }
+/// A run's configuration: the CAV times a run may set (`CavParams`), the rest at their defaults
+/// (`World::new` checks them).
+fn config(seed: u64, t_max: f64, maneuver_latency: f64, record: bool, follow_time: f64, arrival_gap: f64) -> SimConfig {
     let mut cfg = SimConfig { seed, t_max, maneuver_latency, record, ..SimConfig::default() };
     cfg.cav.follow_time = follow_time;
-    Ok(cfg)
+    cfg.cav.arrival_gap = arrival_gap;
+    // uulm-mrm/tpl gives a gap up below 3 s; a shorter arrival gap is given up below itself.
+    cfg.cav.abort_gap = cfg.cav.abort_gap.min(arrival_gap);
+    cfg
 }
 
 fn outcome_str(o: Outcome) -> &'static str {
@@ -115,7 +116,7 @@ fn new_world(map: &PyMap, sp: Vec<VehicleSpawn>, cfg: SimConfig) -> PyResult<Wor
 
 /// Runs one scenario to its end (all vehicles left, or t_max).
 #[pyfunction]
-#[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true, follow_time=1.0))]
+#[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true, follow_time=0.0, arrival_gap=5.0))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
@@ -126,8 +127,10 @@ pub fn simulate<'py>(
     maneuver_latency: f64,
     record: bool,
     follow_time: f64,
+    arrival_gap: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let mut w = new_world(map, spawns(&spawn)?, config(seed, t_max, maneuver_latency, record, follow_time)?)?;
+    let cfg = config(seed, t_max, maneuver_latency, record, follow_time, arrival_gap);
+    let mut w = new_world(map, spawns(&spawn)?, cfg)?;
     py.allow_threads(|| w.run());
     result_dict(py, &w)
 }
@@ -140,7 +143,8 @@ pub struct PyWorld {
 #[pymethods]
 impl PyWorld {
     #[new]
-    #[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true, follow_time=1.0))]
+    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true, follow_time=0.0, arrival_gap=5.0))]
     fn new(
         map: &PyMap,
         spawn: SpawnArrays<'_>,
@@ -149,8 +153,9 @@ impl PyWorld {
         maneuver_latency: f64,
         record: bool,
         follow_time: f64,
+        arrival_gap: f64,
     ) -> PyResult<Self> {
-        let cfg = config(seed, t_max, maneuver_latency, record, follow_time)?;
+        let cfg = config(seed, t_max, maneuver_latency, record, follow_time, arrival_gap);
         Ok(Self { inner: new_world(map, spawns(&spawn)?, cfg)? })
     }
 

@@ -65,12 +65,13 @@ class SumoConfig:
     realtime: float | None = None
     """Pace the co-simulation to the wall clock with the planner beside it, as
     `cimkit.simulation.SimConfig.realtime` (1.0 for vehicle clients of a real-time service)."""
-    follow_time: float = 1.0
-    """[s] the world's CAVs keep after a vehicle their maneuver says to let go first has left
-    their zone (`cimkit.simulation.SimConfig.follow_time`)."""
+    follow_time: float = 0.0
+    arrival_gap: float = 5.0
+    """[s] the world's CAVs: `cimkit.simulation.SimConfig.follow_time` and `.arrival_gap`."""
 
     def __post_init__(self) -> None:
-        if not (self.t_max > 0 and self.comm_latency >= 0 and 0 <= self.follow_time < math.inf) or (
+        times = (self.follow_time, self.arrival_gap)
+        if not (self.t_max > 0 and self.comm_latency >= 0 and all(0 <= t < math.inf for t in times)) or (
             self.realtime is not None and not (math.isfinite(self.realtime) and self.realtime > 0)
         ):
             raise CimkitError(f"invalid SUMO co-simulation config: {self}")
@@ -280,6 +281,7 @@ class Cosimulation:
             config.comm_latency,
             record=False,
             follow_time=config.follow_time,
+            arrival_gap=config.arrival_gap,
         )
         kinds = {v.id: v.kind for v in sc.vehicles}
         length = {

@@ -190,7 +190,7 @@ impl DriverEnv {
             let map = &self.maps[world.map];
             let gap = match &self.gap {
                 Some(m) => GapPolicy::Model(m),
-                None => GapPolicy::Rule { margin: 1.5 },
+                None => GapPolicy::Rule { margin: 1.5, arrival_gap: 0.0 },
             };
             let rules = Rules { assignments: &[], gap, cav_order: CavOrder::Assigned, pet_margin: 0.0 };
             interact(map, &world.scene, &world.index, &mut world.st, rules, &mut world.views);

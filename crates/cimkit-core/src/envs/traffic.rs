@@ -247,7 +247,7 @@ fn look(map: &MapTables, w: &mut EnvWorld, config: &TrafficConfig, outcome: Opti
         }
     }
     let mut views = Vec::new();
-    let gap = GapPolicy::Rule { margin: CAV_SAFETY_TIME };
+    let gap = GapPolicy::Rule { margin: CAV_SAFETY_TIME, arrival_gap: 0.0 };
     let caps = shield::caps(map, &scene, &index, &mut st, gap, &mut views, config.action_period);
     let n = scene.vehicles.len();
     w.claims = (0..n)

@@ -349,7 +349,9 @@ mod tests {
             .enumerate()
             .map(|(k, &(route, s, cav))| {
                 let r = map.map.routes.iter().position(|x| x.id == route).unwrap();
-                SceneVehicle { id: k as u32, cav, route: r, routes: 1 << r, s, v: 8.0, length: 4.6 }
+                // The HDVs slow (3 m/s), so that some candidates clash with them.
+                let v = if cav { 8.0 } else { 3.0 };
+                SceneVehicle { id: k as u32, cav, route: r, routes: 1 << r, s, v, length: 4.6 }
             })
             .collect();
         let scene = Scene { t: 0.0, vehicles };

@@ -115,7 +115,7 @@ mod tests {
         let index = SceneIndex::new(&map, &scene);
         let mut st = SceneState::new(&map, &scene);
         let mut views = Vec::new();
-        let rule = GapPolicy::Rule { margin: 1.0 };
+        let rule = GapPolicy::Rule { margin: 1.0, arrival_gap: 0.0 };
         caps(&map, &scene, &index, &mut st, rule, &mut views, 0.1);
         let caps = caps(&map, &scene, &index, &mut st, rule, &mut views, 0.1);
         (views, caps)

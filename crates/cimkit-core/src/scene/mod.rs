@@ -20,11 +20,14 @@ use crate::driver::{acc_observation, gap_observation, AccObservation, GapObserva
 use crate::map::conflict::ConflictKind;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
-use crate::rules::{can_stop, padded, travel_time, wait_point, ZONE_MARGIN};
+use crate::rules::{can_stop, padded, travel_time, wait_point, HOLDING_SPEED, ZONE_MARGIN};
 
 /// The time a CAV keeps between clearing a zone and a prioritized vehicle arriving (the
 /// simulator's `CavParams::safety_time`) [s].
 pub const CAV_SAFETY_TIME: f64 = 1.0;
+/// The least time between a CAV's arrival at a zone and a prioritized vehicle's for the CAV to
+/// take the gap (the simulator's `CavParams::arrival_gap`) [s].
+pub const CAV_ARRIVAL_GAP: f64 = 5.0;
 
 /// A decision to go before a prioritized vehicle is kept once the vehicle is this close to its
 /// zone [m] (the range gap decisions are learned in, `gap_data.DECISION_RANGE`).
@@ -57,8 +60,9 @@ pub struct Scene {
 pub enum GapPolicy<'a> {
     /// MLP_gap: goes if its logit is positive.
     Model(&'a Mlp),
-    /// Goes if it clears its zone `margin` seconds before j can arrive (the training teacher).
-    Rule { margin: f64 },
+    /// Goes if it clears its zone `margin` seconds before j can arrive (the training teacher),
+    /// and j arrives at least `arrival_gap` seconds after it (0: no such condition).
+    Rule { margin: f64, arrival_gap: f64 },
 }
 
 /// How two CAVs that meet without an assignment sort out their order.
@@ -473,18 +477,26 @@ pub fn interact_noting_clashes(
                     if st.committed[i] & (1u64 << j) != 0 {
                         continue;
                     }
-                    let policy = if vi_.cav { GapPolicy::Rule { margin: CAV_SAFETY_TIME } } else { gap };
+                    let policy = if vi_.cav {
+                        GapPolicy::Rule { margin: CAV_SAFETY_TIME, arrival_gap: CAV_ARRIVAL_GAP }
+                    } else {
+                        gap
+                    };
                     let goes = match policy {
                         GapPolicy::Model(mlp) => {
                             let d_stop_j = map.map.route(pc.rj).stop_line_s - sj;
                             let o: GapObservation = gap_observation(zi[1] - si, vi, st.v[j], d_stop_j);
                             mlp.forward(&o) > 0.0
                         }
-                        GapPolicy::Rule { margin } => {
+                        GapPolicy::Rule { margin, arrival_gap } => {
                             let table = &map.tables[pc.ri];
                             let limit = table.speed_limit[table.index(zi[1])];
                             let t_clear_i = travel_time(zi[1] - si, vi, 1.5, limit);
-                            t_clear_i + margin <= map.time_to(pc.rj, sj, st.v[j], zj[0])
+                            let t_arrive_j = map.time_to(pc.rj, sj, st.v[j], zj[0]);
+                            t_clear_i + margin <= t_arrive_j
+                                && (arrival_gap <= 0.0
+                                    || st.v[j] < HOLDING_SPEED
+                                    || t_arrive_j - travel_time(zi[0] - si, vi, 1.5, limit) >= arrival_gap)
                         }
                     };
                     if goes {

@@ -19,15 +19,13 @@ use super::params::VehicleKind;
 use super::state::Vehicles;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
-use crate::rules::{can_stop, travel_time, turning_off_ahead, wait_point, ZONE_MARGIN, ZONE_PAD};
+use crate::rules::{can_stop, travel_time, turning_off_ahead, wait_point, HOLDING_SPEED, ZONE_MARGIN, ZONE_PAD};
 // A bit set's members, lowest first (the scene's route sets are bit sets too).
 use crate::scene::routes_of;
 
 /// Vehicles further apart than this do not interact [m]: at urban speeds the IDM term of a
 /// leader this far ahead is about 1 % of the acceleration, and no conflict is that close in time.
 pub const INTERACTION_RANGE: f64 = 250.0;
-/// Below this speed a vehicle counts as standing where it is, for the right of way [m/s].
-pub const HOLDING_SPEED: f64 = 0.1;
 /// Humans on the minor road see the junction only from this far before the entry [m].
 pub const VIEW_DISTANCE: f64 = 2.0;
 
@@ -60,6 +58,10 @@ pub struct GapJudgement {
     pub follow_time: f64,
     /// Human critical gap, already reduced by impatience [s] (0 for CAVs).
     pub critical_gap: f64,
+    /// CAVs: the least time between its own arrival at the zone and j's for taking the gap,
+    /// and below which an accepted gap is given up while it can still stop [s] (0: none).
+    pub arrival_gap: f64,
+    pub abort_gap: f64,
     /// Vehicles it must let go first / it goes before, by maneuver (CAVs only).
     pub must_follow: [Option<u32>; 2],
     pub goes_before: [Option<u32>; 2],
@@ -343,10 +345,17 @@ pub fn perceive(
             let t_clear_i =
                 place.time(i, ci, side_i, Memo::OwnClear, || travel_time(zi[1] - si, vi, judge.accel, limit_i));
             let margin = if was_accepted { 0.5 } else { judge.safety_time };
-            let ahead_ok = t_arrive_j >= t_clear_i + margin && (was_accepted || t_arrive_j >= judge.critical_gap);
             // j gone before we can get there (we speed up as we would).
             let t_arrive_i =
                 place.time(i, ci, side_i, Memo::OwnArrival, || travel_time(zi[0] - si, vi, judge.accel, limit_i));
+            // A standing j offers no gap to measure (it may be held itself): the clearing check
+            // below decides alone.
+            let gap_ok = if judge.arrival_gap > 0.0 && vs[j] >= HOLDING_SPEED {
+                t_arrive_j - t_arrive_i >= if was_accepted { judge.abort_gap } else { judge.arrival_gap }
+            } else {
+                judge.arrival_gap > 0.0 || was_accepted || t_arrive_j >= judge.critical_gap
+            };
+            let ahead_ok = t_arrive_j >= t_clear_i + margin && gap_ok;
             let t_clear_j = t_clear_j(place);
             let behind_ok = t_clear_j + after <= t_arrive_i;
             if ahead_ok {

@@ -109,10 +109,19 @@ pub struct CavParams {
     pub lateral_accel: f64,
     /// Time gap kept to a priority vehicle when crossing ahead of it [s].
     pub safety_time: f64,
+    /// Gap acceptance, as the public AV stack uulm-mrm/tpl decides it: it goes before a
+    /// prioritized vehicle only if that one would arrive at their zone at least `arrival_gap`
+    /// after it (and the zone is clear by `safety_time` before), and gives an accepted gap up
+    /// while it can still stop once that lead falls below `abort_gap` [s]. 0 takes any gap the
+    /// safety time allows. The paper's scenarios have "no gaps, so the non-cooperative crossing
+    /// order is unambiguous": main-road vehicles 15 m apart leave none of 5 s
+    /// (docs/evaluation.md measures both).
+    pub arrival_gap: f64,
+    pub abort_gap: f64,
     /// Time kept after a vehicle that its maneuver says to let go first has left their zone
-    /// [s]. The default keeps its own `safety_time` on top of the planner's window; 0 follows
-    /// the planner's plan alone (the paper's opt plans with a PET of 0 s), measured in
-    /// docs/evaluation.md.
+    /// [s]. The default 0 follows the planner's plan alone (the paper's opt "assumes a PET of
+    /// 0 s to be sufficiently safe"; its safety margin is the planner's, `--opt-margin`); 1 s
+    /// keeps the CAV's own `safety_time` on top, measured in docs/evaluation.md.
     pub follow_time: f64,
     /// Acceleration it counts on for itself when judging whether it clears a zone in time [m/s^2].
     pub crossing_accel: f64,
@@ -142,7 +151,9 @@ impl Default for CavParams {
             decel: 1.5,
             lateral_accel: 2.0,
             safety_time: 1.0,
-            follow_time: 1.0,
+            arrival_gap: 5.0,
+            abort_gap: 3.0,
+            follow_time: 0.0,
             crossing_accel: 1.5,
             steer_heading_gain: 1.0,
             steer_offset_gain: 8.0,

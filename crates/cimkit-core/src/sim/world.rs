@@ -31,8 +31,20 @@ pub struct SimConfig {
 }
 
 impl SimConfig {
-    /// Refuses a cut-off or latency out of range.
+    /// Refuses a cut-off, latency or CAV time out of range.
     pub fn validate(&self) -> Result<(), Error> {
+        let c = &self.cav;
+        for (name, v) in [("follow_time", c.follow_time), ("arrival_gap", c.arrival_gap), ("abort_gap", c.abort_gap)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::Config(format!("{name} must be a finite time >= 0 s, not {v}")));
+            }
+        }
+        if c.abort_gap > c.arrival_gap {
+            return Err(Error::Config(format!(
+                "abort_gap ({} s) must not exceed arrival_gap ({} s)",
+                c.abort_gap, c.arrival_gap
+            )));
+        }
         if !(self.t_max.is_finite() && self.t_max > 0.0) {
             return Err(Error::Config(format!("t_max must be a finite time > 0 s, got {}", self.t_max)));
         }
@@ -351,6 +363,8 @@ impl World {
                     safety_time: 1.0,
                     follow_time: 1.0,
                     critical_gap: h.critical_gap(),
+                    arrival_gap: 0.0,
+                    abort_gap: 0.0,
                     must_follow: [None; 2],
                     goes_before: [None; 2],
                 },
@@ -369,6 +383,8 @@ impl World {
                         safety_time: cav_params.safety_time,
                         follow_time: cav_params.follow_time,
                         critical_gap: 0.0,
+                        arrival_gap: cav_params.arrival_gap,
+                        abort_gap: cav_params.abort_gap,
                         must_follow: pre,
                         goes_before: fol,
                     }

@@ -65,7 +65,7 @@ def run(task: tuple[str, float]) -> list[dict[str, Any]]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--follow-time", type=float, default=1.0, help="SimConfig.follow_time [s]")
+    ap.add_argument("--follow-time", type=float, default=0.0, help="SimConfig.follow_time [s]")
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args()
     tasks = [(s.id, args.follow_time) for s in paper_set()]

@@ -2,8 +2,8 @@
 paper's "vast majority" and "about one third"; docs/evaluation.md): every one of the paper's 480
 scenarios with `opt`, fully automated and mixed, next to its NC run; for each scenario where opt
 keeps the NC order, what its planning cycles saw, from the judged candidates of every cycle
-(and first, in how many NC runs a vehicle that must yield already went before a prioritized one
-it conflicts with: the paper's scenarios have "no gaps"):
+(and first, in how many NC runs a vehicle that must yield entered a conflict zone before a
+prioritized one it conflicts with: the paper's scenarios have "no gaps"):
 
 - no open pair: never two CAVs with a conflict zone ahead of both (nothing to assign);
 - every change invalid: no candidate that changes the prediction was valid in any cycle (the
@@ -71,18 +71,23 @@ def classify(judged: list[Judged], sent: bool) -> dict[str, Any]:
     return {"class": "not worth its cost", "gain": best_gain, "reasons": reasons}
 
 
-def gap_taken(m: Map, order: tuple[int, ...], route: dict[int, str]) -> bool:
-    """Whether a vehicle that must yield entered before a prioritized vehicle it conflicts with
-    (the NC order then differs from the static one: "gaps in main road traffic can be used")."""
-    rank = {v: k for k, v in enumerate(order)}
-    prioritized = {
-        frozenset(c.routes): (c.routes[0] if c.yielding == c.routes[1] else c.routes[1]) for c in m.conflicts
-    }
-    for a in order:
-        for b in order:
-            p = prioritized.get(frozenset((route[a], route[b])))
-            if p is not None and route[a] != route[b] and route[b] == p and rank[a] < rank[b]:
-                return True
+def gap_taken(m: Map, r: simulation.SimResult) -> bool:
+    """Whether a vehicle that must yield entered a conflict zone before the prioritized vehicle
+    it shares it with ("gaps in main road traffic can be used"). By zones, not by the junction
+    entry of the crossing order: a left turner waits inside the junction, past its entry."""
+    route = {v: r.route_of(v) for v in r.vehicles}
+
+    def t_at(v: int, s: float) -> float:
+        d = r.of(v)
+        k = int(np.argmax(d["s"] >= s))
+        return float(d["t"][k]) if d["s"][k] >= s else np.inf
+
+    for c in m.conflicts:
+        prioritized = c.routes[0] if c.yielding == c.routes[1] else c.routes[1]
+        for a in (v for v in route if route[v] == c.yielding):
+            for b in (v for v in route if route[v] == prioritized):
+                if t_at(a, c.zone_on(c.yielding)[0]) < t_at(b, c.zone_on(prioritized)[0]):
+                    return True
     return False
 
 
@@ -90,8 +95,8 @@ def run(task: tuple[str, str]) -> dict[str, Any]:
     traffic, scenario_id = task
     m = Map.builtin()
     sc = next(s for s in paper_set(m) if s.id == scenario_id)
-    nc_effs = efficiency(simulation.simulate(sc, traffic, m), m)
-    nc = crossing_order(nc_effs)
+    nc_run = simulation.simulate(sc, traffic, m)
+    nc = crossing_order(efficiency(nc_run, m))
     planner = Recording(m)
     r = simulation.simulate(sc, traffic, m, planner)
     order = crossing_order(efficiency(r, m))
@@ -100,7 +105,7 @@ def run(task: tuple[str, str]) -> dict[str, Any]:
         "traffic": traffic,
         "scenario": scenario_id,
         "deviates": order != nc,
-        "nc_gap": gap_taken(m, nc, {e.vehicle: e.route for e in nc_effs}),
+        "nc_gap": gap_taken(m, nc_run),
     }
     if order == nc:
         out.update(classify(planner.judged, sent))
@@ -120,7 +125,7 @@ def main() -> None:
         mine = [r for r in rows if r["traffic"] == traffic]
         kept = [r for r in mine if not r["deviates"]]
         n_dev, gaps = len(mine) - len(kept), sum(r["nc_gap"] for r in mine)
-        print(f"{traffic}: in NC a yielding vehicle goes before a prioritized one in {gaps} of {len(mine)}")
+        print(f"{traffic}: in NC a yielding vehicle enters a zone first in {gaps} of {len(mine)}")
         print(f"{traffic}: opt deviates in {n_dev} of {len(mine)}, keeps NC's order in {len(kept)}:")
         for cls, n in collections.Counter(r["class"] for r in kept).most_common():
             group = [r for r in kept if r["class"] == cls]

@@ -39,6 +39,28 @@ def test_over_varied_pilot_timings_nu1_and_nu2_mostly_cross_first(ulm_lehr):
     assert first >= 6, first
 
 
+def test_a_favoured_cav_does_not_wait_for_a_gap_behind_the_car_that_waits_for_it(ulm_lehr):
+    """enum-154 (N->E, N->W behind it; W->E twice): W->E is favoured over N->E, which stops for
+    it; N->W stands behind N->E. A standing car offers no gap to measure: W->E goes by its safety
+    time (measuring the stopped N->W's lead against the 5 s arrival gap deadlocked the three)."""
+    r = sim.simulate(S.by_id("enum-154"), "full", ulm_lehr, planner=OptPlanner(ulm_lehr))
+    assert r.outcome == "completed" and r.collisions == [], r.outcome
+
+
+def test_a_maneuver_stays_once_its_favoured_cav_cannot_stop(ulm_lehr):
+    """enum-041: E->W (1) is favoured over N->E (0), the minor-road W->N (2) and W->E (3) wait for
+    N->E. Dropped while E->W entered the junction, the maneuver left E->W yielding inside it to
+    N->E, whose route it does not know, and everyone lost; held, E->W and the minor road gain."""
+    sc = S.by_id("enum-041")
+    durations = {}
+    for name, planner in (("none", None), ("opt", OptPlanner(ulm_lehr))):
+        r = sim.simulate(sc, "full", ulm_lehr, planner=planner)
+        assert r.outcome == "completed" and r.collisions == []
+        durations[name] = {e.vehicle: e.duration for e in metrics.efficiency(r, ulm_lehr)}
+    nc, opt = durations["none"], durations["opt"]
+    assert opt[1] < nc[1] - 2.0 and opt[2] < nc[2] and opt[3] < nc[3], (nc, opt)
+
+
 SAMPLE = [s for k, s in enumerate(S.paper_set()) if k % 7 == 0]
 
 

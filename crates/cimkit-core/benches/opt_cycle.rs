@@ -43,7 +43,7 @@ fn scene(map: &MapTables) -> Scene {
 
 /// The cycle's candidates, topped up to 100 with two changes at once.
 fn hundred(pairs: &[(usize, usize)]) -> Vec<Vec<(usize, usize)>> {
-    let mut out = candidates(&[], pairs, MAX_CANDIDATES);
+    let mut out = candidates(&[], pairs, &[], MAX_CANDIDATES);
     'fill: for (k, &p) in pairs.iter().enumerate() {
         for &q in &pairs[k + 1..] {
             for c in [vec![p, q], vec![(p.1, p.0), q], vec![p, (q.1, q.0)], vec![(p.1, p.0), (q.1, q.0)]] {

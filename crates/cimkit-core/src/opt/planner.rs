@@ -5,7 +5,7 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use super::search::{best, candidates, conflicting_cav_pairs, judge_all, MAX_CANDIDATES};
+use super::search::{best, candidates, conflicting_cav_pairs, held, judge_all, MAX_CANDIDATES};
 use crate::driver::DriverModel;
 use crate::edge::{associate, derive, EmVehicle, Issuer, Maneuver};
 use crate::error::Error;
@@ -95,7 +95,8 @@ impl OptPlanner {
         let pairs = conflicting_cav_pairs(&predictor, &scene);
         let previous: Vec<(usize, usize)> =
             self.previous.iter().filter_map(|(a, b)| Some((*index.get(a)?, *index.get(b)?))).collect();
-        let cands = candidates(&previous, &pairs, self.config.max_candidates);
+        let kept = held(&self.map, &scene, &previous, &pairs);
+        let cands = candidates(&previous, &pairs, &kept, self.config.max_candidates);
         let judged = judge_all(&predictor, &scene, cands);
         let ids = |p: &[(usize, usize)]| -> Vec<(u32, u32)> {
             p.iter().map(|&(a, b)| (scene.vehicles[a].id, scene.vehicles[b].id)).collect()

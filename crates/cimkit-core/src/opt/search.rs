@@ -3,7 +3,9 @@
 //! and judged; the most efficient valid one wins.
 
 use crate::edge::dependency::{check_prediction, check_structure, pair_zones, Rule};
+use crate::map::MapTables;
 use crate::predict::{Prediction, Predictor};
+use crate::rules::{can_stop, padded, ZONE_MARGIN};
 use crate::scene::{normalised, Assignment, Scene};
 
 /// The paper's limit on candidates per cycle.
@@ -32,9 +34,35 @@ pub fn conflicting_cav_pairs(predictor: &Predictor<'_>, scene: &Scene) -> Vec<As
     out
 }
 
-/// The candidates of one cycle: the previous list (kept to pairs still open), the empty list,
-/// and one change per open pair; at most `limit`, without repeats.
-pub fn candidates(previous: &[Assignment], pairs: &[Assignment], limit: usize) -> Vec<Vec<Assignment>> {
+/// The assignments of the previous list whose favoured CAV can no longer stop before their zone:
+/// they stay. Without its maneuver such a CAV falls back on the rules, which the prediction,
+/// knowing every CAV's route, reads as going on anyway, while the CAV itself, not knowing the
+/// others' routes, yields inside the junction (docs/evaluation.md, enum-041).
+pub fn held(map: &MapTables, scene: &Scene, previous: &[Assignment], pairs: &[Assignment]) -> Vec<Assignment> {
+    let open = |&(a, b): &Assignment| pairs.contains(&(a.min(b), a.max(b)));
+    previous
+        .iter()
+        .copied()
+        .filter(open)
+        .filter(|&(a, b)| {
+            let va = &scene.vehicles[a];
+            pair_zones(map, scene, a, b).is_some_and(|(za, _)| {
+                let stop = padded(za)[0] - ZONE_MARGIN;
+                va.s < stop && !can_stop(va.s, va.v, stop)
+            })
+        })
+        .collect()
+}
+
+/// The candidates of one cycle: the previous list (kept to pairs still open), the least list
+/// (the `held` assignments alone: empty unless one is), and one change per open pair not held;
+/// at most `limit`, without repeats.
+pub fn candidates(
+    previous: &[Assignment],
+    pairs: &[Assignment],
+    held: &[Assignment],
+    limit: usize,
+) -> Vec<Vec<Assignment>> {
     let open = |&(a, b): &Assignment| pairs.contains(&(a.min(b), a.max(b)));
     let base: Vec<Assignment> = previous.iter().copied().filter(open).collect();
     let mut out: Vec<Vec<Assignment>> = vec![normalised(base.clone())];
@@ -44,8 +72,11 @@ pub fn candidates(previous: &[Assignment], pairs: &[Assignment], limit: usize) -
             out.push(p);
         }
     };
-    push(Vec::new(), &mut out);
+    push(held.to_vec(), &mut out);
     for &(i, j) in pairs {
+        if held.contains(&(i, j)) || held.contains(&(j, i)) {
+            continue;
+        }
         let without: Vec<Assignment> = base.iter().copied().filter(|&q| q != (i, j) && q != (j, i)).collect();
         let with = |q: Assignment| {
             let mut p = without.clone();
@@ -135,18 +166,52 @@ pub fn best(judged: &[Judged]) -> Option<&Judged> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::scene::SceneVehicle;
 
     #[test]
     fn candidates_add_remove_and_reverse_one_assignment() {
         let pairs = [(0, 1), (0, 2)];
-        let c = candidates(&[], &pairs, 100);
+        let c = candidates(&[], &pairs, &[], 100);
         assert_eq!(c, vec![vec![], vec![(0, 1)], vec![(1, 0)], vec![(0, 2)], vec![(2, 0)]]);
-        let c = candidates(&[(1, 0)], &pairs, 100);
+        let c = candidates(&[(1, 0)], &pairs, &[], 100);
         assert_eq!(c[0], vec![(1, 0)]);
         assert!(c.contains(&vec![]) && c.contains(&vec![(0, 1)]));
         assert!(c.contains(&vec![(0, 2), (1, 0)]) && c.contains(&vec![(1, 0), (2, 0)]));
         // Closed pairs drop out of the previous list; the limit holds.
-        assert_eq!(candidates(&[(1, 3)], &pairs, 100)[0], vec![]);
-        assert_eq!(candidates(&[], &pairs, 3).len(), 3);
+        assert_eq!(candidates(&[(1, 3)], &pairs, &[], 100)[0], vec![]);
+        assert_eq!(candidates(&[], &pairs, &[], 3).len(), 3);
+    }
+
+    #[test]
+    fn a_held_assignment_is_in_every_candidate() {
+        let pairs = [(0, 1), (0, 2)];
+        let c = candidates(&[(1, 0)], &pairs, &[(1, 0)], 100);
+        assert!(c.iter().all(|p| p.contains(&(1, 0))), "{c:?}");
+        assert!(c.contains(&vec![(1, 0)]) && c.contains(&vec![(0, 2), (1, 0)]) && c.contains(&vec![(1, 0), (2, 0)]));
+    }
+
+    #[test]
+    fn an_assignment_is_held_once_its_favoured_cav_cannot_stop_before_the_zone() {
+        let map = MapTables::new(crate::map::builtin::builtin_map("ulm-lehr").unwrap());
+        let r = |id: &str| map.map.routes.iter().position(|x| x.id == id).unwrap();
+        let scene_at = |s_ew: f64| Scene {
+            t: 0.0,
+            vehicles: [("E_to_W", s_ew), ("N_to_E", -25.0)]
+                .iter()
+                .enumerate()
+                .map(|(k, &(route, s))| {
+                    let route = r(route);
+                    SceneVehicle { id: k as u32, cav: true, route, routes: 1 << route, s, v: 8.0, length: 4.6 }
+                })
+                .collect(),
+        };
+        let pairs = [(0, 1)];
+        // E->W, favoured over N->E, 40 m out at 8 m/s: it could still stop; 1 m past the
+        // entry (4 m before the padded zone) it could not.
+        assert!(held(&map, &scene_at(-40.0), &[(0, 1)], &pairs).is_empty());
+        assert_eq!(held(&map, &scene_at(1.0), &[(0, 1)], &pairs), vec![(0, 1)]);
+        // Only assignments of the previous list, and only while their pair is open.
+        assert!(held(&map, &scene_at(1.0), &[], &pairs).is_empty());
+        assert!(held(&map, &scene_at(1.0), &[(0, 1)], &[]).is_empty());
     }
 }

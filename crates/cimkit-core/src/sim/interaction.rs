@@ -348,12 +348,13 @@ pub fn perceive(
             // j gone before we can get there (we speed up as we would).
             let t_arrive_i =
                 place.time(i, ci, side_i, Memo::OwnArrival, || travel_time(zi[0] - si, vi, judge.accel, limit_i));
-            // A standing j offers no gap to measure (it may be held itself): the clearing check
-            // below decides alone.
-            let gap_ok = if judge.arrival_gap > 0.0 && vs[j] >= HOLDING_SPEED {
-                t_arrive_j - t_arrive_i >= if was_accepted { judge.abort_gap } else { judge.arrival_gap }
+            let gap_ok = if judge.arrival_gap > 0.0 {
+                // A CAV: j's lead at the zone. A standing j offers no gap to measure (it may be
+                // held itself, by a car waiting for us): the clearing check decides alone.
+                vs[j] < HOLDING_SPEED
+                    || t_arrive_j - t_arrive_i >= if was_accepted { judge.abort_gap } else { judge.arrival_gap }
             } else {
-                judge.arrival_gap > 0.0 || was_accepted || t_arrive_j >= judge.critical_gap
+                was_accepted || t_arrive_j >= judge.critical_gap
             };
             let ahead_ok = t_arrive_j >= t_clear_i + margin && gap_ok;
             let t_clear_j = t_clear_j(place);

@@ -198,7 +198,7 @@ picture; its words fix the timing: nu_3 "possibly slows down while approaching" 
 be required to stop" when it waives its right of way, so it arrives a little after the other
 two, and by the priority rules those two "might" stop for it, so its lead stays below the 5 s
 gap a CAV needs to go first (`SimConfig.arrival_gap`). 10 m is 1.2 s at 8 m/s; docs/evaluation.md
-measures 0 to 40 m."""
+measures 0 to 30 m."""
 
 
 def pilot_site(variation: int | None = None, layout: SlotLayout | None = None) -> Scenario:

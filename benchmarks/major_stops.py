@@ -2,9 +2,11 @@
 docs/evaluation.md): every one of the paper's 480 scenarios with `opt` next to its NC run; for
 each major-road vehicle that stops on its evaluation segment with `opt` and not in NC, whether
 a maneuver told it to let a vehicle go first (a waypoint with a preceding vehicle), from which
-road that vehicle came, and where (median position while standing) and how long it stood (over its whole run).
+road that vehicle came, and where (median position while standing) and how long it stood (over its whole run);
+for those told to follow, how long before the entry window's t_min they came to a stand and how
+late after it the vehicle they let go first left their zone.
 
-    .venv/bin/python benchmarks/major_stops.py [--follow-time 1.0] [--workers 2]
+    .venv/bin/python benchmarks/major_stops.py [--follow-time 1] [--workers 2]
 """
 
 from __future__ import annotations
@@ -28,12 +30,27 @@ class Recording(OptPlanner):
     def __init__(self, m: Map) -> None:
         super().__init__(m)
         self.follows: dict[int, set[int]] = collections.defaultdict(set)
+        # Per CAV, every waypoint with a preceding vehicle as sent: (cycle time, preceding, t_min).
+        self.windows: dict[int, list[tuple[float, int, float]]] = collections.defaultdict(list)
 
     def plan(self, em: Any) -> Any:
         out = super().plan(em)
         for mv in out:
-            self.follows[mv.vehicle].update(w.preceding for w in mv.waypoints if w.preceding is not None)
+            for w in mv.waypoints:
+                if w.preceding is not None:
+                    self.follows[mv.vehicle].add(w.preceding)
+                    self.windows[mv.vehicle].append((em.t, w.preceding, w.t_min))
         return out
+
+
+def left_zone(m: Map, r: simulation.SimResult, v: int, other: int) -> float:
+    """When v left the conflict zone it shares with `other` [s] (infinity: never)."""
+    c = next((c for c in m.conflicts if set(c.routes) == {r.route_of(v), r.route_of(other)}), None)
+    if c is None:
+        return np.inf
+    d, end = r.of(v), c.zone_on(r.route_of(v))[1]
+    k = int(np.argmax(d["s"] >= end))
+    return float(d["t"][k]) if d["s"][k] >= end else np.inf
 
 
 def run(task: tuple[str, float]) -> list[dict[str, Any]]:
@@ -52,14 +69,21 @@ def run(task: tuple[str, float]) -> list[dict[str, Any]]:
         d = r.of(e.vehicle)
         standing = d["speed"] < STOP_SPEED
         follows = planner.follows.get(e.vehicle, set())
-        out.append(
-            {
-                "told to follow": bool(follows),
-                "after a minor-road vehicle": any(road.get(v) == "minor" for v in follows),
-                "stood [s]": float(standing.sum() * _core.SIM_STEP),
-                "where [m past the entry]": float(np.median(d["s"][standing])),
-            }
-        )
+        row = {
+            "told to follow": bool(follows),
+            "after a minor-road vehicle": any(road.get(v) == "minor" for v in follows),
+            "stood [s]": float(standing.sum() * _core.SIM_STEP),
+            "where [m past the entry]": float(np.median(d["s"][standing])),
+        }
+        # The last window sent before it came to a stand: how early it stopped, how late the
+        # vehicle it lets go first actually left.
+        t_stop = float(d["t"][int(np.argmax(standing))])
+        sent = [w for w in planner.windows.get(e.vehicle, []) if w[0] <= t_stop]
+        if sent:
+            _, j, t_min = sent[-1]
+            row["stopped before t_min [s]"] = t_min - t_stop
+            row["favoured left after t_min [s]"] = left_zone(m, r, j, e.vehicle) - t_min
+        out.append(row)
     return out
 
 
@@ -84,6 +108,14 @@ def main() -> None:
             stood = np.median([x["stood [s]"] for x in group])
             where = np.median([x["where [m past the entry]"] for x in group])
             print(f"  {name}: median standstill {stood:.1f} s, {where:.1f} m past the entry")
+    timed = [x for x in told if "stopped before t_min [s]" in x]
+    early = np.median([x["stopped before t_min [s]"] for x in timed])
+    late = [x["favoured left after t_min [s]"] for x in timed]
+    print(
+        f"  told to follow, against the entry window last sent ({len(timed)}): they come to a stand a"
+        f" median {early:.2f} s before its t_min; the vehicle they let go first leaves their zone a"
+        f" median {np.median(late):.2f} s after t_min (later in {sum(x > 0 for x in late)})"
+    )
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@
 //! simulator) -> `metrics` -> the planners `opt` and `rl` (never each other) -> `envs` (training
 //! environments).
 
+pub mod cpu;
 pub mod driver;
 pub mod edge;
 pub mod envs;

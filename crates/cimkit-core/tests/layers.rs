@@ -7,6 +7,7 @@ use std::path::Path;
 
 /// Bottom to top; modules of one rank may not use each other either.
 const LAYERS: &[(&str, u32)] = &[
+    ("cpu", 0),
     ("error", 0),
     ("map", 1),
     ("driver", 2),

@@ -73,12 +73,6 @@ pub struct Mlp {
 
 const W: usize = 16;
 
-#[cfg(target_arch = "x86_64")]
-fn avx2_fma() -> bool {
-    static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *HAS.get_or_init(|| is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma"))
-}
-
 #[derive(Debug, Clone, PartialEq)]
 struct TwoBy16 {
     w1: Vec<[f32; W]>,
@@ -109,7 +103,7 @@ impl TwoBy16 {
     #[inline]
     fn forward(&self, x: &[f32]) -> f32 {
         #[cfg(target_arch = "x86_64")]
-        if avx2_fma() {
+        if crate::cpu::avx2_fma() {
             // SAFETY: the CPU has AVX2 and FMA (checked at run time, once).
             return unsafe { self.forward_avx2(x) };
         }

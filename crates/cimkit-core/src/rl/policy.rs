@@ -59,7 +59,7 @@ impl Linear {
     /// y = W x + b for each of the `x.len() / inputs` rows of x.
     fn forward(&self, x: &[f32]) -> Vec<f32> {
         #[cfg(target_arch = "x86_64")]
-        if avx2() {
+        if crate::cpu::avx2() {
             // SAFETY: the CPU has AVX2 (checked at run time, once).
             return unsafe { self.forward_avx2(x) };
         }
@@ -91,12 +91,6 @@ impl Linear {
         }
         y
     }
-}
-
-#[cfg(target_arch = "x86_64")]
-fn avx2() -> bool {
-    static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *HAS.get_or_init(|| is_x86_feature_detected!("avx2"))
 }
 
 fn relu(v: &mut [f32]) {

@@ -46,11 +46,7 @@ class Recording(OptPlanner):
 def left_zone(m: Map, r: simulation.SimResult, v: int, other: int) -> float:
     """When v left the conflict zone it shares with `other` [s] (infinity: never)."""
     c = next((c for c in m.conflicts if set(c.routes) == {r.route_of(v), r.route_of(other)}), None)
-    if c is None:
-        return np.inf
-    d, end = r.of(v), c.zone_on(r.route_of(v))[1]
-    k = int(np.argmax(d["s"] >= end))
-    return float(d["t"][k]) if d["s"][k] >= end else np.inf
+    return np.inf if c is None else r.reached(v, c.zone_on(r.route_of(v))[1])
 
 
 def run(task: tuple[str, float]) -> list[dict[str, Any]]:

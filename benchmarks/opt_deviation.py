@@ -76,17 +76,11 @@ def gap_taken(m: Map, r: simulation.SimResult) -> bool:
     it shares it with ("gaps in main road traffic can be used"). By zones, not by the junction
     entry of the crossing order: a left turner waits inside the junction, past its entry."""
     route = {v: r.route_of(v) for v in r.vehicles}
-
-    def t_at(v: int, s: float) -> float:
-        d = r.of(v)
-        k = int(np.argmax(d["s"] >= s))
-        return float(d["t"][k]) if d["s"][k] >= s else np.inf
-
     for c in m.conflicts:
         prioritized = c.routes[0] if c.yielding == c.routes[1] else c.routes[1]
         for a in (v for v in route if route[v] == c.yielding):
             for b in (v for v in route if route[v] == prioritized):
-                if t_at(a, c.zone_on(c.yielding)[0]) < t_at(b, c.zone_on(prioritized)[0]):
+                if r.reached(a, c.zone_on(c.yielding)[0]) < r.reached(b, c.zone_on(prioritized)[0]):
                     return True
     return False
 

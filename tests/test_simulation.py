@@ -46,7 +46,15 @@ def test_runs_are_bit_identical(paper, ulm_lehr):
 
 
 def entry_times(r, m):
-    return {v: float(r.of(v)["t"][np.argmax(r.of(v)["s"] >= 0.0)]) for v in r.vehicles}
+    return {v: r.reached(v, 0.0) for v in r.vehicles}
+
+
+def test_reached_is_the_first_step_at_or_past_an_arc_length(ulm_lehr):
+    r = sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr)
+    d = r.of(0)
+    k = int(np.argmax(d["s"] >= 0.0))
+    assert d["s"][k - 1] < 0.0 <= d["s"][k] and r.reached(0, 0.0) == d["t"][k]
+    assert r.reached(0, d["s"][0]) == d["t"][0] and r.reached(0, 1e6) == float("inf")
 
 
 def test_in_nc_traffic_the_minor_road_yields_to_the_main_road(ulm_lehr):

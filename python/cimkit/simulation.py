@@ -102,6 +102,12 @@ class SimResult:
     def route_of(self, vehicle: int) -> str:
         return self.routes[int(self.of(vehicle)["route"][0])]
 
+    def reached(self, vehicle: int, s: float) -> float:
+        """When the vehicle first reached arc length `s` on its route [s] (infinity: never)."""
+        d = self.of(vehicle)
+        k = int(np.argmax(d["s"] >= s))
+        return float(d["t"][k]) if d["s"][k] >= s else math.inf
+
     def table(self) -> Any:
         """The record as a pyarrow Table (route and kind as strings)."""
         import pyarrow as pa

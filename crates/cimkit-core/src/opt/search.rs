@@ -34,16 +34,18 @@ pub fn conflicting_cav_pairs(predictor: &Predictor<'_>, scene: &Scene) -> Vec<As
     out
 }
 
+/// The assignments of `previous` whose pair is among the open `pairs` (i < j).
+fn still_open(previous: &[Assignment], pairs: &[Assignment]) -> Vec<Assignment> {
+    previous.iter().copied().filter(|&(a, b)| pairs.contains(&(a.min(b), a.max(b)))).collect()
+}
+
 /// The assignments of the previous list whose favoured CAV can no longer stop before their zone:
 /// they stay. Without its maneuver such a CAV falls back on the rules, which the prediction,
 /// knowing every CAV's route, reads as going on anyway, while the CAV itself, not knowing the
 /// others' routes, yields inside the junction (docs/evaluation.md, enum-041).
 pub fn held(map: &MapTables, scene: &Scene, previous: &[Assignment], pairs: &[Assignment]) -> Vec<Assignment> {
-    let open = |&(a, b): &Assignment| pairs.contains(&(a.min(b), a.max(b)));
-    previous
-        .iter()
-        .copied()
-        .filter(open)
+    still_open(previous, pairs)
+        .into_iter()
         .filter(|&(a, b)| {
             let va = &scene.vehicles[a];
             pair_zones(map, scene, a, b).is_some_and(|(za, _)| {
@@ -63,8 +65,7 @@ pub fn candidates(
     held: &[Assignment],
     limit: usize,
 ) -> Vec<Vec<Assignment>> {
-    let open = |&(a, b): &Assignment| pairs.contains(&(a.min(b), a.max(b)));
-    let base: Vec<Assignment> = previous.iter().copied().filter(open).collect();
+    let base = still_open(previous, pairs);
     let mut out: Vec<Vec<Assignment>> = vec![normalised(base.clone())];
     let push = |p: Vec<Assignment>, out: &mut Vec<Vec<Assignment>>| {
         let p = normalised(p);

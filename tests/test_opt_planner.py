@@ -61,6 +61,22 @@ def test_a_maneuver_stays_once_its_favoured_cav_cannot_stop(ulm_lehr):
     assert opt[1] < nc[1] - 2.0 and opt[2] < nc[2] and opt[3] < nc[3], (nc, opt)
 
 
+def test_a_favoured_cav_does_not_wait_for_a_car_queued_behind_the_one_that_lets_it_go(ulm_lehr):
+    """enum-152 (N->E, N->W 15 m behind it; W->E): W->E is favoured over N->E. It does not know
+    N->W's route and would yield to it as a possible N->E, but N->W cannot pass the N->E that
+    waits for W->E (one lane): W->E goes at once, and N->E rolls in behind it without a stop (it
+    stopped, and all three lost against NC, while W->E waited for N->W)."""
+    sc = S.by_id("enum-152")
+    runs = {}
+    for name, planner in (("none", None), ("opt", OptPlanner(ulm_lehr))):
+        r = sim.simulate(sc, "full", ulm_lehr, planner=planner)
+        assert r.outcome == "completed" and r.collisions == []
+        runs[name] = {e.vehicle: e for e in metrics.efficiency(r, ulm_lehr)}
+    nc, opt = runs["none"], runs["opt"]
+    assert not opt[0].stopped and opt[2].duration < nc[2].duration - 4.0, (nc, opt)
+    assert sum(e.duration for e in opt.values()) < sum(e.duration for e in nc.values())
+
+
 SAMPLE = [s for k, s in enumerate(S.paper_set()) if k % 7 == 0]
 
 

@@ -13,7 +13,8 @@
 //!
 //! Everyone, also with priority, waits before a zone that a conflicting vehicle occupies, when it
 //! can still stop. Routes of others are unknown until they leave their approach lane: until then
-//! every route of that approach is assumed (the most conflicting one counts).
+//! every route of that approach is assumed (the most conflicting one counts), except that a
+//! vehicle queued behind one that a maneuver lets us go before cannot come first on its route.
 
 use super::params::VehicleKind;
 use super::state::Vehicles;
@@ -326,6 +327,15 @@ pub fn perceive(
                 continue;
             }
             if !i_yields {
+                continue;
+            }
+            // One lane, no overtaking: a vehicle queued behind one that lets us go first
+            // cannot reach that vehicle's zone before it, so on that route it waits for us too.
+            let queued = |k: &Option<u32>| {
+                k.and_then(|k| ids.iter().position(|&id| id == k))
+                    .is_some_and(|k| routes[k] == rc && ss[k] > sj && ss[k] < zj[0])
+            };
+            if !follows_j && judge.goes_before.iter().any(queued) {
                 continue;
             }
             // It waits at its wait point while it can still stop there; just past it, before the

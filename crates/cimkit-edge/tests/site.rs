@@ -146,7 +146,10 @@ fn over_the_wire_the_planners_let_nu1_and_nu2_cross_before_nu3_and_nc_does_not()
         );
         assert!(site.stats.cycles > 0 && site.stats.messages_out > 0, "{name}: {:?}", site.stats);
         assert!(site.stats.dropped.is_empty(), "{name}: {:?}", site.stats.dropped);
-        assert!(site.stats.planning_quantile(0.99) < 0.2, "{name}: p99 {}", site.stats.planning_quantile(0.99));
+        // Each plan must be out before the next cycle starts (a debug build is slow; the
+        // benchmarks measure the release figures).
+        let p99 = site.stats.planning_quantile(0.99);
+        assert!(p99 < period, "{name}: p99 {p99} s, cycle {period} s");
     }
     // Without a planner, nu_3 (the main road) goes first.
     let mut w = pilot_site(&map, false);

@@ -267,6 +267,10 @@ def test_every_cav_as_its_own_client_of_a_real_time_service_gets_the_pilot_site_
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = _serve(tmp_path / "site.toml", endpoint, realtime=True)
     fleet = ClientFleet(ulm_lehr, endpoint, 1)
+    # A simulator that takes its time to start (SUMO's first start takes about as long) must not
+    # age the fleet's first statuses past the service's 1 s `stale_after`: the site clock starts
+    # with the run, not with the fleet (all its statuses were once dropped, and NC's order came out).
+    time.sleep(1.5)
     try:
         with pytest.raises(errors.CimkitError, match="runs on the wall clock"):
             sim.simulate(S.pilot_site(), "full", ulm_lehr, fleet)
@@ -278,9 +282,7 @@ def test_every_cav_as_its_own_client_of_a_real_time_service_gets_the_pilot_site_
             cosim = Cosimulation(ulm_lehr, tmp_path / "sumo")
             r = cosim.run(S.pilot_site(), "full", fleet, SumoConfig(realtime=1.0)).result
             assert r.config["simulator"] == "sumo"
-        # A client closes at the first planning cycle after its CAV left; on a loaded machine the
-        # wall-clock service may skip the cycles between the last two leaving and the run's end.
-        assert fleet.opened == 3 and len(fleet.clients) < 3, "one client per CAV, closed once it left"
+        assert fleet.opened == 3 and len(fleet.clients) <= 1, "one client per CAV, closed once it left"
     finally:
         fleet.close()
         proc.kill()

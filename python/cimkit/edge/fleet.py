@@ -44,8 +44,10 @@ class ClientFleet:
 
     def __init__(self, map_: Map, endpoint: str, site: int = 1, tls: Tls | None = None) -> None:
         self.map, self.endpoint, self.site, self.tls = map_, endpoint, site, tls
-        self.epoch_ms = int(time.time() * 1000)
-        """The site clock [ms] at simulated t = 0."""
+        self.epoch_ms: int | None = None
+        """The site clock [ms] at simulated t = 0: set at the first cycle, not here, so that the
+        time a simulator takes to start (SUMO's seconds) does not age every status past the
+        service's `stale_after` before the first is sent."""
         self.clients: dict[int, Client] = {}
         self.opened = 0
         """Clients opened so far: one per CAV that appeared."""
@@ -53,11 +55,11 @@ class ClientFleet:
         """(maneuver id, update id) each CAV was last handed."""
         self._perception = session("peer", connect=(endpoint,), tls=tls)
 
-    def _site_ms(self, t: float) -> int:
-        return self.epoch_ms + round(t * 1000)
-
     def plan(self, em: EnvironmentModel) -> list[Maneuver]:
-        now = self._site_ms(em.t)
+        if self.epoch_ms is None:
+            self.epoch_ms = int(time.time() * 1000) - round(em.t * 1000)
+        epoch = self.epoch_ms
+        now = epoch + round(em.t * 1000)
         out, hdvs, present = [], [], set()
         for k in range(len(em.id)):
             user = road_user(em, k)
@@ -76,7 +78,7 @@ class ClientFleet:
             held = self._held.get(vid)
             if m is not None and (m.maneuver_id, m.update_id) != held:
                 client.answer(m, "accept")
-                wps = waypoints_on_route(self.map, route, m.waypoints, self.epoch_ms)
+                wps = waypoints_on_route(self.map, route, m.waypoints, epoch)
                 out.append(Maneuver(vid, m.maneuver_id, m.update_id, wps))
                 self._held[vid] = (m.maneuver_id, m.update_id)
             elif m is None and held is not None:  # ended, or the service fell silent: priority rules

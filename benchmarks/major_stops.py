@@ -4,7 +4,8 @@ each major-road vehicle that stops on its evaluation segment with `opt` and not 
 a maneuver told it to let a vehicle go first (a waypoint with a preceding vehicle), from which
 road that vehicle came, and where (median position while standing) and how long it stood (over its whole run);
 for those told to follow, how long before the entry window's t_min they came to a stand and how
-late after it the vehicle they let go first left their zone.
+late after it the vehicle they let go first left their zone, and 6 s before the stand where that
+vehicle was and when it would leave at its speed then, against t_min and when it did.
 
     .venv/bin/python benchmarks/major_stops.py [--follow-time 1] [--workers 2]
 """
@@ -43,6 +44,11 @@ class Recording(OptPlanner):
         return out
 
 
+LOOKBACK = 6.0
+"""[s] before a told-to-follow CAV came to a stand: about when it planned the approach that ended
+there (its planner looks 8 s ahead)."""
+
+
 def left_zone(m: Map, r: simulation.SimResult, v: int, other: int) -> float:
     """When v left the conflict zone it shares with `other` [s] (infinity: never)."""
     c = next((c for c in m.conflicts if set(c.routes) == {r.route_of(v), r.route_of(other)}), None)
@@ -78,7 +84,20 @@ def run(task: tuple[str, float]) -> list[dict[str, Any]]:
         if sent:
             _, j, t_min = sent[-1]
             row["stopped before t_min [s]"] = t_min - t_stop
-            row["favoured left after t_min [s]"] = left_zone(m, r, j, e.vehicle) - t_min
+            left = left_zone(m, r, j, e.vehicle)
+            row["favoured left after t_min [s]"] = left - t_min
+            # LOOKBACK before the stand: where the favoured vehicle was, and when it would leave
+            # at its speed then (as the CAV's rules estimate it), against t_min and the truth.
+            t0 = t_stop - LOOKBACK
+            dj = r.of(j)
+            k = int(np.argmin(np.abs(dj["t"] - t0)))
+            c = next(c for c in m.conflicts if set(c.routes) == {r.route_of(j), r.route_of(e.vehicle)})
+            to_go = c.zone_on(r.route_of(j))[1] - float(dj["s"][k])
+            row["favoured then: to its zone's end [m]"] = to_go
+            row["favoured then: speed [m/s]"] = float(dj["speed"][k])
+            row["favoured then: leaves at that speed in [s]"] = to_go / max(float(dj["speed"][k]), 0.5)
+            row["t_min then in [s]"] = t_min - t0
+            row["favoured then: left in [s]"] = left - t0
         out.append(row)
     return out
 
@@ -112,6 +131,11 @@ def main() -> None:
         f" median {early:.2f} s before its t_min; the vehicle they let go first leaves their zone a"
         f" median {np.median(late):.2f} s after t_min (later in {sum(x > 0 for x in late)})"
     )
+    med = {k: np.median([x[k] for x in timed]) for k in timed[0] if k.startswith(("favoured then", "t_min then"))}
+    print(f"  {LOOKBACK:g} s before the stand (medians): " + ", ".join(f"{k} {v:.1f}" for k, v in med.items()))
+    off = [x["favoured then: leaves at that speed in [s]"] - x["favoured then: left in [s]"] for x in timed]
+    early_by = sum(o < -1 for o in off)
+    print(f"    the estimate at that speed off by more than 1 s: {sum(abs(o) > 1 for o in off)} (early: {early_by})")
 
 
 if __name__ == "__main__":

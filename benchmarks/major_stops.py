@@ -49,10 +49,16 @@ LOOKBACK = 6.0
 there (its planner looks 8 s ahead)."""
 
 
+def zone_end(m: Map, r: simulation.SimResult, v: int, other: int) -> float | None:
+    """Where, on v's route, the conflict zone it shares with `other` ends [m] (None: no zone)."""
+    c = next((c for c in m.conflicts if set(c.routes) == {r.route_of(v), r.route_of(other)}), None)
+    return None if c is None else c.zone_on(r.route_of(v))[1]
+
+
 def left_zone(m: Map, r: simulation.SimResult, v: int, other: int) -> float:
     """When v left the conflict zone it shares with `other` [s] (infinity: never)."""
-    c = next((c for c in m.conflicts if set(c.routes) == {r.route_of(v), r.route_of(other)}), None)
-    return np.inf if c is None else r.reached(v, c.zone_on(r.route_of(v))[1])
+    end = zone_end(m, r, v, other)
+    return np.inf if end is None else r.reached(v, end)
 
 
 def run(task: tuple[str, float]) -> list[dict[str, Any]]:
@@ -91,8 +97,9 @@ def run(task: tuple[str, float]) -> list[dict[str, Any]]:
             t0 = t_stop - LOOKBACK
             dj = r.of(j)
             k = int(np.argmin(np.abs(dj["t"] - t0)))
-            c = next(c for c in m.conflicts if set(c.routes) == {r.route_of(j), r.route_of(e.vehicle)})
-            to_go = c.zone_on(r.route_of(j))[1] - float(dj["s"][k])
+            end = zone_end(m, r, j, e.vehicle)
+            assert end is not None, "a maneuver pairs only vehicles that share a zone"
+            to_go = end - float(dj["s"][k])
             row["favoured then: to its zone's end [m]"] = to_go
             row["favoured then: speed [m/s]"] = float(dj["speed"][k])
             row["favoured then: leaves at that speed in [s]"] = to_go / max(float(dj["speed"][k]), 0.5)

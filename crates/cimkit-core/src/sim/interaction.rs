@@ -252,6 +252,8 @@ pub fn perceive(
     let (routes, lengths, ss, vs, accels, ids) =
         (&veh.route[..n], &veh.length[..n], &veh.s[..n], &veh.v[..n], &veh.a[..n], &veh.id[..n]);
     let (xi, yi) = (xs[i], ys[i]);
+    // Indices of the vehicles a maneuver lets us go before, looked up once rather than per pair.
+    let goes_before = judge.goes_before.map(|id| id.and_then(|id| ids.iter().position(|&k| k == id)));
     let mut visit = std::mem::take(&mut memory.visit);
     let any_conflict = judge.must_follow.iter().any(Option::is_some);
     place.relevant.of(map, ri, occluded, any_conflict, &mut visit);
@@ -331,11 +333,8 @@ pub fn perceive(
             }
             // One lane, no overtaking: a vehicle queued behind one that lets us go first
             // cannot reach that vehicle's zone before it, so on that route it waits for us too.
-            let queued = |k: &Option<u32>| {
-                k.and_then(|k| ids.iter().position(|&id| id == k))
-                    .is_some_and(|k| routes[k] == rc && ss[k] > sj && ss[k] < zj[0])
-            };
-            if !follows_j && judge.goes_before.iter().any(queued) {
+            let queued = |k: &Option<usize>| k.is_some_and(|k| routes[k] == rc && ss[k] > sj && ss[k] < zj[0]);
+            if !follows_j && goes_before.iter().any(queued) {
                 continue;
             }
             // It waits at its wait point while it can still stop there; just past it, before the

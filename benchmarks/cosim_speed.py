@@ -38,7 +38,8 @@ def main() -> None:
         n = len(picked)
         print(
             f"{args.traffic:>5} {planner_name:>4}: {n} runs, cimkit {n / spent['cimkit']:6.1f} runs/s,"
-            f" SUMO co-simulation {n / spent['sumo']:6.1f} runs/s: cimkit {spent['sumo'] / spent['cimkit']:.1f}x"
+            f" SUMO co-simulation {n / spent['sumo']:6.1f} runs/s:"
+            f" cimkit {spent['sumo'] / spent['cimkit']:.1f}x"
         )
 
 

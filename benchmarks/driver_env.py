@@ -26,7 +26,8 @@ def main() -> None:
             active += int(o["mask"].sum())
         dt = time.perf_counter() - started
         print(
-            f"{worlds:3d} worlds x 8 slots: {active / dt / 1e6:.2f} M vehicle-steps/s ({steps / dt:.0f} calls/s)"
+            f"{worlds:3d} worlds x 8 slots: {active / dt / 1e6:.2f} M vehicle-steps/s"
+            f" ({steps / dt:.0f} calls/s)"
         )
 
 

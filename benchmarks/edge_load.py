@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 from cimkit import Map, _core
-from cimkit.edge.transport import key, session
+from cimkit.service.wire import key, session
 
 SITES = 10
 ROUTES = [("N_to_E", -60.0), ("N_to_W", -85.0), ("E_to_W", -55.0), ("E_to_N", -80.0)]
@@ -30,9 +30,9 @@ def cpu_seconds(pid: int) -> float:
 
 def main() -> None:
     seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 20.0
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
     m = Map.builtin()
     with tempfile.TemporaryDirectory() as d:
         cfg = Path(d) / "sites.toml"
@@ -74,7 +74,8 @@ def main() -> None:
         f"{SITES} sites x {len(ROUTES)} CAVs, {elapsed:.1f} s: cycles per site {min(cycles)}-{max(cycles)} "
         f"(5 Hz asks {elapsed * 5:.0f}); planning p99 up to {p99:.2f} ms; "
         f"service CPU {cpu:.1f} s = {100 * cpu / elapsed:.0f} % of one core; "
-        f"maneuvers sent {sum(s['messages_out'] for s in stats)}, dropped {sum(sum(s['dropped'].values()) for s in stats)}"
+        f"maneuvers sent {sum(s['messages_out'] for s in stats)},"
+        f" dropped {sum(sum(s['dropped'].values()) for s in stats)}"
     )
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from cimkit import Map
 from cimkit import scenarios as S
 from cimkit import simulation as sim
-from cimkit.edge.transport import RemotePlanner
+from cimkit.service.remote import RemotePlanner
 
 
 def main() -> None:
@@ -55,7 +55,8 @@ def main() -> None:
     rt = np.array(times) * 1e3
     print(
         f"{len(rt)} cycles: round trip p50 {np.median(rt):.2f} ms, p99 {np.percentile(rt, 99):.2f} ms; "
-        f"the service's planning p50 {stats['planning_p50'] * 1e3:.2f} ms, p99 {stats['planning_p99'] * 1e3:.2f} ms; "
+        f"the service's planning p50 {stats['planning_p50'] * 1e3:.2f} ms,"
+        f" p99 {stats['planning_p99'] * 1e3:.2f} ms; "
         f"p99 round trip minus p99 planning {np.percentile(rt, 99) - stats['planning_p99'] * 1e3:.2f} ms"
     )
 

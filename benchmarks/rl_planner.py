@@ -21,16 +21,10 @@ from cimkit.planners.rl import RlPlanner
 def main() -> None:
     m = cimkit.Map.builtin("ulm-lehr")
     sc = next(s for s in S.paper_set() if len(s.vehicles) == 8)
-    captured: list[edge.EnvironmentModel] = []
-
-    class Capture(RlPlanner):
-        def plan(self, em: edge.EnvironmentModel) -> list[edge.Maneuver]:
-            captured.append(em)
-            return super().plan(em)
-
     policy = sys.argv[1] if len(sys.argv) > 1 else None
-    sim.simulate(sc, "full", m, planner=Capture(m, policy=policy), config=sim.SimConfig(t_max=2.5))
-    em = captured[0]  # the first planning run: every vehicle still before the junction
+    captured = edge.Recorder(RlPlanner(m, policy=policy))
+    sim.simulate(sc, "full", m, planner=captured, config=sim.SimConfig(t_max=2.5))
+    em = captured.cycles[0].em  # the first planning run: every vehicle still before the junction
     planner = RlPlanner(m, policy=policy)
     planner.plan(em)  # warm-up
     times, steps = [], []

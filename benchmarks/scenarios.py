@@ -20,20 +20,6 @@ from cimkit import simulation as sim
 from cimkit.planners.opt import OptPlanner
 
 
-class TimedOpt(OptPlanner):
-    """The opt planner, keeping the wall-clock time of every cycle."""
-
-    def __init__(self, map_: Map, times: list[float]) -> None:
-        super().__init__(map_)
-        self.times = times
-
-    def plan(self, em: edge.EnvironmentModel) -> list[edge.Maneuver]:
-        started = time.perf_counter()
-        out = super().plan(em)
-        self.times.append(time.perf_counter() - started)
-        return out
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--traffic", nargs="+", default=["full", "mixed", "hdv"])
@@ -42,7 +28,8 @@ def main() -> None:
     m = Map.builtin()
     scenarios = S.paper_set()
     print(
-        f"{'traffic':<8} {'record':<7} {'scenarios':>9} {'seconds':>8} {'scenarios/s':>12} {'vehicle-steps/s':>16}"
+        f"{'traffic':<8} {'record':<7} {'scenarios':>9} {'seconds':>8} {'scenarios/s':>12}"
+        f" {'vehicle-steps/s':>16}"
     )
     for traffic in args.traffic:
         for record in (False, True):
@@ -51,14 +38,16 @@ def main() -> None:
             started = time.perf_counter()
             steps = 0
             for s in scenarios:
-                planner = TimedOpt(m, cycles) if args.planner == "opt" and traffic != "hdv" else None
+                planner = edge.Recorder(OptPlanner(m)) if args.planner == "opt" and traffic != "hdv" else None
                 r = sim.simulate(s, traffic, m, planner=planner, config=cfg)
+                cycles += [c.seconds for c in planner.cycles] if planner else []
                 assert r.outcome == "completed" and not r.collisions, s.id
                 steps += len(r.record["t"]) if record else 0
             dt = time.perf_counter() - started
             rate = f"{steps / dt:,.0f}" if record else "-"
             print(
-                f"{traffic:<8} {'yes' if record else 'no':<7} {len(scenarios):>9} {dt:>8.2f} {len(scenarios) / dt:>12.1f} {rate:>16}"
+                f"{traffic:<8} {'yes' if record else 'no':<7} {len(scenarios):>9} {dt:>8.2f}"
+                f" {len(scenarios) / dt:>12.1f} {rate:>16}"
             )
             if cycles:
                 c = np.array(cycles) * 1e3

@@ -2,19 +2,17 @@
 50 ms, through libsumo on this machine, and cimkit's world (HDVs) on the same load in the same
 run; prints steps/s, vehicle-steps/s and cimkit's ratio to SUMO.
 
-Run through benchmarks/sumo_compare.sh, which makes a separate environment with SUMO 1.28.
-The network: one SUMO edge per cimkit approach and exit lane (its centerline as the shape), the
-junction's internal lanes left to netconvert, main road priority 2 and minor road 1. Loads: the
+Run in the test environment (`scripts/test.sh` installs SUMO 1.28 from PyPI):
+`.venv/bin/python benchmarks/sumo_compare.py`. The network is cimkit's own SUMO export
+(`cimkit.sumo.network.export_network`, as the co-simulation uses it). Loads: the
 8-vehicle start of the paper's scenarios; the 28-vehicle start of `cargo bench --bench
-world_step` (the load of REFERENCE.md section 6: ten vehicles on each approach 13 m apart from
+world_step` (ten vehicles on each approach 13 m apart from
 65 m out, 28 of them); and flows entering every route every 16 s.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -22,55 +20,24 @@ from pathlib import Path
 import numpy as np
 
 from cimkit import Map
+from cimkit._core import SpawnArrays
+from cimkit.sumo.install import libsumo, sumo_binary
+from cimkit.sumo.network import SumoNetwork, export_network
 
 
-def write_network(m: Map, d: Path) -> Path:
-    info = m.info()
-    rank = {a["id"]: a["rank"] for a in info["arms"]}
-    entries = np.array([[m.route_points(r["id"], [0.0])[k][0] for k in ("x", "y")] for r in info["routes"]])
-    cx, cy = entries.mean(axis=0)
-    nodes = [f'<node id="C" x="{cx:.2f}" y="{cy:.2f}" type="priority"/>']
-    edges = []
-    for lane in info["lanes"]:
-        if lane["kind"] == "junction":
-            continue
-        c = m.lane_centerline(lane["id"])
-        pts = list(zip(c["x"][::8], c["y"][::8], strict=True)) + [(c["x"][-1], c["y"][-1])]
-        end = pts[0] if lane["kind"] == "approach" else pts[-1]
-        node = f"{lane['arm']}_{lane['kind']}"
-        nodes.append(f'<node id="{node}" x="{end[0]:.2f}" y="{end[1]:.2f}" type="dead_end"/>')
-        frm, to = (node, "C") if lane["kind"] == "approach" else ("C", node)
-        shape = " ".join(f"{x:.2f},{y:.2f}" for x, y in pts)
-        prio = 2 if rank[lane["arm"]] == "major" else 1
-        edges.append(
-            f'<edge id="{lane["id"]}" from="{frm}" to="{to}" priority="{prio}" numLanes="1" '
-            f'speed="{lane["speed_limit"]:.2f}" shape="{shape}" spreadType="center"/>'
-        )
-    (d / "j.nod.xml").write_text("<nodes>\n" + "\n".join(nodes) + "\n</nodes>\n")
-    (d / "j.edg.xml").write_text("<edges>\n" + "\n".join(edges) + "\n</edges>\n")
-    net = d / "j.net.xml"
-    subprocess.run(
-        [
-            "netconvert",
-            "-n",
-            str(d / "j.nod.xml"),
-            "-e",
-            str(d / "j.edg.xml"),
-            "-o",
-            str(net),
-            "--no-warnings",
-            "--no-turnarounds",
-        ],
-        check=True,
-    )
-    return net
+def sumo_version() -> str:
+    from importlib.metadata import version
+
+    return version("eclipse-sumo")
 
 
-def write_routes(m: Map, d: Path, load: str) -> Path:
+def write_routes(m: Map, network: SumoNetwork, d: Path, load: str) -> Path:
     info = {r["id"]: r for r in m.info()["routes"]}
-    lanes = {r: i["lanes"] for r, i in info.items()}
-    routes = [f'<route id="{r}" edges="{ls[0]} {ls[-1]}"/>' for r, ls in lanes.items()]
-    vtype = '<vType id="car" length="4.8" width="1.85" accel="1.4" decel="1.8" tau="1.3" minGap="2.0" carFollowModel="IDM"/>'
+    routes = [f'<route id="{r}" edges="{a} {b}"/>' for r, (a, b) in network.edges.items()]
+    vtype = (
+        '<vType id="car" length="4.8" width="1.85" accel="1.4" decel="1.8" tau="1.3" minGap="2.0"'
+        ' carFollowModel="IDM"/>'
+    )
     if load in STARTS:
         # Everyone at t = 0 where the load puts it, at 8 m/s; SUMO's insertion checks off (its
         # drivers would not accept the spacing at once, and the load is the same in both).
@@ -81,19 +48,19 @@ def write_routes(m: Map, d: Path, load: str) -> Path:
         ]
     else:
         body = [
-            f'<flow id="f_{r}" type="car" route="{r}" begin="0" end="600" period="{FLOW_PERIOD:g}" departSpeed="max"/>'
-            for r in lanes
+            f'<flow id="f_{r}" type="car" route="{r}" begin="0" end="600" period="{FLOW_PERIOD:g}"'
+            ' departSpeed="max"/>'
+            for r in network.edges
         ]
     (d / "j.rou.xml").write_text("<routes>\n" + "\n".join([vtype, *routes, *body]) + "\n</routes>\n")
     return d / "j.rou.xml"
 
 
 def run(net: Path, routes: Path, steps: int) -> tuple[float, float, int]:
-    import libsumo
-
-    libsumo.start(
+    ls = libsumo()
+    ls.start(
         [
-            "sumo",
+            sumo_binary("sumo"),
             "-n",
             str(net),
             "-r",
@@ -108,14 +75,23 @@ def run(net: Path, routes: Path, steps: int) -> tuple[float, float, int]:
     )
     vehicle_steps, started = 0, time.perf_counter()
     for _ in range(steps):
-        libsumo.simulationStep()
-        vehicle_steps += libsumo.vehicle.getIDCount()
+        ls.simulationStep()
+        vehicle_steps += ls.vehicle.getIDCount()
     dt = time.perf_counter() - started
-    libsumo.close()
+    ls.close()
     return steps / dt, vehicle_steps / dt, round(vehicle_steps / steps)
 
 
-PICKS = [("N_to_E", 0), ("N_to_W", 1), ("N_to_E", 2), ("E_to_W", 0), ("E_to_N", 1), ("E_to_W", 2), ("W_to_N", 0), ("W_to_E", 1)]
+PICKS = [
+    ("N_to_E", 0),
+    ("N_to_W", 1),
+    ("N_to_E", 2),
+    ("E_to_W", 0),
+    ("E_to_N", 1),
+    ("E_to_W", 2),
+    ("W_to_N", 0),
+    ("W_to_E", 1),
+]
 """The paper's start: (route, slot) of 8 vehicles, slots 65 m and then every 15 m before the entry."""
 
 
@@ -140,7 +116,7 @@ FLOW_PERIOD = 16.0
 """[s] between vehicles of each route's flow (SUMO's `period`)."""
 
 
-def cimkit_spawns(m: Map, load: str, seconds: float) -> dict[str, np.ndarray]:
+def cimkit_spawns(m: Map, load: str, seconds: float) -> SpawnArrays:
     """The same load for cimkit's world, all HDVs: a start of `STARTS`, or each route's flow
     entering at its start every FLOW_PERIOD seconds at its first speed limit."""
     index = {r: k for k, r in enumerate(m.route_ids)}
@@ -188,11 +164,11 @@ def main() -> None:
     m = Map.builtin()
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
-        net = write_network(m, d)
+        network = export_network(m, d)
         for load, steps in (("8", 200), ("28", 200), ("flows", args.steps)):
-            rate, vrate, mean = run(net, write_routes(m, d, load), steps)
+            rate, vrate, mean = run(network.net, write_routes(m, network, d, load), steps)
             print(
-                f"SUMO {os.environ.get('SUMO_VERSION', '')} libsumo, load {load:>5}: {steps} steps, "
+                f"SUMO {sumo_version()} libsumo, load {load:>5}: {steps} steps, "
                 f"mean {mean} vehicles: {rate:,.0f} steps/s, {vrate:,.0f} vehicle-steps/s"
             )
             c_rate, c_vrate, c_mean = run_cimkit(m, load, steps)

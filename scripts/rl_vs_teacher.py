@@ -20,7 +20,7 @@ from cimkit.rl.env import TrafficVecEnv
 STEPS = 1_500
 
 
-def drive(act: Callable[[TrafficVecEnv, list[dict[str, Any]]], list[np.ndarray]]) -> str:
+def drive(act: Callable[[TrafficVecEnv, list[Any]], list[np.ndarray]]) -> str:
     env = TrafficVecEnv(worlds=8, demand=(200.0, 500.0), seed=123)
     obs, _ = env.reset()
     earned = dict.fromkeys(REWARD_TERMS, 0.0)

@@ -1,9 +1,12 @@
-"""The package's shape: the simulator never loads a planner, constants have one definition (the
-core's), and every error the core raises arrives as its own subclass of CimkitError."""
+"""The package's shape: its modules in layers with no import cycle and no upward import (as
+crates/cimkit-core/tests/layers.rs guards the core's), the simulator never loads a planner,
+constants have one definition (the core's), and every error the core raises arrives as its own
+subclass of CimkitError."""
 
 import ast
 import subprocess
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +18,113 @@ from cimkit import scenarios as S
 from cimkit import simulation as sim
 
 PACKAGE = Path(cimkit.__file__).parent
+
+LAYERS = {
+    "cimkit._core": 0,
+    "cimkit.errors": 1,
+    "cimkit.map": 2,
+    "cimkit": 3,  # the package's front: Map, errors, the version
+    "cimkit.edge": 3,
+    "cimkit.scenarios": 3,
+    "cimkit.plotting": 3,
+    "cimkit.scenario_file": 4,
+    "cimkit.simulation": 4,
+    "cimkit.metrics": 5,
+    "cimkit.plotting.map_plot": 5,
+    "cimkit.plotting.run_plot": 5,
+    "cimkit.driver_model": 6,
+    "cimkit.service": 6,
+    "cimkit.planners": 7,
+    "cimkit.rl": 7,
+    "cimkit.sumo": 7,
+    "cimkit.evaluation": 8,
+    "cimkit.report": 9,
+    "cimkit.cli": 10,
+}
+"""Bottom to top (docs/architecture.md): a module imports only modules of lower layers, or of its
+own package (`cimkit.<unit>.*`) without a cycle. A module's layer is its longest prefix's here."""
+
+
+def module_name(path: Path, root: Path) -> str:
+    parts = list(path.relative_to(root.parent).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports(tree: ast.AST, modules: set[str]) -> Iterator[str]:
+    """Every cimkit module a source imports, anywhere in it (functions and TYPE_CHECKING too)."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names if a.name.split(".")[0] == "cimkit")
+        elif isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "cimkit":
+            for a in node.names:
+                sub = f"{node.module}.{a.name}"
+                yield sub if sub in modules else node.module
+
+
+def layer(module: str) -> int:
+    prefix = module
+    while prefix not in LAYERS:
+        if "." not in prefix:
+            raise AssertionError(f"{module} has no layer in LAYERS: give it one")
+        prefix = prefix.rsplit(".", 1)[0]
+    return LAYERS[prefix]
+
+
+def unit(module: str) -> str:
+    return ".".join(module.split(".")[:2])
+
+
+def layer_violations(sources: dict[str, str]) -> list[str]:
+    """Upward imports and import cycles among `sources` (module name -> source text)."""
+    modules = set(sources) | {"cimkit._core"}
+    graph: dict[str, set[str]] = {}
+    out = []
+    for m, text in sources.items():
+        deps = {d for d in imports(ast.parse(text), modules) if d != m}
+        graph[m] = deps
+        for d in sorted(deps):
+            if unit(d) != unit(m) and layer(d) >= layer(m):
+                out.append(f"{m} (layer {layer(m)}) imports {d} (layer {layer(d)})")
+    state: dict[str, int] = {}
+
+    def visit(m: str, path: list[str]) -> None:
+        state[m] = 1
+        for d in sorted(graph.get(m, ())):
+            if state.get(d) == 1:
+                out.append("import cycle: " + " -> ".join([*path[path.index(d) :], d]))
+            elif d not in state:
+                visit(d, [*path, d])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    return out
+
+
+def package_sources() -> dict[str, str]:
+    return {module_name(f, PACKAGE): f.read_text() for f in PACKAGE.rglob("*.py")}
+
+
+def test_every_module_imports_only_lower_layers_and_no_cycle():
+    assert layer_violations(package_sources()) == []
+
+
+def test_the_layer_check_fails_on_an_upward_import_and_on_a_cycle():
+    sources = package_sources()
+    upward = {**sources, "cimkit.map": sources["cimkit.map"] + "\nfrom cimkit.planners import PLANNERS\n"}
+    assert "cimkit.map (layer 2) imports cimkit.planners (layer 7)" in layer_violations(upward)
+    opt = sources["cimkit.planners.opt"]
+    cycle = {
+        **sources,
+        "cimkit.planners.base": sources["cimkit.planners.base"] + "\nimport cimkit.planners.opt\n",
+    }
+    assert "import cycle:" in " ".join(layer_violations(cycle)) and "from cimkit.planners.base" in opt
+
+
+def test_no_environment_variable_carries_what_the_command_line_was_told():
+    text = (PACKAGE / "cli.py").read_text()
+    assert "os.environ" not in text and "setenv" not in text and "putenv" not in text
 
 
 def test_the_simulator_loads_no_planner():
@@ -102,3 +212,71 @@ def test_the_record_carries_every_vehicles_box():
     assert np.all(r.record["length"] > 4.0) and np.all(r.record["width"] > 1.7)
     # CAVs and HDVs differ in size; the metrics read the record's, not a guess.
     assert set(np.unique(r.record["length"][kinds])) != set(np.unique(r.record["length"][~kinds]))
+
+
+def test_each_run_setting_is_defined_once_and_read_everywhere(monkeypatch):
+    """The core's `SimConfig::default()` is the one definition (`_core.SIM_DEFAULTS`): change a
+    default there and every config and every subcommand's flag sees it."""
+    from cimkit import cli
+    from cimkit.evaluation import EvalConfig
+    from cimkit.sumo.cosim import SumoConfig
+
+    core = dict(_core.SIM_DEFAULTS)
+    assert core == {"t_max": 120.0, "comm_latency": 0.015, "follow_time": 0.0, "arrival_gap": 5.0}
+    changed = {k: v + 1.5 for k, v in core.items()}
+    for k, v in changed.items():
+        monkeypatch.setitem(_core.SIM_DEFAULTS, k, v)
+    for cfg in (sim.SimConfig(), SumoConfig().sim, EvalConfig().sim):
+        assert {k: getattr(cfg, k) for k in changed} == changed
+    flags = {"t_max": "t_max", "cav_follow_time": "follow_time", "cav_arrival_gap": "arrival_gap"}
+    for argv in (
+        ["simulate", "--scenario", "x"],
+        ["evaluate"],
+        ["sumo", "--scenario", "x"],
+        ["study", "pilot-site"],
+    ):
+        args = cli.build_parser().parse_args(argv)
+        assert {f: getattr(args, f) for f in flags} == {f: changed[k] for f, k in flags.items()}, argv
+
+
+def test_a_bad_run_setting_is_refused_by_the_core_naming_it():
+    from cimkit.sumo.cosim import SumoConfig
+
+    for name, bad in (("t_max", 0.0), ("comm_latency", -1.0), ("follow_time", float("nan"))):
+        with pytest.raises(cimkit.errors.ConfigError, match=name):
+            sim.SimConfig(**{name: bad})
+        with pytest.raises(cimkit.errors.ConfigError, match=name):
+            SumoConfig(sim=sim.SimConfig(**{name: bad}))
+        with pytest.raises(cimkit.errors.ConfigError, match=name):
+            _core.simulate(cimkit.Map.builtin()._inner, _spawn(), **{name: bad})
+
+
+def test_values_both_languages_use_have_one_home_in_the_core():
+    from cimkit import rl
+    from cimkit.planners import opt as opt_planner
+    from cimkit.planners import rl as rl_planner
+
+    # The service's key layout: the same function the Rust vehicle client calls.
+    assert _core.edge_key(7, "maneuver", "3") == "cimkit/site/7/maneuver/3"
+    # The planners' timing, as the service's sites and the in-process planners both run it.
+    assert (opt_planner.PERIOD, opt_planner.LATENCY) == (_core.OPT_PERIOD, _core.OPT_LATENCY) == (0.2, 0.05)
+    assert (rl_planner.PERIOD, rl_planner.LATENCY) == (_core.RL_PERIOD, _core.RL_LATENCY) == (2.0, 0.3)
+    assert rl.EDGE_TYPES is _core.EDGE_TYPES and rl.EDGE_TYPES == {"same_lane": 0, "crossing": 1}
+    pytest.importorskip("zenoh")
+    from cimkit.service import client, config, wire
+
+    assert wire.key(7, "maneuver", 3) == _core.edge_key(7, "maneuver", "3")
+    assert client.SILENCE_TIMEOUT * 1000 == _core.EDGE_SILENCE_TIMEOUT_MS == 1000
+    assert config.PERIODS == {"opt": (0.2, 0.05), "rl": (2.0, 0.3)}
+
+
+def test_every_planner_meets_the_planner_protocol():
+    from cimkit.planners import opt, rl
+
+    for planner in (opt.OptPlanner(cimkit.Map.builtin()), rl.RlPlanner(cimkit.Map.builtin())):
+        recorded = edge.Recorder(planner)
+        assert not planner.wall_clock and planner.stats() is not None
+        r = sim.simulate(S.pilot_site(), "full", planner=recorded)
+        assert r.outcome == "completed" and recorded.cycles and recorded.sent
+        assert recorded.stats() == planner.stats()
+        recorded.close()

@@ -16,7 +16,9 @@ from cimkit import simulation as sim
 
 zenoh = pytest.importorskip("zenoh")
 
-from cimkit.edge.transport import RemotePlanner, ServiceConfig, key, session  # noqa: E402
+from cimkit.service.config import ServiceConfig  # noqa: E402
+from cimkit.service.remote import RemotePlanner  # noqa: E402
+from cimkit.service.wire import key, session  # noqa: E402
 
 SITE_CA = Path(__file__).resolve().parents[1] / "scripts" / "site-ca.sh"
 # The service's own certificate, as scripts/site-ca.sh writes it into the site folder.
@@ -218,7 +220,7 @@ def test_a_fifth_of_the_cycles_lost_and_300_ms_of_jitter_cause_no_collision(serv
 
 
 def test_a_cav_client_gets_its_maneuver_answers_it_and_falls_back_when_silent(tmp_path, ulm_lehr):
-    from cimkit.edge.client import Client
+    from cimkit.service.client import Client
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = _serve(tmp_path / "site.toml", endpoint, realtime=True)
@@ -262,7 +264,7 @@ def test_every_cav_as_its_own_client_of_a_real_time_service_gets_the_pilot_site_
     """The simulator talks to the service as the junction's vehicles and sensors do: each CAV a
     vehicle-side client on its own keys, the HDVs as perception, the service on its own clock;
     in cimkit's simulator and with SUMO's vehicles alike."""
-    from cimkit.edge.fleet import ClientFleet
+    from cimkit.service.fleet import ClientFleet
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = _serve(tmp_path / "site.toml", endpoint, realtime=True)
@@ -280,7 +282,7 @@ def test_every_cav_as_its_own_client_of_a_real_time_service_gets_the_pilot_site_
             from cimkit.sumo.cosim import Cosimulation, SumoConfig
 
             cosim = Cosimulation(ulm_lehr, tmp_path / "sumo")
-            r = cosim.run(S.pilot_site(), "full", fleet, SumoConfig(realtime=1.0)).result
+            r = cosim.run(S.pilot_site(), "full", fleet, SumoConfig(sim=sim.SimConfig(realtime=1.0))).result
             assert r.config["simulator"] == "sumo"
         assert fleet.opened == 3 and len(fleet.clients) <= 1, "one client per CAV, closed once it left"
     finally:
@@ -356,7 +358,7 @@ def test_a_burst_of_10000_messages_in_a_second_does_not_stop_the_planning_period
 
 
 def test_mutual_tls_lets_only_peers_with_a_site_certificate_reach_the_service(tmp_path, ulm_lehr):
-    from cimkit.edge.transport import Tls
+    from cimkit.service.wire import Tls
 
     for ca in ("site", "rogue"):
         subprocess.run(
@@ -391,8 +393,8 @@ def test_mutual_tls_lets_only_peers_with_a_site_certificate_reach_the_service(tm
 
 
 def test_a_station_may_only_speak_for_itself_and_only_site_certificates_get_in(tmp_path, ulm_lehr):
-    from cimkit.edge.client import Client
-    from cimkit.edge.transport import Tls
+    from cimkit.service.client import Client
+    from cimkit.service.wire import Tls
 
     names = ["simulator", "station-3", "station-4"]
     subprocess.run(["bash", str(SITE_CA), str(tmp_path), *names], check=True, capture_output=True)

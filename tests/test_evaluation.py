@@ -13,6 +13,7 @@ import pytest
 import cimkit
 from cimkit import evaluation as E
 from cimkit import report as R
+from cimkit.simulation import SimConfig
 
 SOME = ("enum-000", "enum-036", "enum-100", "rand-003", "rand-045", "pilot-site")
 
@@ -140,7 +141,7 @@ def test_bad_configurations_and_results_name_the_problem(tmp_path):
 
 
 def test_a_failed_run_is_recorded_with_its_reason_and_left_out_of_the_report(tmp_path):
-    path = E.evaluate(small(t_max=3.0), tmp_path, workers=1, progress=False)
+    path = E.evaluate(small(sim=SimConfig(t_max=3.0)), tmp_path, workers=1, progress=False)
     rows = R.load_rows(path)
     assert all(r["status"] == "failed" and "timeout" in r["reason"] for r in rows)
     text = R.report(tmp_path).read_text()
@@ -184,7 +185,7 @@ def test_the_progress_line_is_redrawn_on_a_timer_even_while_no_run_finishes(caps
 
 
 def test_the_margin_study_writes_its_figure_and_one_row_per_margin_and_traffic(tmp_path):
-    from cimkit.studies import margin_sweep
+    from cimkit.report.studies import margin_sweep
 
     md = margin_sweep(
         tmp_path, margins=(0.0, 2.0), workers=1, progress=False, scenarios=("enum-010", "rand-003")
@@ -193,14 +194,14 @@ def test_the_margin_study_writes_its_figure_and_one_row_per_margin_and_traffic(t
     assert (tmp_path / "margin.png").exists() and "![margin sweep](margin.png)" in text
     rows = [line for line in text.splitlines() if line.startswith(("| full |", "| mixed |"))]
     assert len(rows) == 4 and rows[0].startswith("| full | 0 |") and rows[-1].startswith("| mixed | 2 |")
-    assert json.loads((tmp_path / "margin-2" / "config.json").read_text())["opt_margin"] == 2.0
+    assert json.loads((tmp_path / "margin-2" / "config.json").read_text())["planner_options"]["margin"] == 2.0
 
 
 def test_the_report_tests_the_papers_claims_against_the_results_and_the_pilot_study(tmp_path):
     """The fidelity table: one row per claim of sections V and VI, its numbers taken from the
     results (here a small grid) and from a pilot-site study, holds or not."""
-    from cimkit.fidelity import claims
-    from cimkit.studies import pilot_site_study
+    from cimkit.report.fidelity import claims
+    from cimkit.report.studies import pilot_site_study
 
     grid = E.EvalConfig(traffic=("hdv", "full", "mixed"), planners=("none", "opt", "rl"), scenarios=SOME)
     rows = R.load_rows(E.evaluate(grid, tmp_path / "ev", workers=1, progress=False))

@@ -1,4 +1,4 @@
-"""The Ulm-Lehr map as the paper and REFERENCE.md describe it, seen through the Python API."""
+"""The Ulm-Lehr map as the paper describes it, seen through the Python API."""
 
 import csv
 from collections import defaultdict

@@ -3,7 +3,7 @@ fully automated and mixed traffic, and the command line."""
 
 import numpy as np
 import pytest
-from planner_checks import Watching, entry_and_exit
+from planner_checks import entry_and_exit
 
 from cimkit import cli, edge, metrics
 from cimkit import scenarios as S
@@ -100,15 +100,11 @@ def test_in_automated_traffic_it_changes_the_order_and_helps_the_minor_road(ulm_
     assert np.median(minor_delta) < 0 and stops["opt"] < stops["none"], (np.median(minor_delta), stops)
 
 
-class WatchingOpt(Watching, OptPlanner):
-    pass
-
-
 def test_in_mixed_traffic_no_cav_is_given_priority_over_an_hdv(ulm_lehr):
     for sc in SAMPLE:
         mixed = sc.with_traffic("mixed")
         hdvs = {v.id for v in mixed.vehicles if v.kind is S.VehicleKind.HDV}
-        planner = WatchingOpt(ulm_lehr)
+        planner = edge.Recorder(OptPlanner(ulm_lehr))
         r = sim.simulate(sc, "mixed", ulm_lehr, planner=planner)
         assert r.outcome == "completed" and r.collisions == [], sc.id
         assert not [e for e in r.events if e[2] == "maneuver_rejected"], sc.id
@@ -139,14 +135,17 @@ def test_the_safety_margin_keeps_pets_apart_and_bad_margins_are_refused(ulm_lehr
     goes before entering it): 0 s is the paper's planner; 1 s leaves fewer scenarios with a PET
     under 1 s on a sample of the paper's set, fully automated."""
     from cimkit import CimkitError
-    from cimkit.planners import make_planner
+    from cimkit.planners import PlannerOptions, make_planner
 
     sample = S.paper_set()[::10]
     critical = {}
     for margin in (0.0, 1.0):
         pets = [
             metrics.criticality(
-                sim.simulate(s, "full", ulm_lehr, make_planner("opt", ulm_lehr, margin)), ulm_lehr
+                sim.simulate(
+                    s, "full", ulm_lehr, make_planner("opt", ulm_lehr, PlannerOptions(margin=margin))
+                ),
+                ulm_lehr,
             )["pet_min"]
             for s in sample
         ]
@@ -154,6 +153,6 @@ def test_the_safety_margin_keeps_pets_apart_and_bad_margins_are_refused(ulm_lehr
     assert critical[1.0] < critical[0.0], critical
     for bad in (-0.5, float("nan"), 11.0):
         with pytest.raises(CimkitError, match=r"safety margin .* is not within \[0, 10\] s"):
-            make_planner("opt", ulm_lehr, bad)
+            make_planner("opt", ulm_lehr, PlannerOptions(margin=bad))
     with pytest.raises(CimkitError, match="a safety margin applies to the opt planner, not to rl"):
-        make_planner("rl", ulm_lehr, 1.0)
+        make_planner("rl", ulm_lehr, PlannerOptions(margin=1.0))

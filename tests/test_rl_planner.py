@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-from planner_checks import Watching, entry_and_exit
+from planner_checks import entry_and_exit
 
 from cimkit import cli, edge, metrics
 from cimkit import scenarios as S
@@ -43,22 +43,15 @@ def test_train_rl_writes_a_policy_checkpoints_and_a_learning_curve_and_resumes(t
 
 def test_the_rl_planner_plans_in_the_loop_and_never_over_an_hdv(trained, ulm_lehr):
     for sc, traffic in ((S.by_id("pilot-site"), "full"), (S.by_id("rand-045"), "mixed")):
-        planner = RlPlanner(ulm_lehr, policy=trained / "policy.safetensors")
-        sent = []
-        real_plan = planner.plan
-
-        def plan(em, real_plan=real_plan, sent=sent):
-            out = real_plan(em)
-            sent.extend(out)
-            return out
-
-        planner.plan = plan  # type: ignore[method-assign]
+        rl = RlPlanner(ulm_lehr, policy=trained / "policy.safetensors")
+        planner = edge.Recorder(rl)
         r = sim.simulate(sc, traffic, ulm_lehr, planner=planner)
         assert r.outcome == "completed"
         assert not [e for e in r.events if e[2] == "maneuver_rejected"]
         hdvs = {v.id for v in sc.with_traffic(traffic).vehicles if v.kind is S.VehicleKind.HDV}
+        sent = planner.sent
         assert all(m.vehicle not in hdvs and all(w.following not in hdvs for w in m.waypoints) for m in sent)
-        assert planner.runs and all(run["seconds"] < planner.period for run in planner.runs)
+        assert rl.runs and all(run["seconds"] < rl.period for run in rl.runs)
 
 
 def test_without_a_trained_policy_the_rl_planner_says_how_to_get_one(tmp_path, ulm_lehr):
@@ -66,10 +59,17 @@ def test_without_a_trained_policy_the_rl_planner_says_how_to_get_one(tmp_path, u
         RlPlanner(ulm_lehr, policy=tmp_path / "missing.pt")
 
 
-def test_the_command_line_takes_the_policy_from_the_environment(trained, tmp_path, monkeypatch, capsys):
-    monkeypatch.setenv("CIMKIT_RL_POLICY", str(trained / "policy.safetensors"))
-    out = tmp_path / "run"
-    assert cli.main(["simulate", "--scenario", "pilot-site", "--planner", "rl", "-o", str(out)]) == 0
+def test_the_command_line_takes_the_policy_from_its_flag_or_the_environment(
+    trained, tmp_path, monkeypatch, capsys
+):
+    policy = str(trained / "policy.safetensors")
+    run = ["simulate", "--scenario", "pilot-site", "--planner", "rl", "-o", str(tmp_path / "run")]
+    assert cli.main([*run, "--rl-policy", policy]) == 0
+    assert "planner rl: completed" in capsys.readouterr().out
+    assert cli.main([*run, "--rl-policy", str(tmp_path / "missing.safetensors")]) == 2
+    assert "missing.safetensors" in capsys.readouterr().err
+    monkeypatch.setenv("CIMKIT_RL_POLICY", policy)
+    assert cli.main(run) == 0
     assert "planner rl: completed" in capsys.readouterr().out
 
 
@@ -96,10 +96,6 @@ def test_the_shipped_policy_lets_nu1_and_nu2_cross_first_over_varied_timings(ulm
     assert first >= 5, first
 
 
-class WatchingRl(Watching, RlPlanner):
-    pass
-
-
 @dataclass
 class Comparison:
     """rl against NC over SAMPLE."""
@@ -118,7 +114,7 @@ def compare_with_nc(traffic: str, ulm_lehr) -> Comparison:
     for sc in SAMPLE:
         hdvs = {v.id for v in sc.with_traffic(traffic).vehicles if v.kind is S.VehicleKind.HDV}
         runs = {}
-        for name, planner in (("none", None), ("rl", WatchingRl(ulm_lehr))):
+        for name, planner in (("none", None), ("rl", edge.Recorder(RlPlanner(ulm_lehr)))):
             r = sim.simulate(sc, traffic, ulm_lehr, planner=planner)
             assert r.outcome == "completed", (sc.id, name)
             c.collisions[name] += len(r.collisions)

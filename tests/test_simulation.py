@@ -161,7 +161,7 @@ def test_results_round_trip_through_parquet(tmp_path, ulm_lehr):
         assert np.array_equal(back.record[k], r.record[k]), k
 
 
-class HoldBack:
+class HoldBack(edge.PlannerBase):
     """A planner that asks CAV 2 (N->E) to pass the junction entry only after t = 12 s."""
 
     name, period, latency = "hold-back", 0.2, 0.05
@@ -184,7 +184,7 @@ def test_a_cav_honours_a_maneuver_time_window(ulm_lehr):
     assert held.collisions == []
 
 
-class Bogus:
+class Bogus(edge.PlannerBase):
     name, period, latency = "bogus", 1.0, 0.0
 
     def plan(self, em):
@@ -201,7 +201,7 @@ def test_garbage_maneuvers_are_rejected_with_a_reason_and_the_run_goes_on(ulm_le
     assert r.outcome == "completed"
 
 
-class GreedyOverHdv:
+class GreedyOverHdv(edge.PlannerBase):
     name, period, latency = "greedy", 0.5, 0.0
 
     def plan(self, em):

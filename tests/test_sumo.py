@@ -19,6 +19,7 @@ from cimkit.metrics import crossing_order, efficiency
 from cimkit.planners import make_planner
 from cimkit.report import load_rows, report
 from cimkit.scenarios import Scenario, VehicleKind, VehicleSpawn
+from cimkit.simulation import SimConfig
 from cimkit.sumo.cosim import Cosimulation, SumoConfig, parse_ssm
 from cimkit.sumo.network import lane_deviation, route_lanes
 from cimkit.sumo.routes import write_routes
@@ -121,8 +122,8 @@ def test_bad_scenarios_are_refused_before_sumo_starts(cosim):
     late = Scenario("late", (VehicleSpawn(0, "N_to_E", 0, -65.0, 8.0, t_spawn=3.0),))
     with pytest.raises(CimkitError, match="co-simulation starts every vehicle at t = 0"):
         cosim.run(late)
-    with pytest.raises(CimkitError, match="invalid SUMO co-simulation config"):
-        SumoConfig(t_max=-1.0)
+    with pytest.raises(CimkitError, match="t_max must be a finite time > 0 s"):
+        SumoConfig(sim=SimConfig(t_max=-1.0))
 
 
 def test_ssm_output_is_read_for_its_extremes_and_na_is_skipped(tmp_path):

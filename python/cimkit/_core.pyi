@@ -16,14 +16,22 @@ __all__ = [
     "DRAC_CRITICAL",
     "EDGE_FEATURES",
     "EDGE_PROTOCOL_VERSION",
+    "EDGE_SILENCE_TIMEOUT_MS",
+    "EDGE_TYPES",
     "GAP_INPUTS",
     "HDV_SIZE",
     "LEAD_RANGE",
     "MAX_SPAWN_SPEED",
     "MAX_VEHICLES",
     "NODE_FEATURES",
+    "OPT_LATENCY",
+    "OPT_PERIOD",
     "PET_CRITICAL",
     "REWARD_TERMS",
+    "RL_HORIZON",
+    "RL_LATENCY",
+    "RL_PERIOD",
+    "SIM_DEFAULTS",
     "SIM_STEP",
     "SPAWN_MARGIN",
     "STOP_BEHIND",
@@ -48,8 +56,10 @@ __all__ = [
     "TrafficEnv",
     "World",
     "__version__",
+    "check_sim_config",
     "criticality",
     "edge_frame",
+    "edge_key",
     "edge_objects",
     "edge_read_maneuver",
     "edge_status",
@@ -200,12 +210,31 @@ def simulate(
     map: Map,
     spawn: SpawnArrays,
     seed: int = 0,
-    t_max: float = 120.0,
-    maneuver_latency: float = 0.015,
+    t_max: float | None = None,
+    comm_latency: float | None = None,
     record: bool = True,
-    follow_time: float = 0.0,
-    arrival_gap: float = 5.0,
+    follow_time: float | None = None,
+    arrival_gap: float | None = None,
 ) -> RunResult: ...
+
+"""Runs one scenario to its end; a setting left at None takes `SIM_DEFAULTS`' value."""
+
+@type_check_only
+class SimDefaults(TypedDict):
+    t_max: float
+    comm_latency: float
+    follow_time: float
+    arrival_gap: float
+
+SIM_DEFAULTS: SimDefaults
+"""The core's defaults of the run settings a user may set [s]."""
+
+def check_sim_config(
+    t_max: float | None = None,
+    comm_latency: float | None = None,
+    follow_time: float | None = None,
+    arrival_gap: float | None = None,
+) -> None: ...
 
 @final
 class World:
@@ -214,11 +243,11 @@ class World:
         map: Map,
         spawn: SpawnArrays,
         seed: int = 0,
-        t_max: float = 120.0,
-        maneuver_latency: float = 0.015,
+        t_max: float | None = None,
+        comm_latency: float | None = None,
         record: bool = True,
-        follow_time: float = 0.0,
-        arrival_gap: float = 5.0,
+        follow_time: float | None = None,
+        arrival_gap: float | None = None,
     ) -> World: ...
     @property
     def t(self) -> float: ...
@@ -284,6 +313,8 @@ def criticality(map: Map, record: Record) -> Criticality: ...
 ACC_INPUTS: list[str]
 GAP_INPUTS: list[str]
 ZONE_PAD: float
+OPT_PERIOD: float
+OPT_LATENCY: float
 LEAD_RANGE: float
 STOP_BEHIND: float
 ACCEL_RANGE: tuple[float, float]
@@ -394,6 +425,11 @@ class DriverEnv:
 NODE_FEATURES: list[str]
 EDGE_FEATURES: list[str]
 REWARD_TERMS: list[str]
+EDGE_TYPES: dict[str, int]
+"""The scene graph's edge types by name (`edge_type` values)."""
+RL_PERIOD: float
+RL_LATENCY: float
+RL_HORIZON: float
 
 @type_check_only
 class SceneGraph(TypedDict):
@@ -455,7 +491,7 @@ class RlPlanner:
     def __new__(
         cls, map: Map, model: DriverModel | None = None, policy: RlPolicy | None = None
     ) -> RlPlanner: ...
-    def plan(self, em: EmArrays, t: float, horizon: float = 15.0) -> tuple[list[_ManeuverTuple], int]: ...
+    def plan(self, em: EmArrays, t: float, horizon: float = ...) -> tuple[list[_ManeuverTuple], int]: ...
     def begin(self, em: EmArrays, t: float) -> None: ...
     def graph(self) -> SceneGraph: ...
     def settled(self) -> bool: ...
@@ -465,6 +501,9 @@ class RlPlanner:
 # -- the edge service (crates/cimkit-py/src/edge.rs) ------------------------------------------
 
 EDGE_PROTOCOL_VERSION: int
+EDGE_SILENCE_TIMEOUT_MS: int
+
+def edge_key(site: int, *parts: str) -> str: ...
 
 @type_check_only
 class SiteStats(TypedDict):

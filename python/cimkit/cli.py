@@ -145,11 +145,8 @@ def _simulate(args: argparse.Namespace) -> None:
     from cimkit.plotting.run_plot import animate_run, plot_run
 
     scenario, m = _scenario_and_map(args.scenario, args.map)
-    _remote_from_args(args)
-    cfg = simulation.SimConfig(
-        t_max=args.t_max, measured_latency=args.measured_latency, realtime=args.realtime
-    )
-    with opened_planner(args.planner, m) as planner:
+    cfg = _sim_config(args, measured_latency=args.measured_latency)
+    with opened_planner(args.planner, m, _planner_options(args)) as planner:
         result = simulation.simulate(scenario, args.traffic, m, planner, cfg)
     out = Path(args.output or f"runs/{scenario.id}-{args.traffic}-{args.planner}")
     result.save(out)
@@ -188,9 +185,8 @@ def _sumo(args: argparse.Namespace) -> None:
         )
         print(f"wrote {cosim.network.net} and {routes}")
         return
-    _remote_from_args(args)
-    with opened_planner(args.planner, m) as planner:
-        run = cosim.run(scenario, args.traffic, planner, SumoConfig(t_max=args.t_max, realtime=args.realtime))
+    with opened_planner(args.planner, m, _planner_options(args)) as planner:
+        run = cosim.run(scenario, args.traffic, planner, SumoConfig(sim=_sim_config(args)))
     r = run.result
     r.save(out)
     plot_run(r, m, out / "run.png")
@@ -209,20 +205,34 @@ def _sumo(args: argparse.Namespace) -> None:
     )
 
 
-def _remote_from_args(args: argparse.Namespace) -> None:
-    """`--endpoint` / `--site` reach the remote planner through its environment variables."""
-    import os
+def _sim_config(args: argparse.Namespace, **more: Any) -> Any:
+    """The run settings a subcommand's flags give (`cimkit.simulation.SimConfig`)."""
+    from cimkit.simulation import SimConfig
 
-    from cimkit.planners import ENDPOINT_VARIABLE, SITE_VARIABLE
+    given = {
+        "t_max": getattr(args, "t_max", None),
+        "realtime": getattr(args, "realtime", None),
+        "follow_time": getattr(args, "cav_follow_time", None),
+        "arrival_gap": getattr(args, "cav_arrival_gap", None),
+    }
+    return SimConfig(**{k: v for k, v in given.items() if v is not None}, **more)
 
-    if getattr(args, "endpoint", None):
-        os.environ[ENDPOINT_VARIABLE] = args.endpoint
-    if getattr(args, "site", None) is not None:
-        os.environ[SITE_VARIABLE] = str(args.site)
+
+def _planner_options(args: argparse.Namespace) -> Any:
+    """What the planner flags give the planner factory (`cimkit.planners.PlannerOptions`)."""
+    from cimkit.planners import PlannerOptions
+
+    return PlannerOptions(
+        margin=getattr(args, "opt_margin", 0.0),
+        policy=str(args.rl_policy) if getattr(args, "rl_policy", None) else None,
+        endpoint=getattr(args, "endpoint", None),
+        site=getattr(args, "site", None) or 1,
+    )
 
 
 def _serve(args: argparse.Namespace) -> None:
-    from cimkit.edge.transport import EdgeService, ServiceConfig
+    from cimkit.service.config import ServiceConfig
+    from cimkit.service.server import EdgeService
 
     cfg = ServiceConfig.load(args.config)
     if args.listen:
@@ -241,55 +251,70 @@ def _serve(args: argparse.Namespace) -> None:
         service.close()
 
 
-def _add_cav_times(p: argparse.ArgumentParser) -> None:
-    """The CAV behaviour a run may set (`cimkit.simulation.SimConfig`)."""
+def _add_run_settings(p: argparse.ArgumentParser, cav_times: bool = True) -> None:
+    """The run settings a subcommand may set (`cimkit.simulation.SimConfig`; defaults the core's)."""
+    from cimkit.simulation import SimConfig
+
+    d = SimConfig()
+    p.add_argument(
+        "--t-max", type=float, default=d.t_max, help=f"timeout [s] of simulated time (default {d.t_max:g})"
+    )
+    if not cav_times:
+        return
     p.add_argument(
         "--cav-follow-time",
         type=float,
-        default=0.0,
+        default=d.follow_time,
         help="[s] a CAV keeps after a vehicle its maneuver says to let go first has left their zone "
-        "(default 0: the planner's plan alone, as the paper's; 1: its own safety time on top)",
+        f"(default {d.follow_time:g}: the planner's plan alone, as the paper's; 1: its own safety time"
+        " on top)",
     )
     p.add_argument(
         "--cav-arrival-gap",
         type=float,
-        default=5.0,
+        default=d.arrival_gap,
         help="[s] a CAV goes before a prioritized vehicle only if that one would reach their zone this "
-        "long after it (default 5, uulm-mrm/tpl's rule; 0: any gap its 1 s safety time allows)",
+        f"long after it (default {d.arrival_gap:g}, uulm-mrm/tpl's rule; 0: any gap its 1 s safety time"
+        " allows)",
+    )
+
+
+def _add_planner_options(p: argparse.ArgumentParser) -> None:
+    """What a planner by name may take (`cimkit.planners.PlannerOptions`)."""
+    p.add_argument(
+        "--rl-policy", type=Path, help="the rl planner's policy.safetensors (default: the shipped)"
+    )
+    p.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote / clients")
+    p.add_argument(
+        "--site", type=int, help="the service's site id, for --planner remote / clients (default 1)"
     )
 
 
 def _evaluate(args: argparse.Namespace) -> None:
     from cimkit.evaluation import EvalConfig, evaluate
 
-    _remote_from_args(args)
-
     cfg = EvalConfig(
         traffic=tuple(args.traffic),
         planners=tuple(args.planner),
         scenarios=tuple(args.scenario),
         map=args.map,
-        t_max=args.t_max,
+        sim=_sim_config(args),
+        planner_options=_planner_options(args),
         simulator=args.simulator,
-        opt_margin=args.opt_margin,
-        follow_time=args.cav_follow_time,
-        arrival_gap=args.cav_arrival_gap,
     )
     path = evaluate(cfg, args.output, workers=args.workers, executor=args.executor, address=args.address)
     print(f"wrote {path}")
 
 
 def _study_pilot_site(args: argparse.Namespace) -> None:
-    from cimkit.simulation import SimConfig
-    from cimkit.studies import pilot_site_study
+    from cimkit.report.studies import pilot_site_study
 
     drives = {"baseline": args.baseline, "opt": args.opt, "rl": args.rl}
-    cav = SimConfig(follow_time=args.cav_follow_time, arrival_gap=args.cav_arrival_gap)
-    print(f"wrote {pilot_site_study(args.output, drives, sim_config=cav)}")
+    print(f"wrote {pilot_site_study(args.output, drives, sim_config=_sim_config(args))}")
 
 
 def _study_margin(args: argparse.Namespace) -> None:
-    from cimkit.studies import margin_sweep
+    from cimkit.report.studies import margin_sweep
 
     print(f"wrote {margin_sweep(args.output, tuple(args.margins), workers=args.workers)}")
 
@@ -395,7 +420,7 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--map", help=f"built-in map name or map file (default: the scenario file's map, else {DEFAULT_MAP})"
     )
-    sim.add_argument("--t-max", type=float, default=120.0, help="timeout [s] of simulated time")
+    _add_run_settings(sim)
     sim.add_argument(
         "--measured-latency", action="store_true", help="add the planner's compute time to its latency"
     )
@@ -408,8 +433,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="pace the run to the wall clock (PACE times as fast, default 1), the planner beside it",
     )
     sim.add_argument("--animate", action="store_true", help="also write run.gif")
-    sim.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote")
-    sim.add_argument("--site", type=int, help="the service's site id, for --planner remote (default 1)")
+    _add_planner_options(sim)
     sim.add_argument("-o", "--output", type=Path, help="directory (default runs/SCENARIO-TRAFFIC-PLANNER)")
     sim.set_defaults(func=_simulate)
 
@@ -421,19 +445,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument("--scenario", nargs="*", default=[], help="scenario ids (default: the paper's 480)")
     ev.add_argument("--map", default=DEFAULT_MAP, help=map_help)
-    ev.add_argument("--t-max", type=float, default=120.0, help="timeout per run [s] of simulated time")
     ev.add_argument("--workers", type=int, help="local processes (default: all cores)")
     ev.add_argument("--executor", choices=["local", "ray"], default="local")
     ev.add_argument("--address", help="Ray cluster address (with --executor ray)")
-    ev.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote")
-    ev.add_argument("--site", type=int, help="the service's site id, for --planner remote (default 1)")
+    _add_planner_options(ev)
     ev.add_argument(
         "--opt-margin",
         type=float,
         default=0.0,
         help="the opt planner's safety margin [s] around conflict zones (the paper's: 0)",
     )
-    _add_cav_times(ev)
+    _add_run_settings(ev)
     ev.add_argument(
         "--simulator",
         choices=SIMULATORS,
@@ -449,7 +471,7 @@ def build_parser() -> argparse.ArgumentParser:
     su.add_argument("--traffic", choices=traffic_modes, default=Traffic.FULL.value)
     su.add_argument("--planner", choices=sorted(PLANNERS), default="none", help="none: non-cooperative CAVs")
     su.add_argument("--map", help=f"built-in map name or map file (default: {DEFAULT_MAP})")
-    su.add_argument("--t-max", type=float, default=120.0, help="timeout [s] of simulated time")
+    _add_run_settings(su)
     su.add_argument(
         "--realtime",
         type=float,
@@ -458,8 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="PACE",
         help="pace to the wall clock (PACE times as fast, default 1); --planner clients needs it",
     )
-    su.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote")
-    su.add_argument("--site", type=int, help="the service's site id, for --planner remote (default 1)")
+    _add_planner_options(su)
     su.add_argument(
         "--export-only", action="store_true", help="only write the SUMO network and the scenario's routes"
     )
@@ -514,7 +535,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp_.add_argument("--baseline", type=int, default=5, help="runs by priority rules (the paper's 5)")
     sp_.add_argument("--opt", type=int, default=12, help="runs with opt (the paper's 12)")
     sp_.add_argument("--rl", type=int, default=20, help="runs with rl (the paper's 20)")
-    _add_cav_times(sp_)
+    _add_run_settings(sp_)
     sp_.set_defaults(func=_study_pilot_site)
 
     rp = sub.add_parser(

@@ -23,7 +23,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +31,7 @@ from cimkit import __version__
 from cimkit.errors import CimkitError
 from cimkit.map import DEFAULT_MAP, Map
 from cimkit.metrics import criticality, crossing_order, efficiency
-from cimkit.planners import PLANNERS, opened_planner
+from cimkit.planners import PLANNERS, PlannerOptions, opened_planner
 from cimkit.scenarios import SCENARIO_SET_VERSION, Traffic, by_id, paper_set
 from cimkit.simulation import SimConfig, SimResult, simulate
 
@@ -65,13 +65,12 @@ class EvalConfig:
     scenarios: tuple[str, ...] = ()
     """Scenario ids; empty means the paper's 480."""
     map: str = DEFAULT_MAP
-    t_max: float = 120.0
+    sim: SimConfig = field(default_factory=SimConfig)
+    """Every run's settings (timeout, link, the CAVs' follow time and arrival gap), in either
+    simulator."""
+    planner_options: PlannerOptions = field(default_factory=PlannerOptions)
+    """What the planners take (the `opt` margin, the `rl` policy, the service's endpoint)."""
     simulator: str = "cimkit"
-    opt_margin: float = 0.0
-    """The `opt` planner's safety margin [s] (the paper's: 0)."""
-    follow_time: float = 0.0
-    arrival_gap: float = 5.0
-    """[s] the CAVs' `cimkit.simulation.SimConfig.follow_time` and `.arrival_gap`."""
     scenario_set: str = SCENARIO_SET_VERSION
     cimkit: str = __version__
     code: str = field(default_factory=code_fingerprint)
@@ -88,6 +87,11 @@ class EvalConfig:
                 f"unknown planner(s) {', '.join(unknown)} (available: {', '.join(sorted(PLANNERS))})"
             )
 
+    def options_for(self, planner: str) -> PlannerOptions:
+        """The planner options of one planner: the safety margin is `opt`'s alone."""
+        o = self.planner_options
+        return o if planner == "opt" else replace(o, margin=0.0)
+
     def scenario_ids(self) -> list[str]:
         return list(self.scenarios) or [s.id for s in paper_set()]
 
@@ -101,6 +105,13 @@ class EvalConfig:
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> EvalConfig:
+        """The config `to_json` wrote."""
+        d: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in json.loads(text).items()}
+        d["sim"], d["planner_options"] = SimConfig(**d["sim"]), PlannerOptions(**d["planner_options"])
+        return cls(**d)
 
 
 @dataclass
@@ -118,16 +129,12 @@ class _Worker:
     ) -> tuple[SimResult, dict[str, Any]]:
         """One run in the configured simulator, and the columns only that simulator has."""
         if self.config.simulator == "cimkit":
-            c = self.config
-            config = SimConfig(t_max=c.t_max, follow_time=c.follow_time, arrival_gap=c.arrival_gap)
-            return simulate(scenario, traffic, m, planner, config), {}
+            return simulate(scenario, traffic, m, planner, self.config.sim), {}
         from cimkit.sumo.cosim import Cosimulation, SumoConfig
 
         if self.cosim is None:
             self.cosim = Cosimulation(m)
-        c = self.config
-        sumo = SumoConfig(t_max=c.t_max, follow_time=c.follow_time, arrival_gap=c.arrival_gap)
-        run = self.cosim.run(scenario, traffic, planner, sumo)
+        run = self.cosim.run(scenario, traffic, planner, SumoConfig(sim=self.config.sim))
         extra = {f"ssm_{k}": v for k, v in run.ssm.items()}
         pets = [[cimkit, ssm] for _, _, cimkit, ssm in run.crossing_pets(m)]
         return run.result, {**extra, "teleports": run.teleports, "crossing_pets": pets}
@@ -147,15 +154,14 @@ class _Worker:
             m = self.map
             # The paper's set is generated once per worker; other ids (pilot-site[-N]) by name.
             scenario = self.scenarios.get(scenario_id) or by_id(scenario_id)
-            margin = self.config.opt_margin if planner_name == "opt" else 0.0
-            with opened_planner(planner_name, m, margin) as planner:
+            with opened_planner(planner_name, m, self.config.options_for(planner_name)) as planner:
                 started = time.perf_counter()
                 r, extra = self._simulate(scenario, traffic, m, planner)
             effs = efficiency(r, m)
             crit = criticality(r, m)
             row.update(
                 status="ok" if r.outcome == "completed" else "failed",
-                reason="" if r.outcome == "completed" else f"timeout after {self.config.t_max:.0f} s",
+                reason="" if r.outcome == "completed" else f"timeout after {self.config.sim.t_max:.0f} s",
                 seconds=time.perf_counter() - started,
                 t_end=r.t_end,
                 n_vehicles=len(scenario.vehicles),
@@ -184,16 +190,12 @@ _WORKER: _Worker | None = None
 
 def _init_worker(config_json: str) -> None:
     global _WORKER
-    _WORKER = _Worker(EvalConfig(**_tuples(json.loads(config_json))))
+    _WORKER = _Worker(EvalConfig.from_json(config_json))
 
 
 def _run_in_worker(task: tuple[str, str, str]) -> dict[str, Any]:
     assert _WORKER is not None
     return _WORKER.run(task)
-
-
-def _tuples(d: dict[str, Any]) -> dict[str, Any]:
-    return {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
 
 
 def _read_journal(path: Path) -> list[dict[str, Any]]:
@@ -281,7 +283,7 @@ def _ray(
 
     @ray.remote  # type: ignore[untyped-decorator]
     def run_batch(config_json: str, batch: list[tuple[str, str, str]]) -> list[dict[str, Any]]:
-        w = _Worker(EvalConfig(**_tuples(json.loads(config_json))))
+        w = _Worker(EvalConfig.from_json(config_json))
         return [w.run(t) for t in batch]
 
     batches = [tasks[k : k + 16] for k in range(0, len(tasks), 16)]

@@ -4,7 +4,7 @@ A run is deterministic: the same scenario, traffic mode, map, planner and config
 identical records (unless `measured_latency` adds the planner's wall-clock time, as the paper's
 real-time simulation does). Route arc length s is 0 at the intersection entry; seconds, m/s.
 
-Planners plug in through `cimkit.planners.base.Planner`: every `period` seconds the loop hands
+Planners plug in through `cimkit.edge.Planner`: every `period` seconds the loop hands
 the planner the environment model an edge server would hold (`cimkit.edge.EnvironmentModel`:
 HDV routes unknown), and the maneuvers it returns reach their CAVs after `latency` plus the
 communication latency. Planners by name are in `cimkit.planners`.
@@ -24,23 +24,32 @@ import numpy as np
 
 from cimkit import __version__, _core
 from cimkit.edge import EnvironmentModel
-from cimkit.errors import CimkitError
+from cimkit.errors import CimkitError, ConfigError
 from cimkit.map import Map
 from cimkit.scenarios import SCENARIO_SET_VERSION, Scenario, Traffic, VehicleKind
 
-if TYPE_CHECKING:  # the interface only: the simulator never loads a planner itself
+if TYPE_CHECKING:
     from cimkit._core import Record, SpawnArrays
-    from cimkit.planners.base import Planner
+    from cimkit.edge import Planner
 
 DT = _core.SIM_STEP
 """The simulation step [s] (the core's)."""
 
 
+def _core_default(name: str) -> Any:
+    """A field whose default is the core's (`_core.SIM_DEFAULTS`), read when a config is made:
+    the one definition every config, the CLI and the binding share."""
+    return field(default_factory=lambda: _core.SIM_DEFAULTS[name])  # type: ignore[literal-required]
+
+
 @dataclass(frozen=True)
 class SimConfig:
-    t_max: float = 120.0
+    """The settings of one run. The times a run may set default to the core's and are checked
+    by it (`_core.check_sim_config`); SUMO's and the evaluation's configs compose this one."""
+
+    t_max: float = _core_default("t_max")
     """Simulated time after which a run counts as a timeout [s]."""
-    comm_latency: float = 0.015
+    comm_latency: float = _core_default("comm_latency")
     """Planner to CAV link [s] (the pilot site's 5G)."""
     measured_latency: bool = False
     """Add the planner's measured compute time to its latency (non-deterministic)."""
@@ -51,24 +60,32 @@ class SimConfig:
     planner answers, so the latency is the measured one (in simulated time at this pace) plus
     the link's, and a planner slower than its period skips cycles. None: lock-step (the planner's
     stated latency in simulated time; deterministic)."""
-    follow_time: float = 0.0
+    follow_time: float = _core_default("follow_time")
     """[s] a CAV keeps after a vehicle its maneuver says to let go first has left their zone:
     the planner's plan alone (0.0: the paper's opt "assumes a PET of 0 s to be sufficiently
     safe"), or its own safety time on top of the planner's window (1.0); docs/evaluation.md
     measures both."""
-    arrival_gap: float = 5.0
+    arrival_gap: float = _core_default("arrival_gap")
     """[s] a CAV goes before a prioritized vehicle only if that one would reach their zone this
     long after it (uulm-mrm/tpl's gap rule; an accepted gap is given up below 3 s while it can
     still stop); 0 takes any gap its 1 s safety time allows. docs/evaluation.md measures both."""
 
     def __post_init__(self) -> None:
-        times = (self.follow_time, self.arrival_gap)
-        if not (self.t_max > 0 and self.comm_latency >= 0 and all(0 <= t < math.inf for t in times)):
-            raise CimkitError(f"invalid simulation config: {self}")
+        _core.check_sim_config(self.t_max, self.comm_latency, self.follow_time, self.arrival_gap)
         if self.realtime is not None and not (math.isfinite(self.realtime) and self.realtime > 0):
-            raise CimkitError(
+            raise ConfigError(
                 f"realtime pace must be a finite factor > 0 (1.0 is the wall clock), not {self.realtime}"
             )
+
+    def core_settings(self) -> dict[str, Any]:
+        """The keyword arguments of `_core.World` / `_core.simulate` this config sets."""
+        return {
+            "t_max": self.t_max,
+            "comm_latency": self.comm_latency,
+            "record": self.record,
+            "follow_time": self.follow_time,
+            "arrival_gap": self.arrival_gap,
+        }
 
 
 @dataclass
@@ -274,7 +291,7 @@ class PacedCycles:
 def check_clock(planner: Planner | None, realtime: float | None) -> None:
     """A planner that lives on the wall clock (vehicle clients of a real-time service) runs only
     in real time."""
-    if planner is not None and getattr(planner, "wall_clock", False) and realtime != 1.0:
+    if planner is not None and planner.wall_clock and realtime != 1.0:
         raise CimkitError(f"planner {planner.name} runs on the wall clock: use realtime = 1.0 (--realtime)")
 
 
@@ -304,13 +321,12 @@ def simulate(
     sc = scenario.with_traffic(mode)
     spawn = spawn_arrays(sc, map_)
     check_clock(planner, config.realtime)
-    setup = (map_._inner, spawn, sc.seed, config.t_max, config.comm_latency, config.record)
-    cav = (config.follow_time, config.arrival_gap)
+    setup = (map_._inner, spawn, sc.seed)
     if planner is None:
-        out = _core.simulate(*setup, *cav)
+        out = _core.simulate(*setup, **config.core_settings())
         name = "none"
     else:
-        world = _core.World(*setup, *cav)
+        world = _core.World(*setup, **config.core_settings())
         clock = (
             _run_paced(world, planner, config.realtime)
             if config.realtime

@@ -65,7 +65,7 @@ fn bench(c: &mut Criterion) {
     bench_world(c, "Ulm-Lehr HDV", ulm.clone(), eight.clone());
     let cavs = eight.iter().map(|s| VehicleSpawn { kind: VehicleKind::Cav, ..s.clone() }).collect();
     bench_world(c, "Ulm-Lehr CAV", ulm.clone(), cavs);
-    // 28 vehicles: the load of the SUMO figure in REFERENCE.md section 6.
+    // 28 vehicles: the load of benchmarks/sumo_compare.py's SUMO figure.
     let mut many = spawns(&ulm, 10, 13.0, VehicleKind::Hdv);
     many.truncate(28);
     bench_world(c, "Ulm-Lehr HDV", ulm, many);

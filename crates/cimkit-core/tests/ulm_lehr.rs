@@ -1,4 +1,5 @@
-//! The built-in Ulm-Lehr junction against REFERENCE.md section 1 and the reference centerlines.
+//! The built-in Ulm-Lehr junction against the paper's description (section IV-B) and, where present, reference
+//! centerlines of the real junction.
 
 use cimkit_core::map::builtin::ulm_lehr;
 use cimkit_core::map::conflict::ConflictKind;

@@ -11,6 +11,24 @@ use crate::messages::{
     PROTOCOL_VERSION,
 };
 
+/// Where every key expression of the service starts: `cimkit/site/<site>/<part>[/<station>]`.
+pub const KEY_PREFIX: &str = "cimkit/site";
+
+/// [ms] without a word from the service after which a CAV drops its maneuver and drives by
+/// the priority rules (five opt periods; a real-time site re-sends every period).
+pub const SILENCE_TIMEOUT_MS: u64 = 1000;
+
+/// The service's key expression for `parts` of `site`: `key(1, &["status", "3"])` is
+/// `cimkit/site/1/status/3`. The one definition of the key layout, for every client language.
+pub fn key(site: u16, parts: &[&str]) -> String {
+    let mut out = format!("{KEY_PREFIX}/{site}");
+    for p in parts {
+        out.push('/');
+        out.push_str(p);
+    }
+    out
+}
+
 /// A message that could not be made or read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ClientError {

@@ -50,7 +50,7 @@ impl SitePlanner {
         SitePlanner::Rl {
             planner: Box::new(RlPlanner::new(map, DriverModel::builtin())),
             policy: Box::new(Policy::builtin()),
-            horizon: 15.0,
+            horizon: cimkit_core::rl::planner::HORIZON,
         }
     }
 

@@ -180,6 +180,13 @@ fn edge_unframe<'py>(py: Python<'py>, payload: &[u8]) -> PyResult<Vec<Bound<'py,
     Ok(client::unframe(payload).map_err(client_err)?.into_iter().map(|m| PyBytes::new(py, m)).collect())
 }
 
+/// The service's key expression for `parts` of `site` (`cimkit_edge::client::key`).
+#[pyfunction]
+#[pyo3(signature = (site, *parts))]
+fn edge_key(site: u16, parts: Vec<String>) -> String {
+    client::key(site, &parts.iter().map(String::as_str).collect::<Vec<_>>())
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEdgeSite>()?;
     m.add_function(wrap_pyfunction!(edge_status, m)?)?;
@@ -188,5 +195,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(edge_frame, m)?)?;
     m.add_function(wrap_pyfunction!(edge_unframe, m)?)?;
     m.add("EDGE_PROTOCOL_VERSION", cimkit_edge::PROTOCOL_VERSION)?;
+    m.add_function(wrap_pyfunction!(edge_key, m)?)?;
+    m.add("EDGE_SILENCE_TIMEOUT_MS", client::SILENCE_TIMEOUT_MS)?;
     Ok(())
 }

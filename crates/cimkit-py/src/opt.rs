@@ -293,6 +293,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ACC_INPUTS", ACC_INPUTS.to_vec())?;
     m.add("GAP_INPUTS", GAP_INPUTS.to_vec())?;
     m.add("ZONE_PAD", cimkit_core::rules::ZONE_PAD)?;
+    m.add("OPT_PERIOD", cimkit_core::opt::planner::PERIOD)?;
+    m.add("OPT_LATENCY", cimkit_core::opt::planner::LATENCY)?;
     m.add("ACCEL_RANGE", (cimkit_core::driver::ACCEL_RANGE[0], cimkit_core::driver::ACCEL_RANGE[1]))?;
     m.add("COMMIT_RANGE", cimkit_core::scene::COMMIT_RANGE)?;
     m.add("MAX_VEHICLES", cimkit_core::scene::MAX_VEHICLES)?;

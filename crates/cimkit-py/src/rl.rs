@@ -192,7 +192,7 @@ impl PyRlPlanner {
 
     /// One planning run at time t: the maneuvers, and the rollout steps taken (at most
     /// horizon / 0.1 s, fewer once every CAV pair is through).
-    #[pyo3(signature = (em, t, horizon=15.0))]
+    #[pyo3(signature = (em, t, horizon=cimkit_core::rl::planner::HORIZON))]
     #[allow(clippy::type_complexity)]
     fn plan(
         &mut self,
@@ -243,5 +243,12 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("NODE_FEATURES", NODE_FEATURES.to_vec())?;
     m.add("EDGE_FEATURES", EDGE_FEATURES.to_vec())?;
     m.add("REWARD_TERMS", REWARD_TERMS.to_vec())?;
+    let edge_types = pyo3::types::PyDict::new(m.py());
+    edge_types.set_item("same_lane", cimkit_core::rl::graph::SAME_LANE)?;
+    edge_types.set_item("crossing", cimkit_core::rl::graph::CROSSING)?;
+    m.add("EDGE_TYPES", edge_types)?;
+    m.add("RL_PERIOD", cimkit_core::rl::planner::PERIOD)?;
+    m.add("RL_LATENCY", cimkit_core::rl::planner::LATENCY)?;
+    m.add("RL_HORIZON", cimkit_core::rl::planner::HORIZON)?;
     Ok(())
 }

@@ -50,15 +50,50 @@ fn spawns(a: &SpawnArrays<'_>) -> PyResult<Vec<VehicleSpawn>> {
         .collect())
 }
 
-/// A run's configuration: the CAV times a run may set (`CavParams`), the rest at their defaults
-/// (`World::new` checks them).
-fn config(seed: u64, t_max: f64, maneuver_latency: f64, record: bool, follow_time: f64, arrival_gap: f64) -> SimConfig {
-    let mut cfg = SimConfig { seed, t_max, maneuver_latency, record, ..SimConfig::default() };
-    cfg.cav.follow_time = follow_time;
-    cfg.cav.arrival_gap = arrival_gap;
-    // uulm-mrm/tpl gives a gap up below 3 s; a shorter arrival gap is given up below itself.
-    cfg.cav.abort_gap = cfg.cav.abort_gap.min(arrival_gap);
-    cfg
+/// A run's configuration: what a run may set, each left out at the core's default
+/// (`SimConfig::default`; `World::new` checks them).
+fn config(
+    seed: u64,
+    t_max: Option<f64>,
+    comm_latency: Option<f64>,
+    record: bool,
+    follow_time: Option<f64>,
+    arrival_gap: Option<f64>,
+) -> SimConfig {
+    let d = SimConfig::default();
+    SimConfig {
+        seed,
+        t_max: t_max.unwrap_or(d.t_max),
+        comm_latency: comm_latency.unwrap_or(d.comm_latency),
+        record,
+        ..d
+    }
+    .with_cav_times(follow_time.unwrap_or(d.cav.follow_time), arrival_gap.unwrap_or(d.cav.arrival_gap))
+}
+
+/// The run settings a user may set, at the core's defaults: the one definition that
+/// `cimkit.simulation.SimConfig`, SUMO's, the evaluation's and the CLI read.
+fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
+    let d = SimConfig::default();
+    let out = PyDict::new(py);
+    out.set_item("t_max", d.t_max)?;
+    out.set_item("comm_latency", d.comm_latency)?;
+    out.set_item("follow_time", d.cav.follow_time)?;
+    out.set_item("arrival_gap", d.cav.arrival_gap)?;
+    Ok(out)
+}
+
+/// Checks run settings as a run would (`SimConfig::validate`), raising ConfigError naming the
+/// one out of range.
+#[pyfunction]
+#[pyo3(signature = (t_max=None, comm_latency=None, follow_time=None, arrival_gap=None))]
+pub fn check_sim_config(
+    t_max: Option<f64>,
+    comm_latency: Option<f64>,
+    follow_time: Option<f64>,
+    arrival_gap: Option<f64>,
+) -> PyResult<()> {
+    config(0, t_max, comm_latency, false, follow_time, arrival_gap).validate().map_err(to_py)
 }
 
 fn outcome_str(o: Outcome) -> &'static str {
@@ -116,20 +151,20 @@ fn new_world(map: &PyMap, sp: Vec<VehicleSpawn>, cfg: SimConfig) -> PyResult<Wor
 
 /// Runs one scenario to its end (all vehicles left, or t_max).
 #[pyfunction]
-#[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true, follow_time=0.0, arrival_gap=5.0))]
+#[pyo3(signature = (map, spawn, seed=0, t_max=None, comm_latency=None, record=true, follow_time=None, arrival_gap=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
     map: &PyMap,
     spawn: SpawnArrays<'py>,
     seed: u64,
-    t_max: f64,
-    maneuver_latency: f64,
+    t_max: Option<f64>,
+    comm_latency: Option<f64>,
     record: bool,
-    follow_time: f64,
-    arrival_gap: f64,
+    follow_time: Option<f64>,
+    arrival_gap: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let cfg = config(seed, t_max, maneuver_latency, record, follow_time, arrival_gap);
+    let cfg = config(seed, t_max, comm_latency, record, follow_time, arrival_gap);
     let mut w = new_world(map, spawns(&spawn)?, cfg)?;
     py.allow_threads(|| w.run());
     result_dict(py, &w)
@@ -144,18 +179,18 @@ pub struct PyWorld {
 impl PyWorld {
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (map, spawn, seed=0, t_max=120.0, maneuver_latency=0.015, record=true, follow_time=0.0, arrival_gap=5.0))]
+    #[pyo3(signature = (map, spawn, seed=0, t_max=None, comm_latency=None, record=true, follow_time=None, arrival_gap=None))]
     fn new(
         map: &PyMap,
         spawn: SpawnArrays<'_>,
         seed: u64,
-        t_max: f64,
-        maneuver_latency: f64,
+        t_max: Option<f64>,
+        comm_latency: Option<f64>,
         record: bool,
-        follow_time: f64,
-        arrival_gap: f64,
+        follow_time: Option<f64>,
+        arrival_gap: Option<f64>,
     ) -> PyResult<Self> {
-        let cfg = config(seed, t_max, maneuver_latency, record, follow_time, arrival_gap);
+        let cfg = config(seed, t_max, comm_latency, record, follow_time, arrival_gap);
         Ok(Self { inner: new_world(map, spawns(&spawn)?, cfg)? })
     }
 
@@ -258,6 +293,8 @@ pub struct SyncArrays<'py> {
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(check_sim_config, m)?)?;
+    m.add("SIM_DEFAULTS", defaults(m.py())?)?;
     m.add_class::<PyWorld>()?;
     m.add("SIM_STEP", cimkit_core::sim::DT)?;
     m.add("MAX_SPAWN_SPEED", cimkit_core::sim::state::MAX_SPAWN_SPEED)?;

@@ -28,12 +28,12 @@ use cimkit_edge::client::{read_maneuver, status_message, ClientError, RoadUser};
 use cimkit_edge::messages::{Answer, ManeuverContent, ManeuverMessage};
 use zenoh::Wait;
 
-/// [ms] without a word from the service after which a CAV drops its maneuver (five opt periods).
-pub const SILENCE_TIMEOUT_MS: u64 = 1000;
+pub use cimkit_edge::client::SILENCE_TIMEOUT_MS;
 
-/// The service's key for `part` ("status", "maneuver") of `station` at `site`.
+/// The service's key for `part` ("status", "maneuver") of `station` at `site`
+/// (`cimkit_edge::client::key`, the layout every client shares).
 pub fn key(site: u16, part: &str, station: u32) -> String {
-    format!("cimkit/site/{site}/{part}/{station}")
+    cimkit_edge::client::key(site, &[part, &station.to_string()])
 }
 
 /// Anything the client refuses or the network refuses it.

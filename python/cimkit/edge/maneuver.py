@@ -1,5 +1,6 @@
-"""Cooperative maneuvers as a planner sends them to a CAV (the paper's eq. 1, REFERENCE.md
-section 4): at most two waypoints, each to be crossed within a time window, with the vehicles
+"""Cooperative maneuvers as a planner sends them to a CAV (the paper's eq. 1, the fields of the
+research group's maneuver coordination message, uulm-mrm/v2x_etsi_asn1): at most two
+waypoints, each to be crossed within a time window, with the vehicles
 to pass it after and before."""
 
 from __future__ import annotations

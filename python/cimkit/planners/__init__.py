@@ -5,98 +5,106 @@
   scene predictions with the learned driver model (the paper's section III-C);
 - `rl` (`planners.rl`): the RL-based planner, a rollout driven by the trained graph policy
   (section III-D; the trained policy ships);
-- `remote`: whichever planner an edge service (`cimkit serve`) runs, over the network;
+- `remote`: whichever planner an edge service (`cimkit serve`) runs, over the network
+  (`cimkit.service.remote`);
 - `clients`: every CAV as its own vehicle-side client of a real-time service site, the HDVs as
-  its perception (`cimkit.edge.fleet`; on the real-time clock only).
+  its perception (`cimkit.service.fleet`; on the real-time clock only).
 
-The interface every planner meets is `planners.base.Planner`. Planner modules load on first use.
+The interface every planner meets is `cimkit.edge.Planner`. What a planner needs besides the
+map comes as arguments (`PlannerOptions`): the CLI passes its flags, nothing travels through
+the environment. Planner modules load on first use.
 """
 
 from __future__ import annotations
 
 import contextlib
-import os
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
 
 from cimkit.errors import CimkitError
 from cimkit.map import Map
 from cimkit.planners.base import Planner
 
 
-def _opt(map_: Map, margin: float = 0.0) -> Planner:
+@dataclass(frozen=True)
+class PlannerOptions:
+    """What a planner by name may take besides the map."""
+
+    margin: float = 0.0
+    """[s] the `opt` planner's safety margin (`planners.opt.OptPlanner`; the paper's: 0)."""
+    policy: str | Path | None = None
+    """The `rl` planner's `policy.safetensors` (None: $CIMKIT_RL_POLICY, else the shipped one)."""
+    endpoint: str | None = None
+    """The edge service's zenoh endpoint, for `remote` and `clients`."""
+    site: int = 1
+    """The service's site id, for `remote` and `clients`."""
+
+
+def _opt(map_: Map, o: PlannerOptions) -> Planner:
     from cimkit.planners.opt import OptPlanner
 
-    return OptPlanner(map_, margin=margin)
+    return OptPlanner(map_, margin=o.margin)
 
 
-def _rl(map_: Map) -> Planner:
+def _rl(map_: Map, o: PlannerOptions) -> Planner:
     from cimkit.planners.rl import RlPlanner
 
-    return RlPlanner(map_)
+    return RlPlanner(map_, policy=o.policy)
 
 
-ENDPOINT_VARIABLE, SITE_VARIABLE = "CIMKIT_EDGE_ENDPOINT", "CIMKIT_EDGE_SITE"
-"""Environment variables naming the edge service `remote` talks to (set by `--endpoint`, `--site`)."""
+def _endpoint(planner: str, o: PlannerOptions) -> str:
+    if not o.endpoint:
+        raise CimkitError(f"the {planner} planner needs the service's endpoint (--endpoint)")
+    return o.endpoint
 
 
-def _endpoint(planner: str) -> tuple[str, int]:
-    endpoint = os.environ.get(ENDPOINT_VARIABLE)
-    if not endpoint:
-        raise CimkitError(
-            f"the {planner} planner needs the service's endpoint: --endpoint or ${ENDPOINT_VARIABLE}"
-        )
-    return endpoint, int(os.environ.get(SITE_VARIABLE, "1"))
+def _remote(map_: Map, o: PlannerOptions) -> Planner:
+    from cimkit.service.remote import RemotePlanner
+
+    return RemotePlanner(map_, _endpoint("remote", o), o.site)
 
 
-def _remote(map_: Map) -> Planner:
-    from cimkit.edge.transport import RemotePlanner
+def _clients(map_: Map, o: PlannerOptions) -> Planner:
+    from cimkit.service.fleet import ClientFleet
 
-    return RemotePlanner(map_, *_endpoint("remote"))
-
-
-def _clients(map_: Map) -> Planner:
-    from cimkit.edge.fleet import ClientFleet
-
-    return ClientFleet(map_, *_endpoint("clients"))
+    return ClientFleet(map_, _endpoint("clients", o), o.site)
 
 
-PLANNERS: dict[str, Callable[..., Planner] | None] = {
+PLANNERS: dict[str, Callable[[Map, PlannerOptions], Planner] | None] = {
     "none": None,
     "opt": _opt,
     "rl": _rl,
     "remote": _remote,
     "clients": _clients,
 }
-"""Planner factories by name (`none`: NC CAVs, no planner; `remote`: an edge service's over
-zenoh, `cimkit.edge.transport`)."""
+"""Planner factories by name (`none`: NC CAVs, no planner)."""
 
 
-def make_planner(name: str, map_: Map, margin: float = 0.0) -> Planner | None:
-    """The planner of this name on `map_` (None for `none`); `margin` [s] is the `opt` planner's
-    safety margin (`planners.opt.OptPlanner`)."""
+def make_planner(name: str, map_: Map, options: PlannerOptions | None = None) -> Planner | None:
+    """The planner of this name on `map_` (None for `none`), with `options` (a safety margin
+    only for `opt`, an endpoint for `remote` and `clients`)."""
     if name not in PLANNERS:
         raise CimkitError(f"unknown planner '{name}' (available: {', '.join(sorted(PLANNERS))})")
+    o = options or PlannerOptions()
     factory = PLANNERS[name]
     if factory is None:
         return None
-    if name == "opt":
-        return factory(map_, margin=margin)
-    if margin:
+    if o.margin and name != "opt":
         raise CimkitError(f"a safety margin applies to the opt planner, not to {name}")
-    return factory(map_)
+    return factory(map_, o)
 
 
 @contextlib.contextmanager
-def opened_planner(name: str, map_: Map, margin: float = 0.0) -> Iterator[Planner | None]:
+def opened_planner(name: str, map_: Map, options: PlannerOptions | None = None) -> Iterator[Planner | None]:
     """`make_planner`, closed when done: a planner on the network holds sessions that would
     otherwise keep the process from exiting."""
-    planner = make_planner(name, map_, margin)
+    planner = make_planner(name, map_, options)
     try:
         yield planner
     finally:
-        close = getattr(planner, "close", None)
-        if close is not None:
-            close()
+        if planner is not None:
+            planner.close()
 
 
-__all__ = ["PLANNERS", "Planner", "make_planner", "opened_planner"]
+__all__ = ["PLANNERS", "Planner", "PlannerOptions", "make_planner", "opened_planner"]

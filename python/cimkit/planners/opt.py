@@ -9,15 +9,15 @@ from typing import Any
 
 from cimkit import _core
 from cimkit.map import Map
-from cimkit.planners.base import EnvironmentModel, Maneuver
+from cimkit.planners.base import EnvironmentModel, Maneuver, PlannerBase
 
-PERIOD = 0.2
-"""[s] the paper's 5 Hz."""
-LATENCY = 0.05
+PERIOD = _core.OPT_PERIOD
+"""[s] the paper's 5 Hz (the core's, which the service's sites run on too)."""
+LATENCY = _core.OPT_LATENCY
 """[s] fixed planning latency: above the cycle's measured p99 (docs/benchmarks.md)."""
 
 
-class OptPlanner:
+class OptPlanner(PlannerBase):
     name = "opt"
 
     def __init__(
@@ -43,3 +43,7 @@ class OptPlanner:
             {k: cycle[k] for k in ("t", "vehicles", "candidates", "valid", "chosen", "efficiency")}
         )
         return [Maneuver.from_core(m) for m in out]
+
+    def stats(self) -> dict[str, Any]:
+        """Cycles run, and how many of them chose at least one assignment."""
+        return {"cycles": len(self.cycles), "cooperative": sum(bool(c["chosen"]) for c in self.cycles)}

@@ -15,11 +15,11 @@ from typing import Any
 from cimkit import _core
 from cimkit.errors import ModelError
 from cimkit.map import Map
-from cimkit.planners.base import EnvironmentModel, Maneuver
+from cimkit.planners.base import EnvironmentModel, Maneuver, PlannerBase
 
-PERIOD = 2.0
-"""[s] between planning runs (the paper's)."""
-LATENCY = 0.3
+PERIOD = _core.RL_PERIOD
+"""[s] between planning runs (the paper's 2 s; the core's, which the service's sites run on)."""
+LATENCY = _core.RL_LATENCY
 """[s] fixed planning latency: chosen above the PyTorch rollout's time and kept now that a run
 takes about 8 ms in the core, so that results stay comparable (docs/rl.md)."""
 POLICY_VARIABLE = "CIMKIT_RL_POLICY"
@@ -41,7 +41,7 @@ def load_policy(path: str | Path | None = None) -> _core.RlPolicy:
     return _core.RlPolicy.from_file(p)
 
 
-class RlPlanner:
+class RlPlanner(PlannerBase):
     name = "rl"
 
     def __init__(
@@ -50,7 +50,7 @@ class RlPlanner:
         policy: str | Path | None = None,
         period: float = PERIOD,
         latency: float = LATENCY,
-        horizon: float = 15.0,
+        horizon: float = _core.RL_HORIZON,
     ) -> None:
         self.period, self.latency, self.horizon = period, latency, horizon
         self._core = _core.RlPlanner(map_._inner, policy=load_policy(policy))
@@ -62,3 +62,7 @@ class RlPlanner:
         out, steps = self._core.plan(em.arrays(), em.t, self.horizon)
         self.runs.append({"t": em.t, "steps": steps, "seconds": time.perf_counter() - started})
         return [Maneuver.from_core(m) for m in out]
+
+    def stats(self) -> dict[str, Any]:
+        """Planning runs so far and the longest one took [s]."""
+        return {"runs": len(self.runs), "seconds_max": max((r["seconds"] for r in self.runs), default=0.0)}

@@ -104,9 +104,9 @@ def animate_run(result: SimResult, map_: Map, out: str | Path, fps: int = 10, ev
             a.remove()
         artists.clear()
         m = r["t"] == t
-        rows = zip(r["x"][m], r["y"][m], r["heading"][m], r["is_cav"][m], r["id"][m], strict=True)
-        for x, y, h, cav, vid in rows:
-            length, width = (5.1, 1.89) if cav else (4.8, 1.85)
+        fields = ("x", "y", "heading", "length", "width", "is_cav", "id")
+        rows = zip(*(r[f][m] for f in fields), strict=True)  # type: ignore[literal-required]
+        for x, y, h, length, width, cav, vid in rows:  # each vehicle's own box, as recorded
             patch = Polygon(
                 _box(x, y, h, length, width), closed=True, fc=KIND_COLOR[bool(cav)], ec="k", lw=0.6
             )

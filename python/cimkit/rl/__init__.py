@@ -4,8 +4,6 @@ Gymnasium-style vector API (`TrafficVecEnv`), a single-world Gymnasium environme
 (`TrafficGymEnv`) and a PettingZoo parallel environment (`TrafficParallelEnv`), so that others
 can train their own agents on it (`pip install 'cimkit[rl]'`)."""
 
-from cimkit._core import EDGE_FEATURES, NODE_FEATURES, REWARD_TERMS
-
-EDGE_TYPES = {"same_lane": 0, "crossing": 1}
+from cimkit._core import EDGE_FEATURES, EDGE_TYPES, NODE_FEATURES, REWARD_TERMS
 
 __all__ = ["EDGE_FEATURES", "EDGE_TYPES", "NODE_FEATURES", "REWARD_TERMS"]

@@ -7,8 +7,8 @@ Every 50 ms step, both ways through libsumo:
 2. Every planner period the environment model is taken from that world, that is from SUMO's
    state, and the planner's maneuvers (in process, or `remote` through the edge service) reach
    the CAVs after the planner's latency plus the link's, as in `cimkit.simulation`. On the
-   real-time clock (`SumoConfig.realtime`) the planner works beside the running co-simulation;
-   with `clients` every SUMO CAV is its own vehicle-side client of a real-time service.
+   real-time clock (`SumoConfig.sim.realtime`) the planner works beside the running
+   co-simulation; with `clients` every SUMO CAV is its own vehicle-side client of a real-time service.
 3. The world's CAVs plan and move one step (the CAV trajectory planner that honours maneuvers,
    path tracking, dead time); each CAV's new speed is commanded to SUMO (`setSpeed`, speed mode
    0: SUMO applies it as is, collision detection stays on), and SUMO steps.
@@ -37,13 +37,13 @@ from cimkit.errors import CimkitError
 from cimkit.map import Map
 from cimkit.metrics import criticality
 from cimkit.scenarios import Scenario, Traffic, VehicleKind
-from cimkit.simulation import DT, PacedCycles, SimResult, check_clock, spawn_arrays
+from cimkit.simulation import DT, PacedCycles, SimConfig, SimResult, check_clock, spawn_arrays
 from cimkit.sumo.install import libsumo, sumo_binary
 from cimkit.sumo.network import SumoNetwork, export_network
 from cimkit.sumo.routes import write_routes
 
 if TYPE_CHECKING:
-    from cimkit.planners.base import Planner
+    from cimkit.edge import Planner
 
 SSM_THRESHOLDS = {"TTC": 10.0, "DRAC": 0.0, "PET": 10.0}
 """SSM logs a conflict once a measure passes its threshold: loose ones, so that each run's most
@@ -56,25 +56,12 @@ _RECORD_FIELDS = ("t", "id", "x", "y", "heading", "speed", "accel", "route", "s"
 
 @dataclass(frozen=True)
 class SumoConfig:
-    t_max: float = 120.0
-    """Simulated time after which a run counts as a timeout [s]."""
-    comm_latency: float = 0.015
-    """Planner to CAV link [s]."""
+    sim: SimConfig = field(default_factory=SimConfig)
+    """The run's settings, as in cimkit's simulator: the timeout, the link, the CAV times and the
+    real-time pace (`realtime`: the planner beside the running co-simulation; 1.0 for vehicle
+    clients of a real-time service)."""
     ssm: bool = True
     """Run SUMO's SSM device on every vehicle."""
-    realtime: float | None = None
-    """Pace the co-simulation to the wall clock with the planner beside it, as
-    `cimkit.simulation.SimConfig.realtime` (1.0 for vehicle clients of a real-time service)."""
-    follow_time: float = 0.0
-    arrival_gap: float = 5.0
-    """[s] the world's CAVs: `cimkit.simulation.SimConfig.follow_time` and `.arrival_gap`."""
-
-    def __post_init__(self) -> None:
-        times = (self.follow_time, self.arrival_gap)
-        if not (self.t_max > 0 and self.comm_latency >= 0 and all(0 <= t < math.inf for t in times)) or (
-            self.realtime is not None and not (math.isfinite(self.realtime) and self.realtime > 0)
-        ):
-            raise CimkitError(f"invalid SUMO co-simulation config: {self}")
 
 
 @dataclass
@@ -274,14 +261,7 @@ class Cosimulation:
         ls, m = self._ls, self.map
         variables = [tc.VAR_POSITION, tc.VAR_ANGLE, tc.VAR_SPEED, tc.VAR_ACCELERATION]
         world = _core.World(
-            m._inner,
-            spawn_arrays(sc, m),
-            sc.seed,
-            config.t_max,
-            config.comm_latency,
-            record=False,
-            follow_time=config.follow_time,
-            arrival_gap=config.arrival_gap,
+            m._inner, spawn_arrays(sc, m), sc.seed, **{**config.sim.core_settings(), "record": False}
         )
         kinds = {v.id: v.kind for v in sc.vehicles}
         length = {
@@ -301,8 +281,10 @@ class Cosimulation:
         rows: dict[str, list[Any]] = {k: [] for k in _RECORD_FIELDS}
         sumo_events: list[tuple[float, int, str, int | None, str]] = []
         teleports, t_next = 0, 0.0
-        check_clock(planner, config.realtime)
-        clock = PacedCycles(planner, config.realtime) if planner is not None and config.realtime else None
+        check_clock(planner, config.sim.realtime)
+        clock = (
+            PacedCycles(planner, config.sim.realtime) if planner is not None and config.sim.realtime else None
+        )
         colliding: set[tuple[int, int]] = set()
         in_world = set(inserted)
         waiting = _WaitingCavs(m)
@@ -368,7 +350,13 @@ class Cosimulation:
         events = [e for e in out["events"] if e[2] != "collision"] + sumo_events
         events.sort(key=lambda e: e[0])
         outcome = "completed" if len(world.snapshot()["id"]) == 0 else "timeout"
-        resolved = {**asdict(config), "simulator": "sumo", "seed": sc.seed, "map": m.name}
+        resolved = {
+            **asdict(config.sim),
+            "ssm": config.ssm,
+            "simulator": "sumo",
+            "seed": sc.seed,
+            "map": m.name,
+        }
         if clock is not None:
             resolved["clock"] = clock.close()
         return (

@@ -1,7 +1,7 @@
 """A cimkit scenario as SUMO routes: one route per cimkit route used, one vehicle per spawn (its
 departure position on the approach edge, its speed), an HDV and a CAV vehicle type.
 
-HDVs are SUMO's own drivers: IDM with the urban values of REFERENCE.md section 2 (those of
+HDVs are SUMO's own drivers: IDM with the literature's urban values (Treiber; those of
 cimkit's HDVs, without their per-driver spread: SUMO draws its own speed factor) and SUMO's
 junction model with impatience (gap acceptance that loosens with waiting time). CAVs carry the
 research vehicle's size; their speed is commanded from cimkit every step, so their SUMO

@@ -1,5 +1,6 @@
 //! Maneuver ids and updates: a planner hands each CAV a maneuver id, revises it with growing
-//! update ids, and withdraws it when its constraints vanish (REFERENCE.md section 4).
+//! update ids, and withdraws it when its constraints vanish (the research group's
+//! maneuver coordination message, uulm-mrm/v2x_etsi_asn1 `TS103561_LUKAS_MCM.asn`).
 
 use std::collections::HashMap;
 

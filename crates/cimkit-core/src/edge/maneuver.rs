@@ -1,5 +1,5 @@
 //! Cooperative maneuvers as the planner sends them to a CAV (the paper's eq. 1, and the
-//! MCM-like fields of REFERENCE.md section 4): at most two waypoints per CAV.
+//! fields of the research group's maneuver coordination message, uulm-mrm/v2x_etsi_asn1): at most two waypoints per CAV.
 
 use crate::error::Error;
 

@@ -71,7 +71,7 @@ pub struct VehicleFootprint {
 }
 
 impl Default for VehicleFootprint {
-    /// The research vehicle of REFERENCE.md section 3.
+    /// The research vehicle of uulm-mrm/tpl's scenario data.
     fn default() -> Self {
         Self { length: 5.1, width: 1.89 }
     }

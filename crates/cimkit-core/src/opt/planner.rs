@@ -27,6 +27,12 @@ pub struct OptConfig {
 /// The largest safety margin accepted [s].
 pub const MAX_MARGIN: f64 = 10.0;
 
+/// [s] between cycles: the paper's 5 Hz.
+pub const PERIOD: f64 = 0.2;
+/// [s] fixed planning latency a simulated cycle's maneuvers wait: above the cycle's measured
+/// p99 (docs/benchmarks.md), so that lock-step runs stay deterministic.
+pub const LATENCY: f64 = 0.05;
+
 impl Default for OptConfig {
     fn default() -> Self {
         Self { max_candidates: MAX_CANDIDATES, horizon: HORIZON, dt: STEP, margin: 0.0 }

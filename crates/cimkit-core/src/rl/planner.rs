@@ -22,6 +22,13 @@ use crate::map::MapTables;
 use crate::scene::{GapPolicy, PairOrder, Scene, SceneIndex, SceneState, View};
 
 pub const STEP: f64 = 0.1;
+/// [s] between planning runs (the paper's 2 s).
+pub const PERIOD: f64 = 2.0;
+/// [s] fixed planning latency: chosen above the PyTorch rollout's time and kept now that a run
+/// takes milliseconds in the core, so that results stay comparable (docs/rl.md).
+pub const LATENCY: f64 = 0.3;
+/// [s] of rollout per planning run: the scene prediction's horizon.
+pub const HORIZON: f64 = crate::predict::HORIZON;
 
 struct Run {
     scene: Scene,

@@ -60,7 +60,7 @@ pub fn hcm_critical_gap(from_major: bool, turn: Turn) -> f64 {
 
 impl HdvParams {
     /// Urban IDM values with a 10-15 % spread, critical gaps log-normal with CV 0.15 (our choices
-    /// within the ranges of REFERENCE.md section 2).
+    /// within the literature's ranges: Treiber's IDM, HCM 7th ed. ch. 20, HBS 2015).
     pub fn sample(rng: &mut Rng, from_major: bool, turn: Turn) -> Self {
         let tc = rng.lognormal_mean_cv(hcm_critical_gap(from_major, turn), 0.15);
         Self {
@@ -80,7 +80,7 @@ impl HdvParams {
     }
 }
 
-/// Connected automated vehicle: the research vehicle of REFERENCE.md section 3 and the defaults of
+/// Connected automated vehicle: the research vehicle of uulm-mrm/tpl's scenario data and the defaults of
 /// a public IDM sampling planner, replanning at 10 Hz.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CavParams {

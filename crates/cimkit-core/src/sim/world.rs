@@ -24,13 +24,23 @@ pub struct SimConfig {
     /// Simulated time after which a run is cut off as a timeout [s].
     pub t_max: f64,
     pub cav: CavParams,
-    /// Time from a planner's snapshot to the maneuver reaching the CAV [s]: planning latency
-    /// plus the 15 ms of the pilot site's 5G link.
-    pub maneuver_latency: f64,
+    /// The planner-to-CAV link [s] (the pilot site's 5G, 15 ms); a planner's own latency is
+    /// added per submission (`World::submit_maneuvers`).
+    pub comm_latency: f64,
     pub record: bool,
 }
 
 impl SimConfig {
+    /// The CAV times a run may set: the follow time after a vehicle let go first, and the
+    /// arrival gap a CAV needs before a prioritized vehicle. uulm-mrm/tpl gives an accepted gap
+    /// up below 3 s; a shorter arrival gap is given up below itself.
+    pub fn with_cav_times(mut self, follow_time: f64, arrival_gap: f64) -> Self {
+        self.cav.follow_time = follow_time;
+        self.cav.arrival_gap = arrival_gap;
+        self.cav.abort_gap = CavParams::default().abort_gap.min(arrival_gap);
+        self
+    }
+
     /// Refuses a cut-off, latency or CAV time out of range.
     pub fn validate(&self) -> Result<(), Error> {
         let c = &self.cav;
@@ -48,8 +58,8 @@ impl SimConfig {
         if !(self.t_max.is_finite() && self.t_max > 0.0) {
             return Err(Error::Config(format!("t_max must be a finite time > 0 s, got {}", self.t_max)));
         }
-        if !(self.maneuver_latency.is_finite() && self.maneuver_latency >= 0.0) {
-            return Err(Error::Config(format!("maneuver_latency must be >= 0 s, got {}", self.maneuver_latency)));
+        if !(self.comm_latency.is_finite() && self.comm_latency >= 0.0) {
+            return Err(Error::Config(format!("comm_latency must be a finite time >= 0 s, got {}", self.comm_latency)));
         }
         Ok(())
     }
@@ -57,7 +67,7 @@ impl SimConfig {
 
 impl Default for SimConfig {
     fn default() -> Self {
-        Self { seed: 0, t_max: 120.0, cav: CavParams::default(), maneuver_latency: 0.015, record: true }
+        Self { seed: 0, t_max: 120.0, cav: CavParams::default(), comm_latency: 0.015, record: true }
     }
 }
 
@@ -280,9 +290,9 @@ impl World {
         self.vehicles.id.iter().position(|&v| v == id)
     }
 
-    /// Hands maneuvers to the link; each reaches its CAV after `maneuver_latency`.
+    /// Hands maneuvers to the link; each reaches its CAV after `comm_latency`.
     pub fn submit_maneuvers(&mut self, maneuvers: Vec<Maneuver>, extra_latency: f64) {
-        let at = self.t + self.config.maneuver_latency + extra_latency.max(0.0);
+        let at = self.t + self.config.comm_latency + extra_latency.max(0.0);
         self.maneuvers_in_flight.extend(maneuvers.into_iter().map(|m| (at, m)));
     }
 

@@ -7,7 +7,7 @@ for those told to follow, how long before the entry window's t_min they came to 
 late after it the vehicle they let go first left their zone, and 6 s before the stand where that
 vehicle was and when it would leave at its speed then, against t_min and when it did.
 
-    .venv/bin/python benchmarks/major_stops.py [--follow-time 1] [--workers 2]
+    .venv/bin/python studies/major_stops.py [--follow-time 1] [--workers 2]
 """
 
 from __future__ import annotations
@@ -20,28 +20,21 @@ from typing import Any
 import numpy as np
 
 from cimkit import Map, _core, simulation
+from cimkit.edge import Recorder
 from cimkit.metrics import STOP_SPEED, efficiency
 from cimkit.planners.opt import OptPlanner
 from cimkit.scenarios import paper_set
 
 
-class Recording(OptPlanner):
-    """The opt planner, keeping for each CAV the vehicles its maneuvers told it to follow."""
-
-    def __init__(self, m: Map) -> None:
-        super().__init__(m)
-        self.follows: dict[int, set[int]] = collections.defaultdict(set)
-        # Per CAV, every waypoint with a preceding vehicle as sent: (cycle time, preceding, t_min).
-        self.windows: dict[int, list[tuple[float, int, float]]] = collections.defaultdict(list)
-
-    def plan(self, em: Any) -> Any:
-        out = super().plan(em)
-        for mv in out:
+def windows(planner: Recorder) -> dict[int, list[tuple[float, int, float]]]:
+    """Per CAV, every waypoint with a preceding vehicle as sent: (cycle time, preceding, t_min)."""
+    out: dict[int, list[tuple[float, int, float]]] = collections.defaultdict(list)
+    for c in planner.cycles:
+        for mv in c.maneuvers:
             for w in mv.waypoints:
                 if w.preceding is not None:
-                    self.follows[mv.vehicle].add(w.preceding)
-                    self.windows[mv.vehicle].append((em.t, w.preceding, w.t_min))
-        return out
+                    out[mv.vehicle].append((c.em.t, w.preceding, w.t_min))
+    return out
 
 
 LOOKBACK = 6.0
@@ -67,8 +60,9 @@ def run(task: tuple[str, float]) -> list[dict[str, Any]]:
     sc = next(s for s in paper_set(m) if s.id == scenario_id)
     config = simulation.SimConfig(follow_time=follow_time)
     nc = {e.vehicle: e for e in efficiency(simulation.simulate(sc, "full", m, config=config), m)}
-    planner = Recording(m)
+    planner = Recorder(OptPlanner(m))
     r = simulation.simulate(sc, "full", m, planner, config)
+    sent_windows = windows(planner)
     road = {e.vehicle: e.road for e in efficiency(r, m)}
     out = []
     for e in efficiency(r, m):
@@ -76,7 +70,7 @@ def run(task: tuple[str, float]) -> list[dict[str, Any]]:
             continue
         d = r.of(e.vehicle)
         standing = d["speed"] < STOP_SPEED
-        follows = planner.follows.get(e.vehicle, set())
+        follows = {j for _, j, _ in sent_windows.get(e.vehicle, [])}
         row = {
             "told to follow": bool(follows),
             "after a minor-road vehicle": any(road.get(v) == "minor" for v in follows),
@@ -86,7 +80,7 @@ def run(task: tuple[str, float]) -> list[dict[str, Any]]:
         # The last window sent before it came to a stand: how early it stopped, how late the
         # vehicle it lets go first actually left.
         t_stop = float(d["t"][int(np.argmax(standing))])
-        sent = [w for w in planner.windows.get(e.vehicle, []) if w[0] <= t_stop]
+        sent = [w for w in sent_windows.get(e.vehicle, []) if w[0] <= t_stop]
         if sent:
             _, j, t_min = sent[-1]
             row["stopped before t_min [s]"] = t_min - t_stop
@@ -138,11 +132,18 @@ def main() -> None:
         f" median {early:.2f} s before its t_min; the vehicle they let go first leaves their zone a"
         f" median {np.median(late):.2f} s after t_min (later in {sum(x > 0 for x in late)})"
     )
-    med = {k: np.median([x[k] for x in timed]) for k in timed[0] if k.startswith(("favoured then", "t_min then"))}
-    print(f"  {LOOKBACK:g} s before the stand (medians): " + ", ".join(f"{k} {v:.1f}" for k, v in med.items()))
+    med = {
+        k: np.median([x[k] for x in timed]) for k in timed[0] if k.startswith(("favoured then", "t_min then"))
+    }
+    print(
+        f"  {LOOKBACK:g} s before the stand (medians): " + ", ".join(f"{k} {v:.1f}" for k, v in med.items())
+    )
     off = [x["favoured then: leaves at that speed in [s]"] - x["favoured then: left in [s]"] for x in timed]
     early_by = sum(o < -1 for o in off)
-    print(f"    the estimate at that speed off by more than 1 s: {sum(abs(o) > 1 for o in off)} (early: {early_by})")
+    print(
+        f"    the estimate at that speed off by more than 1 s: {sum(abs(o) > 1 for o in off)}"
+        f" (early: {early_by})"
+    )
 
 
 if __name__ == "__main__":

@@ -8,17 +8,20 @@ folder; the figure and the table come from their results.
 
 from __future__ import annotations
 
-from dataclasses import replace
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
 
+from cimkit.edge import EnvironmentModel, Maneuver, Planner
 from cimkit.evaluation import EvalConfig, evaluate
 from cimkit.metrics import DRAC_CRITICAL, PET_CRITICAL
+from cimkit.planners import PlannerOptions
 from cimkit.plotting import save_figure
-from cimkit.report import _median, _mode_rows, criticality_figures, efficiency_figures, load_rows
+from cimkit.report.figures import criticality_figures, efficiency_figures
+from cimkit.report.rows import load_rows, median, mode_rows
 from cimkit.simulation import SimConfig
 
 MARGINS = (0.0, 0.5, 1.0, 1.5, 2.0)
@@ -26,7 +29,7 @@ MARGINS = (0.0, 0.5, 1.0, 1.5, 2.0)
 
 
 def _figures(rows: list[dict[str, Any]], mode: str) -> dict[str, float]:
-    runs, excluded = _mode_rows(rows, mode)
+    runs, excluded = mode_rows(rows, mode)
     e = efficiency_figures(runs, excluded)
     opt = [r for s, r in runs["Opt"].items() if s not in excluded]
     _, _, _, p_drac, m_pet, p_pet = criticality_figures(opt)
@@ -56,7 +59,10 @@ def margin_sweep(
     table: dict[str, list[dict[str, float]]] = {"full": [], "mixed": []}
     for m in margins:
         cfg = EvalConfig(
-            traffic=("full", "mixed"), planners=("none", "opt"), scenarios=scenarios, opt_margin=m
+            traffic=("full", "mixed"),
+            planners=("none", "opt"),
+            scenarios=scenarios,
+            planner_options=PlannerOptions(margin=m),
         )
         rows = load_rows(evaluate(cfg, d / f"margin-{m:g}", workers=workers, progress=progress))
         for mode in table:
@@ -131,13 +137,19 @@ ENGAGE = 75.0
 class NoisyEnvironment:
     """A planner that sees the environment model with Gaussian noise, as from real tracking."""
 
-    def __init__(self, planner: Any, noise: tuple[float, float, float], seed: int) -> None:
+    def __init__(self, planner: Planner, noise: tuple[float, float, float], seed: int) -> None:
         self.planner, self.noise = planner, noise
         self.name, self.period, self.latency = planner.name, planner.period, planner.latency
+        self.wall_clock = planner.wall_clock
         self._rng = np.random.default_rng(seed)
 
-    def plan(self, em: Any) -> Any:
-        import dataclasses
+    def stats(self) -> dict[str, Any]:
+        return self.planner.stats()
+
+    def close(self) -> None:
+        self.planner.close()
+
+    def plan(self, em: EnvironmentModel) -> list[Maneuver]:
 
         pos, heading, speed = self.noise
         n = len(em.id)
@@ -164,7 +176,7 @@ def pilot_site_study(
     8 (duration per vehicle relative to the median baseline) and figure 9 (average speed over all
     CAVs) with the paper's values beside, `pilot.md` and the summary `pilot.json` (what the
     report's fidelity table reads). `sim_config`: the runs' CAV behaviour (its `follow_time` and
-    `arrival_gap`; the link is the site's). Returns `pilot.json`."""
+    `arrival_gap`; its link, by default the site's 15 ms). Returns `pilot.json`."""
     import json
 
     from cimkit.map import Map
@@ -173,7 +185,7 @@ def pilot_site_study(
     from cimkit.scenarios import SlotLayout, pilot_site
     from cimkit.simulation import simulate
 
-    sim = replace(sim_config or SimConfig(), comm_latency=0.015)
+    sim = sim_config or SimConfig()
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
     m = Map.builtin()
@@ -185,9 +197,8 @@ def pilot_site_study(
     for config, n in drives.items():
         for k in range(1, n + 1):
             sc = pilot_site(k, layout)
-            planner = (
-                None if config == "baseline" else NoisyEnvironment(make_planner(config, m), noise, seed=k)
-            )
+            cooperative = None if config == "baseline" else make_planner(config, m)
+            planner = None if cooperative is None else NoisyEnvironment(cooperative, noise, seed=k)
             r = simulate(sc, "full", m, planner, sim)
             if r.outcome != "completed":
                 failed[config] += 1
@@ -197,7 +208,7 @@ def pilot_site_study(
                 durations[config][names[e.vehicle]].append(e.duration)
                 speeds[config].append(e.avg_speed)
 
-    base = {nu: _median(durations["baseline"][nu]) for nu in NU}
+    base = {nu: median(durations["baseline"][nu]) for nu in NU}
     fig, (a, b) = plt.subplots(1, 2, figsize=(14, 4.8), gridspec_kw={"width_ratios": [2, 1]})
     configs = list(drives)
     width = 0.8 / len(configs)
@@ -235,7 +246,7 @@ def pilot_site_study(
         "arrival_gap": sim.arrival_gap,
         "baseline_median": base,
         "median_gain": {
-            c: {nu: base[nu] - _median(durations[c][nu]) for nu in NU} for c in configs if c != "baseline"
+            c: {nu: base[nu] - median(durations[c][nu]) for nu in NU} for c in configs if c != "baseline"
         },
         "mean_speed": {c: float(np.mean(speeds[c])) if speeds[c] else float("nan") for c in configs},
     }

@@ -1,5 +1,6 @@
-"""The evaluation report: the panels of the paper's figures 5 and 6 and its tables II and III,
-ours beside the paper's, as Markdown with PNG figures.
+"""The report's figures and tables: the panels of the paper's figures 5 and 6 and its tables II
+and III, ours beside the paper's (PNG figures, Markdown tables), and cimkit's simulator beside
+SUMO's.
 
 For fully automated and mixed traffic: (a) crossing order, original (as NC) or deviating, per
 planner; (b) maneuver duration relative to NC by road type, over the scenarios where at least
@@ -11,7 +12,6 @@ configuration of that mode alike, and counted.
 
 from __future__ import annotations
 
-from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,10 +19,9 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from cimkit.errors import CimkitError
-from cimkit.evaluation import CONFIG, RESULTS
 from cimkit.metrics import DRAC_CRITICAL, PET_CRITICAL, TTC_CRITICAL, median_and_share
 from cimkit.plotting import save_figure
+from cimkit.report.rows import finite, median, mode_rows, per_vehicle
 
 PAPER_CRITICALITY = {
     # Tables II (fully automated) and III (mixed):
@@ -38,67 +37,6 @@ PAPER_CRITICALITY = {
         "NC": (3.2, 4.8, 1.3, 8.4, 1.6, 18.5),
     },
 }
-NAMES = {"none": "NC", "opt": "Opt", "rl": "RL"}
-REQUIRED = {
-    "traffic",
-    "planner",
-    "scenario",
-    "status",
-    "order",
-    "vehicle",
-    "road",
-    "duration",
-    "stopped",
-    "ttc_min",
-    "drac_max",
-    "pet_min",
-}
-
-
-def load_rows(path: str | Path) -> list[dict[str, Any]]:
-    """The rows of a results table (a results.parquet file or the folder holding it)."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    p = Path(path)
-    if p.is_dir():
-        p = p / RESULTS
-    try:
-        table = pq.read_table(p)
-    except (OSError, pa.ArrowInvalid) as e:
-        raise CimkitError(f"{p}: not a readable results table: {e}") from None
-    missing = REQUIRED - set(table.column_names)
-    if missing:
-        raise CimkitError(f"{p}: results table lacks column(s) {', '.join(sorted(missing))}")
-    rows: list[dict[str, Any]] = table.to_pylist()
-    return rows
-
-
-def _label(row: dict[str, Any]) -> str:
-    return "HDV" if row["traffic"] == "hdv" else NAMES.get(row["planner"], row["planner"])
-
-
-def _per_vehicle(row: dict[str, Any]) -> dict[int, tuple[str, float, bool]]:
-    return {
-        v: (road, d, st)
-        for v, road, d, st in zip(row["vehicle"], row["road"], row["duration"], row["stopped"], strict=True)
-    }
-
-
-def _mode_rows(
-    rows: list[dict[str, Any]], mode: str
-) -> tuple[dict[str, dict[str, dict[str, Any]]], set[str]]:
-    """Runs of one traffic mode (plus HDV) by configuration label and scenario, and the excluded
-    scenarios (a failed run in this mode or in HDV traffic)."""
-    runs: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
-    failed: set[str] = set()
-    for r in rows:
-        if r["traffic"] not in (mode, "hdv"):
-            continue
-        if r["status"] != "ok":
-            failed.add(r["scenario"])
-        runs[_label(r)][r["scenario"]] = r
-    return runs, failed
 
 
 @dataclass
@@ -139,7 +77,7 @@ def efficiency_figures(runs: dict[str, dict[str, dict[str, Any]]], excluded: set
             for s in cooperative:
                 if s not in runs[k] or s not in nc:
                     continue
-                mine, base = _per_vehicle(runs[k][s]), _per_vehicle(nc[s])
+                mine, base = per_vehicle(runs[k][s]), per_vehicle(nc[s])
                 rel += [mine[v][1] - base[v][1] for v in mine if v in base and mine[v][0] == road]
             delay[k, road] = rel
     stopped = {}
@@ -149,14 +87,14 @@ def efficiency_figures(runs: dict[str, dict[str, dict[str, Any]]], excluded: set
                 st
                 for s in (cooperative if k != "HDV" or coop else scenarios)
                 if s in runs[k]
-                for (rd, _, st) in _per_vehicle(runs[k][s]).values()
+                for (rd, _, st) in per_vehicle(runs[k][s]).values()
                 if rd == road
             ]
             stopped[k, road] = 100.0 * float(np.mean(flags)) if flags else 0.0
     return Efficiency(scenarios, labels, coop, deviating, cooperative, delay, stopped)
 
 
-def _panels(
+def panels(
     runs: dict[str, dict[str, dict[str, Any]]], excluded: set[str], mode: str, path: Path, where: str = ""
 ) -> tuple[Path, str]:
     e = efficiency_figures(runs, excluded)
@@ -195,20 +133,16 @@ def _panels(
     return out, summary
 
 
-def _finite(rows: list[dict[str, Any]], key: str) -> list[float]:
-    return [r[key] for r in rows if r.get(key) is not None and np.isfinite(r[key])]
-
-
 def criticality_figures(rows: list[dict[str, Any]], prefix: str = "") -> list[float]:
     """m_TTC, p_TTC, m_DRAC, p_DRAC, m_PET, p_PET over runs (PET over runs with a shared zone),
     from cimkit's columns or, with `prefix="ssm_"`, from SUMO SSM's."""
     ttc = median_and_share([r[f"{prefix}ttc_min"] for r in rows], TTC_CRITICAL, True)
     drac = median_and_share([r[f"{prefix}drac_max"] for r in rows], DRAC_CRITICAL, False)
-    pet = median_and_share(_finite(rows, f"{prefix}pet_min"), PET_CRITICAL, True)
+    pet = median_and_share(finite(rows, f"{prefix}pet_min"), PET_CRITICAL, True)
     return [*ttc, *drac, *pet]
 
 
-def _criticality_table(runs: dict[str, dict[str, dict[str, Any]]], excluded: set[str], mode: str) -> str:
+def criticality_table(runs: dict[str, dict[str, dict[str, Any]]], excluded: set[str], mode: str) -> str:
     lines = [
         "| planner | m_TTC [s] | p_TTC [%] | m_DRAC [m/s²] | p_DRAC [%] | m_PET [s] | p_PET [%] |",
         "| --- | --- | --- | --- | --- | --- | --- |",
@@ -262,11 +196,7 @@ def _both(a: float, b: float, digits: int = 1) -> str:
     return f"{a:.{digits}f} / {b:.{digits}f}"
 
 
-def _median(values: list[float]) -> float:
-    return float(np.median(values)) if values else float("nan")
-
-
-def _side_by_side(rows: list[dict[str, Any]], sumo_rows: list[dict[str, Any]], d: Path) -> list[str]:
+def side_by_side(rows: list[dict[str, Any]], sumo_rows: list[dict[str, Any]], d: Path) -> list[str]:
     """The comparison of cimkit's simulator with SUMO co-simulation on the same grid."""
     parts = [
         "## cimkit's simulator and SUMO side by side",
@@ -287,13 +217,13 @@ def _side_by_side(rows: list[dict[str, Any]], sumo_rows: list[dict[str, Any]], d
     for mode in ("full", "mixed"):
         if mode not in {r["traffic"] for r in rows} or mode not in {r["traffic"] for r in sumo_rows}:
             continue
-        (runs, ex), (sruns, sex) = _mode_rows(rows, mode), _mode_rows(sumo_rows, mode)
+        (runs, ex), (sruns, sex) = mode_rows(rows, mode), mode_rows(sumo_rows, mode)
         excluded = ex | sex  # left out of both alike
         title = "Fully automated" if mode == "full" else "Mixed"
         parts += [f"### {title} traffic: cimkit / SUMO", ""]
         if "NC" in runs and "NC" in sruns:
-            a, _ = _panels(runs, excluded, mode, d / f"efficiency-{mode}-cimkit.png", "cimkit: ")
-            b, _ = _panels(sruns, excluded, mode, d / f"efficiency-{mode}-sumo.png", "SUMO: ")
+            a, _ = panels(runs, excluded, mode, d / f"efficiency-{mode}-cimkit.png", "cimkit: ")
+            b, _ = panels(sruns, excluded, mode, d / f"efficiency-{mode}-sumo.png", "SUMO: ")
             parts += [
                 "| cimkit | SUMO |",
                 "| --- | --- |",
@@ -309,9 +239,7 @@ def _side_by_side(rows: list[dict[str, Any]], sumo_rows: list[dict[str, Any]], d
             for k in [k for k in ("Opt", "RL", "NC", "HDV") if k in runs and k in sruns]:
                 dev = f"{len(e.deviating[k])} / {len(s.deviating[k])}" if k in e.deviating else "-"
                 delay = [
-                    _both(_median(e.delay[k, road]), _median(s.delay[k, road]))
-                    if (k, road) in e.delay
-                    else "-"
+                    _both(median(e.delay[k, road]), median(s.delay[k, road])) if (k, road) in e.delay else "-"
                     for road in ("minor", "major")
                 ]
                 stops = [_both(e.stopped[k, road], s.stopped[k, road], 0) for road in ("minor", "major")]
@@ -360,68 +288,3 @@ def _side_by_side(rows: list[dict[str, Any]], sumo_rows: list[dict[str, Any]], d
         "",
     ]
     return parts
-
-
-def report(
-    results: str | Path,
-    out: str | Path | None = None,
-    sumo: str | Path | None = None,
-    pilot: str | Path | None = None,
-) -> Path:
-    """Writes report.md and its figures next to the results (or into `out`): the fidelity table
-    (the paper's claims against ours; with `pilot`, a pilot-site study's `pilot.json`, its
-    section VI rows too), then the panels and tables; with `sumo`, the results of the same grid
-    in SUMO (`cimkit evaluate --simulator sumo`) side by side."""
-    import json
-
-    from cimkit.fidelity import fidelity_table
-
-    src = Path(results)
-    rows = load_rows(src)
-    folder = src if src.is_dir() else src.parent
-    d = Path(out) if out else folder
-    d.mkdir(parents=True, exist_ok=True)
-    config = (folder / CONFIG).read_text() if (folder / CONFIG).exists() else "{}"
-    parts = [
-        "# cimkit evaluation report",
-        "",
-        f"{len(rows)} runs from `{src}`. Configuration:",
-        "",
-        "```json",
-        config.strip(),
-        "```",
-        "",
-        "## Fidelity to the paper",
-        "",
-        "Every claim of the paper's sections V and VI that these results can test: the paper's words and"
-        " number, ours, and whether it holds (docs/evaluation.md says why where it does not).",
-        "",
-        fidelity_table(rows, json.loads(Path(pilot).read_text()) if pilot else None),
-        "",
-    ]
-    for mode in ("full", "mixed"):
-        runs, excluded = _mode_rows(rows, mode)
-        if mode not in {r["traffic"] for r in rows}:
-            continue
-        failed = sorted(excluded)
-        parts += [f"## {'Fully automated' if mode == 'full' else 'Mixed'} traffic", ""]
-        parts.append(
-            f"Left out in every configuration: {len(failed)} scenario(s) with a failed run"
-            + (f" ({', '.join(failed[:10])}{'...' if len(failed) > 10 else ''})" if failed else "")
-            + "."
-        )
-        parts.append("")
-        if "NC" in runs:
-            fig, summary = _panels(runs, excluded, mode, d / f"efficiency-{mode}.png")
-            parts += [f"![efficiency, {mode}]({fig.name})", "", f"Crossing order against NC: {summary}.", ""]
-        parts += [
-            f"### Criticality ({'table II' if mode == 'full' else 'table III'})",
-            "",
-            _criticality_table(runs, excluded, mode),
-            "",
-        ]
-    if sumo is not None:
-        parts += _side_by_side(rows, load_rows(sumo), d)
-    path = d / "report.md"
-    path.write_text("\n".join(parts))
-    return path

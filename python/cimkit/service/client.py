@@ -16,10 +16,11 @@ from dataclasses import dataclass
 from typing import Any
 
 from cimkit import _core
-from cimkit.edge.transport import Tls, key, session
+from cimkit.service.wire import Tls, key, session
 
-SILENCE_TIMEOUT = 1.0
-"""[s] without a word from the service after which a CAV drops its maneuver (five opt periods)."""
+SILENCE_TIMEOUT = _core.EDGE_SILENCE_TIMEOUT_MS / 1000.0
+"""[s] without a word from the service after which a CAV drops its maneuver (five opt periods;
+the core's, which the Rust vehicle client `cimkit-vehicle` uses too)."""
 
 
 @dataclass(frozen=True)

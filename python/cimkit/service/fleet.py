@@ -1,7 +1,7 @@
 """Every CAV of a simulation as its own vehicle-side client of a real-time site, and the HDVs as
 the infrastructure's perception: the simulator then talks to the edge service exactly as the
 vehicles and sensors at a junction do. Each CAV publishes its status on its own key and hears
-only its own maneuvers (`cimkit.edge.client.Client`), falls back to the priority rules when the
+only its own maneuvers (`cimkit.service.client.Client`), falls back to the priority rules when the
 service is silent, and the service plans on its own wall-clock period.
 
 It fills the planner slot on the real-time clock (`SimConfig(realtime=1.0)`,
@@ -16,10 +16,10 @@ import time
 from typing import Any
 
 from cimkit import _core
-from cimkit.edge.client import Client
-from cimkit.edge.maneuver import Maneuver
-from cimkit.edge.model import EnvironmentModel
-from cimkit.edge.transport import (
+from cimkit.edge import EnvironmentModel, Maneuver, PlannerBase
+from cimkit.map import Map
+from cimkit.service.client import Client
+from cimkit.service.wire import (
     PERCEPTION_SENDER,
     Tls,
     key,
@@ -28,13 +28,12 @@ from cimkit.edge.transport import (
     session,
     waypoints_on_route,
 )
-from cimkit.map import Map
 
 STATUS_PERIOD = 0.1
 """How often each CAV and the perception publish [s] (10 Hz, a CAM's top rate)."""
 
 
-class ClientFleet:
+class ClientFleet(PlannerBase):
     name = "clients"
     wall_clock = True
     """The service plans on its own wall-clock period: this runs only in real time."""

@@ -14,7 +14,7 @@ prioritized one it conflicts with: the paper's scenarios have "no gaps"):
 - sent, order kept: assignments went out, the crossing order stayed NC's (an assignment that
   confirms the static order, or one overtaken by the traffic).
 
-    .venv/bin/python benchmarks/opt_deviation.py [--traffic full mixed] [--workers 2]
+    .venv/bin/python studies/opt_deviation.py [--traffic full mixed] [--workers 2]
 """
 
 from __future__ import annotations

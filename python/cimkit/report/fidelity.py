@@ -15,14 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from cimkit.report import (
-    PAPER_CRITICALITY,
-    Efficiency,
-    _median,
-    _mode_rows,
-    criticality_figures,
-    efficiency_figures,
-)
+from cimkit.report.figures import PAPER_CRITICALITY, Efficiency, criticality_figures, efficiency_figures
+from cimkit.report.rows import median, mode_rows
 
 # Indices into criticality_figures(...): m_TTC, p_TTC, m_DRAC, p_DRAC, m_PET, p_PET.
 P_TTC, P_DRAC, P_PET = 1, 3, 5
@@ -44,7 +38,7 @@ def _pct(x: float) -> str:
 
 
 def _mode_claims(rows: list[dict[str, Any]], mode: str) -> list[Claim]:
-    runs, excluded = _mode_rows(rows, mode)
+    runs, excluded = mode_rows(rows, mode)
     if "NC" not in runs:
         return []
     e: Efficiency = efficiency_figures(runs, excluded)
@@ -89,7 +83,7 @@ def _mode_claims(rows: list[dict[str, Any]], mode: str) -> list[Claim]:
                 all(v >= 75.0 for v in benefit.values()) if coop else None,
             )
         )
-    medians = {k: _median(minor[k]) for k in coop}
+    medians = {k: median(minor[k]) for k in coop}
     if {"Opt", "RL"} <= set(coop):
         out.append(
             Claim(
@@ -101,7 +95,7 @@ def _mode_claims(rows: list[dict[str, Any]], mode: str) -> list[Claim]:
                 medians["Opt"] < medians["RL"],
             )
         )
-    overall = {k: _median([*e.delay.get((k, "minor"), []), *e.delay.get((k, "major"), [])]) for k in coop}
+    overall = {k: median([*e.delay.get((k, "minor"), []), *e.delay.get((k, "major"), [])]) for k in coop}
     out.append(
         Claim(
             sec,

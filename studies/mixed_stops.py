@@ -3,7 +3,7 @@
 evaluation's rows, the mixed scenarios in which either planner deviates from NC's crossing order,
 grouped by which one does, with the share of minor-road vehicles that stop, CAVs and HDVs apart.
 
-    .venv/bin/python benchmarks/mixed_stops.py RESULTS
+    .venv/bin/python studies/mixed_stops.py RESULTS
 
 RESULTS: a folder of `cimkit evaluate --traffic mixed --planner none opt rl` (or of the main job).
 """

@@ -1,0 +1,74 @@
+"""The evaluation report (`cimkit report`): report.md with the fidelity table, the panels of
+figures 5 and 6 and tables II and III, and with SUMO's results the two simulators side by
+side."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from cimkit.evaluation import CONFIG
+from cimkit.report.fidelity import fidelity_table
+from cimkit.report.figures import criticality_table, panels, side_by_side
+from cimkit.report.rows import load_rows, mode_rows
+
+
+def report(
+    results: str | Path,
+    out: str | Path | None = None,
+    sumo: str | Path | None = None,
+    pilot: str | Path | None = None,
+) -> Path:
+    """Writes report.md and its figures next to the results (or into `out`): the fidelity table
+    (the paper's claims against ours; with `pilot`, a pilot-site study's `pilot.json`, its
+    section VI rows too), then the panels and tables; with `sumo`, the results of the same grid
+    in SUMO (`cimkit evaluate --simulator sumo`) side by side."""
+    src = Path(results)
+    rows = load_rows(src)
+    folder = src if src.is_dir() else src.parent
+    d = Path(out) if out else folder
+    d.mkdir(parents=True, exist_ok=True)
+    config = (folder / CONFIG).read_text() if (folder / CONFIG).exists() else "{}"
+    parts = [
+        "# cimkit evaluation report",
+        "",
+        f"{len(rows)} runs from `{src}`. Configuration:",
+        "",
+        "```json",
+        config.strip(),
+        "```",
+        "",
+        "## Fidelity to the paper",
+        "",
+        "Every claim of the paper's sections V and VI that these results can test: the paper's words and"
+        " number, ours, and whether it holds (docs/evaluation.md says why where it does not).",
+        "",
+        fidelity_table(rows, json.loads(Path(pilot).read_text()) if pilot else None),
+        "",
+    ]
+    for mode in ("full", "mixed"):
+        runs, excluded = mode_rows(rows, mode)
+        if mode not in {r["traffic"] for r in rows}:
+            continue
+        failed = sorted(excluded)
+        parts += [f"## {'Fully automated' if mode == 'full' else 'Mixed'} traffic", ""]
+        parts.append(
+            f"Left out in every configuration: {len(failed)} scenario(s) with a failed run"
+            + (f" ({', '.join(failed[:10])}{'...' if len(failed) > 10 else ''})" if failed else "")
+            + "."
+        )
+        parts.append("")
+        if "NC" in runs:
+            fig, summary = panels(runs, excluded, mode, d / f"efficiency-{mode}.png")
+            parts += [f"![efficiency, {mode}]({fig.name})", "", f"Crossing order against NC: {summary}.", ""]
+        parts += [
+            f"### Criticality ({'table II' if mode == 'full' else 'table III'})",
+            "",
+            criticality_table(runs, excluded, mode),
+            "",
+        ]
+    if sumo is not None:
+        parts += side_by_side(rows, load_rows(sumo), d)
+    path = d / "report.md"
+    path.write_text("\n".join(parts))
+    return path

@@ -1,0 +1,151 @@
+"""The service file (`cimkit serve --config site.toml`): the sites a service runs, its zenoh
+endpoints, mutual TLS and who may say what. Everything is checked on load; problems name the
+file and the field (docs/edge.md has the format)."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from cimkit import _core
+from cimkit.errors import ConfigError
+from cimkit.service.wire import Tls, key
+
+PERIODS = {"opt": (_core.OPT_PERIOD, _core.OPT_LATENCY), "rl": (_core.RL_PERIOD, _core.RL_LATENCY)}
+"""(period, fixed latency) [s] of each planner a site may run: the core's, which the
+in-process planners (`cimkit.planners`) read too."""
+
+
+@dataclass(frozen=True)
+class SiteConfig:
+    id: int
+    map: str = "ulm-lehr"
+    planner: str = "opt"
+    realtime: bool = False
+    """Plan every period on the wall clock and publish the maneuvers (else: on lock-step queries)."""
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.id <= 65535:
+            raise ConfigError(f"site id {self.id} is outside 0..65535")
+        if self.planner not in PERIODS:
+            raise ConfigError(f"site {self.id}: unknown planner '{self.planner}' (opt, rl)")
+
+
+@dataclass(frozen=True)
+class Access:
+    """Who may say what, by the common name of the peer's site certificate (with `[tls]`):
+    `station-<id>` for each id in `stations` may publish only its own status and hear only its
+    own maneuvers; the names in `perception` may publish perceived objects; those in
+    `simulators` may run lock-step cycles. Everything else is refused (zenoh's access control)."""
+
+    stations: tuple[int, ...] = ()
+    perception: tuple[str, ...] = ()
+    simulators: tuple[str, ...] = ()
+
+    def rules(self, sites: tuple[int, ...]) -> dict[str, Any]:
+        """zenoh's `access_control` configuration for these sites."""
+        rules, subjects, policies = [], [], []
+
+        def allow(rule: str, messages: list[str], flows: list[str], keys: list[str]) -> str:
+            rules.append(
+                {"id": rule, "messages": messages, "flows": flows, "permission": "allow", "key_exprs": keys}
+            )
+            return rule
+
+        def grant(name: str, granted: list[str]) -> None:
+            subjects.append({"id": name, "cert_common_names": [name]})
+            policies.append({"rules": granted, "subjects": [name]})
+
+        for sid in self.stations:
+            granted = []
+            for s in sites:
+                granted += [
+                    allow(f"s{s}-status-{sid}", ["put"], ["ingress"], [key(s, "status", sid)]),
+                    allow(
+                        f"s{s}-status-route-{sid}",
+                        ["declare_subscriber"],
+                        ["egress"],
+                        [key(s, "status", "*")],
+                    ),
+                    allow(
+                        f"s{s}-maneuver-{sid}",
+                        ["put", "declare_subscriber"],
+                        ["ingress", "egress"],
+                        [key(s, "maneuver", sid)],
+                    ),
+                ]
+            grant(f"station-{sid}", granted)
+        for name in self.perception:
+            granted = []
+            for s in sites:
+                granted += [
+                    allow(f"s{s}-perception-{name}", ["put"], ["ingress"], [key(s, "perception", "*")]),
+                    allow(
+                        f"s{s}-perception-route-{name}",
+                        ["declare_subscriber"],
+                        ["egress"],
+                        [key(s, "perception", "*")],
+                    ),
+                ]
+            grant(name, granted)
+        for name in self.simulators:
+            keys = [key(s, q) for s in sites for q in ("cycle", "info", "stats")]
+            grant(
+                name,
+                [
+                    allow(f"query-{name}", ["query"], ["ingress"], keys),
+                    allow(f"reply-{name}", ["reply", "declare_queryable"], ["egress"], keys),
+                ],
+            )
+        return {
+            "enabled": True,
+            "default_permission": "deny",
+            "rules": rules,
+            "subjects": subjects,
+            "policies": policies,
+        }
+
+
+@dataclass(frozen=True)
+class ServiceConfig:
+    sites: tuple[SiteConfig, ...]
+    mode: str = "peer"
+    listen: tuple[str, ...] = ()
+    connect: tuple[str, ...] = ()
+    tls: Tls | None = None
+    access: Access | None = None
+
+    def __post_init__(self) -> None:
+        if self.access is not None and self.tls is None:
+            raise ConfigError("[access] names certificate holders: it needs [tls]")
+
+    @classmethod
+    def load(cls, path: str | Path) -> ServiceConfig:
+        """A service configuration file (TOML): `[zenoh]` mode, listen, connect; `[tls]` ca,
+        cert, key (relative to the file); `[[site]]` id, map, planner, realtime. Problems name
+        the file and the field."""
+        p = Path(path)
+        try:
+            raw = tomllib.loads(p.read_text(encoding="utf-8"))
+        except OSError as e:
+            raise ConfigError(f"{p}: cannot read: {e.strerror}") from None
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{p}: not valid TOML: {e}") from None
+        z = raw.get("zenoh", {})
+        tls, access = raw.get("tls"), raw.get("access")
+        sites = raw.get("site")
+        if not isinstance(sites, list) or not sites:
+            raise ConfigError(f"{p}: needs at least one [[site]] with an id")
+        try:
+            return cls(
+                sites=tuple(SiteConfig(**s) for s in sites),
+                mode=str(z.get("mode", "peer")),
+                listen=tuple(z.get("listen", ())),
+                connect=tuple(z.get("connect", ())),
+                tls=Tls(**{k: str(p.parent / v) for k, v in tls.items()}) if tls else None,
+                access=Access(**{k: tuple(v) for k, v in access.items()}) if access else None,
+            )
+        except TypeError as e:
+            raise ConfigError(f"{p}: {e}") from None

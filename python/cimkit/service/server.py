@@ -1,0 +1,111 @@
+"""The edge service (`cimkit serve`): one core site (`_core.EdgeSite`: messages decoded, the
+environment model kept, the planner run, maneuvers encoded) per configured site, behind zenoh.
+Real-time sites plan every period on the wall clock and publish; lock-step sites plan on a
+simulator's cycle queries."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from cimkit import _core
+from cimkit.errors import CimkitError
+from cimkit.map import Map
+from cimkit.service.config import PERIODS, ServiceConfig, SiteConfig
+from cimkit.service.wire import key, session
+
+
+def _new_core(s: SiteConfig) -> _core.EdgeSite:
+    return _core.EdgeSite(s.id, Map.open(s.map)._inner, s.planner)
+
+
+@dataclass
+class _Site:
+    config: SiteConfig
+    core: _core.EdgeSite
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+
+class EdgeService:
+    """The service: one `_core.EdgeSite` per configured site behind zenoh."""
+
+    def __init__(self, config: ServiceConfig) -> None:
+        self.config = config
+        self.sites = {s.id: _Site(s, _new_core(s)) for s in config.sites}
+        access = config.access.rules(tuple(s.id for s in config.sites)) if config.access else None
+        self._session = session(config.mode, config.listen, config.connect, config.tls, access)
+        self._declared: list[Any] = []
+        self._stop = threading.Event()
+        for site in self.sites.values():
+            self._declare(site)
+
+    def _declare(self, site: _Site) -> None:
+        sid, z = site.config.id, self._session
+
+        def receive(sample: Any) -> None:
+            with site.lock:
+                site.core.receive(sample.payload.to_bytes())
+
+        def cycle(query: Any) -> None:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            t_ms = query.parameters.get("t_ms")
+            with site.lock:
+                if query.parameters.get("reset") == "1":  # a new simulation run: a fresh planner
+                    site.core = _new_core(site.config)
+                try:
+                    for m in _core.edge_unframe(payload):
+                        site.core.receive(m)
+                except CimkitError:
+                    site.core.receive(payload)  # counted as malformed
+                # The cycle's messages are the whole picture at t: plan on them alone (no road
+                # user who has left lingers as a ghost for stale_after).
+                out = site.core.plan(int(t_ms), 0.0) if t_ms and t_ms.isdigit() else []
+            query.reply(key(sid, "cycle"), _core.edge_frame([m for _, m in out]))
+
+        def info(query: Any) -> None:
+            period, latency = PERIODS[site.config.planner]
+            with site.lock:
+                latest = site.core.latest_ms
+            body = {"site": sid, "planner": site.config.planner, "period": period, "latency": latency}
+            body["latest_ms"] = latest
+            query.reply(key(sid, "info"), json.dumps(body))
+
+        def stats(query: Any) -> None:
+            with site.lock:
+                body = site.core.stats
+            query.reply(key(sid, "stats"), json.dumps(body))
+
+        self._declared += [
+            z.declare_subscriber(key(sid, "status", "*"), receive),
+            z.declare_subscriber(key(sid, "perception", "*"), receive),
+            z.declare_queryable(key(sid, "cycle"), cycle),
+            z.declare_queryable(key(sid, "info"), info),
+            z.declare_queryable(key(sid, "stats"), stats),
+        ]
+
+    def run(self, duration: float | None = None) -> None:
+        """Serves until stopped (or for `duration` seconds): real-time sites plan every period."""
+        started = time.monotonic()
+        next_plan = {sid: started for sid in self.sites}
+        while not self._stop.is_set() and (duration is None or time.monotonic() - started < duration):
+            now = time.monotonic()
+            for sid, site in self.sites.items():
+                if site.config.realtime and now >= next_plan[sid]:
+                    with site.lock:
+                        out = site.core.plan(int(time.time() * 1000))
+                    for station, m in out:
+                        self._session.put(key(sid, "maneuver", station), m)
+                    next_plan[sid] += PERIODS[site.config.planner][0]
+            self._stop.wait(0.01)
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def close(self) -> None:
+        self.stop()
+        for d in self._declared:
+            d.undeclare()
+        self._session.close()

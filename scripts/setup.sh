@@ -3,7 +3,10 @@
 # in .venv with cimkit built from this checkout and installed (not editable, as a user gets it).
 #   scripts/setup.sh        cimkit alone: every planner, the simulator, the evaluation, the report
 #   scripts/setup.sh dev    also the development extras (PyTorch, PyG, Gymnasium, PettingZoo,
-#                           pytest, ruff, mypy): training and the test suite
+#                           SUMO, pytest, ruff, mypy): training and the test suite
+# Packages are installed with uv (from PyPI, into .venv): it installs the 3 GB of PyTorch's
+# wheels in seconds from its cache (~/.cache/uv) and in about 20 s without, where pip takes
+# about two minutes (docs/benchmarks.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 EXTRAS=${1:-}
@@ -13,8 +16,11 @@ PY=${PYTHON:-$(command -v python3.11 || command -v python3)}
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
-.venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet "maturin>=1.5,<2"
-# --no-build-isolation reuses the maturin above; the Rust build is incremental in target/.
-.venv/bin/python -m pip install --quiet --no-build-isolation ".${EXTRAS:+[$EXTRAS]}"
+.venv/bin/python -m pip install --quiet "uv>=0.5"
+uv() { .venv/bin/uv pip "$@" --quiet --python .venv/bin/python; }
+uv install "maturin>=1.5,<2"
+# --no-build-isolation reuses the maturin above; cimkit itself is always built afresh from this
+# checkout (--refresh-package: uv would otherwise reuse its cached wheel), incrementally in target/
+# (or $CARGO_TARGET_DIR).
+uv install --no-build-isolation --refresh-package cimkit --reinstall-package cimkit ".${EXTRAS:+[$EXTRAS]}"
 echo "cimkit $(.venv/bin/cimkit --version | cut -d' ' -f2) installed in .venv${EXTRAS:+ with [$EXTRAS]}"

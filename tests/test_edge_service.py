@@ -434,3 +434,15 @@ def test_a_station_may_only_speak_for_itself_and_only_site_certificates_get_in(t
     bad.write_text("[access]\nstations = [3]\n\n[[site]]\nid = 1\n")
     with pytest.raises(errors.ConfigError, match="needs \\[tls\\]"):
         ServiceConfig.load(bad)
+
+
+def test_an_endpoint_that_cannot_be_opened_is_refused_in_one_line_naming_it():
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        endpoint = f"tcp/127.0.0.1:{taken.getsockname()[1]}"
+        for listen in (endpoint, "tcp/no-such-host.invalid:7447"):
+            with pytest.raises(errors.ConfigError) as e:
+                session("peer", listen=(listen,))
+            message = str(e.value)
+            assert listen in message and "\n" not in message and ".rs:" not in message, message

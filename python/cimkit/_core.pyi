@@ -510,17 +510,28 @@ class SiteStats(TypedDict):
     messages_in: int
     messages_out: int
     cycles: int
-    planning_p50: float
-    planning_p99: float
-    planning_max: float
+    forgotten: int
+    known: int
+    planning_p50: float | None
+    planning_p99: float | None
+    planning_max: float | None
     dropped: dict[str, int]
 
 @final
 class EdgeSite:
     def __new__(
-        cls, site: int, map: Map, planner: str, epoch_ms: int = 0, stale_after: float = 1.0
+        cls,
+        site: int,
+        map: Map,
+        planner: str,
+        epoch_ms: int = 0,
+        stale_after: float = 1.0,
+        retention: float | None = None,
+        future_tolerance: float | None = None,
     ) -> EdgeSite: ...
-    def receive(self, message: bytes) -> None: ...
+    def receive(self, message: bytes, now_ms: int) -> None: ...
+    @property
+    def known(self) -> int: ...
     def plan(self, now_ms: int, fresh: float | None = None) -> list[tuple[int, bytes]]: ...
     @property
     def latest_ms(self) -> int: ...

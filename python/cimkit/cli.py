@@ -243,6 +243,13 @@ def _serve(args: argparse.Namespace) -> None:
         f"serving {sites}; zenoh {cfg.mode}, listen {list(cfg.listen)}, connect {list(cfg.connect)}",
         flush=True,
     )
+    if cfg.open_without_tls:
+        print(
+            f"warning: {', '.join(cfg.open_without_tls)} takes peers without a certificate"
+            " (unauthenticated = true, no [tls])",
+            file=sys.stderr,
+            flush=True,
+        )
     try:
         service.run(args.duration)
     except KeyboardInterrupt:

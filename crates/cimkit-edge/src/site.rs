@@ -11,7 +11,7 @@
 //! `stale_after` is left out, and a message older than what is already known of the same road
 //! user (out of order) is dropped.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -31,6 +31,10 @@ use crate::messages::{
 
 /// A route is a CAV's when its desired waypoints lie this close to the route's centerline [m].
 pub const ROUTE_MATCH_DISTANCE: f64 = 3.0;
+/// Default `Site::retention` [s]: ten times the default `stale_after`.
+pub const RETENTION: f64 = 10.0;
+/// Default `Site::future_tolerance` [s].
+pub const FUTURE_TOLERANCE: f64 = 1.0;
 
 /// Which of the core's planners a site runs.
 pub enum SitePlanner {
@@ -62,16 +66,22 @@ impl SitePlanner {
     }
 }
 
+/// How many of the latest planning cycles the planning-time quantiles are taken over: a site
+/// that runs for weeks keeps a window, not every cycle.
+pub const PLANNING_WINDOW: usize = 1000;
+
 /// What a site did, for `cimkit serve --stats` and the fault tests.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Stats {
     pub messages_in: u64,
     pub messages_out: u64,
     pub cycles: u64,
-    /// Wall-clock time of each planning cycle [s].
-    pub planning_seconds: Vec<f64>,
+    /// Wall-clock time of each of the last `PLANNING_WINDOW` planning cycles [s].
+    pub planning_seconds: VecDeque<f64>,
+    /// Road users forgotten after `Site::retention` without a word.
+    pub forgotten: u64,
     /// Messages dropped, by reason (`MessageError::reason`, and `other_site`, `stale`,
-    /// `not_for_the_service`, `plan_failed`).
+    /// `future`, `not_for_the_service`, `plan_failed`).
     pub dropped: BTreeMap<&'static str, u64>,
 }
 
@@ -80,14 +90,22 @@ impl Stats {
         *self.dropped.entry(reason).or_default() += 1;
     }
 
-    /// The planning time at quantile q in [0, 1] [s] (NaN before the first cycle).
-    pub fn planning_quantile(&self, q: f64) -> f64 {
-        let mut t = self.planning_seconds.clone();
+    fn planned(&mut self, seconds: f64) {
+        if self.planning_seconds.len() == PLANNING_WINDOW {
+            self.planning_seconds.pop_front();
+        }
+        self.planning_seconds.push_back(seconds);
+    }
+
+    /// The planning time at quantile q in [0, 1] over the window [s] (None before the first
+    /// cycle).
+    pub fn planning_quantile(&self, q: f64) -> Option<f64> {
+        let mut t: Vec<f64> = self.planning_seconds.iter().copied().collect();
         if t.is_empty() {
-            return f64::NAN;
+            return None;
         }
         t.sort_by(f64::total_cmp);
-        t[((t.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize]
+        Some(t[((t.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize])
     }
 }
 
@@ -101,6 +119,14 @@ pub struct Site {
     pub clock: Clock,
     /// Road users not heard of for this long are left out of the environment model [s].
     pub stale_after: f64,
+    /// Road users not heard of for this long are forgotten with all they left (status, object,
+    /// route match) [s]: what a site holds, and walks each cycle, is the traffic of the last
+    /// `retention` seconds however long it runs. At least `stale_after`.
+    pub retention: f64,
+    /// A word stamped more than this far ahead of the site's clock is refused and counted
+    /// (`future`) [s]: one wrong clock can neither lock a road user out (its later, correct
+    /// words would be older) nor move the site's clock (`latest`).
+    pub future_tolerance: f64,
     statuses: HashMap<u32, VehicleStatus>,
     objects: HashMap<u32, PerceivedObject>,
     /// When each road user was last heard of (site clock).
@@ -118,6 +144,8 @@ impl Site {
             planner,
             clock,
             stale_after: 1.0,
+            retention: RETENTION,
+            future_tolerance: FUTURE_TOLERANCE,
             statuses: HashMap::new(),
             objects: HashMap::new(),
             heard: HashMap::new(),
@@ -126,23 +154,28 @@ impl Site {
         }
     }
 
-    /// Takes one message off the wire; what cannot be used is counted and dropped.
-    pub fn receive(&mut self, bytes: &[u8]) {
+    /// Takes one message off the wire at site time `now`; what cannot be used is counted and
+    /// dropped.
+    pub fn receive(&mut self, bytes: &[u8], now: TimestampMs) {
         self.stats.messages_in += 1;
         match decode(bytes) {
-            Ok(m) => self.ingest(m),
+            Ok(m) => self.ingest(m, now),
             Err(e) => self.stats.drop(e.reason()),
         }
     }
 
-    /// Takes one decoded message.
-    pub fn ingest(&mut self, m: EdgeMessage) {
+    /// Takes one decoded message at site time `now`.
+    pub fn ingest(&mut self, m: EdgeMessage, now: TimestampMs) {
         if m.site.0 != self.site {
             return self.stats.drop("other_site");
         }
+        let latest_allowed = now.0.saturating_add((self.future_tolerance.max(0.0) * 1e3) as u64);
         match m.body {
             Body::VehicleStatus(s) => {
                 let id = s.station_id.0;
+                if m.timestamp.0 > latest_allowed {
+                    return self.stats.drop("future");
+                }
                 if self.is_older(id, m.timestamp) {
                     return self.stats.drop("stale");
                 }
@@ -150,8 +183,15 @@ impl Site {
                 self.statuses.insert(id, s);
             }
             Body::EnvironmentModel(em) => {
+                if m.timestamp.0 > latest_allowed {
+                    return self.stats.drop("future");
+                }
                 for o in em.objects {
                     let id = o.object_id.0;
+                    if o.measured.0 > latest_allowed {
+                        self.stats.drop("future");
+                        continue;
+                    }
                     if self.statuses.contains_key(&id) || self.is_older(id, o.measured) {
                         continue; // a CAV speaks for itself; an older sighting adds nothing
                     }
@@ -161,6 +201,25 @@ impl Site {
             }
             Body::Maneuver(_) => self.stats.drop("not_for_the_service"),
         }
+    }
+
+    /// Forgets every road user not heard of within `retention` of `now`, with all it left.
+    fn forget_before(&mut self, now: TimestampMs) {
+        let keep_ms = (self.retention.max(self.stale_after).max(0.0) * 1e3) as u64;
+        let cutoff = now.0.saturating_sub(keep_ms);
+        let gone: Vec<u32> = self.heard.iter().filter(|(_, t)| t.0 < cutoff).map(|(&id, _)| id).collect();
+        for id in &gone {
+            self.heard.remove(id);
+            self.statuses.remove(id);
+            self.objects.remove(id);
+            self.routes.remove(id);
+        }
+        self.stats.forgotten += gone.len() as u64;
+    }
+
+    /// How many road users the site holds (heard of within `retention`).
+    pub fn known(&self) -> usize {
+        self.heard.len()
     }
 
     /// The latest site time any road user was heard of at (0 before the first): a client whose
@@ -210,6 +269,7 @@ impl Site {
     /// The environment model of what was heard of within `fresh` seconds of `now` (0: only
     /// what was stamped `now`, a lock-step cycle's complete picture).
     pub fn environment_model_within(&mut self, now: TimestampMs, fresh: f64) -> Vec<EmVehicle> {
+        self.forget_before(now);
         let fresh_ms = (fresh.max(0.0) * 1e3) as u64;
         let fresh = |heard: &HashMap<u32, TimestampMs>, id: u32| {
             heard.get(&id).is_some_and(|t| now.0.saturating_sub(t.0) <= fresh_ms)
@@ -273,7 +333,7 @@ impl Site {
         }
         self.stats.cycles += 1;
         self.stats.messages_out += out.len() as u64;
-        self.stats.planning_seconds.push(started.elapsed().as_secs_f64());
+        self.stats.planned(started.elapsed().as_secs_f64());
         out
     }
 }

@@ -75,7 +75,7 @@ fn tell(site: &mut Site, w: &World, map: &MapTables, now: TimestampMs) {
                 desired_route: ahead.collect(),
                 response: None,
             };
-            site.receive(&message(now, Body::VehicleStatus(status)));
+            site.receive(&message(now, Body::VehicleStatus(status)), now);
         } else {
             let (vx, vy) = (v.v[i] * v.heading[i].cos(), v.v[i] * v.heading[i].sin());
             objects.push(PerceivedObject {
@@ -92,7 +92,7 @@ fn tell(site: &mut Site, w: &World, map: &MapTables, now: TimestampMs) {
             });
         }
     }
-    site.receive(&message(now, Body::EnvironmentModel(EnvironmentModelInput { sender: StationId(900), objects })));
+    site.receive(&message(now, Body::EnvironmentModel(EnvironmentModelInput { sender: StationId(900), objects })), now);
 }
 
 /// Runs the world with the site planning every `period` seconds; returns when each vehicle
@@ -148,7 +148,7 @@ fn over_the_wire_the_planners_let_nu1_and_nu2_cross_before_nu3_and_nc_does_not()
         assert!(site.stats.dropped.is_empty(), "{name}: {:?}", site.stats.dropped);
         // Each plan must be out before the next cycle starts (a debug build is slow; the
         // benchmarks measure the release figures).
-        let p99 = site.stats.planning_quantile(0.99);
+        let p99 = site.stats.planning_quantile(0.99).unwrap();
         assert!(p99 < period, "{name}: p99 {p99} s, cycle {period} s");
     }
     // Without a planner, nu_3 (the main road) goes first.
@@ -183,7 +183,7 @@ fn garbage_strangers_and_stale_words_are_counted_and_dropped() {
     let now = TimestampMs(CLOCK.epoch_ms + 10_000);
     for k in 0..10_000u32 {
         let junk: Vec<u8> = (0..(k % 97)).map(|b| (b * 31 + k) as u8).collect();
-        site.receive(&junk);
+        site.receive(&junk, now);
     }
     let status = VehicleStatus {
         station_id: StationId(5),
@@ -196,9 +196,9 @@ fn garbage_strangers_and_stale_words_are_counted_and_dropped() {
         desired_route: vec![],
         response: None,
     };
-    site.receive(&message(now, Body::VehicleStatus(status.clone())));
+    site.receive(&message(now, Body::VehicleStatus(status.clone())), now);
     let older = TimestampMs(now.0 - 500);
-    site.receive(&message(older, Body::VehicleStatus(status.clone())));
+    site.receive(&message(older, Body::VehicleStatus(status.clone())), now);
     let stranger = encode(&EdgeMessage {
         version: ProtocolVersion(PROTOCOL_VERSION),
         site: SiteId(SITE + 1),
@@ -206,7 +206,7 @@ fn garbage_strangers_and_stale_words_are_counted_and_dropped() {
         body: Body::VehicleStatus(status),
     })
     .unwrap();
-    site.receive(&stranger);
+    site.receive(&stranger, now);
     let dropped: u64 = site.stats.dropped.values().sum();
     assert_eq!(site.stats.messages_in, 10_003);
     assert_eq!(dropped, 10_002, "{:?}", site.stats.dropped);
@@ -217,6 +217,76 @@ fn garbage_strangers_and_stale_words_are_counted_and_dropped() {
     assert_eq!(site.stats.cycles, 1);
     // Not heard of for longer than stale_after: left out.
     assert!(site.environment_model(TimestampMs(now.0 + 2_000)).is_empty());
+}
+
+fn cav_status(id: u32) -> VehicleStatus {
+    VehicleStatus {
+        station_id: StationId(id),
+        station_type: StationType::ConnectedAutomatedVehicle,
+        position: at(-6_500, 0),
+        heading: Heading(0),
+        speed: Speed(800),
+        length: Dimension(480),
+        width: Dimension(185),
+        desired_route: vec![],
+        response: None,
+    }
+}
+
+#[test]
+fn a_word_stamped_an_hour_ahead_is_refused_and_locks_no_one_out() {
+    let map = map();
+    let mut site = Site::new(SITE, map.clone(), SitePlanner::opt(map.clone()), CLOCK);
+    let now = TimestampMs(CLOCK.epoch_ms + 10_000);
+    site.receive(&message(now, Body::VehicleStatus(cav_status(5))), now);
+    let hour_ahead = TimestampMs(now.0 + 3_600_000);
+    site.receive(&message(hour_ahead, Body::VehicleStatus(cav_status(5))), now);
+    assert_eq!(site.stats.dropped.get("future"), Some(&1), "{:?}", site.stats.dropped);
+    assert_eq!(site.latest(), now, "a refused word does not move the site's clock");
+    // The station's next correct statuses are used.
+    for k in 1..=5 {
+        let t = TimestampMs(now.0 + 100 * k);
+        site.receive(&message(t, Body::VehicleStatus(cav_status(5))), t);
+        assert_eq!(site.latest(), t);
+    }
+    assert_eq!(site.stats.dropped.get("stale"), None, "{:?}", site.stats.dropped);
+    // Perceived objects from the future are refused alike; one within the tolerance is taken.
+    let soon = TimestampMs(now.0 + 1_500);
+    let object = |t: TimestampMs| PerceivedObject {
+        object_id: StationId(77),
+        class: ObjectClass::Car,
+        position: at(-6_500, 350),
+        velocity_x: VelocityComponent(0),
+        velocity_y: VelocityComponent(0),
+        heading: Heading(0),
+        length: Dimension(480),
+        width: Dimension(185),
+        covariance: None,
+        measured: t,
+    };
+    let objects =
+        |t| Body::EnvironmentModel(EnvironmentModelInput { sender: StationId(900), objects: vec![object(t)] });
+    site.receive(&message(soon, objects(hour_ahead)), soon);
+    assert_eq!(site.stats.dropped.get("future"), Some(&2));
+    site.receive(&message(soon, objects(TimestampMs(soon.0 + 500))), soon);
+    assert_eq!(site.known(), 2);
+}
+
+#[test]
+fn road_users_gone_longer_than_the_retention_are_forgotten() {
+    let map = map();
+    let mut site = Site::new(SITE, map.clone(), SitePlanner::opt(map.clone()), CLOCK);
+    site.stale_after = 0.05; // one CAV in each environment model: the planning stays trivial
+    let start = CLOCK.epoch_ms + 10_000;
+    // One new CAV every 100 ms for 60 s: 600 road users passed, at most retention / 0.1 s held.
+    for k in 0..600u32 {
+        let t = TimestampMs(start + 100 * u64::from(k));
+        site.receive(&message(t, Body::VehicleStatus(cav_status(k))), t);
+        site.plan(t);
+        assert!(site.known() <= 101, "held {} after {k}", site.known());
+    }
+    assert_eq!(site.stats.forgotten, 600 - 101);
+    assert!(site.stats.planning_seconds.len() <= cimkit_edge::site::PLANNING_WINDOW);
 }
 
 fn at(x: i32, y: i32) -> Position {

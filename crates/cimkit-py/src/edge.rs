@@ -25,8 +25,16 @@ pub struct PyEdgeSite {
 #[pymethods]
 impl PyEdgeSite {
     #[new]
-    #[pyo3(signature = (site, map, planner, epoch_ms=0, stale_after=1.0))]
-    fn new(site: u16, map: &PyMap, planner: &str, epoch_ms: u64, stale_after: f64) -> PyResult<Self> {
+    #[pyo3(signature = (site, map, planner, epoch_ms=0, stale_after=1.0, retention=None, future_tolerance=None))]
+    fn new(
+        site: u16,
+        map: &PyMap,
+        planner: &str,
+        epoch_ms: u64,
+        stale_after: f64,
+        retention: Option<f64>,
+        future_tolerance: Option<f64>,
+    ) -> PyResult<Self> {
         let tables = map.tables();
         let planner = match planner {
             "opt" => SitePlanner::opt(tables.clone()),
@@ -35,12 +43,21 @@ impl PyEdgeSite {
         };
         let mut inner = Site::new(site, tables, planner, Clock { epoch_ms });
         inner.stale_after = stale_after;
+        inner.retention = retention.unwrap_or(inner.retention);
+        inner.future_tolerance = future_tolerance.unwrap_or(inner.future_tolerance);
         Ok(Self { inner })
     }
 
-    /// Takes one message off the wire (what cannot be used is counted in `stats`).
-    fn receive(&mut self, message: &[u8]) {
-        self.inner.receive(message);
+    /// Takes one message off the wire at site time `now_ms` (what cannot be used is counted in
+    /// `stats`; a word stamped beyond `now_ms` plus the future tolerance as `future`).
+    fn receive(&mut self, message: &[u8], now_ms: u64) {
+        self.inner.receive(message, TimestampMs(now_ms));
+    }
+
+    /// How many road users the site holds (heard of within its retention).
+    #[getter]
+    fn known(&self) -> usize {
+        self.inner.known()
     }
 
     /// One planning cycle at site time `now_ms`: (station, maneuver message) to send; on what was
@@ -68,6 +85,8 @@ impl PyEdgeSite {
         d.set_item("messages_in", s.messages_in)?;
         d.set_item("messages_out", s.messages_out)?;
         d.set_item("cycles", s.cycles)?;
+        d.set_item("forgotten", s.forgotten)?;
+        d.set_item("known", self.inner.known())?;
         d.set_item("planning_p50", s.planning_quantile(0.5))?;
         d.set_item("planning_p99", s.planning_quantile(0.99))?;
         d.set_item("planning_max", s.planning_quantile(1.0))?;

@@ -38,7 +38,7 @@ fn serve(endpoint: &str, map: Arc<MapTables>, stop: Arc<AtomicBool>) -> (zenoh::
     let inbox = site.clone();
     session
         .declare_subscriber(format!("cimkit/site/{SITE}/status/*"))
-        .callback(move |s| inbox.lock().unwrap().receive(&s.payload().to_bytes()))
+        .callback(move |s| inbox.lock().unwrap().receive(&s.payload().to_bytes(), TimestampMs(wall_ms())))
         .background()
         .wait()
         .unwrap();

@@ -108,24 +108,70 @@ class Access:
         }
 
 
+LOOPBACK = "127.0.0.1:7447"
+"""Where a service without `listen` listens (`tcp/` or, with `[tls]`, `tls/`): this machine only,
+where zenoh's own default is every interface."""
+
+
+def endpoint_host(endpoint: str) -> str:
+    """The host of a zenoh endpoint (`tcp/10.0.0.5:7447#iface=eth0` -> `10.0.0.5`)."""
+    address = endpoint.split("#", 1)[0].split("/", 1)[-1]
+    host = address.rsplit(":", 1)[0] if ":" in address else address
+    return host.strip("[]")
+
+
+def is_loopback(endpoint: str) -> bool:
+    host = endpoint_host(endpoint)
+    return host == "localhost" or host == "::1" or host.startswith("127.")
+
+
 @dataclass(frozen=True)
 class ServiceConfig:
     sites: tuple[SiteConfig, ...]
     mode: str = "peer"
     listen: tuple[str, ...] = ()
+    """Empty: `LOOPBACK` (a peer or router; a client listens nowhere)."""
     connect: tuple[str, ...] = ()
     tls: Tls | None = None
     access: Access | None = None
+    unauthenticated: bool = False
+    """`[zenoh] unauthenticated = true`: without `[tls]`, listen beyond this machine anyway
+    (anyone who reaches the port may publish and ask); said at start."""
 
     def __post_init__(self) -> None:
+        if not self.listen and self.mode != "client":
+            object.__setattr__(self, "listen", (f"{'tls' if self.tls else 'tcp'}/{LOOPBACK}",))
         if self.access is not None and self.tls is None:
             raise ConfigError("[access] names certificate holders: it needs [tls]")
+        ids = [s.id for s in self.sites]
+        twice = sorted({i for i in ids if ids.count(i) > 1})
+        if twice:
+            raise ConfigError(f"site id(s) {', '.join(map(str, twice))} configured more than once")
+        if self.tls is not None:
+            plain = [e for e in (*self.listen, *self.connect) if not e.startswith("tls/")]
+            if plain:
+                raise ConfigError(
+                    f"with [tls] every endpoint must be tls/: {', '.join(plain)} would let peers in"
+                    " without a certificate"
+                )
+        elif not self.unauthenticated:
+            open_ = [e for e in self.listen if not is_loopback(e)]
+            if open_:
+                raise ConfigError(
+                    f"listen {', '.join(open_)} without [tls] lets anyone who reaches it in: add [tls],"
+                    " listen on loopback, or set unauthenticated = true in [zenoh]"
+                )
+
+    @property
+    def open_without_tls(self) -> list[str]:
+        """Listen endpoints beyond this machine that take peers without a certificate."""
+        return [] if self.tls is not None else [e for e in self.listen if not is_loopback(e)]
 
     @classmethod
     def load(cls, path: str | Path) -> ServiceConfig:
-        """A service configuration file (TOML): `[zenoh]` mode, listen, connect; `[tls]` ca,
-        cert, key (relative to the file); `[[site]]` id, map, planner, realtime. Problems name
-        the file and the field."""
+        """A service configuration file (TOML): `[zenoh]` mode, listen (default loopback),
+        connect, unauthenticated; `[tls]` ca, cert, key (relative to the file); `[access]`;
+        `[[site]]` id, map, planner, realtime. Problems name the file and the field."""
         p = Path(path)
         try:
             raw = tomllib.loads(p.read_text(encoding="utf-8"))
@@ -144,8 +190,9 @@ class ServiceConfig:
                 mode=str(z.get("mode", "peer")),
                 listen=tuple(z.get("listen", ())),
                 connect=tuple(z.get("connect", ())),
+                unauthenticated=bool(z.get("unauthenticated", False)),
                 tls=Tls(**{k: str(p.parent / v) for k, v in tls.items()}) if tls else None,
                 access=Access(**{k: tuple(v) for k, v in access.items()}) if access else None,
             )
-        except TypeError as e:
+        except (TypeError, ConfigError) as e:
             raise ConfigError(f"{p}: {e}") from None

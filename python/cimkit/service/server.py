@@ -18,6 +18,11 @@ from cimkit.service.config import PERIODS, ServiceConfig, SiteConfig
 from cimkit.service.wire import key, session
 
 
+def wall_ms() -> int:
+    """The wall clock [ms]: a real-time site's clock."""
+    return int(time.time() * 1000)
+
+
 def _new_core(s: SiteConfig) -> _core.EdgeSite:
     return _core.EdgeSite(s.id, Map.open(s.map)._inner, s.planner)
 
@@ -45,24 +50,26 @@ class EdgeService:
     def _declare(self, site: _Site) -> None:
         sid, z = site.config.id, self._session
 
-        def receive(sample: Any) -> None:
+        def receive(sample: Any) -> None:  # a live word: the site's clock is the wall clock
             with site.lock:
-                site.core.receive(sample.payload.to_bytes())
+                site.core.receive(sample.payload.to_bytes(), wall_ms())
 
         def cycle(query: Any) -> None:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             t_ms = query.parameters.get("t_ms")
+            # A lock-step cycle runs on its own time: the simulator's clock, not the wall's.
+            now = int(t_ms) if t_ms and t_ms.isdigit() else None
             with site.lock:
                 if query.parameters.get("reset") == "1":  # a new simulation run: a fresh planner
                     site.core = _new_core(site.config)
                 try:
                     for m in _core.edge_unframe(payload):
-                        site.core.receive(m)
+                        site.core.receive(m, wall_ms() if now is None else now)
                 except CimkitError:
-                    site.core.receive(payload)  # counted as malformed
+                    site.core.receive(payload, wall_ms())  # counted as malformed
                 # The cycle's messages are the whole picture at t: plan on them alone (no road
                 # user who has left lingers as a ghost for stale_after).
-                out = site.core.plan(int(t_ms), 0.0) if t_ms and t_ms.isdigit() else []
+                out = site.core.plan(now, 0.0) if now is not None else []
             query.reply(key(sid, "cycle"), _core.edge_frame([m for _, m in out]))
 
         def info(query: Any) -> None:
@@ -75,8 +82,8 @@ class EdgeService:
 
         def stats(query: Any) -> None:
             with site.lock:
-                body = site.core.stats
-            query.reply(key(sid, "stats"), json.dumps(body))
+                body = site.core.stats  # strict JSON: a quantile before the first cycle is null
+            query.reply(key(sid, "stats"), json.dumps(body, allow_nan=False))
 
         self._declared += [
             z.declare_subscriber(key(sid, "status", "*"), receive),
@@ -95,7 +102,7 @@ class EdgeService:
             for sid, site in self.sites.items():
                 if site.config.realtime and now >= next_plan[sid]:
                     with site.lock:
-                        out = site.core.plan(int(time.time() * 1000))
+                        out = site.core.plan(wall_ms())
                     for station, m in out:
                         self._session.put(key(sid, "maneuver", station), m)
                     next_plan[sid] += PERIODS[site.config.planner][0]

@@ -18,6 +18,7 @@ off), or through a zenoh router across machines (both `connect` to it).
 from __future__ import annotations
 
 import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -92,7 +93,14 @@ def session(
         conf.insert_json5("transport/link/tls", json.dumps(link))
     if access is not None:
         conf.insert_json5("access_control", json.dumps(access))
-    return zenoh.open(conf)
+    try:
+        return zenoh.open(conf)
+    except Exception as e:  # zenoh's own error: a traceback of its build paths, not a reason
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        reason = re.sub(r" at /\S+?:\d+\.?", "", first)  # zenoh's source locations
+        raise ConfigError(
+            f"zenoh could not open a session on listen {list(listen)}, connect {list(connect)}: {reason}"
+        ) from None
 
 
 def road_user(em: EnvironmentModel, k: int) -> tuple[int, float, float, float, float, float, float]:

@@ -16,13 +16,16 @@ import argparse
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from cimkit import Map
-from cimkit._core import SpawnArrays
 from cimkit.sumo.install import libsumo, sumo_binary
 from cimkit.sumo.network import SumoNetwork, export_network
+
+if TYPE_CHECKING:
+    from cimkit._core import SpawnArrays
 
 
 def sumo_version() -> str:

@@ -185,17 +185,7 @@ fn garbage_strangers_and_stale_words_are_counted_and_dropped() {
         let junk: Vec<u8> = (0..(k % 97)).map(|b| (b * 31 + k) as u8).collect();
         site.receive(&junk, now);
     }
-    let status = VehicleStatus {
-        station_id: StationId(5),
-        station_type: StationType::ConnectedAutomatedVehicle,
-        position: at(-6_500, 0),
-        heading: Heading(0),
-        speed: Speed(800),
-        length: Dimension(480),
-        width: Dimension(185),
-        desired_route: vec![],
-        response: None,
-    };
+    let status = cav_status(5);
     site.receive(&message(now, Body::VehicleStatus(status.clone())), now);
     let older = TimestampMs(now.0 - 500);
     site.receive(&message(older, Body::VehicleStatus(status.clone())), now);

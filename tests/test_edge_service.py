@@ -446,3 +446,34 @@ def test_an_endpoint_that_cannot_be_opened_is_refused_in_one_line_naming_it():
                 session("peer", listen=(listen,))
             message = str(e.value)
             assert listen in message and "\n" not in message and ".rs:" not in message, message
+
+
+def test_the_metrics_port_shows_the_counts_and_sigterm_stops_the_service_cleanly(tmp_path, ulm_lehr):
+    """`[metrics]`: OpenMetrics text at /metrics (what Prometheus scrapes); a service manager's
+    SIGTERM ends `cimkit serve` with its sessions closed and exit code 0."""
+    import signal
+    import urllib.request
+
+    endpoint, port = f"tcp/127.0.0.1:{free_port()}", free_port()
+    config = tmp_path / "site.toml"
+    config.write_text(
+        f'[zenoh]\nlisten = ["{endpoint}"]\n\n[metrics]\nlisten = "127.0.0.1:{port}"\n\n'
+        '[[site]]\nid = 1\nplanner = "opt"\nrealtime = true\n'
+    )
+    cmd = [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(config)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None and "serving site 1" in proc.stdout.readline()
+        assert f"metrics at http://127.0.0.1:{port}/metrics" in proc.stdout.readline()
+        time.sleep(0.5)  # a few real-time cycles
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/metrics", timeout=5) as r:
+            assert r.headers["Content-Type"].startswith("application/openmetrics-text")
+            text = r.read().decode()
+        assert 'cimkit_site_cycles_total{site="1"}' in text and text.endswith("# EOF\n"), text
+        cycles = next(line for line in text.splitlines() if line.startswith("cimkit_site_cycles_total"))
+        assert int(cycles.split()[-1]) > 0, text
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=10)
+        assert proc.returncode == 0 and "stopped" in out, out
+    finally:
+        proc.kill()

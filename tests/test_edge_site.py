@@ -95,6 +95,11 @@ def test_the_service_file_refuses_what_would_serve_wrongly(tmp_path):
         ServiceConfig(sites(1), listen=("tcp/0.0.0.0:7447",))
     opened = ServiceConfig(sites(1), listen=("tcp/0.0.0.0:7447",), unauthenticated=True)
     assert opened.open_without_tls == ["tcp/0.0.0.0:7447"]
+    f.write_text('[metrics]\nlisten = "9464"\n\n[[site]]\nid = 1\n')
+    with pytest.raises(errors.ConfigError, match=r"\[metrics\] listen must be HOST:PORT, not '9464'"):
+        ServiceConfig.load(f)
+    f.write_text('[metrics]\nlisten = "0.0.0.0:9464"\n\n[[site]]\nid = 1\n')
+    assert ServiceConfig.load(f).metrics == ("0.0.0.0", 9464)
 
 
 def test_with_tls_every_endpoint_must_be_tls(tmp_path):

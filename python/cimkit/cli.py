@@ -243,6 +243,8 @@ def _serve(args: argparse.Namespace) -> None:
         f"serving {sites}; zenoh {cfg.mode}, listen {list(cfg.listen)}, connect {list(cfg.connect)}",
         flush=True,
     )
+    if cfg.metrics is not None:
+        print(f"metrics at http://{cfg.metrics[0]}:{cfg.metrics[1]}/metrics", flush=True)
     if cfg.open_without_tls:
         print(
             f"warning: {', '.join(cfg.open_without_tls)} takes peers without a certificate"
@@ -250,12 +252,16 @@ def _serve(args: argparse.Namespace) -> None:
             file=sys.stderr,
             flush=True,
         )
+    import signal
+
+    signal.signal(signal.SIGTERM, lambda *_: service.stop())  # a service manager's stop: clean
     try:
         service.run(args.duration)
     except KeyboardInterrupt:
         pass
     finally:
         service.close()
+        print("stopped", flush=True)
 
 
 def _add_run_settings(p: argparse.ArgumentParser, cav_times: bool = True) -> None:

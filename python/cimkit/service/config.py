@@ -113,6 +113,15 @@ LOOPBACK = "127.0.0.1:7447"
 where zenoh's own default is every interface."""
 
 
+def _host_port(table: dict[str, Any]) -> tuple[str, int]:
+    """`[metrics] listen = "HOST:PORT"` as (host, port)."""
+    listen = str(table.get("listen", ""))
+    host, _, port = listen.rpartition(":")
+    if not host or not port.isdigit():
+        raise ConfigError(f"[metrics] listen must be HOST:PORT, not '{listen}'")
+    return host.strip("[]"), int(port)
+
+
 def endpoint_host(endpoint: str) -> str:
     """The host of a zenoh endpoint (`tcp/10.0.0.5:7447#iface=eth0` -> `10.0.0.5`)."""
     address = endpoint.split("#", 1)[0].split("/", 1)[-1]
@@ -137,12 +146,17 @@ class ServiceConfig:
     unauthenticated: bool = False
     """`[zenoh] unauthenticated = true`: without `[tls]`, listen beyond this machine anyway
     (anyone who reaches the port may publish and ask); said at start."""
+    metrics: tuple[str, int] | None = None
+    """`[metrics] listen = "HOST:PORT"`: the sites' counts as OpenMetrics text (for Prometheus)
+    over HTTP at `/metrics` there."""
 
     def __post_init__(self) -> None:
         if not self.listen and self.mode != "client":
             object.__setattr__(self, "listen", (f"{'tls' if self.tls else 'tcp'}/{LOOPBACK}",))
         if self.access is not None and self.tls is None:
             raise ConfigError("[access] names certificate holders: it needs [tls]")
+        if self.metrics is not None and not 0 < self.metrics[1] < 65536:
+            raise ConfigError(f"[metrics] listen port {self.metrics[1]} is outside 1..65535")
         ids = [s.id for s in self.sites]
         twice = sorted({i for i in ids if ids.count(i) > 1})
         if twice:
@@ -191,6 +205,7 @@ class ServiceConfig:
                 listen=tuple(z.get("listen", ())),
                 connect=tuple(z.get("connect", ())),
                 unauthenticated=bool(z.get("unauthenticated", False)),
+                metrics=_host_port(raw["metrics"]) if "metrics" in raw else None,
                 tls=Tls(**{k: str(p.parent / v) for k, v in tls.items()}) if tls else None,
                 access=Access(**{k: tuple(v) for k, v in access.items()}) if access else None,
             )

@@ -8,11 +8,13 @@ from __future__ import annotations
 import json
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
 
 from cimkit import _core
-from cimkit.errors import CimkitError
+from cimkit.errors import CimkitError, ConfigError
 from cimkit.map import Map
 from cimkit.service.config import PERIODS, ServiceConfig, SiteConfig
 from cimkit.service.wire import key, session
@@ -34,12 +36,85 @@ class _Site:
     lock: threading.Lock = field(default_factory=threading.Lock)
 
 
+def openmetrics(sites: dict[int, _Site]) -> str:
+    """The sites' counts in the OpenMetrics text format (what Prometheus scrapes)."""
+    stats = {}
+    for sid, site in sites.items():
+        with site.lock:
+            stats[sid] = site.core.stats
+    lines = []
+
+    def family(name: str, kind: str, help_: str, samples: Sequence[tuple[str, float]]) -> None:
+        lines.extend([f"# TYPE cimkit_site_{name} {kind}", f"# HELP cimkit_site_{name} {help_}"])
+        suffix = "_total" if kind == "counter" else ""
+        lines.extend(f"cimkit_site_{name}{suffix}{{{labels}}} {value}" for labels, value in samples)
+
+    for name, help_ in (
+        ("messages_in", "Messages taken off the wire."),
+        ("messages_out", "Maneuver messages sent."),
+        ("cycles", "Planning cycles run."),
+        ("forgotten", "Road users forgotten after the retention."),
+    ):
+        family(name, "counter", help_, [(f'site="{sid}"', s[name]) for sid, s in stats.items()])  # type: ignore[literal-required]
+    family(
+        "known",
+        "gauge",
+        "Road users the site holds.",
+        [(f'site="{sid}"', s["known"]) for sid, s in stats.items()],
+    )
+    dropped = [
+        (f'site="{sid}",reason="{r}"', n) for sid, s in stats.items() for r, n in sorted(s["dropped"].items())
+    ]
+    family("dropped", "counter", "Messages dropped, by reason.", dropped)
+    planning = [
+        (f'site="{sid}",quantile="{q}"', s[f"planning_{k}"])  # type: ignore[literal-required]
+        for sid, s in stats.items()
+        for q, k in (("0.5", "p50"), ("0.99", "p99"), ("1", "max"))
+        if s[f"planning_{k}"] is not None  # type: ignore[literal-required]
+    ]
+    family("planning_seconds", "gauge", "Planning time over the last 1,000 cycles [s].", planning)
+    return "\n".join([*lines, "# EOF", ""])
+
+
+class _Metrics(ThreadingHTTPServer):
+    daemon_threads = True
+    sites: dict[int, _Site]
+
+
+class _MetricsHandler(BaseHTTPRequestHandler):
+    server: _Metrics
+
+    def do_GET(self) -> None:
+        if self.path.split("?", 1)[0] != "/metrics":
+            self.send_error(404, "the metrics are at /metrics")
+            return
+        body = openmetrics(self.server.sites).encode()
+        self.send_response(200)
+        self.send_header("Content-Type", "application/openmetrics-text; version=1.0.0; charset=utf-8")
+        self.send_header("Content-Length", str(len(body)))
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, format: str, *args: Any) -> None:  # a scrape every few seconds: no log line
+        return
+
+
 class EdgeService:
-    """The service: one `_core.EdgeSite` per configured site behind zenoh."""
+    """The service: one `_core.EdgeSite` per configured site behind zenoh, and optionally their
+    counts as OpenMetrics over HTTP."""
 
     def __init__(self, config: ServiceConfig) -> None:
         self.config = config
         self.sites = {s.id: _Site(s, _new_core(s)) for s in config.sites}
+        self._metrics: _Metrics | None = None
+        if config.metrics is not None:
+            try:
+                self._metrics = _Metrics(config.metrics, _MetricsHandler)
+            except OSError as e:
+                host, port = config.metrics
+                raise ConfigError(f"[metrics] cannot listen on {host}:{port}: {e.strerror}") from None
+            self._metrics.sites = self.sites
+            threading.Thread(target=self._metrics.serve_forever, name="metrics", daemon=True).start()
         access = config.access.rules(tuple(s.id for s in config.sites)) if config.access else None
         self._session = session(config.mode, config.listen, config.connect, config.tls, access)
         self._declared: list[Any] = []
@@ -113,6 +188,9 @@ class EdgeService:
 
     def close(self) -> None:
         self.stop()
+        if self._metrics is not None:
+            self._metrics.shutdown()
+            self._metrics.server_close()
         for d in self._declared:
             d.undeclare()
         self._session.close()

@@ -16,7 +16,7 @@ from cimkit import simulation as sim
 
 zenoh = pytest.importorskip("zenoh")
 
-from cimkit.service.config import ServiceConfig  # noqa: E402
+from cimkit.service.config import ServiceConfig, SiteConfig  # noqa: E402
 from cimkit.service.remote import RemotePlanner  # noqa: E402
 from cimkit.service.wire import key, session  # noqa: E402
 
@@ -477,3 +477,24 @@ def test_the_metrics_port_shows_the_counts_and_sigterm_stops_the_service_cleanly
         assert proc.returncode == 0 and "stopped" in out, out
     finally:
         proc.kill()
+
+
+def test_a_second_service_for_a_site_already_served_within_reach_refuses_to_start():
+    from cimkit.service.server import EdgeService
+
+    first_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    first = EdgeService(ServiceConfig((SiteConfig(1),), listen=(first_endpoint,)))
+    try:
+        again = ServiceConfig(
+            (SiteConfig(2), SiteConfig(1)),
+            listen=(f"tcp/127.0.0.1:{free_port()}",),
+            connect=(first_endpoint,),
+        )
+        with pytest.raises(errors.ConfigError, match=r"site 1 is already served by \S+-\d+ within reach"):
+            EdgeService(again)
+        other = ServiceConfig(
+            (SiteConfig(2),), listen=(f"tcp/127.0.0.1:{free_port()}",), connect=(first_endpoint,)
+        )
+        EdgeService(other).close()  # another site beside it is fine
+    finally:
+        first.close()

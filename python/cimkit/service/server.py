@@ -6,6 +6,9 @@ simulator's cycle queries."""
 from __future__ import annotations
 
 import json
+import os
+import re
+import socket
 import threading
 import time
 from collections.abc import Sequence
@@ -18,6 +21,9 @@ from cimkit.errors import CimkitError, ConfigError
 from cimkit.map import Map
 from cimkit.service.config import PERIODS, ServiceConfig, SiteConfig
 from cimkit.service.wire import key, session
+
+SETTLE = 0.5
+"""[s] a service that connects to routers waits before it asks who serves its sites."""
 
 
 def wall_ms() -> int:
@@ -119,8 +125,29 @@ class EdgeService:
         self._session = session(config.mode, config.listen, config.connect, config.tls, access)
         self._declared: list[Any] = []
         self._stop = threading.Event()
+        try:
+            self._claim_sites()
+        except ConfigError:
+            self.close()
+            raise
         for site in self.sites.values():
             self._declare(site)
+
+    def _claim_sites(self) -> None:
+        """Refuses a site another service within reach already serves (its zenoh liveliness
+        token, `cimkit/site/<id>/service/<host>-<pid>`), then holds a token for each own one."""
+        if self.config.connect:
+            time.sleep(SETTLE)  # let the routers tell us who else is there
+        me = re.sub(r"[^A-Za-z0-9._-]", "_", f"{socket.gethostname()}-{os.getpid()}")
+        for sid in self.sites:
+            replies = self._session.liveliness().get(key(sid, "service", "*"), timeout=1.0)
+            others = [str(r.ok.key_expr).rsplit("/", 1)[-1] for r in replies if r.ok is not None]
+            if others:
+                raise ConfigError(
+                    f"site {sid} is already served by {others[0]} within reach: stop that one first"
+                )
+        for sid in self.sites:
+            self._declared.append(self._session.liveliness().declare_token(key(sid, "service", me)))
 
     def _declare(self, site: _Site) -> None:
         sid, z = site.config.id, self._session

@@ -498,3 +498,20 @@ def test_a_second_service_for_a_site_already_served_within_reach_refuses_to_star
         EdgeService(other).close()  # another site beside it is fine
     finally:
         first.close()
+
+
+def test_a_flood_of_garbage_is_one_log_line_per_site_and_interval_not_one_per_message():
+    from cimkit.service.server import EdgeService
+
+    service = EdgeService(ServiceConfig((SiteConfig(1),), listen=(f"tcp/127.0.0.1:{free_port()}",)))
+    lines: list[str] = []
+    try:
+        for k in range(5_000):
+            service.sites[1].core.receive(bytes([k % 256] * (k % 13 + 1)), 0)
+        service.run(duration=0.35, log=lines.append, log_interval=0.1)
+    finally:
+        service.close()
+    assert len(lines) == 1, lines
+    assert lines[0].startswith("site 1: dropped in the last 0.1 s: "), lines
+    counted = sum(int(part.split()[0]) for part in lines[0].split(": ", 2)[2].split(", "))
+    assert counted == 5_000, lines

@@ -9,9 +9,10 @@ import json
 import os
 import re
 import socket
+import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
@@ -24,6 +25,12 @@ from cimkit.service.wire import key, session
 
 SETTLE = 0.5
 """[s] a service that connects to routers waits before it asks who serves its sites."""
+LOG_INTERVAL = 10.0
+"""[s] between the service's lines about dropped messages."""
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
 
 
 def wall_ms() -> int:
@@ -195,12 +202,24 @@ class EdgeService:
             z.declare_queryable(key(sid, "stats"), stats),
         ]
 
-    def run(self, duration: float | None = None) -> None:
-        """Serves until stopped (or for `duration` seconds): real-time sites plan every period."""
+    def run(
+        self,
+        duration: float | None = None,
+        log: Callable[[str], None] | None = None,
+        log_interval: float = LOG_INTERVAL,
+    ) -> None:
+        """Serves until stopped (or for `duration` seconds): real-time sites plan every period.
+        Every `log_interval` seconds one line per site that dropped messages says how many, by
+        reason (to `log`, default stderr): a flood of garbage is a line, not a line a message."""
         started = time.monotonic()
         next_plan = {sid: started for sid in self.sites}
+        next_log, logged = started + log_interval, {sid: dict[str, int]() for sid in self.sites}
         while not self._stop.is_set() and (duration is None or time.monotonic() - started < duration):
             now = time.monotonic()
+            if now >= next_log:
+                for line in self._dropped_lines(logged, log_interval):
+                    (log or _stderr)(line)
+                next_log += log_interval
             for sid, site in self.sites.items():
                 if site.config.realtime and now >= next_plan[sid]:
                     with site.lock:
@@ -209,6 +228,19 @@ class EdgeService:
                         self._session.put(key(sid, "maneuver", station), m)
                     next_plan[sid] += PERIODS[site.config.planner][0]
             self._stop.wait(0.01)
+
+    def _dropped_lines(self, logged: dict[int, dict[str, int]], interval: float) -> list[str]:
+        """Per site, what it dropped since the last call (updating `logged`)."""
+        lines = []
+        for sid, site in self.sites.items():
+            with site.lock:
+                dropped = dict(site.core.stats["dropped"])
+            new = {r: n - logged[sid].get(r, 0) for r, n in dropped.items() if n > logged[sid].get(r, 0)}
+            logged[sid] = dropped
+            if new:
+                counts = ", ".join(f"{n} {r}" for r, n in sorted(new.items()))
+                lines.append(f"site {sid}: dropped in the last {interval:g} s: {counts}")
+        return lines
 
     def stop(self) -> None:
         self._stop.set()

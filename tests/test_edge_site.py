@@ -33,6 +33,7 @@ def test_a_million_road_users_pass_one_site_in_bounded_time_and_memory(ulm_lehr)
     heard once, one of them at the junction (`stale_after` 0.1 s: one car in each environment
     model), and a planning cycle. What the site holds stays what its retention (2 s here) keeps;
     the planning time and the memory do not grow with the million that passed."""
+    # docs/benchmarks.md has the same soak with the retention switched off.
     site = _core.EdgeSite(SITE, ulm_lehr._inner, "opt", epoch_ms=EPOCH, stale_after=0.1, retention=2.0)
     per_cycle, cycles = 100, 10_000
     p = ulm_lehr.route_points("N_to_E", [-60.0])
@@ -44,14 +45,17 @@ def test_a_million_road_users_pass_one_site_in_bounded_time_and_memory(ulm_lehr)
         site.plan(t)
         if c == 1_000:  # warmed up: the window of planning times and the memory as they start
             s = site.stats
-            start = {"p99": s["planning_p99"] or math.nan, "rss": rss_mb(), "known": site.known}
+            start = {"p50": s["planning_p50"] or math.nan, "rss": rss_mb(), "known": site.known}
     end = site.stats
     assert end["cycles"] == cycles and end["forgotten"] == cycles * per_cycle - site.known
     assert site.known == start["known"] <= 21 * per_cycle, "what the last 2 s brought"
-    assert end["planning_p99"] is not None
-    # Within 20 % of the start (plus 0.2 ms for the other test process sharing the two cores);
-    # without the retention the end's cycle walks a million road users and takes tens of ms.
-    assert end["planning_p99"] <= 1.2 * start["p99"] + 2e-4, (start, end)
+    assert end["planning_p50"] is not None and end["planning_p99"] is not None
+    # The median cycle at the end within 20 % of the start's (plus 1 ms: the other test process
+    # shares the two cores, and the p99 of sub-millisecond cycles follows its bursts, seen at
+    # 4.8 ms), the p99 under 25 ms; holding the million, a cycle walks them all and takes
+    # tens of milliseconds (11.5 ms at the p99 after 200,000 already, docs/benchmarks.md).
+    assert end["planning_p50"] <= 1.2 * start["p50"] + 1e-3, (start, end)
+    assert end["planning_p99"] < 0.025, (start, end)
     assert rss_mb() - start["rss"] < 10.0, (start, rss_mb())
 
 

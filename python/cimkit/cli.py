@@ -231,6 +231,8 @@ def _planner_options(args: argparse.Namespace) -> Any:
 
 
 def _serve(args: argparse.Namespace) -> None:
+    import signal
+
     from cimkit.service.config import ServiceConfig
     from cimkit.service.server import EdgeService
 
@@ -252,8 +254,6 @@ def _serve(args: argparse.Namespace) -> None:
             file=sys.stderr,
             flush=True,
         )
-    import signal
-
     signal.signal(signal.SIGTERM, lambda *_: service.stop())  # a service manager's stop: clean
     try:
         service.run(args.duration)
@@ -264,7 +264,7 @@ def _serve(args: argparse.Namespace) -> None:
         print("stopped", flush=True)
 
 
-def _add_run_settings(p: argparse.ArgumentParser, cav_times: bool = True) -> None:
+def _add_run_settings(p: argparse.ArgumentParser) -> None:
     """The run settings a subcommand may set (`cimkit.simulation.SimConfig`; defaults the core's)."""
     from cimkit.simulation import SimConfig
 
@@ -272,8 +272,6 @@ def _add_run_settings(p: argparse.ArgumentParser, cav_times: bool = True) -> Non
     p.add_argument(
         "--t-max", type=float, default=d.t_max, help=f"timeout [s] of simulated time (default {d.t_max:g})"
     )
-    if not cav_times:
-        return
     p.add_argument(
         "--cav-follow-time",
         type=float,

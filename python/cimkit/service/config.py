@@ -168,13 +168,11 @@ class ServiceConfig:
                     f"with [tls] every endpoint must be tls/: {', '.join(plain)} would let peers in"
                     " without a certificate"
                 )
-        elif not self.unauthenticated:
-            open_ = [e for e in self.listen if not is_loopback(e)]
-            if open_:
-                raise ConfigError(
-                    f"listen {', '.join(open_)} without [tls] lets anyone who reaches it in: add [tls],"
-                    " listen on loopback, or set unauthenticated = true in [zenoh]"
-                )
+        elif self.open_without_tls and not self.unauthenticated:
+            raise ConfigError(
+                f"listen {', '.join(self.open_without_tls)} without [tls] lets anyone who reaches it in:"
+                " add [tls], listen on loopback, or set unauthenticated = true in [zenoh]"
+            )
 
     @property
     def open_without_tls(self) -> list[str]:

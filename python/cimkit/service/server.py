@@ -112,6 +112,17 @@ class _MetricsHandler(BaseHTTPRequestHandler):
         return
 
 
+def _serve_metrics(address: tuple[str, int], sites: dict[int, _Site]) -> _Metrics:
+    """The sites' counts at http://HOST:PORT/metrics, served from a thread."""
+    try:
+        server = _Metrics(address, _MetricsHandler)
+    except OSError as e:
+        raise ConfigError(f"[metrics] cannot listen on {address[0]}:{address[1]}: {e.strerror}") from None
+    server.sites = sites
+    threading.Thread(target=server.serve_forever, name="metrics", daemon=True).start()
+    return server
+
+
 class EdgeService:
     """The service: one `_core.EdgeSite` per configured site behind zenoh, and optionally their
     counts as OpenMetrics over HTTP."""
@@ -119,21 +130,15 @@ class EdgeService:
     def __init__(self, config: ServiceConfig) -> None:
         self.config = config
         self.sites = {s.id: _Site(s, _new_core(s)) for s in config.sites}
-        self._metrics: _Metrics | None = None
-        if config.metrics is not None:
-            try:
-                self._metrics = _Metrics(config.metrics, _MetricsHandler)
-            except OSError as e:
-                host, port = config.metrics
-                raise ConfigError(f"[metrics] cannot listen on {host}:{port}: {e.strerror}") from None
-            self._metrics.sites = self.sites
-            threading.Thread(target=self._metrics.serve_forever, name="metrics", daemon=True).start()
         access = config.access.rules(tuple(s.id for s in config.sites)) if config.access else None
         self._session = session(config.mode, config.listen, config.connect, config.tls, access)
         self._declared: list[Any] = []
         self._stop = threading.Event()
-        try:
+        self._metrics: _Metrics | None = None
+        try:  # what is refused after the session opened closes it again
             self._claim_sites()
+            if config.metrics is not None:
+                self._metrics = _serve_metrics(config.metrics, self.sites)
         except ConfigError:
             self.close()
             raise

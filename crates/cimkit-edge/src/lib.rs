@@ -3,6 +3,7 @@
 //! (`codec`), and the mapping between messages and the core's environment model and maneuvers
 //! (`convert`). The planners themselves are cimkit-core's; this crate speaks for them.
 
+pub mod association;
 pub mod client;
 pub mod codec;
 pub mod convert;

@@ -6,10 +6,11 @@
 //! hands it bytes and sends what it returns.
 //!
 //! The environment model of a cycle: every CAV by its latest status (with the route its
-//! desired waypoints lie on), every other perceived object as an HDV (route unknown); an object
-//! the perception reports under a CAV's station id is that CAV. What has not been heard of for
-//! `stale_after` is left out, and a message older than what is already known of the same road
-//! user (out of order) is dropped.
+//! desired waypoints lie on), every other road user the perception sees as an HDV (route
+//! unknown). Perceived objects are known by sender and the sender's id; an object that matches
+//! a status is that vehicle, and sightings of one vehicle by several sensors are one road user
+//! (`association`). What has not been heard of for `stale_after` is left out, and a message
+//! older than what is already known of the same road user (out of order) is dropped.
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::Arc;
@@ -22,6 +23,7 @@ use cimkit_core::opt::{OptConfig, OptPlanner};
 use cimkit_core::rl::planner::RlPlanner;
 use cimkit_core::rl::policy::Policy;
 
+use crate::association::{Identity, ObjectKey, Sighting, Tracks};
 use crate::codec::{decode, encode, MessageError};
 use crate::convert::{em_from_object, em_from_status, maneuver_message, Clock};
 use crate::messages::{
@@ -127,10 +129,12 @@ pub struct Site {
     /// (`future`) [s]: one wrong clock can neither lock a road user out (its later, correct
     /// words would be older) nor move the site's clock (`latest`).
     pub future_tolerance: f64,
-    statuses: HashMap<u32, VehicleStatus>,
-    objects: HashMap<u32, PerceivedObject>,
-    /// When each road user was last heard of (site clock).
-    heard: HashMap<u32, TimestampMs>,
+    /// Each connected vehicle's latest status, with its time (site clock).
+    statuses: HashMap<u32, (TimestampMs, VehicleStatus)>,
+    /// Each perceived object's latest sighting, by sender and the sender's id for it.
+    objects: HashMap<ObjectKey, PerceivedObject>,
+    /// The road-user ids the objects were given (`association`).
+    tracks: Tracks,
     /// The route each CAV's desired waypoints were matched to, with the waypoints matched.
     routes: HashMap<u32, RouteMatch>,
     pub stats: Stats,
@@ -148,7 +152,7 @@ impl Site {
             future_tolerance: FUTURE_TOLERANCE,
             statuses: HashMap::new(),
             objects: HashMap::new(),
-            heard: HashMap::new(),
+            tracks: Tracks::default(),
             routes: HashMap::new(),
             stats: Stats::default(),
         }
@@ -176,27 +180,25 @@ impl Site {
                 if m.timestamp.0 > latest_allowed {
                     return self.stats.drop("future");
                 }
-                if self.is_older(id, m.timestamp) {
+                if self.statuses.get(&id).is_some_and(|(known, _)| m.timestamp < *known) {
                     return self.stats.drop("stale");
                 }
-                self.heard.insert(id, m.timestamp);
-                self.statuses.insert(id, s);
+                self.statuses.insert(id, (m.timestamp, s));
             }
             Body::EnvironmentModel(em) => {
                 if m.timestamp.0 > latest_allowed {
                     return self.stats.drop("future");
                 }
                 for o in em.objects {
-                    let id = o.object_id.0;
+                    let key = (em.sender.0, o.object_id.0);
                     if o.measured.0 > latest_allowed {
                         self.stats.drop("future");
                         continue;
                     }
-                    if self.statuses.contains_key(&id) || self.is_older(id, o.measured) {
-                        continue; // a CAV speaks for itself; an older sighting adds nothing
+                    if self.objects.get(&key).is_some_and(|known| o.measured < known.measured) {
+                        continue; // an older sighting adds nothing
                     }
-                    self.heard.insert(id, o.measured);
-                    self.objects.insert(id, o);
+                    self.objects.insert(key, o);
                 }
             }
             Body::Maneuver(_) => self.stats.drop("not_for_the_service"),
@@ -206,30 +208,35 @@ impl Site {
     /// Forgets every road user not heard of within `retention` of `now`, with all it left.
     fn forget_before(&mut self, now: TimestampMs) {
         let keep_ms = (self.retention.max(self.stale_after).max(0.0) * 1e3) as u64;
-        let cutoff = now.0.saturating_sub(keep_ms);
-        let gone: Vec<u32> = self.heard.iter().filter(|(_, t)| t.0 < cutoff).map(|(&id, _)| id).collect();
-        for id in &gone {
-            self.heard.remove(id);
-            self.statuses.remove(id);
-            self.objects.remove(id);
-            self.routes.remove(id);
-        }
-        self.stats.forgotten += gone.len() as u64;
+        let cutoff = TimestampMs(now.0.saturating_sub(keep_ms));
+        let before = self.known();
+        self.statuses.retain(|id, (t, _)| {
+            let keep = *t >= cutoff;
+            if !keep {
+                self.routes.remove(id);
+            }
+            keep
+        });
+        self.objects.retain(|key, o| {
+            let keep = o.measured >= cutoff;
+            if !keep {
+                self.tracks.forget(key);
+            }
+            keep
+        });
+        self.stats.forgotten += (before - self.known()) as u64;
     }
 
-    /// How many road users the site holds (heard of within `retention`).
+    /// How many statuses and perceived objects the site holds (heard of within `retention`).
     pub fn known(&self) -> usize {
-        self.heard.len()
+        self.statuses.len() + self.objects.len()
     }
 
     /// The latest site time any road user was heard of at (0 before the first): a client whose
     /// clock starts later is heard as newer.
     pub fn latest(&self) -> TimestampMs {
-        self.heard.values().copied().max().unwrap_or(TimestampMs(0))
-    }
-
-    fn is_older(&self, id: u32, t: TimestampMs) -> bool {
-        self.heard.get(&id).is_some_and(|&known| t < known)
+        let statuses = self.statuses.values().map(|(t, _)| *t);
+        statuses.chain(self.objects.values().map(|o| o.measured)).max().unwrap_or(TimestampMs(0))
     }
 
     /// The route a CAV's desired waypoints (and its position) lie on, if one is close enough.
@@ -271,25 +278,44 @@ impl Site {
     pub fn environment_model_within(&mut self, now: TimestampMs, fresh: f64) -> Vec<EmVehicle> {
         self.forget_before(now);
         let fresh_ms = (fresh.max(0.0) * 1e3) as u64;
-        let fresh = |heard: &HashMap<u32, TimestampMs>, id: u32| {
-            heard.get(&id).is_some_and(|t| now.0.saturating_sub(t.0) <= fresh_ms)
-        };
-        let mut ids: Vec<u32> = self.statuses.keys().chain(self.objects.keys()).copied().collect();
-        ids.sort_unstable();
-        ids.dedup();
-        let mut em = Vec::new();
-        for id in ids {
-            if !fresh(&self.heard, id) {
-                continue;
-            }
-            if let Some(s) = self.statuses.get(&id).cloned() {
-                let route =
-                    if s.station_type == StationType::ConnectedAutomatedVehicle { self.route_of(&s) } else { None };
-                em.push(em_from_status(&s, route));
-            } else if let Some(o) = self.objects.get(&id) {
-                em.push(em_from_object(o));
+        let fresh = |t: TimestampMs| now.0.saturating_sub(t.0) <= fresh_ms;
+        let mut statuses: Vec<(u32, TimestampMs)> =
+            self.statuses.iter().filter(|(_, (t, _))| fresh(*t)).map(|(&id, (t, _))| (id, *t)).collect();
+        statuses.sort_unstable();
+        let mut objects: Vec<ObjectKey> =
+            self.objects.iter().filter(|(_, o)| fresh(o.measured)).map(|(&k, _)| k).collect();
+        objects.sort_unstable();
+        let mut em: Vec<EmVehicle> = Vec::new();
+        let mut sightings = Vec::new();
+        for &(id, t) in &statuses {
+            let s = self.statuses[&id].1.clone();
+            let route = if s.station_type == StationType::ConnectedAutomatedVehicle { self.route_of(&s) } else { None };
+            let v = em_from_status(&s, route);
+            let (vx, vy) = (v.speed * v.heading.cos(), v.speed * v.heading.sin());
+            sightings.push((id, Sighting { x: v.x, y: v.y, vx, vy, t_ms: t.0 }));
+            em.push(v);
+        }
+        let seen: Vec<(ObjectKey, Sighting)> = objects
+            .iter()
+            .map(|k| {
+                let o = &self.objects[k];
+                let v = em_from_object(o);
+                let (vx, vy) = (f64::from(o.velocity_x.0) / 100.0, f64::from(o.velocity_y.0) / 100.0);
+                (*k, Sighting { x: v.x, y: v.y, vx, vy, t_ms: o.measured.0 })
+            })
+            .collect();
+        // One entry per road user only the perception sees: its newest sighting.
+        let mut newest: BTreeMap<u32, &PerceivedObject> = BTreeMap::new();
+        for (k, identity) in objects.iter().zip(self.tracks.associate(&sightings, &seen)) {
+            if let Identity::Track(id) = identity {
+                let o = &self.objects[k];
+                if newest.get(&id).is_none_or(|n| o.measured > n.measured) {
+                    newest.insert(id, o);
+                }
             }
         }
+        em.extend(newest.into_iter().map(|(id, o)| EmVehicle { id, ..em_from_object(o) }));
+        em.sort_by_key(|v| v.id);
         em
     }
 

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use cimkit_core::edge::Maneuver;
 use cimkit_core::map::builtin::builtin_map;
 use cimkit_core::map::MapTables;
+use cimkit_core::sim::rng::Rng;
 use cimkit_core::sim::{SimConfig, VehicleKind, VehicleSpawn, World};
 use cimkit_edge::codec::{decode, encode};
 use cimkit_edge::convert::{self, Clock};
@@ -95,15 +96,66 @@ fn tell(site: &mut Site, w: &World, map: &MapTables, now: TimestampMs) {
     site.receive(&message(now, Body::EnvironmentModel(EnvironmentModelInput { sender: StationId(900), objects })), now);
 }
 
+/// Two roadside sensors that see every vehicle, CAVs too, each numbering them its own way,
+/// with noise (0.3 m, 0.2 m/s) and a latency of its own (the sighting is that old).
+fn tell_two_sensors(site: &mut Site, w: &World, now: TimestampMs, rng: &mut Rng) {
+    let v = &w.vehicles;
+    for (sender, numbering, latency) in [(901u32, 100u32, 0.04), (902, 500, 0.09)] {
+        let objects = (0..v.len())
+            .map(|i| {
+                let (vx, vy) = (v.v[i] * v.heading[i].cos(), v.v[i] * v.heading[i].sin());
+                let (x, y) = (v.x[i] - vx * latency + 0.3 * rng.normal(), v.y[i] - vy * latency + 0.3 * rng.normal());
+                let (vx, vy) = (vx + 0.2 * rng.normal(), vy + 0.2 * rng.normal());
+                PerceivedObject {
+                    object_id: StationId(numbering + 7 * v.id[i]),
+                    class: ObjectClass::Car,
+                    position: convert::position(x, y).unwrap(),
+                    velocity_x: VelocityComponent((vx * 100.0).round() as i16),
+                    velocity_y: VelocityComponent((vy * 100.0).round() as i16),
+                    heading: convert::heading(vy.atan2(vx)).unwrap(),
+                    length: convert::dimension("length", v.length[i]).unwrap(),
+                    width: convert::dimension("width", v.width[i]).unwrap(),
+                    covariance: None,
+                    measured: TimestampMs(now.0 - (latency * 1e3) as u64),
+                }
+            })
+            .collect();
+        let body = Body::EnvironmentModel(EnvironmentModelInput { sender: StationId(sender), objects });
+        site.receive(&message(now, body), now);
+    }
+}
+
 /// Runs the world with the site planning every `period` seconds; returns when each vehicle
-/// entered its first conflict zone, by id.
-fn run(map: &Arc<MapTables>, mut w: World, mut site: Site, period: f64) -> (Vec<(u32, f64)>, Site, Vec<Maneuver>) {
+/// entered its first conflict zone, by id. With `sensors`, two roadside sensors report every
+/// vehicle besides (`tell_two_sensors`), and each cycle's environment model must hold each
+/// vehicle once.
+fn run(
+    map: &Arc<MapTables>,
+    mut w: World,
+    mut site: Site,
+    period: f64,
+    sensors: bool,
+) -> (Vec<(u32, f64)>, Site, Vec<Maneuver>) {
     let mut entered: Vec<(u32, f64)> = Vec::new();
     let mut sent = Vec::new();
     let mut t_next = 0.0;
+    let mut rng = Rng::new(7);
     while w.run_until(t_next) == cimkit_core::sim::Outcome::Running {
         let now = CLOCK.stamp("t", w.t).unwrap();
         tell(&mut site, &w, map, now);
+        if sensors {
+            tell_two_sensors(&mut site, &w, now, &mut rng);
+            // Of this cycle's words (the sensors' are up to 90 ms old): each vehicle once, under
+            // its own id (the HDV under the id its first reporter gave it), a CAV by its status
+            // (no longer a CAV only past its route's end: its desired route then matches none).
+            let em = site.environment_model_within(now, 0.1);
+            let mut ids: Vec<u32> = em.iter().map(|v| v.id).collect();
+            ids.sort_unstable();
+            let mut world = w.vehicles.id.clone();
+            world.sort_unstable();
+            assert_eq!(ids, world, "t = {}", w.t);
+            assert!(em.iter().all(|v| !v.cav || w.vehicles.kind[w.index_of(v.id).unwrap()] == VehicleKind::Cav));
+        }
         let mut maneuvers = Vec::new();
         for (station, bytes) in site.plan(now) {
             let Body::Maneuver(m) = decode(&bytes).unwrap().body else { panic!("the site sends maneuvers") };
@@ -139,7 +191,7 @@ fn over_the_wire_the_planners_let_nu1_and_nu2_cross_before_nu3_and_nc_does_not()
         [("opt", SitePlanner::opt(map.clone()), 0.2), ("rl", SitePlanner::rl(map.clone()), 2.0)]
     {
         let site = Site::new(SITE, map.clone(), planner, CLOCK);
-        let (entered, site, _) = run(&map, pilot_site(&map, false), site, period);
+        let (entered, site, _) = run(&map, pilot_site(&map, false), site, period, false);
         assert!(
             entry(&entered, 0) < entry(&entered, 2) && entry(&entered, 1) < entry(&entered, 2),
             "{name}: {entered:?}"
@@ -168,12 +220,23 @@ fn over_the_wire_the_planners_let_nu1_and_nu2_cross_before_nu3_and_nc_does_not()
 fn a_perceived_hdv_takes_part_and_is_never_given_way_over() {
     let map = map();
     let site = Site::new(SITE, map.clone(), SitePlanner::opt(map.clone()), CLOCK);
-    let (_, site, sent) = run(&map, pilot_site(&map, true), site, 0.2);
+    let (_, site, sent) = run(&map, pilot_site(&map, true), site, 0.2, false);
     assert!(site.stats.messages_out > 0 && !sent.is_empty());
     assert!(
         sent.iter().all(|m| m.vehicle != 9 && m.following().all(|f| f != 9)),
         "no CAV goes before the HDV by maneuver"
     );
+}
+
+#[test]
+fn two_noisy_sensors_and_the_cavs_own_word_give_one_road_user_each() {
+    // The pilot site with an HDV on the minor road; both sensors see all four vehicles.
+    let map = map();
+    let site = Site::new(SITE, map.clone(), SitePlanner::opt(map.clone()), CLOCK);
+    let (entered, site, sent) = run(&map, pilot_site(&map, true), site, 0.2, true);
+    assert!(entry(&entered, 0) < entry(&entered, 2) && entry(&entered, 1) < entry(&entered, 2), "{entered:?}");
+    assert!(sent.iter().all(|m| m.vehicle != 9 && m.following().all(|f| f != 9)));
+    assert!(site.stats.dropped.is_empty(), "{:?}", site.stats.dropped);
 }
 
 #[test]

@@ -70,13 +70,28 @@ def test_over_the_network_nu1_and_nu2_cross_before_nu3_as_in_process(service, ul
     assert r.outcome == "completed" and r.collisions == []
     assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr)
     assert stats["cycles"] > 0 and stats["messages_out"] > 0 and not stats["dropped"], stats
-    # Lock-step with the planner's latency in simulated time: the same run as in process.
+    # Lock-step with the planner's latency in simulated time: the same run as in process, every
+    # vehicle's trajectory bit for bit (both plan on what the messages carry).
     from cimkit.planners import make_planner
 
     local = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=make_planner(remote.planner, ulm_lehr))
-    assert metrics.crossing_order(metrics.efficiency(local, ulm_lehr)) == metrics.crossing_order(
-        metrics.efficiency(r, ulm_lehr)
-    )
+    assert local.table().equals(r.table())
+
+
+def test_lock_step_runs_equal_in_process_runs_where_the_wires_centimetre_used_to_tell(service, ulm_lehr):
+    # enum-029: each waypoint came back 0.01 m from where the in-process planner put it, and
+    # the crossing order changed (benchmarks/lockstep_rows.py runs all 960).
+    from cimkit.planners import make_planner
+
+    scenario = S.by_id("enum-029")
+    for traffic in ("full", "mixed"):
+        remote = RemotePlanner(ulm_lehr, service, 1)
+        try:
+            r = sim.simulate(scenario, traffic, ulm_lehr, planner=remote)
+        finally:
+            remote.close()
+        local = sim.simulate(scenario, traffic, ulm_lehr, planner=make_planner("opt", ulm_lehr))
+        assert local.table().equals(r.table()), traffic
 
 
 def test_on_the_real_time_clock_the_service_answers_beside_the_running_simulation(service, ulm_lehr):
@@ -515,3 +530,60 @@ def test_a_flood_of_garbage_is_one_log_line_per_site_and_interval_not_one_per_me
     assert lines[0].startswith("site 1: dropped in the last 0.1 s: "), lines
     counted = sum(int(part.split()[0]) for part in lines[0].split(": ", 2)[2].split(", "))
     assert counted == 5_000, lines
+
+
+def test_sites_on_three_service_processes_behind_two_routers_reach_vehicles_through_either(
+    tmp_path, ulm_lehr
+):
+    """Routers a and b meshed; site 1 served behind a, sites 2 and 3 each by its own process
+    behind b; the pilot site through either router to every site; site 3's process killed (the
+    others serve on) and started again."""
+    a, b = (f"tcp/127.0.0.1:{free_port()}" for _ in range(2))
+    procs: list[subprocess.Popen[str]] = []
+
+    def start(args: list[str], says: str) -> subprocess.Popen[str]:
+        cmd = [sys.executable, "-m", "cimkit.cli", *args, "--duration", "120"]
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        procs.append(p)
+        assert p.stdout is not None and says in p.stdout.readline()
+        return p
+
+    def serve(site: int, planner: str, router: str) -> subprocess.Popen[str]:
+        cfg = tmp_path / f"site-{site}.toml"
+        cfg.write_text(
+            f'[zenoh]\nmode = "client"\nconnect = ["{router}"]\n\n'
+            f'[[site]]\nid = {site}\nplanner = "{planner}"\n'
+        )
+        return start(["serve", "--config", str(cfg)], f"serving site {site} ({planner}")
+
+    def through(router: str, site: int) -> None:
+        remote = RemotePlanner(ulm_lehr, router, site, timeout=2.0)
+        try:
+            r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)
+        finally:
+            remote.close()
+        assert r.collisions == [] and remote.silent_cycles == 0, f"site {site} through {router}"
+        assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr, f"site {site} through {router}")
+
+    try:
+        start(["router", "--listen", a], "routing")
+        start(["router", "--listen", b, "--connect", a], "routing")
+        serve(1, "opt", a)
+        serve(2, "rl", b)
+        third = serve(3, "opt", b)
+        for site in (1, 2, 3):
+            for router in (a, b):
+                through(router, site)
+        third.kill()
+        third.wait()
+        with pytest.raises(errors.CimkitError, match="no edge service answers for site 3"):
+            RemotePlanner(ulm_lehr, a, 3, timeout=0.5)
+        through(a, 1)
+        through(a, 2)
+        serve(3, "opt", b)
+        through(a, 3)
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.wait(timeout=10)

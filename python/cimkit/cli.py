@@ -264,6 +264,28 @@ def _serve(args: argparse.Namespace) -> None:
         print("stopped", flush=True)
 
 
+def _router(args: argparse.Namespace) -> None:
+    import signal
+
+    from cimkit.service.router import Router
+
+    router = Router(tuple(args.listen or ()), tuple(args.connect or ()), args.unauthenticated)
+    print(f"routing; zenoh router, listen {list(router.listen)}, connect {list(router.connect)}", flush=True)
+    if router.open_without_tls:
+        print(
+            f"warning: {', '.join(router.open_without_tls)} takes peers without a certificate",
+            file=sys.stderr,
+        )
+    signal.signal(signal.SIGTERM, lambda *_: router.stop())
+    try:
+        router.run(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        router.close()
+        print("stopped", flush=True)
+
+
 def _add_run_settings(p: argparse.ArgumentParser) -> None:
     """The run settings a subcommand may set (`cimkit.simulation.SimConfig`; defaults the core's)."""
     from cimkit.simulation import SimConfig
@@ -505,6 +527,17 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--listen", action="append", help="zenoh endpoint to listen on (overrides the file)")
     sv.add_argument("--duration", type=float, help="stop after this many seconds")
     sv.set_defaults(func=_serve)
+
+    ro = sub.add_parser(
+        "router", help="run a zenoh router: sites on several service processes, vehicles through any router"
+    )
+    ro.add_argument("--listen", action="append", help="endpoint to listen on (default tcp/127.0.0.1:7447)")
+    ro.add_argument("--connect", action="append", help="another router to mesh with")
+    ro.add_argument(
+        "--unauthenticated", action="store_true", help="allow listening beyond loopback (no TLS on a router)"
+    )
+    ro.add_argument("--duration", type=float, help="stop after this many seconds")
+    ro.set_defaults(func=_router)
 
     tp = sub.add_parser("train", help="train the planners' learned models")
     tsub = tp.add_subparsers(dest="train_command", required=True)

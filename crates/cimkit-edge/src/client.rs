@@ -74,7 +74,17 @@ pub fn status_message(
     route: &[(f64, f64)],
     response: Option<Response>,
 ) -> Result<Vec<u8>, ClientError> {
-    let status = VehicleStatus {
+    wrap(site, now_ms, Body::VehicleStatus(status(v, automated, route, response)?))
+}
+
+/// A vehicle's status as `status_message` sends it.
+pub fn status(
+    v: &RoadUser,
+    automated: bool,
+    route: &[(f64, f64)],
+    response: Option<Response>,
+) -> Result<VehicleStatus, ConvertError> {
+    Ok(VehicleStatus {
         station_id: StationId(v.id),
         station_type: if automated { StationType::ConnectedAutomatedVehicle } else { StationType::ConnectedVehicle },
         position: position(v.x, v.y)?,
@@ -88,12 +98,17 @@ pub fn status_message(
             update_id: ManeuverId(u),
             answer,
         }),
-    };
-    wrap(site, now_ms, Body::VehicleStatus(status))
+    })
 }
 
 /// The perception's report: every road user as a perceived car, measured now.
 pub fn objects_message(site: u16, now_ms: u64, sender: u32, users: &[RoadUser]) -> Result<Vec<u8>, ClientError> {
+    let objects = users.iter().map(|u| object(u, now_ms)).collect::<Result<Vec<_>, ConvertError>>()?;
+    wrap(site, now_ms, Body::EnvironmentModel(EnvironmentModelInput { sender: StationId(sender), objects }))
+}
+
+/// A road user as `objects_message` reports it: a car, measured at `now_ms`.
+pub fn object(u: &RoadUser, now_ms: u64) -> Result<PerceivedObject, ConvertError> {
     let velocity = |field: &'static str, v: f64| -> Result<VelocityComponent, ConvertError> {
         if !v.is_finite() {
             return Err(ConvertError::NonFinite { field, value: v });
@@ -104,24 +119,18 @@ pub fn objects_message(site: u16, now_ms: u64, sender: u32, users: &[RoadUser]) 
         }
         Ok(VelocityComponent(c as i16))
     };
-    let objects = users
-        .iter()
-        .map(|u| {
-            Ok(PerceivedObject {
-                object_id: StationId(u.id),
-                class: ObjectClass::Car,
-                position: position(u.x, u.y)?,
-                velocity_x: velocity("velocity_x", u.speed * u.heading.cos())?,
-                velocity_y: velocity("velocity_y", u.speed * u.heading.sin())?,
-                heading: heading(u.heading)?,
-                length: dimension("length", u.length)?,
-                width: dimension("width", u.width)?,
-                covariance: None,
-                measured: TimestampMs(now_ms),
-            })
-        })
-        .collect::<Result<Vec<_>, ConvertError>>()?;
-    wrap(site, now_ms, Body::EnvironmentModel(EnvironmentModelInput { sender: StationId(sender), objects }))
+    Ok(PerceivedObject {
+        object_id: StationId(u.id),
+        class: ObjectClass::Car,
+        position: position(u.x, u.y)?,
+        velocity_x: velocity("velocity_x", u.speed * u.heading.cos())?,
+        velocity_y: velocity("velocity_y", u.speed * u.heading.sin())?,
+        heading: heading(u.heading)?,
+        length: dimension("length", u.length)?,
+        width: dimension("width", u.width)?,
+        covariance: None,
+        measured: TimestampMs(now_ms),
+    })
 }
 
 /// A received maneuver message (anything else is refused).

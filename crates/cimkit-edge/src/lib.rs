@@ -8,6 +8,7 @@ pub mod client;
 pub mod codec;
 pub mod convert;
 pub mod messages;
+pub mod resolution;
 pub mod site;
 
 pub use codec::{decode, encode, MessageError, MAX_MESSAGE_BYTES};

@@ -259,11 +259,17 @@ impl Site {
                 .sum();
             d / key.len() as f64
         };
-        let best = (0..map.routes.len())
-            .map(|r| (r, mean_distance(r)))
-            .filter(|&(_, d)| d < ROUTE_MATCH_DISTANCE)
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .map(|(r, _)| r);
+        // The route matched before while it still fits: past a merge two routes share the lane,
+        // and only where the vehicle came from tells them apart.
+        let before = self.routes.get(&s.station_id.0).and_then(|(_, r)| *r);
+        let best = match before.filter(|&r| mean_distance(r) < ROUTE_MATCH_DISTANCE) {
+            Some(r) => Some(r),
+            None => (0..map.routes.len())
+                .map(|r| (r, mean_distance(r)))
+                .filter(|&(_, d)| d < ROUTE_MATCH_DISTANCE)
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .map(|(r, _)| r),
+        };
         self.routes.insert(s.station_id.0, (key, best));
         best
     }

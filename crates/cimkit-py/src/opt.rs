@@ -1,6 +1,8 @@
 //! Binding of the optimization-based planner: the driver model, the planner's cycle, the scene
 //! prediction on its own, and the driver-model training environment.
 
+use std::sync::Arc;
+
 use numpy::{IntoPyArray, PyArray2, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
@@ -9,10 +11,12 @@ use cimkit_core::driver::{DriverModel, ACC_INPUTS, GAP_INPUTS};
 use cimkit_core::edge::{EmVehicle, Maneuver};
 use cimkit_core::envs::{DriverEnv, EnvStep};
 use cimkit_core::error::QueryError;
+use cimkit_core::map::MapTables;
 use cimkit_core::opt::{OptConfig, OptPlanner};
 use cimkit_core::predict::{predict_known, KnownVehicle};
+use cimkit_edge::resolution;
 
-use crate::errors::{same_length, to_py};
+use crate::errors::{same_length, to_py, PlanError};
 use crate::map::PyMap;
 
 #[pyclass(name = "DriverModel", module = "cimkit._core", frozen)]
@@ -72,8 +76,10 @@ pub fn model_or_builtin(model: Option<&PyDriverModel>) -> DriverModel {
 }
 
 pub type WaypointTuple = (f64, f64, f64, Option<u32>, Option<u32>);
+/// (vehicle, maneuver_id, update_id, waypoints).
+pub type ManeuverTuple = (u32, u32, u32, Vec<WaypointTuple>);
 
-pub fn maneuver_tuple(m: Maneuver) -> (u32, u32, u32, Vec<WaypointTuple>) {
+pub fn maneuver_tuple(m: Maneuver) -> ManeuverTuple {
     let wps = m.waypoints.iter().map(|w| (w.s, w.t_min, w.t_max, w.preceding, w.following)).collect();
     (m.vehicle, m.maneuver_id, m.update_id, wps)
 }
@@ -97,6 +103,28 @@ pub struct EmArrays<'py> {
     /// Route index for CAVs, -1 for HDVs.
     #[pyo3(item)]
     route: PyReadonlyArray1<'py, i64>,
+}
+
+/// A cycle's environment model and time as a planner on the edge server has them: at the
+/// messages' resolution (`cimkit_edge::resolution`), so that planning here and through
+/// `cimkit serve` in lock-step are one computation.
+pub fn as_received(a: &EmArrays<'_>, t: f64) -> PyResult<(Vec<EmVehicle>, f64)> {
+    let em = em_vehicles(a)?;
+    let plan_err = |e: cimkit_edge::convert::ConvertError| PlanError::new_err(format!("environment model: {e}"));
+    Ok((resolution::received(&em).map_err(plan_err)?, resolution::cycle_time(t).map_err(plan_err)?))
+}
+
+/// The cycle's maneuvers as the CAVs read them from their messages.
+pub fn as_delivered(map: &MapTables, em: &[EmVehicle], out: Vec<Maneuver>) -> PyResult<Vec<ManeuverTuple>> {
+    out.into_iter()
+        .map(|m| {
+            let m = match em.iter().find(|v| v.id == m.vehicle).and_then(|v| v.route) {
+                Some(r) => resolution::delivered(map, r, &m).map_err(|e| PlanError::new_err(e.to_string()))?,
+                None => m,
+            };
+            Ok(maneuver_tuple(m))
+        })
+        .collect()
 }
 
 pub fn em_vehicles(a: &EmArrays<'_>) -> PyResult<Vec<EmVehicle>> {
@@ -129,6 +157,7 @@ pub fn em_vehicles(a: &EmArrays<'_>) -> PyResult<Vec<EmVehicle>> {
 #[pyclass(name = "OptPlanner", module = "cimkit._core")]
 pub struct PyOptPlanner {
     inner: OptPlanner,
+    map: Arc<MapTables>,
 }
 
 #[pymethods]
@@ -144,16 +173,18 @@ impl PyOptPlanner {
         margin: f64,
     ) -> PyResult<Self> {
         let config = OptConfig { max_candidates, horizon, dt, margin };
-        OptPlanner::new(map.tables(), model_or_builtin(model), config).map(|inner| Self { inner }).map_err(to_py)
+        OptPlanner::new(map.tables(), model_or_builtin(model), config)
+            .map(|inner| Self { inner, map: map.tables() })
+            .map_err(to_py)
     }
 
     /// One cycle on the environment model at time t: maneuvers as
     /// (vehicle, maneuver_id, update_id, [(s, t_min, t_max, preceding, following)]).
     #[allow(clippy::type_complexity)]
-    fn plan(&mut self, py: Python<'_>, em: EmArrays<'_>, t: f64) -> PyResult<Vec<(u32, u32, u32, Vec<WaypointTuple>)>> {
-        let vehicles = em_vehicles(&em)?;
+    fn plan(&mut self, py: Python<'_>, em: EmArrays<'_>, t: f64) -> PyResult<Vec<ManeuverTuple>> {
+        let (vehicles, t) = as_received(&em, t)?;
         let out = py.allow_threads(|| self.inner.plan(&vehicles, t)).map_err(to_py)?;
-        Ok(out.into_iter().map(maneuver_tuple).collect())
+        as_delivered(&self.map, &vehicles, out)
     }
 
     /// What the last cycle did.

@@ -1,11 +1,15 @@
 //! Binding of the RL planner's core pieces: the batched multi-agent traffic environment, whose
 //! observations are scene graphs as arrays for PyTorch Geometric.
 
+use std::sync::Arc;
+
 use numpy::{IntoPyArray, PyArray1, PyArrayMethods, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use cimkit_core::edge::EmVehicle;
 use cimkit_core::envs::{TrafficConfig, TrafficEnv, WorldView, REWARD_TERMS};
+use cimkit_core::map::MapTables;
 use cimkit_core::rl::planner::RlPlanner;
 use cimkit_core::rl::policy::Policy;
 use cimkit_core::rl::{SceneGraph, EDGE_FEATURES, NODE_FEATURES};
@@ -14,7 +18,7 @@ use cimkit_core::error::QueryError;
 
 use crate::errors::to_py;
 use crate::map::PyMap;
-use crate::opt::{em_vehicles, maneuver_tuple, model_or_builtin, EmArrays, PyDriverModel, WaypointTuple};
+use crate::opt::{as_delivered, as_received, model_or_builtin, EmArrays, ManeuverTuple, PyDriverModel};
 
 /// A scene graph as PyG arrays: x (n x 17), edge_index (2 x E), edge_type (E), edge_attr (E x 9).
 pub fn graph_dict<'py>(py: Python<'py>, g: &SceneGraph, d: &Bound<'py, PyDict>) -> PyResult<()> {
@@ -179,6 +183,9 @@ impl PyRlPolicy {
 pub struct PyRlPlanner {
     inner: RlPlanner,
     policy: Policy,
+    map: Arc<MapTables>,
+    /// The environment model of the run `begin` started, for `finish`.
+    begun: Vec<EmVehicle>,
 }
 
 #[pymethods]
@@ -187,7 +194,12 @@ impl PyRlPlanner {
     #[pyo3(signature = (map, model=None, policy=None))]
     fn new(map: &PyMap, model: Option<&PyDriverModel>, policy: Option<&PyRlPolicy>) -> Self {
         let policy = policy.map_or_else(Policy::builtin, |p| p.inner.clone());
-        Self { inner: RlPlanner::new(map.tables(), model_or_builtin(model)), policy }
+        Self {
+            inner: RlPlanner::new(map.tables(), model_or_builtin(model)),
+            policy,
+            map: map.tables(),
+            begun: Vec::new(),
+        }
     }
 
     /// One planning run at time t: the maneuvers, and the rollout steps taken (at most
@@ -200,16 +212,18 @@ impl PyRlPlanner {
         em: EmArrays<'_>,
         t: f64,
         horizon: f64,
-    ) -> PyResult<(Vec<(u32, u32, u32, Vec<WaypointTuple>)>, usize)> {
-        let vehicles = em_vehicles(&em)?;
+    ) -> PyResult<(Vec<ManeuverTuple>, usize)> {
+        let (vehicles, t) = as_received(&em, t)?;
         let (inner, policy) = (&mut self.inner, &self.policy);
         let (out, steps) = py.allow_threads(|| inner.plan(policy, &vehicles, t, horizon)).map_err(to_py)?;
-        Ok((out.into_iter().map(maneuver_tuple).collect(), steps))
+        Ok((as_delivered(&self.map, &vehicles, out)?, steps))
     }
 
     fn begin(&mut self, em: EmArrays<'_>, t: f64) -> PyResult<()> {
-        let vehicles = em_vehicles(&em)?;
-        self.inner.begin(&vehicles, t).map_err(to_py)
+        let (vehicles, t) = as_received(&em, t)?;
+        self.inner.begin(&vehicles, t).map_err(to_py)?;
+        self.begun = vehicles;
+        Ok(())
     }
 
     /// The scene graph now (PyG arrays) and `is_cav`: the vertices the policy drives.
@@ -231,8 +245,9 @@ impl PyRlPlanner {
     }
 
     #[allow(clippy::type_complexity)]
-    fn finish(&mut self) -> PyResult<Vec<(u32, u32, u32, Vec<WaypointTuple>)>> {
-        Ok(self.inner.finish().map_err(to_py)?.into_iter().map(maneuver_tuple).collect())
+    fn finish(&mut self) -> PyResult<Vec<ManeuverTuple>> {
+        let out = self.inner.finish().map_err(to_py)?;
+        as_delivered(&self.map, &self.begun, out)
     }
 }
 

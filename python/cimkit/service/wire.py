@@ -124,6 +124,8 @@ def waypoints_on_route(m: Map, route: str, waypoints: Any, epoch_ms: int) -> tup
 
 
 def route_ahead(m: Map, route: str, s: float) -> list[tuple[float, float]]:
-    """A CAV's desired route as its status carries it: 12 points every 10 m ahead of arc length s."""
-    ahead = m.route_points(route, s + 10.0 * np.arange(1, 13))
+    """A CAV's desired route as its status carries it: up to 12 points every 10 m ahead of arc
+    length s, none beyond the route's end (there the route has no lane to match)."""
+    ahead_s = s + 10.0 * np.arange(1, 13)
+    ahead = m.route_points(route, ahead_s[ahead_s <= m.route(route).s_max])
     return list(zip(ahead["x"].tolist(), ahead["y"].tolist(), strict=True))

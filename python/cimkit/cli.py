@@ -230,9 +230,28 @@ def _planner_options(args: argparse.Namespace) -> Any:
     )
 
 
-def _serve(args: argparse.Namespace) -> None:
+def _run_until_stopped(server: Any, duration: float | None) -> None:
+    """Runs a service or router until `duration`, Ctrl-C or SIGTERM (a service manager's stop),
+    then closes it cleanly and says so."""
     import signal
 
+    signal.signal(signal.SIGTERM, lambda *_: server.stop())
+    try:
+        server.run(duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
+        print("stopped", flush=True)
+
+
+def _warn_open(endpoints: list[str]) -> None:
+    if endpoints:
+        warning = f"warning: {', '.join(endpoints)} takes peers without a certificate (no TLS)"
+        print(warning, file=sys.stderr, flush=True)
+
+
+def _serve(args: argparse.Namespace) -> None:
     from cimkit.service.config import ServiceConfig
     from cimkit.service.server import EdgeService
 
@@ -247,43 +266,17 @@ def _serve(args: argparse.Namespace) -> None:
     )
     if cfg.metrics is not None:
         print(f"metrics at http://{cfg.metrics[0]}:{cfg.metrics[1]}/metrics", flush=True)
-    if cfg.open_without_tls:
-        print(
-            f"warning: {', '.join(cfg.open_without_tls)} takes peers without a certificate"
-            " (unauthenticated = true, no [tls])",
-            file=sys.stderr,
-            flush=True,
-        )
-    signal.signal(signal.SIGTERM, lambda *_: service.stop())  # a service manager's stop: clean
-    try:
-        service.run(args.duration)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        service.close()
-        print("stopped", flush=True)
+    _warn_open(cfg.open_without_tls)
+    _run_until_stopped(service, args.duration)
 
 
 def _router(args: argparse.Namespace) -> None:
-    import signal
-
     from cimkit.service.router import Router
 
     router = Router(tuple(args.listen or ()), tuple(args.connect or ()), args.unauthenticated)
     print(f"routing; zenoh router, listen {list(router.listen)}, connect {list(router.connect)}", flush=True)
-    if router.open_without_tls:
-        print(
-            f"warning: {', '.join(router.open_without_tls)} takes peers without a certificate",
-            file=sys.stderr,
-        )
-    signal.signal(signal.SIGTERM, lambda *_: router.stop())
-    try:
-        router.run(args.duration)
-    except KeyboardInterrupt:
-        pass
-    finally:
-        router.close()
-        print("stopped", flush=True)
+    _warn_open(router.open_without_tls)
+    _run_until_stopped(router, args.duration)
 
 
 def _add_run_settings(p: argparse.ArgumentParser) -> None:

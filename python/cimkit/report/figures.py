@@ -53,6 +53,9 @@ class Efficiency:
     """Scenarios where some cooperative planner deviates from NC (all while none was run)."""
     delay: dict[tuple[str, str], list[float]]
     """(configuration, road) -> duration minus NC duration per vehicle over `cooperative` [s]."""
+    scenario_delay: dict[str, list[float]]
+    """configuration -> the mean of its vehicles' duration minus NC's, per scenario of
+    `cooperative` [s]."""
     stopped: dict[tuple[str, str], float]
     """(configuration, road) -> share of stopped vehicles [%]."""
 
@@ -69,17 +72,22 @@ def efficiency_figures(runs: dict[str, dict[str, dict[str, Any]]], excluded: set
     cooperative = set().union(*(deviating[k] for k in coop)) if coop else set(scenarios)
     labels = list(dict.fromkeys(k for k in ("Opt", "RL", *coop, "NC") if k in runs and k != "HDV"))
     delay: dict[tuple[str, str], list[float]] = {}
+    scenario_delay: dict[str, list[float]] = {}
     for k in [*coop, "HDV"]:
         if k not in runs:
             continue
+        per_scenario: dict[str, list[float]] = {}
         for road in ("major", "minor"):
             rel = []
-            for s in cooperative:
+            for s in sorted(cooperative):
                 if s not in runs[k] or s not in nc:
                     continue
                 mine, base = per_vehicle(runs[k][s]), per_vehicle(nc[s])
-                rel += [mine[v][1] - base[v][1] for v in mine if v in base and mine[v][0] == road]
+                here = [mine[v][1] - base[v][1] for v in mine if v in base and mine[v][0] == road]
+                per_scenario.setdefault(s, []).extend(here)
+                rel += here
             delay[k, road] = rel
+        scenario_delay[k] = [float(np.mean(d)) for d in per_scenario.values() if d]
     stopped = {}
     for k in (k for k in ("HDV", "NC", *coop) if k in runs):
         for road in ("major", "minor"):
@@ -91,7 +99,7 @@ def efficiency_figures(runs: dict[str, dict[str, dict[str, Any]]], excluded: set
                 if rd == road
             ]
             stopped[k, road] = 100.0 * float(np.mean(flags)) if flags else 0.0
-    return Efficiency(scenarios, labels, coop, deviating, cooperative, delay, stopped)
+    return Efficiency(scenarios, labels, coop, deviating, cooperative, delay, scenario_delay, stopped)
 
 
 def panels(

@@ -126,7 +126,7 @@ def test_the_planner_refuses_a_broken_environment_model(ulm_lehr):
     )
     em = edge.EnvironmentModel.from_snapshot(world.snapshot())
     em.speed[1] = np.nan
-    with pytest.raises(sim.CimkitError, match="vehicle 1: non-finite"):
+    with pytest.raises(sim.CimkitError, match="vehicle 1: speed = NaN is not finite"):
         OptPlanner(ulm_lehr).plan(em)
 
 

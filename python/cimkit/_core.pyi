@@ -31,6 +31,8 @@ __all__ = [
     "RL_HORIZON",
     "RL_LATENCY",
     "RL_PERIOD",
+    "SEGMENT_AFTER",
+    "SEGMENT_BEFORE",
     "SIM_DEFAULTS",
     "SIM_STEP",
     "SPAWN_MARGIN",
@@ -278,6 +280,8 @@ TTC_OVERLAPPING: float
 TTC_CRITICAL: float
 DRAC_CRITICAL: float
 PET_CRITICAL: float
+SEGMENT_BEFORE: float
+SEGMENT_AFTER: float
 STOP_SPEED: float
 
 @type_check_only
@@ -306,7 +310,7 @@ def ttc_2d(
     length_j: _FloatArray,
     width_j: _FloatArray,
 ) -> _FloatArray: ...
-def criticality(map: Map, record: Record) -> Criticality: ...
+def criticality(map: Map, record: Record, window: str = ...) -> Criticality: ...
 
 # -- the optimization-based planner and its driver model (crates/cimkit-py/src/opt.rs) ----
 

@@ -6,8 +6,9 @@ traverse it (maneuver duration), whether it stopped inside it (speed below `STOP
 road type (major or minor, by its approach) and its average speed. Per scenario: the crossing
 order (order of entering the intersection).
 
-Criticality (computed in the Rust core): the lowest two-dimensional TTC over all vehicle pairs
-and steps, the highest DRAC (others braking at 3.4 m/s^2 to a stop), the lowest PET over pairs
+Criticality (computed in the Rust core), on the vehicles' evaluation segments as the paper's
+(each vehicle's trajectory clipped to its segment): the lowest two-dimensional TTC over all
+vehicle pairs and steps, the highest DRAC (others braking at 3.4 m/s^2 to a stop), the lowest PET over pairs
 of vehicles sharing a conflict zone. Over scenarios: the median m and the share p of critical
 scenarios (TTC < 1.5 s, DRAC > 3.4 m/s^2, PET < 1 s).
 """
@@ -26,17 +27,20 @@ from cimkit import _core
 # One definition each, the core's: a vehicle slower than STOP_SPEED (0.5 m/s) counts as stopped;
 # the critical levels TTC 1.5 s, DRAC 3.4 m/s^2, PET 1.0 s; TTC_OVERLAPPING is what `ttc_2d`
 # returns for boxes that already overlap.
-from cimkit._core import DRAC_CRITICAL, PET_CRITICAL, STOP_SPEED, TTC_CRITICAL, TTC_OVERLAPPING
+from cimkit._core import (
+    DRAC_CRITICAL,
+    PET_CRITICAL,
+    SEGMENT_AFTER,
+    SEGMENT_BEFORE,
+    STOP_SPEED,
+    TTC_CRITICAL,
+    TTC_OVERLAPPING,
+)
 from cimkit.map import Map
 from cimkit.simulation import SimResult
 
 if TYPE_CHECKING:
     from cimkit._core import Criticality
-
-SEGMENT_BEFORE = 60.0
-"""The evaluation segment starts this far before the intersection entry [m]..."""
-SEGMENT_AFTER = 15.0
-"""...and ends this far after the intersection exit [m]."""
 
 
 FloatArray = npt.NDArray[np.float64]
@@ -144,9 +148,10 @@ def crossing_order(effs: Sequence[VehicleEfficiency]) -> tuple[int, ...]:
     return tuple(e.vehicle for e in sorted(effs, key=lambda e: (e.t_entry, e.vehicle)))
 
 
-def criticality(result: SimResult, map_: Map) -> Criticality:
-    """Most critical TTC [s], DRAC [m/s^2] and PET [s] of a run, and every PET measured."""
-    return _core.criticality(map_._inner, result.record)
+def criticality(result: SimResult, map_: Map, window: str = "segments") -> Criticality:
+    """Most critical TTC [s], DRAC [m/s^2] and PET [s] of a run, and every PET measured: on the
+    vehicles' evaluation segments, the paper's (`window="run"`: over every step of the run)."""
+    return _core.criticality(map_._inner, result.record, window)
 
 
 def median_and_share(values: Sequence[float], threshold: float, critical_below: bool) -> tuple[float, float]:

@@ -7,7 +7,7 @@ use cimkit_core::map::builtin::ulm_lehr;
 use cimkit_core::map::geometry::Vec2;
 use cimkit_core::map::MapTables;
 use cimkit_core::metrics::ttc::{ttc_2d, MovingBox};
-use cimkit_core::metrics::{criticality, Trajectories};
+use cimkit_core::metrics::{criticality, Trajectories, Window};
 use cimkit_core::sim::rng::Rng;
 use cimkit_core::sim::{SimConfig, VehicleKind, VehicleSpawn, World};
 
@@ -67,7 +67,7 @@ fn bench(c: &mut Criterion) {
     let mut g = c.benchmark_group("metrics");
     g.throughput(Throughput::Elements(rec.t.len() as u64));
     g.bench_function(format!("criticality of an 8-vehicle run ({} vehicle-steps)", rec.t.len()), |b| {
-        b.iter(|| criticality(&map, black_box(&tr)))
+        b.iter(|| criticality(&map, black_box(&tr), Window::Segments))
     });
     g.finish();
 }

@@ -17,15 +17,28 @@ const CLOCK: Clock = Clock { epoch_ms: 1 << 40 };
 /// Not carried by the environment model, needed by the messages (and read by no planner) [m].
 const WIDTH: f64 = 1.8;
 
+/// What the messages cannot carry of an environment model or a maneuver.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ResolutionError {
+    #[error("environment model: time: {0}")]
+    Time(ConvertError),
+    #[error("environment model: vehicle {vehicle}: {error}")]
+    Vehicle { vehicle: u32, error: ConvertError },
+    #[error(transparent)]
+    Maneuver(ConvertError),
+}
+
 /// A cycle's time as the site's clock holds it (whole milliseconds) [s].
-pub fn cycle_time(t: f64) -> Result<f64, ConvertError> {
-    Ok(CLOCK.seconds(CLOCK.stamp("t", t)?))
+pub fn cycle_time(t: f64) -> Result<f64, ResolutionError> {
+    let stamp = CLOCK.stamp("t", t).map_err(ResolutionError::Time)?;
+    Ok(CLOCK.seconds(stamp))
 }
 
 /// The environment model as a site receives it: each CAV (with a route) through its status, on
 /// the route it is on; every other vehicle through the perception's report. Sorted by id, as a
-/// site builds it.
-pub fn received(em: &[EmVehicle]) -> Result<Vec<EmVehicle>, ConvertError> {
+/// site builds it. A value no message can carry (a NaN, a speed of 1e9 m/s) is refused, naming
+/// the vehicle and the field.
+pub fn received(em: &[EmVehicle]) -> Result<Vec<EmVehicle>, ResolutionError> {
     let mut out = em
         .iter()
         .map(|v| {
@@ -38,12 +51,13 @@ pub fn received(em: &[EmVehicle]) -> Result<Vec<EmVehicle>, ConvertError> {
                 length: v.length,
                 width: WIDTH,
             };
-            Ok(match (v.cav, v.route) {
-                (true, Some(r)) => em_from_status(&status(&user, true, &[], None)?, Some(r)),
-                _ => em_from_object(&object(&user, 0)?),
-            })
+            let as_sent = match (v.cav, v.route) {
+                (true, Some(r)) => status(&user, true, &[], None).map(|s| em_from_status(&s, Some(r))),
+                _ => object(&user, 0).map(|o| em_from_object(&o)),
+            };
+            as_sent.map_err(|error| ResolutionError::Vehicle { vehicle: v.id, error })
         })
-        .collect::<Result<Vec<_>, ConvertError>>()?;
+        .collect::<Result<Vec<_>, ResolutionError>>()?;
     out.sort_by_key(|v| v.id);
     Ok(out)
 }
@@ -51,8 +65,9 @@ pub fn received(em: &[EmVehicle]) -> Result<Vec<EmVehicle>, ConvertError> {
 /// A maneuver for the CAV on `route` as the CAV reads it from its message: each waypoint's
 /// arc length through the point on the route's centerline (0.01 m) and back, its window in
 /// whole milliseconds.
-pub fn delivered(map: &MapTables, route: usize, m: &Maneuver) -> Result<Maneuver, ConvertError> {
-    maneuver_from_message(map, route, &maneuver_message(map, route, m, &[], CLOCK)?, CLOCK)
+pub fn delivered(map: &MapTables, route: usize, m: &Maneuver) -> Result<Maneuver, ResolutionError> {
+    let message = maneuver_message(map, route, m, &[], CLOCK).map_err(ResolutionError::Maneuver)?;
+    maneuver_from_message(map, route, &message, CLOCK).map_err(ResolutionError::Maneuver)
 }
 
 #[cfg(test)]
@@ -80,6 +95,8 @@ mod tests {
         assert_eq!(em.iter().map(|v| v.id).collect::<Vec<_>>(), [2, 4]);
         assert_eq!((em[1].x, em[1].speed, em[1].route), (1.23, 8.0, Some(0)));
         assert!(em[1].cav && !em[0].cav && em[0].route.is_none());
+        let broken = received(&[EmVehicle { speed: f64::NAN, ..cav }]).unwrap_err().to_string();
+        assert_eq!(broken, "environment model: vehicle 4: speed = NaN is not finite");
         let w = Waypoint { s: -12.345678, t_min: 1.0004, t_max: 2.5, preceding: Some(2), following: None };
         let m = Maneuver { vehicle: 4, maneuver_id: 1, update_id: 0, waypoints: vec![w] };
         let got = delivered(&map, 0, &m).unwrap().waypoints[0];

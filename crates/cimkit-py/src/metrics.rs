@@ -4,8 +4,9 @@ use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+use cimkit_core::error::QueryError;
 use cimkit_core::metrics::ttc::{ttc_2d_pairs, BoxColumns};
-use cimkit_core::metrics::{criticality as core_criticality, Trajectories};
+use cimkit_core::metrics::{criticality as core_criticality, Trajectories, Window};
 
 use crate::errors::to_py;
 use crate::map::PyMap;
@@ -83,9 +84,23 @@ pub struct RecordArrays<'py> {
     width: F<'py>,
 }
 
-/// TTC, DRAC and PET of one run's record.
+/// TTC, DRAC and PET of one run's record, on the vehicles' evaluation segments ("segments",
+/// the paper's) or over the whole run ("run").
 #[pyfunction]
-pub fn criticality<'py>(py: Python<'py>, map: &PyMap, record: RecordArrays<'py>) -> PyResult<Bound<'py, PyDict>> {
+#[pyo3(signature = (map, record, window="segments"))]
+pub fn criticality<'py>(
+    py: Python<'py>,
+    map: &PyMap,
+    record: RecordArrays<'py>,
+    window: &str,
+) -> PyResult<Bound<'py, PyDict>> {
+    let window = match window {
+        "segments" => Window::Segments,
+        "run" => Window::Run,
+        other => {
+            return Err(to_py(QueryError::Invalid(format!("criticality window '{other}' is not segments or run"))))
+        }
+    };
     let tr = Trajectories {
         t: record.t.as_slice()?,
         id: record.id.as_slice()?,
@@ -98,7 +113,7 @@ pub fn criticality<'py>(py: Python<'py>, map: &PyMap, record: RecordArrays<'py>)
         length: record.length.as_slice()?,
         width: record.width.as_slice()?,
     };
-    let c = py.allow_threads(|| core_criticality(&map.inner, &tr)).map_err(to_py)?;
+    let c = py.allow_threads(|| core_criticality(&map.inner, &tr, window)).map_err(to_py)?;
     let d = PyDict::new(py);
     d.set_item("ttc_min", c.ttc_min)?;
     d.set_item("drac_max", c.drac_max)?;
@@ -115,6 +130,8 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("TTC_CRITICAL", cimkit_core::metrics::TTC_CRITICAL)?;
     m.add("DRAC_CRITICAL", cimkit_core::metrics::DRAC_CRITICAL)?;
     m.add("PET_CRITICAL", cimkit_core::metrics::PET_CRITICAL)?;
+    m.add("SEGMENT_BEFORE", cimkit_core::metrics::SEGMENT_BEFORE)?;
+    m.add("SEGMENT_AFTER", cimkit_core::metrics::SEGMENT_AFTER)?;
     m.add("STOP_SPEED", cimkit_core::sim::params::STOP_SPEED)?;
     Ok(())
 }

@@ -110,7 +110,7 @@ pub struct EmArrays<'py> {
 /// `cimkit serve` in lock-step are one computation.
 pub fn as_received(a: &EmArrays<'_>, t: f64) -> PyResult<(Vec<EmVehicle>, f64)> {
     let em = em_vehicles(a)?;
-    let plan_err = |e: cimkit_edge::convert::ConvertError| PlanError::new_err(format!("environment model: {e}"));
+    let plan_err = |e: resolution::ResolutionError| PlanError::new_err(e.to_string());
     Ok((resolution::received(&em).map_err(plan_err)?, resolution::cycle_time(t).map_err(plan_err)?))
 }
 

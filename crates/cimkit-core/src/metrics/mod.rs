@@ -1,6 +1,8 @@
 //! Criticality metrics over a run's trajectories: two-dimensional TTC, DRAC and PET (the paper's
 //! section V-B). Per scenario the most critical value over all vehicles and steps is reported
-//! (lowest TTC and PET, highest DRAC), with the thresholds of the paper.
+//! (lowest TTC and PET, highest DRAC), with the thresholds of the paper, on the paper's
+//! evaluation segments ("the following evaluations refer to trajectory segments that begin 60 m
+//! in front of the intersection entry ... and end 15 m behind", section V) or over the whole run.
 
 pub mod ttc;
 
@@ -17,6 +19,26 @@ pub const DRAC_CRITICAL: f64 = 3.4;
 pub const PET_CRITICAL: f64 = 1.0;
 /// Pairs further apart are not examined for TTC [m] (no contact within any relevant time).
 pub const TTC_RANGE: f64 = 60.0;
+/// A vehicle's evaluation segment starts this far before its route's intersection entry [m] ...
+pub const SEGMENT_BEFORE: f64 = 60.0;
+/// ... and ends this far after the intersection exit [m].
+pub const SEGMENT_AFTER: f64 = 15.0;
+
+/// Which part of the trajectories the criticality metrics look at.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Window {
+    /// Each vehicle on its evaluation segment only: the trajectories clipped to it, as the
+    /// paper's (a pair counts at a step where both are on their segments).
+    Segments,
+    /// Every step of the run (the spawn and the run-out included).
+    Run,
+}
+
+/// Whether arc length `s` of `route` lies on the route's evaluation segment.
+pub fn on_segment(map: &Map, route: usize, s: f64) -> bool {
+    let r = map.route(route);
+    (-SEGMENT_BEFORE..=r.exit_s + SEGMENT_AFTER).contains(&s)
+}
 
 /// One run's trajectories, one slice per field, rows grouped by time step in time order.
 pub struct Trajectories<'a> {
@@ -141,10 +163,14 @@ fn crossing_time(t: &[f64], s: &[f64], target: f64) -> Option<f64> {
     Some(t[k - 1] + f * (t[k] - t[k - 1]))
 }
 
-/// TTC, DRAC and PET of one run (`Trajectories::validate`d first).
-pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Result<Criticality, Error> {
+/// TTC, DRAC and PET of one run (`Trajectories::validate`d first) over `window`.
+pub fn criticality(map: &Map, tr: &Trajectories<'_>, window: Window) -> Result<Criticality, Error> {
     tr.validate(map)?;
     let n = tr.t.len();
+    let counts: Vec<bool> = match window {
+        Window::Run => vec![true; n],
+        Window::Segments => (0..n).map(|k| on_segment(map, tr.route[k] as usize, tr.s[k])).collect(),
+    };
     let (mut ttc_min, mut drac_max) = (f64::INFINITY, 0.0f64);
     // TTC only between vehicles in an encounter (as SUMO's SSM device does): one drives on a
     // lane of the other's route (following, diverging), or their routes share a conflict zone
@@ -178,8 +204,8 @@ pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Result<Criticality, Erro
                 OnRoute { route, s: tr.s[k], at, v: tr.speed[k], length: tr.length[k] }
             })
             .collect();
-        for a in start..end {
-            for b in start..end {
+        for a in (start..end).filter(|&a| counts[a]) {
+            for b in (start..end).filter(|&b| counts[b]) {
                 if a == b {
                     continue;
                 }
@@ -195,7 +221,7 @@ pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Result<Criticality, Erro
         }
         start = end;
     }
-    let pets = post_encroachment_times(map, tr);
+    let pets = pets_of(map, tr, &counts);
     let pet_min = pets.iter().map(|p| p.2).fold(f64::INFINITY, f64::min);
     Ok(Criticality { ttc_min, drac_max, pet_min, pets })
 }
@@ -203,11 +229,16 @@ pub fn criticality(map: &Map, tr: &Trajectories<'_>) -> Result<Criticality, Erro
 /// PET per pair of vehicles on conflicting routes: from the first leaving the shared zone to the
 /// second entering it (0 if both were inside at once).
 pub fn post_encroachment_times(map: &Map, tr: &Trajectories<'_>) -> Vec<(u32, u32, f64)> {
-    let mut ids: Vec<u32> = tr.id.to_vec();
+    pets_of(map, tr, &vec![true; tr.t.len()])
+}
+
+/// `post_encroachment_times` on the rows that `counts`.
+fn pets_of(map: &Map, tr: &Trajectories<'_>, counts: &[bool]) -> Vec<(u32, u32, f64)> {
+    let mut ids: Vec<u32> = (0..tr.t.len()).filter(|&k| counts[k]).map(|k| tr.id[k]).collect();
     ids.sort_unstable();
     ids.dedup();
     let track = |id: u32| {
-        let rows: Vec<usize> = (0..tr.t.len()).filter(|&k| tr.id[k] == id).collect();
+        let rows: Vec<usize> = (0..tr.t.len()).filter(|&k| counts[k] && tr.id[k] == id).collect();
         (
             tr.route[rows[0]] as usize,
             rows.iter().map(|&k| tr.t[k]).collect::<Vec<_>>(),
@@ -264,6 +295,10 @@ mod tests {
 
     /// Vehicles driving at constant speed along their routes, sampled every 50 ms.
     fn run(map: &Map, cars: &[(u32, &str, f64, f64)], steps: usize) -> Criticality {
+        run_on(map, cars, steps, Window::Run)
+    }
+
+    fn run_on(map: &Map, cars: &[(u32, &str, f64, f64)], steps: usize, window: Window) -> Criticality {
         let cav = crate::sim::CavParams::default();
         let mut o = Owned::default();
         for k in 0..steps {
@@ -296,7 +331,7 @@ mod tests {
             length: &o.length,
             width: &o.width,
         };
-        criticality(map, &tr).unwrap()
+        criticality(map, &tr, window).unwrap()
     }
 
     #[test]
@@ -349,5 +384,22 @@ mod tests {
             .unwrap();
         let crit = run(&map, &[(0, "N_to_E", zn[0] - 20.0, 8.0), (1, "W_to_N", zw[0] - 10.0, 10.0)], 1);
         assert!((crit.drac_max - 64.0 / 40.0).abs() < 1e-9, "{}", crit.drac_max);
+    }
+
+    #[test]
+    fn on_the_segments_only_what_happens_on_them_counts() {
+        let map = ulm_lehr();
+        // The follower 20 m behind a slower leader, 150 m out: the start, not the junction.
+        let far = [(0, "W_to_E", -150.0, 10.0), (1, "W_to_E", -150.0 + 25.1, 5.0)];
+        assert!(run(&map, &far, 1).drac_max > 0.0);
+        let c = run_on(&map, &far, 1, Window::Segments);
+        assert_eq!((c.drac_max, c.ttc_min), (0.0, f64::INFINITY));
+        // The same pair 45 m out: on the segment, the same figures as over the run.
+        let near = [(0, "W_to_E", -20.0 - 25.1, 10.0), (1, "W_to_E", -20.0, 5.0)];
+        assert!(!on_segment(&map, 0, -60.1) && on_segment(&map, 0, -60.0));
+        assert_eq!(run_on(&map, &near, 1, Window::Segments), run(&map, &near, 1));
+        // The follower still before its segment: the pair does not count.
+        let apart = [(0, "W_to_E", -61.0 - 25.1, 10.0), (1, "W_to_E", -61.0 + 5.0, 5.0)];
+        assert_eq!(run_on(&map, &apart, 1, Window::Segments).drac_max, 0.0);
     }
 }

@@ -352,6 +352,8 @@ class CycleReport(TypedDict):
     t: float
     vehicles: int
     candidates: int
+    capped: bool
+    """Whether the candidate limit left some out."""
     valid: int
     chosen: list[tuple[int, int]]
     """(prioritized id, yielding id)."""

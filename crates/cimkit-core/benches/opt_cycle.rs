@@ -41,9 +41,10 @@ fn scene(map: &MapTables) -> Scene {
     Scene { t: 0.0, vehicles }
 }
 
-/// The cycle's candidates, topped up to 100 with two changes at once.
-fn hundred(pairs: &[(usize, usize)]) -> Vec<Vec<(usize, usize)>> {
-    let mut out = candidates(&[], pairs, &[], MAX_CANDIDATES);
+/// The cycle's candidates (single changes and their closures), topped up to 100 with two
+/// changes at once.
+fn hundred(map: &MapTables, scene: &Scene, pairs: &[(usize, usize)]) -> Vec<Vec<(usize, usize)>> {
+    let (mut out, _) = candidates(map, scene, &[], pairs, &[], MAX_CANDIDATES);
     'fill: for (k, &p) in pairs.iter().enumerate() {
         for &q in &pairs[k + 1..] {
             for c in [vec![p, q], vec![(p.1, p.0), q], vec![p, (q.1, q.0)], vec![(p.1, p.0), (q.1, q.0)]] {
@@ -77,7 +78,7 @@ fn bench(c: &mut Criterion) {
     let scene = scene(&map);
     let predictor = Predictor::new(&map, &model);
     let pairs = conflicting_cav_pairs(&predictor, &scene);
-    let cands = hundred(&pairs);
+    let cands = hundred(&map, &scene, &pairs);
     assert_eq!(cands.len(), MAX_CANDIDATES, "{} conflicting pairs", pairs.len());
     let steps = predictor.steps() * scene.vehicles.len();
     let index = SceneIndex::new(&map, &scene);

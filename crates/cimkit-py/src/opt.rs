@@ -195,6 +195,7 @@ impl PyOptPlanner {
         d.set_item("t", r.t)?;
         d.set_item("vehicles", r.vehicles)?;
         d.set_item("candidates", r.candidates)?;
+        d.set_item("capped", r.capped)?;
         d.set_item("valid", r.valid)?;
         d.set_item("chosen", r.chosen.clone())?;
         d.set_item("efficiency", r.efficiency)?;

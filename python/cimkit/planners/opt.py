@@ -34,13 +34,14 @@ class OptPlanner(PlannerBase):
         self.period, self.latency, self.margin = period, latency, margin
         self._core = _core.OptPlanner(map_._inner, model, max_candidates, margin=margin)
         self.cycles: list[dict[str, Any]] = []
-        """What each cycle did: candidates, valid ones, the chosen assignments (ids)."""
+        """What each cycle did: candidates built (and whether the limit left some out), valid ones,
+        the chosen assignments (ids)."""
 
     def plan(self, em: EnvironmentModel) -> list[Maneuver]:
         out = self._core.plan(em.arrays(), em.t)
         cycle = self._core.last_cycle
         self.cycles.append(
-            {k: cycle[k] for k in ("t", "vehicles", "candidates", "valid", "chosen", "efficiency")}
+            {k: cycle[k] for k in ("t", "vehicles", "candidates", "capped", "valid", "chosen", "efficiency")}
         )
         return [Maneuver.from_core(m) for m in out]
 

@@ -47,7 +47,9 @@ pub type Judgement = (Vec<(u32, u32)>, f64, Option<String>);
 pub struct CycleReport {
     pub t: f64,
     pub vehicles: usize,
+    /// Candidates built, and whether more were left out by the limit.
     pub candidates: usize,
+    pub capped: bool,
     pub valid: usize,
     /// The chosen assignments as (prioritized id, yielding id), and their efficiency [s].
     pub chosen: Vec<(u32, u32)>,
@@ -102,7 +104,7 @@ impl OptPlanner {
         let previous: Vec<(usize, usize)> =
             self.previous.iter().filter_map(|(a, b)| Some((*index.get(a)?, *index.get(b)?))).collect();
         let kept = held(&self.map, &scene, &previous, &pairs);
-        let cands = candidates(&previous, &pairs, &kept, self.config.max_candidates);
+        let (cands, capped) = candidates(&self.map, &scene, &previous, &pairs, &kept, self.config.max_candidates);
         let judged = judge_all(&predictor, &scene, cands);
         let ids = |p: &[(usize, usize)]| -> Vec<(u32, u32)> {
             p.iter().map(|&(a, b)| (scene.vehicles[a].id, scene.vehicles[b].id)).collect()
@@ -112,6 +114,7 @@ impl OptPlanner {
             t,
             vehicles: scene.vehicles.len(),
             candidates: judged.len(),
+            capped,
             valid: judged.iter().filter(|j| j.invalid.is_none()).count(),
             // Nothing valid this cycle: the previous list stays, and so do the maneuvers sent
             // (withdrawing one under way is worse than a stale one); the next cycle tries again.

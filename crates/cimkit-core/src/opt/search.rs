@@ -1,6 +1,7 @@
 //! Priority assignment search (the paper's section III-C.2): from the previous cycle's list,
-//! candidates that add, remove or reverse one assignment between conflicting CAVs, each predicted
-//! and judged; the most efficient valid one wins.
+//! candidates that add, remove or reverse one assignment between conflicting CAVs, and that add
+//! or reverse one together with the assignments it needs on a lane without overtaking (its
+//! closure), each predicted and judged; the most efficient valid one wins.
 
 use crate::edge::dependency::{check_prediction, check_structure, pair_zones, Rule};
 use crate::map::MapTables;
@@ -56,46 +57,94 @@ pub fn held(map: &MapTables, scene: &Scene, previous: &[Assignment], pairs: &[As
         .collect()
 }
 
+/// Whether vehicle `c` is queued behind `b`: where `b` is lies on `c`'s route, ahead of `c`.
+fn queued_behind(map: &MapTables, scene: &Scene, c: usize, b: usize) -> bool {
+    let (vb, vc) = (&scene.vehicles[b], &scene.vehicles[c]);
+    let at = map.map.route(vb.route).locate(vb.s);
+    map.map.route(vc.route).arc_length_of(at.lane, at.lane_s).is_some_and(|s| s > vc.s)
+}
+
+/// The assignment `<a, b>` with what it needs to be kept on lanes without overtaking: the CAVs
+/// queued ahead of `a` also go before `b`, and `a` (and those) also before the CAVs queued behind
+/// `b`, wherever their pair is open (`pairs`, i < j). A reversal that puts a minor-road CAV before
+/// a major-road one is otherwise refused: the CAV behind the one that now yields still goes first.
+pub fn closure(map: &MapTables, scene: &Scene, pairs: &[Assignment], (a, b): Assignment) -> Vec<Assignment> {
+    let cavs = |x: usize| (0..scene.vehicles.len()).filter(move |&y| y != x && scene.vehicles[y].cav);
+    let first: Vec<usize> = std::iter::once(a).chain(cavs(a).filter(|&d| queued_behind(map, scene, a, d))).collect();
+    let then: Vec<usize> = std::iter::once(b).chain(cavs(b).filter(|&c| queued_behind(map, scene, c, b))).collect();
+    let open = |x: usize, y: usize| pairs.contains(&(x.min(y), x.max(y)));
+    let mut out = vec![(a, b)];
+    for &x in &first {
+        for &y in &then {
+            if (x, y) != (a, b) && x != y && open(x, y) && !then.contains(&x) && !first.contains(&y) {
+                out.push((x, y));
+            }
+        }
+    }
+    out
+}
+
 /// The candidates of one cycle: the previous list (kept to pairs still open), the least list
-/// (the `held` assignments alone: empty unless one is), and one change per open pair not held;
-/// at most `limit`, without repeats.
+/// (the `held` assignments alone: empty unless one is), and per open pair not held its changes
+/// (add, remove or reverse the one assignment, and add or reverse it with its `closure`); the
+/// first `limit` without repeats, and whether more were left out (the paper: "the search is
+/// limited to the first 100 priority assignments").
 pub fn candidates(
+    map: &MapTables,
+    scene: &Scene,
     previous: &[Assignment],
     pairs: &[Assignment],
     held: &[Assignment],
     limit: usize,
-) -> Vec<Vec<Assignment>> {
+) -> (Vec<Vec<Assignment>>, bool) {
     let base = still_open(previous, pairs);
     let mut out: Vec<Vec<Assignment>> = vec![normalised(base.clone())];
-    let push = |p: Vec<Assignment>, out: &mut Vec<Vec<Assignment>>| {
+    let mut capped = false;
+    let mut push = |p: Vec<Assignment>, out: &mut Vec<Vec<Assignment>>| {
         let p = normalised(p);
-        if out.len() < limit && !out.contains(&p) {
-            out.push(p);
+        if !out.contains(&p) {
+            if out.len() < limit {
+                out.push(p);
+            } else {
+                capped = true;
+            }
         }
     };
+    let same_pair = |x: &Assignment, y: &Assignment| x == y || (x.1, x.0) == *y;
+    let with = |add: &[Assignment]| {
+        let mut p: Vec<Assignment> = base.iter().copied().filter(|q| !add.iter().any(|x| same_pair(q, x))).collect();
+        p.extend_from_slice(add);
+        p
+    };
     push(held.to_vec(), &mut out);
+    // The single changes first, in pair order; then the closures of the added and reversed ones.
+    let mut added = Vec::new();
     for &(i, j) in pairs {
         if held.contains(&(i, j)) || held.contains(&(j, i)) {
             continue;
         }
-        let without: Vec<Assignment> = base.iter().copied().filter(|&q| q != (i, j) && q != (j, i)).collect();
-        let with = |q: Assignment| {
-            let mut p = without.clone();
-            p.push(q);
-            p
-        };
-        if base.contains(&(i, j)) {
-            push(without.clone(), &mut out);
-            push(with((j, i)), &mut out);
+        let without: Vec<Assignment> = base.iter().copied().filter(|q| !same_pair(q, &(i, j))).collect();
+        let new: Vec<Assignment> = if base.contains(&(i, j)) {
+            push(without, &mut out);
+            vec![(j, i)]
         } else if base.contains(&(j, i)) {
-            push(without.clone(), &mut out);
-            push(with((i, j)), &mut out);
+            push(without, &mut out);
+            vec![(i, j)]
         } else {
-            push(with((i, j)), &mut out);
-            push(with((j, i)), &mut out);
+            vec![(i, j), (j, i)]
+        };
+        for q in new {
+            push(with(&[q]), &mut out);
+            added.push(q);
         }
     }
-    out
+    for q in added {
+        let closed = closure(map, scene, pairs, q);
+        if closed.len() > 1 && !closed.iter().any(|c| held.iter().any(|h| same_pair(c, h) && c != h)) {
+            push(with(&closed), &mut out);
+        }
+    }
+    (out, capped)
 }
 
 /// How one candidate fared.
@@ -169,24 +218,66 @@ mod tests {
     use super::*;
     use crate::scene::SceneVehicle;
 
+    fn ulm_lehr() -> MapTables {
+        MapTables::new(crate::map::builtin::builtin_map("ulm-lehr").unwrap())
+    }
+
+    /// CAVs at 8 m/s on (route, arc length), ids 0, 1, ...
+    fn scene(map: &MapTables, at: &[(&str, f64)]) -> Scene {
+        let r = |id: &str| map.map.routes.iter().position(|x| x.id == id).unwrap();
+        let vehicles = at
+            .iter()
+            .enumerate()
+            .map(|(k, &(route, s))| {
+                let route = r(route);
+                SceneVehicle { id: k as u32, cav: true, route, routes: 1 << route, s, v: 8.0, length: 4.6 }
+            })
+            .collect();
+        Scene { t: 0.0, vehicles }
+    }
+
     #[test]
     fn candidates_add_remove_and_reverse_one_assignment() {
+        // Three CAVs on three approaches: no queue, so no change needs another.
+        let map = ulm_lehr();
+        let sc = scene(&map, &[("E_to_W", -30.0), ("N_to_E", -30.0), ("W_to_N", -30.0)]);
         let pairs = [(0, 1), (0, 2)];
-        let c = candidates(&[], &pairs, &[], 100);
-        assert_eq!(c, vec![vec![], vec![(0, 1)], vec![(1, 0)], vec![(0, 2)], vec![(2, 0)]]);
-        let c = candidates(&[(1, 0)], &pairs, &[], 100);
-        assert_eq!(c[0], vec![(1, 0)]);
-        assert!(c.contains(&vec![]) && c.contains(&vec![(0, 1)]));
-        assert!(c.contains(&vec![(0, 2), (1, 0)]) && c.contains(&vec![(1, 0), (2, 0)]));
-        // Closed pairs drop out of the previous list; the limit holds.
-        assert_eq!(candidates(&[(1, 3)], &pairs, &[], 100)[0], vec![]);
-        assert_eq!(candidates(&[], &pairs, &[], 3).len(), 3);
+        let c = |prev: &[Assignment], held: &[Assignment], limit| candidates(&map, &sc, prev, &pairs, held, limit);
+        let (got, capped) = c(&[], &[], 100);
+        assert_eq!(got, vec![vec![], vec![(0, 1)], vec![(1, 0)], vec![(0, 2)], vec![(2, 0)]]);
+        assert!(!capped);
+        let (got, _) = c(&[(1, 0)], &[], 100);
+        assert_eq!(got[0], vec![(1, 0)]);
+        assert!(got.contains(&vec![]) && got.contains(&vec![(0, 1)]));
+        assert!(got.contains(&vec![(0, 2), (1, 0)]) && got.contains(&vec![(1, 0), (2, 0)]));
+        // Closed pairs drop out of the previous list; the limit holds, and says so.
+        assert_eq!(c(&[(1, 3)], &[], 100).0[0], vec![]);
+        assert_eq!(c(&[], &[], 3), (vec![vec![], vec![(0, 1)], vec![(1, 0)]], true));
+    }
+
+    #[test]
+    fn a_change_comes_also_with_the_assignments_the_queues_need() {
+        // Two CAVs from the east (0 ahead of 1), two from the north (2 ahead of 3); east and north
+        // conflict. Putting 3 before 0 needs 2 (ahead of 3) before 0 and both before 1 (behind 0).
+        let map = ulm_lehr();
+        let sc = scene(&map, &[("E_to_W", -30.0), ("E_to_W", -45.0), ("N_to_E", -20.0), ("N_to_E", -35.0)]);
+        let pairs = [(0, 2), (0, 3), (1, 2), (1, 3)];
+        assert_eq!(closure(&map, &sc, &pairs, (3, 0)), vec![(3, 0), (3, 1), (2, 0), (2, 1)]);
+        assert_eq!(closure(&map, &sc, &pairs, (0, 2)), vec![(0, 2), (0, 3)]);
+        assert_eq!(closure(&map, &sc, &pairs, (1, 2)), vec![(1, 2), (1, 3), (0, 2), (0, 3)]);
+        // Pairs no longer open are left out.
+        assert_eq!(closure(&map, &sc, &[(0, 2)], (2, 0)), vec![(2, 0)]);
+        let (got, _) = candidates(&map, &sc, &[], &pairs, &[], 100);
+        assert!(got.contains(&vec![(0, 2)]) && got.contains(&vec![(0, 2), (0, 3)]));
+        assert!(got.contains(&normalised(vec![(3, 0), (3, 1), (2, 0), (2, 1)])));
     }
 
     #[test]
     fn a_held_assignment_is_in_every_candidate() {
+        let map = ulm_lehr();
+        let sc = scene(&map, &[("E_to_W", -30.0), ("N_to_E", -30.0), ("W_to_N", -30.0)]);
         let pairs = [(0, 1), (0, 2)];
-        let c = candidates(&[(1, 0)], &pairs, &[(1, 0)], 100);
+        let (c, _) = candidates(&map, &sc, &[(1, 0)], &pairs, &[(1, 0)], 100);
         assert!(c.iter().all(|p| p.contains(&(1, 0))), "{c:?}");
         assert!(c.contains(&vec![(1, 0)]) && c.contains(&vec![(0, 2), (1, 0)]) && c.contains(&vec![(1, 0), (2, 0)]));
     }

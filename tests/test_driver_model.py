@@ -163,5 +163,40 @@ def test_train_driver_model_runs_from_the_command_line(tmp_path, capsys):
     report = json.loads((out / "report.json").read_text())
     assert 0 <= report["gap"]["accuracy"] <= 1 and report["trajectory_10s"]["vehicles"] > 0
     assert (out / "learning-curve.png").stat().st_size > 0
+    assert (out / "reliability.png").read_bytes()[:4] == b"\x89PNG"
+    assert report["gap"]["class_weights"] is False and "bins" in report["gap"]["reliability"]
     model = load(str(out / "driver-model.json"))
     assert model.accel(np.zeros((1, len(ACC_INPUTS)), np.float32)).shape == (1,)
+
+
+def test_reliability_says_how_well_probabilities_match_how_often_drivers_go():
+    from cimkit.driver_model.training import reliability
+
+    rng = np.random.default_rng(0)
+    p = rng.uniform(0, 1, 20_000)
+    calibrated = reliability(p, rng.uniform(0, 1, p.size) < p)
+    assert calibrated["expected_calibration_error"] < 0.02
+    assert len(calibrated["bins"]) == 10 and sum(b["samples"] for b in calibrated["bins"]) == p.size
+    # Saying "go" three times as often as drivers go is far off, and the shares say so.
+    overconfident = reliability(np.full(1000, 0.6), np.arange(1000) < 200)
+    assert abs(overconfident["expected_calibration_error"] - 0.4) < 1e-9
+    assert (overconfident["share_predicted_go"], overconfident["share_went"]) == (1.0, 0.2)
+
+
+def test_the_shipped_mlp_gap_is_calibrated_and_the_class_weighted_one_is_kept_apart(ulm_lehr):
+    """The shipped MLP_gap says "go" about as often as the simulated drivers go; the model
+    shipped before it (classes weighed equally) says it far more often."""
+    from cimkit.driver_model.training import hdv_runs, reliability
+
+    samples = gap_data.GapSamples.concat(
+        [gap_data.gap_samples(gap_data.trajectories(r), ulm_lehr) for r in hdv_runs(ulm_lehr, 6, 777_000)]
+    )
+    went = samples.went_first
+
+    def share_said_go(m: _core.DriverModel) -> float:
+        prob = 1.0 / (1.0 + np.exp(-m.gap_logit(samples.x)))
+        return float(reliability(prob, went)["mean_probability"])
+
+    shipped, before = share_said_go(builtin()), share_said_go(_core.DriverModel.class_weighted())
+    assert abs(shipped - went.mean()) < 0.08, (shipped, went.mean())
+    assert before > went.mean() + 0.08, (before, went.mean())

@@ -6,6 +6,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -157,6 +158,8 @@ def test_the_report_has_every_panel_and_table_with_the_papers_numbers(tmp_path):
         assert png.read_bytes()[:4] == b"\x89PNG" and f"({png.name})" in text
     assert "table II" in text and "table III" in text
     assert "(4.5)" in text and "(3.2)" in text, "the paper's NC values beside ours"
+    assert "Starts: the first slot 65 m before the entry, then every 15 m" in text
+    assert "human drivers: critical gaps" in text and "criticality on the evaluation segments" in text
     assert "| HDV |" in text
 
 
@@ -251,3 +254,64 @@ def test_the_docs_fidelity_table_is_generated_and_its_count_is_the_tables():
     rows = [line for line in block.splitlines() if line.startswith("| V")]
     held = sum(line.endswith("| yes |") for line in rows)
     assert f"\n{held} of the {len(rows)} rows hold.\n" in block
+
+
+def test_an_evaluation_records_its_starts_and_where_it_measures_criticality(tmp_path):
+    from cimkit.scenarios import SlotLayout
+
+    layout = SlotLayout(first_slot=70.0, slot_spacing=20.0)
+    cfg = E.EvalConfig(traffic=("full",), scenarios=("enum-010",), starts=layout, criticality_window="run")
+    assert E.EvalConfig.from_json(cfg.to_json()) == cfg
+    rows = R.load_rows(E.evaluate(cfg, tmp_path / "run", workers=1, progress=False))
+    on_segments = R.load_rows(
+        E.evaluate(replace(cfg, criticality_window="segments"), tmp_path / "seg", workers=1, progress=False)
+    )
+    # The start 70 m out and 20 m apart: a follower far back is more than its segment away.
+    assert rows[0]["drac_max"] >= on_segments[0]["drac_max"]
+    assert rows[0]["order"] == on_segments[0]["order"]
+    with pytest.raises(cimkit.CimkitError, match="criticality window 'all'"):
+        E.EvalConfig(criticality_window="all")
+
+
+def test_the_starts_study_writes_its_figure_and_a_row_per_layout(tmp_path):
+    from cimkit.report.starts import starts_sweep
+
+    md = starts_sweep(
+        tmp_path, (60.0, 65.0), (15.0, 20.0), workers=1, progress=False, scenarios=("enum-010",)
+    )
+    text = md.read_text()
+    assert (tmp_path / "starts.png").read_bytes()[:4] == b"\x89PNG" and "![starts](starts.png)" in text
+    rows = [line for line in text.splitlines() if line.startswith("| 6")]
+    assert [r.split(" | ")[:2] for r in rows] == [["| 60", "15"], ["| 65", "15"], ["| 65", "20"]]
+    spawns = json.loads((tmp_path / "first-60-spacing-15" / "config.json").read_text())["starts"]
+    assert spawns["first_slot"] == 60.0
+
+
+def test_the_ablation_runs_each_change_alone_and_all_and_writes_its_table_into_a_doc(tmp_path):
+    from cimkit.report.ablation import BEGIN, END, ablation, variants
+
+    doc = tmp_path / "doc.md"
+    doc.write_text(f"before\n{BEGIN}\nSTALE TABLE\n{END}\nafter\n")
+    md = ablation(
+        tmp_path / "ab",
+        workers=1,
+        progress=False,
+        scenarios=("enum-010",),
+        docs=doc,
+        pilot_drives={"baseline": 1, "opt": 1, "rl": 1},
+    )
+    table = md.read_text()
+    assert [v.name for v in variants()] == [
+        "none",
+        "closure alone",
+        "segments alone",
+        "calibrated alone",
+        "all",
+    ]
+    assert "| § | the paper says | none | closure alone | segments alone | calibrated alone | all |" in table
+    assert "rows that hold" in table and table.count("\n| V") >= 20
+    text = doc.read_text()
+    assert text.startswith("before\n") and text.endswith("after\n") and "STALE TABLE" not in text
+    cfg = json.loads((tmp_path / "ab" / "none" / "config.json").read_text())
+    assert cfg["planner_options"]["closure"] is False and cfg["criticality_window"] == "run"
+    assert cfg["planner_options"]["driver_model"] == "class-weighted"

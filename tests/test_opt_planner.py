@@ -156,3 +156,20 @@ def test_the_safety_margin_keeps_pets_apart_and_bad_margins_are_refused(ulm_lehr
             make_planner("opt", ulm_lehr, PlannerOptions(margin=bad))
     with pytest.raises(CimkitError, match="a safety margin applies to the opt planner, not to rl"):
         make_planner("rl", ulm_lehr, PlannerOptions(margin=1.0))
+
+
+def test_a_reversal_comes_with_the_assignments_the_queue_behind_needs(ulm_lehr):
+    """enum-106: changing the order pays only with the CAV queued behind the one that yields
+    reordered too. One assignment per change (the search before 2026-12-18) keeps NC's order;
+    with the closures the planner deviates, without a collision, and says when the limit of 100
+    left candidates out."""
+    scenario = S.by_id("enum-106")
+    nc = metrics.crossing_order(metrics.efficiency(sim.simulate(scenario, "full", ulm_lehr), ulm_lehr))
+    orders = {}
+    for closure in (False, True):
+        planner = OptPlanner(ulm_lehr, closure=closure)
+        r = sim.simulate(scenario, "full", ulm_lehr, planner=planner)
+        assert r.collisions == []
+        orders[closure] = metrics.crossing_order(metrics.efficiency(r, ulm_lehr))
+        assert all(c["candidates"] <= 100 and isinstance(c["capped"], bool) for c in planner.cycles)
+    assert orders[False] == nc and orders[True] != nc, (nc, orders)

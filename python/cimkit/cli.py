@@ -227,6 +227,8 @@ def _planner_options(args: argparse.Namespace) -> Any:
         policy=str(args.rl_policy) if getattr(args, "rl_policy", None) else None,
         endpoint=getattr(args, "endpoint", None),
         site=getattr(args, "site", None) or 1,
+        driver_model=str(args.driver_model) if getattr(args, "driver_model", None) else None,
+        closure=not getattr(args, "opt_single_changes", False),
     )
 
 
@@ -314,10 +316,21 @@ def _add_planner_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--site", type=int, help="the service's site id, for --planner remote / clients (default 1)"
     )
+    p.add_argument(
+        "--driver-model",
+        type=Path,
+        help="the driver-model.json opt and rl predict with (default: the shipped)",
+    )
+    p.add_argument(
+        "--opt-single-changes",
+        action="store_true",
+        help="opt: candidates change one assignment only, no closures (cimkit's search until 2026-12-18)",
+    )
 
 
 def _evaluate(args: argparse.Namespace) -> None:
     from cimkit.evaluation import EvalConfig, evaluate
+    from cimkit.scenarios import SlotLayout
 
     cfg = EvalConfig(
         traffic=tuple(args.traffic),
@@ -327,6 +340,8 @@ def _evaluate(args: argparse.Namespace) -> None:
         sim=_sim_config(args),
         planner_options=_planner_options(args),
         simulator=args.simulator,
+        starts=SlotLayout(first_slot=args.first_slot, slot_spacing=args.slot_spacing),
+        criticality_window=args.criticality_on,
     )
     path = evaluate(cfg, args.output, workers=args.workers, executor=args.executor, address=args.address)
     print(f"wrote {path}")
@@ -337,6 +352,20 @@ def _study_pilot_site(args: argparse.Namespace) -> None:
 
     drives = {"baseline": args.baseline, "opt": args.opt, "rl": args.rl}
     print(f"wrote {pilot_site_study(args.output, drives, sim_config=_sim_config(args))}")
+
+
+def _study_starts(args: argparse.Namespace) -> None:
+    from cimkit.report.starts import FIRST_SLOTS, SPACINGS, starts_sweep
+
+    first_slots = tuple(args.first_slots or FIRST_SLOTS)
+    md = starts_sweep(args.output, first_slots, tuple(args.spacings or SPACINGS), workers=args.workers)
+    print(f"wrote {md}")
+
+
+def _study_ablation(args: argparse.Namespace) -> None:
+    from cimkit.report.ablation import ablation
+
+    print(f"wrote {ablation(args.output, workers=args.workers, docs=args.docs)}")
 
 
 def _study_margin(args: argparse.Namespace) -> None:
@@ -357,6 +386,7 @@ def _train_driver_model(args: argparse.Namespace) -> None:
     cfg = TrainConfig.quick() if args.quick else TrainConfig()
     overrides = {"ppo_iterations": args.ppo_iterations, "gap_runs": args.gap_runs, "seed": args.seed}
     cfg = replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+    cfg = replace(cfg, gap_class_weights=args.gap_class_weights)
     ind = None
     if args.ind:
         if not (args.ind_map and args.ind_recording):
@@ -481,6 +511,27 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="the opt planner's safety margin [s] around conflict zones (the paper's: 0)",
     )
+    from cimkit.scenarios import SlotLayout
+
+    starts = SlotLayout()
+    ev.add_argument(
+        "--first-slot",
+        type=float,
+        default=starts.first_slot,
+        help=f"[m] from the first start slot to the entry (default {starts.first_slot:g}; an assumption)",
+    )
+    ev.add_argument(
+        "--slot-spacing",
+        type=float,
+        default=starts.slot_spacing,
+        help=f"[m] between start slots (default {starts.slot_spacing:g})",
+    )
+    ev.add_argument(
+        "--criticality-on",
+        choices=["segments", "run"],
+        default="segments",
+        help="criticality on the evaluation segments (the paper's) or over the whole run",
+    )
     _add_run_settings(ev)
     ev.add_argument(
         "--simulator",
@@ -542,6 +593,11 @@ def build_parser() -> argparse.ArgumentParser:
     dm.add_argument("--ppo-iterations", type=int, help="PPO iterations for MLP_acc")
     dm.add_argument("--gap-runs", type=int, help="simulated HDV runs per layout for gap decisions")
     dm.add_argument("--seed", type=int)
+    dm.add_argument(
+        "--gap-class-weights",
+        action="store_true",
+        help="weigh MLP_gap's classes equally (uncalibrated; cimkit's model before 2026-12-18)",
+    )
     dm.add_argument("--ind", type=Path, help="inD data folder: learn gap decisions from drone data instead")
     dm.add_argument("--ind-recording", nargs="+", help="inD recording ids, e.g. 07 08")
     dm.add_argument("--ind-map", help="cimkit map file of the recorded junction")
@@ -565,6 +621,21 @@ def build_parser() -> argparse.ArgumentParser:
     sm.add_argument("--margins", type=float, nargs="+", default=[0.0, 0.5, 1.0, 1.5, 2.0], help="[s]")
     sm.add_argument("--workers", type=int, help="local processes (default: all cores)")
     sm.set_defaults(func=_study_margin)
+    ss = stsub.add_parser(
+        "starts", help="the scenarios' starts (first slot, spacing) against deviations and gains (a figure)"
+    )
+    ss.add_argument("-o", "--output", type=Path, default=Path("results/starts"), help="results folder")
+    ss.add_argument("--first-slots", type=float, nargs="+", help="[m] (default 55 60 65 70 75)")
+    ss.add_argument("--spacings", type=float, nargs="+", help="[m] (default 15 20 25 30)")
+    ss.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    ss.set_defaults(func=_study_starts)
+    sa = stsub.add_parser(
+        "ablation", help="each change toward the paper alone and all together: the fidelity rows of each"
+    )
+    sa.add_argument("-o", "--output", type=Path, default=Path("results/ablation"), help="results folder")
+    sa.add_argument("--docs", type=Path, help="also write the table between its markers in this file")
+    sa.add_argument("--workers", type=int, help="local processes (default: all cores)")
+    sa.set_defaults(func=_study_ablation)
     sp_ = stsub.add_parser(
         "pilot-site", help="the pilot-site maneuver driven as often as the paper's drives: figures 8 and 9"
     )

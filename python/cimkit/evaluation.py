@@ -32,7 +32,7 @@ from cimkit.errors import CimkitError
 from cimkit.map import DEFAULT_MAP, Map
 from cimkit.metrics import criticality, crossing_order, efficiency
 from cimkit.planners import PLANNERS, PlannerOptions, opened_planner
-from cimkit.scenarios import SCENARIO_SET_VERSION, Traffic, by_id, paper_set
+from cimkit.scenarios import SCENARIO_SET_VERSION, SlotLayout, Traffic, by_id, paper_set
 from cimkit.simulation import SimConfig, SimResult, simulate
 
 TRAFFIC_MODES = tuple(t.value for t in Traffic)
@@ -71,6 +71,12 @@ class EvalConfig:
     planner_options: PlannerOptions = field(default_factory=PlannerOptions)
     """What the planners take (the `opt` margin, the `rl` policy, the service's endpoint)."""
     simulator: str = "cimkit"
+    starts: SlotLayout = field(default_factory=SlotLayout)
+    """Where the paper's scenarios start their vehicles (an assumption: the paper shows the start
+    only as a picture; `cimkit study starts` measures how much it matters)."""
+    criticality_window: str = "segments"
+    """Where criticality is measured: on the vehicles' evaluation segments (the paper's) or over
+    the whole `run`."""
     scenario_set: str = SCENARIO_SET_VERSION
     cimkit: str = __version__
     code: str = field(default_factory=code_fingerprint)
@@ -81,6 +87,8 @@ class EvalConfig:
         bad = [t for t in self.traffic if t not in TRAFFIC_MODES]
         if bad:
             raise CimkitError(f"unknown traffic mode(s) {', '.join(bad)} (known: {', '.join(TRAFFIC_MODES)})")
+        if self.criticality_window not in ("segments", "run"):
+            raise CimkitError(f"criticality window '{self.criticality_window}' is not segments or run")
         unknown = [p for p in self.planners if p not in PLANNERS]
         if unknown:
             raise CimkitError(
@@ -93,7 +101,7 @@ class EvalConfig:
         return o if planner == "opt" else replace(o, margin=0.0)
 
     def scenario_ids(self) -> list[str]:
-        return list(self.scenarios) or [s.id for s in paper_set()]
+        return list(self.scenarios) or [s.id for s in paper_set(layout=self.starts)]
 
     def tasks(self) -> list[tuple[str, str, str]]:
         """(traffic, planner, scenario) for every run of the grid."""
@@ -111,6 +119,7 @@ class EvalConfig:
         """The config `to_json` wrote."""
         d: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in json.loads(text).items()}
         d["sim"], d["planner_options"] = SimConfig(**d["sim"]), PlannerOptions(**d["planner_options"])
+        d["starts"] = SlotLayout(**d.get("starts", {}))
         return cls(**d)
 
 
@@ -150,7 +159,7 @@ class _Worker:
         try:
             if self.map is None:
                 self.map = Map.open(self.config.map)
-                self.scenarios = {s.id: s for s in paper_set()}
+                self.scenarios = {s.id: s for s in paper_set(layout=self.config.starts)}
             m = self.map
             # The paper's set is generated once per worker; other ids (pilot-site[-N]) by name.
             scenario = self.scenarios.get(scenario_id) or by_id(scenario_id)
@@ -158,7 +167,7 @@ class _Worker:
                 started = time.perf_counter()
                 r, extra = self._simulate(scenario, traffic, m, planner)
             effs = efficiency(r, m)
-            crit = criticality(r, m)
+            crit = criticality(r, m, self.config.criticality_window)
             row.update(
                 status="ok" if r.outcome == "completed" else "failed",
                 reason="" if r.outcome == "completed" else f"timeout after {self.config.sim.t_max:.0f} s",

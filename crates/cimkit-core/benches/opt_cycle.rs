@@ -44,7 +44,7 @@ fn scene(map: &MapTables) -> Scene {
 /// The cycle's candidates (single changes and their closures), topped up to 100 with two
 /// changes at once.
 fn hundred(map: &MapTables, scene: &Scene, pairs: &[(usize, usize)]) -> Vec<Vec<(usize, usize)>> {
-    let (mut out, _) = candidates(map, scene, &[], pairs, &[], MAX_CANDIDATES);
+    let (mut out, _) = candidates(Some((map, scene)), &[], pairs, &[], MAX_CANDIDATES);
     'fill: for (k, &p) in pairs.iter().enumerate() {
         for &q in &pairs[k + 1..] {
             for c in [vec![p, q], vec![(p.1, p.0), q], vec![p, (q.1, q.0)], vec![(p.1, p.0), (q.1, q.0)]] {

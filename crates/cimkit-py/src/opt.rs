@@ -32,6 +32,12 @@ impl PyDriverModel {
         Self { inner: DriverModel::builtin() }
     }
 
+    /// The model shipped until 2026-12-18 (MLP_gap trained with class weights).
+    #[staticmethod]
+    fn class_weighted() -> Self {
+        Self { inner: DriverModel::class_weighted() }
+    }
+
     #[staticmethod]
     fn from_json(text: &str) -> PyResult<Self> {
         DriverModel::from_json(text).map(|inner| Self { inner }).map_err(to_py)
@@ -163,7 +169,7 @@ pub struct PyOptPlanner {
 #[pymethods]
 impl PyOptPlanner {
     #[new]
-    #[pyo3(signature = (map, model=None, max_candidates=100, horizon=15.0, dt=0.1, margin=0.0))]
+    #[pyo3(signature = (map, model=None, max_candidates=100, horizon=15.0, dt=0.1, margin=0.0, closure=true))]
     fn new(
         map: &PyMap,
         model: Option<&PyDriverModel>,
@@ -171,8 +177,9 @@ impl PyOptPlanner {
         horizon: f64,
         dt: f64,
         margin: f64,
+        closure: bool,
     ) -> PyResult<Self> {
-        let config = OptConfig { max_candidates, horizon, dt, margin };
+        let config = OptConfig { max_candidates, horizon, dt, margin, closure };
         OptPlanner::new(map.tables(), model_or_builtin(model), config)
             .map(|inner| Self { inner, map: map.tables() })
             .map_err(to_py)

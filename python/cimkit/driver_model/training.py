@@ -47,6 +47,10 @@ class TrainConfig:
     warm_start_steps: int = 300
     eval_runs: int = 40
     seed: int = 0
+    gap_class_weights: bool = False
+    """Weigh MLP_gap's two classes equally (cimkit's choice until 2026-12-18). Off: plain
+    cross-entropy, so that its probabilities are how often the modelled drivers go, as the
+    paper's MLP_gap, "trained using supervised learning on real driving data", models them."""
 
     @classmethod
     def quick(cls) -> TrainConfig:
@@ -115,16 +119,51 @@ def hdv_runs(map_: Map, runs: int, seed: int) -> list[SimResult]:
 # -- 1. MLP_gap ---------------------------------------------------------------------------------
 
 
+RELIABILITY_BINS = 10
+
+
+def reliability(probability: npt.NDArray[np.float64], went: npt.NDArray[np.bool_]) -> dict[str, Any]:
+    """How well predicted probabilities of going match how often the drivers went: per bin of
+    probability (tenths) the mean prediction, the observed share and the samples; the expected
+    calibration error (the bins' |prediction - share| weighed by samples); the share of
+    "go" decisions at the 0.5 threshold against the data's."""
+    edges = np.linspace(0.0, 1.0, RELIABILITY_BINS + 1)
+    k = np.clip(np.digitize(probability, edges) - 1, 0, RELIABILITY_BINS - 1)
+    bins = []
+    for b in range(RELIABILITY_BINS):
+        m = k == b
+        if m.any():
+            bins.append(
+                {
+                    "low": float(edges[b]),
+                    "high": float(edges[b + 1]),
+                    "predicted": float(probability[m].mean()),
+                    "observed": float(went[m].mean()),
+                    "samples": int(m.sum()),
+                }
+            )
+    n = max(len(went), 1)
+    ece = sum(abs(b["predicted"] - b["observed"]) * b["samples"] for b in bins) / n
+    return {
+        "bins": bins,
+        "expected_calibration_error": float(ece),
+        "mean_probability": float(probability.mean()) if len(went) else float("nan"),
+        "share_predicted_go": float((probability > 0.5).mean()) if len(went) else float("nan"),
+        "share_went": float(went.mean()) if len(went) else float("nan"),
+    }
+
+
 def train_gap(
     train: GapSamples, test: GapSamples, cfg: TrainConfig, progress: Progress
-) -> tuple[Any, dict[str, float]]:
+) -> tuple[Any, dict[str, Any]]:
     torch = _torch()
     torch.manual_seed(cfg.seed)
     gap = make_mlp(GAP_INPUTS)
     x, y = torch.from_numpy(train.x), torch.from_numpy(train.went_first.astype(np.float32))
-    # Decisions are lopsided (most samples wait): weigh the classes equally.
-    pos = float(y.mean().clamp(0.01, 0.99))
-    weight = torch.where(y > 0.5, 0.5 / pos, 0.5 / (1 - pos))
+    weight = None
+    if cfg.gap_class_weights:  # most samples wait: weigh the classes equally (not calibrated)
+        pos = float(y.mean().clamp(0.01, 0.99))
+        weight = torch.where(y > 0.5, 0.5 / pos, 0.5 / (1 - pos))
     opt = torch.optim.Adam(gap.parameters(), lr=3e-3)
     for epoch in range(cfg.gap_epochs):
         opt.zero_grad()
@@ -134,19 +173,57 @@ def train_gap(
         if (epoch + 1) % max(1, cfg.gap_epochs // 5) == 0:
             progress(f"gap {epoch + 1}/{cfg.gap_epochs}: loss {loss.item():.3f}")
     with torch.no_grad():
-        pred = gap(torch.from_numpy(test.x)).numpy() > 0
+        probability = torch.sigmoid(gap(torch.from_numpy(test.x))).numpy().astype(np.float64)
     truth = test.went_first
+    pred = probability > 0.5
     acc = float((pred == truth).mean()) if len(truth) else float("nan")
     recall = [
         float((pred[truth == c] == c).mean()) if (truth == c).any() else float("nan") for c in (False, True)
     ]
+    shipped = 1.0 / (1.0 + np.exp(-_core.DriverModel.builtin().gap_logit(test.x)))
     return gap, {
         "accuracy": acc,
         "balanced_accuracy": float(np.nanmean(recall)),
         "test_samples": len(truth),
         "train_samples": len(train),
         "share_went_first": float(truth.mean()) if len(truth) else float("nan"),
+        "class_weights": cfg.gap_class_weights,
+        "reliability": reliability(probability, truth),
+        "reliability_of_the_model_shipped_before": reliability(shipped, truth),
     }
+
+
+def plot_reliability(gap_metrics: dict[str, Any], path: Path) -> None:
+    """The reliability diagram: observed share of "went first" against the predicted
+    probability, per bin, for the model just trained and the one shipped before it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.2, 4.6))
+    ax.plot([0, 1], [0, 1], color="0.6", lw=1, ls="--", label="calibrated")
+    for key, label, style in (
+        ("reliability", "trained now", "o-"),
+        ("reliability_of_the_model_shipped_before", "shipped before", "s:"),
+    ):
+        r = gap_metrics[key]
+        ax.plot(
+            [b["predicted"] for b in r["bins"]],
+            [b["observed"] for b in r["bins"]],
+            style,
+            label=f"{label} (ECE {r['expected_calibration_error']:.3f}, "
+            f"go {100 * r['share_predicted_go']:.0f} % vs {100 * r['share_went']:.0f} %)",
+        )
+    ax.set_xlabel("MLP_gap: predicted probability of going first")
+    ax.set_ylabel("share that went first (held-out)")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_title("MLP_gap reliability")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 # -- 2. MLP_acc -----------------------------------------------------------------------------------
@@ -441,9 +518,11 @@ def train_driver_model(
     (out / "report.json").write_text(json.dumps(report, indent=1) + "\n", encoding="utf-8")
     if curve:
         plot_curves(curve, out / "learning-curve.png")
+    plot_reliability(gap_metrics, out / "reliability.png")
     (out / "curve.json").write_text(json.dumps(curve) + "\n", encoding="utf-8")
     progress(
-        f"gap accuracy {gap_metrics['accuracy']:.3f} (balanced {gap_metrics['balanced_accuracy']:.3f}) on "
+        f"gap accuracy {gap_metrics['accuracy']:.3f} (balanced {gap_metrics['balanced_accuracy']:.3f}, "
+        f"expected calibration error {gap_metrics['reliability']['expected_calibration_error']:.3f}) on "
         f"{gap_metrics['test_samples']} held-out samples; 10 s trajectory error: median FDE "
         f"{traj['fde_median_m']:.2f} m, ADE {traj['ade_median_m']:.2f} m (constant speed: "
         f"{traj['fde_median_constant_speed_m']:.2f} / {traj['ade_median_constant_speed_m']:.2f} m) over "

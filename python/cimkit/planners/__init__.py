@@ -21,10 +21,14 @@ import contextlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from cimkit.errors import CimkitError
 from cimkit.map import Map
 from cimkit.planners.base import Planner
+
+CLASS_WEIGHTED = "class-weighted"
+"""`PlannerOptions.driver_model`'s name for the driver model shipped until 2026-12-18."""
 
 
 @dataclass(frozen=True)
@@ -39,18 +43,35 @@ class PlannerOptions:
     """The edge service's zenoh endpoint, for `remote` and `clients`."""
     site: int = 1
     """The service's site id, for `remote` and `clients`."""
+    driver_model: str | Path | None = None
+    """The learned driver model `opt` and `rl` predict with: a `driver-model.json`, or
+    `class-weighted` for the one cimkit shipped until 2026-12-18 (its MLP_gap trained with the
+    classes weighed equally; kept for the ablation). None: the shipped one."""
+    closure: bool = True
+    """`opt`: candidates also with the closures of their changes (False: one assignment per
+    change, cimkit's search until 2026-12-18)."""
+
+
+def _driver_model(o: PlannerOptions) -> Any:
+    """The driver model the options name (None: the core's shipped one)."""
+    from cimkit import _core
+    from cimkit.driver_model import load
+
+    if o.driver_model == CLASS_WEIGHTED:
+        return _core.DriverModel.class_weighted()
+    return load(str(o.driver_model)) if o.driver_model else None
 
 
 def _opt(map_: Map, o: PlannerOptions) -> Planner:
     from cimkit.planners.opt import OptPlanner
 
-    return OptPlanner(map_, margin=o.margin)
+    return OptPlanner(map_, model=_driver_model(o), margin=o.margin, closure=o.closure)
 
 
 def _rl(map_: Map, o: PlannerOptions) -> Planner:
     from cimkit.planners.rl import RlPlanner
 
-    return RlPlanner(map_, policy=o.policy)
+    return RlPlanner(map_, policy=o.policy, model=_driver_model(o))
 
 
 def _endpoint(planner: str, o: PlannerOptions) -> str:

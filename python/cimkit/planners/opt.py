@@ -28,11 +28,12 @@ class OptPlanner(PlannerBase):
         latency: float = LATENCY,
         max_candidates: int = 100,
         margin: float = 0.0,
+        closure: bool = True,
     ) -> None:
         """`margin` [s]: the safety margin kept between a prioritized CAV leaving a conflict zone
         and the CAV it goes before entering it (the paper's planner: 0, a PET of 0 s)."""
         self.period, self.latency, self.margin = period, latency, margin
-        self._core = _core.OptPlanner(map_._inner, model, max_candidates, margin=margin)
+        self._core = _core.OptPlanner(map_._inner, model, max_candidates, margin=margin, closure=closure)
         self.cycles: list[dict[str, Any]] = []
         """What each cycle did: candidates built (and whether the limit left some out), valid ones,
         the chosen assignments (ids)."""

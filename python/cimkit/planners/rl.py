@@ -51,9 +51,10 @@ class RlPlanner(PlannerBase):
         period: float = PERIOD,
         latency: float = LATENCY,
         horizon: float = _core.RL_HORIZON,
+        model: _core.DriverModel | None = None,
     ) -> None:
         self.period, self.latency, self.horizon = period, latency, horizon
-        self._core = _core.RlPlanner(map_._inner, policy=load_policy(policy))
+        self._core = _core.RlPlanner(map_._inner, model=model, policy=load_policy(policy))
         self.runs: list[dict[str, Any]] = []
         """Per planning run: the time, rollout steps done and seconds taken."""
 

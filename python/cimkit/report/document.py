@@ -6,11 +6,38 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 from cimkit.evaluation import CONFIG
 from cimkit.report.fidelity import fidelity_table
 from cimkit.report.figures import criticality_table, panels, side_by_side
 from cimkit.report.rows import load_rows, mode_rows
+from cimkit.scenarios import SlotLayout
+
+HUMAN_DRIVERS = "critical gaps (HCM 7th ed., 4.1-6.4 s) with a 1 s safety time and the occlusion crawl"
+"""The simulated human drivers (cimkit's only model so far; the paper's are DeepSIL's learned
+trajectory prediction)."""
+
+
+def assumptions(config: dict[str, Any]) -> str:
+    """What the results rest on beyond the paper's words, in one sentence: the starts, the human
+    drivers, the planners' driver model, where criticality is measured."""
+    starts = config.get("starts", {})
+    options = config.get("planner_options", {})
+    model = options.get("driver_model") or "the shipped one (MLP_gap calibrated)"
+    default = SlotLayout()
+    first, spacing = (
+        starts.get("first_slot", default.first_slot),
+        starts.get("slot_spacing", default.slot_spacing),
+    )
+    window = "the whole run" if config.get("criticality_window") == "run" else "the evaluation segments"
+    return (
+        f"Starts: the first slot {first:g} m before the entry, then every {spacing:g} m, at"
+        f" {starts.get('initial_speed', default.initial_speed):g} m/s (an assumption: `cimkit study starts`);"
+        " human drivers:"
+        f" {HUMAN_DRIVERS}; the planners' driver model: {model}; criticality on"
+        f" {window}."
+    )
 
 
 def report(
@@ -32,7 +59,7 @@ def report(
     parts = [
         "# cimkit evaluation report",
         "",
-        f"{len(rows)} runs from `{src}`. Configuration:",
+        f"{len(rows)} runs from `{src}`. {assumptions(json.loads(config))} Configuration:",
         "",
         "```json",
         config.strip(),

@@ -168,6 +168,7 @@ def pilot_site_study(
     drives: dict[str, int] | None = None,
     noise: tuple[float, float, float] = EM_NOISE,
     sim_config: SimConfig | None = None,
+    planner_options: PlannerOptions | None = None,
 ) -> Path:
     """The pilot-site maneuver driven as often as the paper's real drives, each with its own
     start (`scenarios.pilot_site(k)`: timing +-5 m, speed +-1 m/s, engaged `ENGAGE` m before the
@@ -176,7 +177,8 @@ def pilot_site_study(
     8 (duration per vehicle relative to the median baseline) and figure 9 (average speed over all
     CAVs) with the paper's values beside, `pilot.md` and the summary `pilot.json` (what the
     report's fidelity table reads). `sim_config`: the runs' CAV behaviour (its `follow_time` and
-    `arrival_gap`; its link, by default the site's 15 ms). Returns `pilot.json`."""
+    `arrival_gap`; its link, by default the site's 15 ms); `planner_options`: what the planners
+    take (`PlannerOptions`, the defaults if None). Returns `pilot.json`."""
     import json
 
     from cimkit.map import Map
@@ -197,7 +199,7 @@ def pilot_site_study(
     for config, n in drives.items():
         for k in range(1, n + 1):
             sc = pilot_site(k, layout)
-            cooperative = None if config == "baseline" else make_planner(config, m)
+            cooperative = None if config == "baseline" else make_planner(config, m, planner_options)
             planner = None if cooperative is None else NoisyEnvironment(cooperative, noise, seed=k)
             r = simulate(sc, "full", m, planner, sim)
             if r.outcome != "completed":

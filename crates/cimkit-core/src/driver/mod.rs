@@ -100,6 +100,14 @@ impl DriverModel {
     pub fn builtin() -> Self {
         Self::from_json(include_str!("../../models/driver-model.json")).expect("the shipped driver model is valid")
     }
+
+    /// The model shipped until 2026-12-18, whose MLP_gap was trained with its two classes
+    /// weighed equally (so it predicts "go" far more often than the drivers it models go):
+    /// kept to measure what calibrating it changed (`cimkit study ablation`).
+    pub fn class_weighted() -> Self {
+        Self::from_json(include_str!("../../models/driver-model-class-weighted.json"))
+            .expect("the class-weighted driver model is valid")
+    }
 }
 
 fn build(name: &str, spec: &MlpSpec, expected: &[&str]) -> Result<Mlp, Error> {

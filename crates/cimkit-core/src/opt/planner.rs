@@ -22,6 +22,9 @@ pub struct OptConfig {
     /// it goes before entering it, in the prediction, the validity check and the maneuvers. The
     /// paper's planner assumes a PET of 0 s to be sufficiently safe (its future work: this).
     pub margin: f64,
+    /// Candidates also with the closures of their changes (`search::closure`); false: one
+    /// assignment per change, cimkit's search until 2026-12-18 (kept for the ablation).
+    pub closure: bool,
 }
 
 /// The largest safety margin accepted [s].
@@ -35,7 +38,7 @@ pub const LATENCY: f64 = 0.05;
 
 impl Default for OptConfig {
     fn default() -> Self {
-        Self { max_candidates: MAX_CANDIDATES, horizon: HORIZON, dt: STEP, margin: 0.0 }
+        Self { max_candidates: MAX_CANDIDATES, horizon: HORIZON, dt: STEP, margin: 0.0, closure: true }
     }
 }
 
@@ -104,7 +107,8 @@ impl OptPlanner {
         let previous: Vec<(usize, usize)> =
             self.previous.iter().filter_map(|(a, b)| Some((*index.get(a)?, *index.get(b)?))).collect();
         let kept = held(&self.map, &scene, &previous, &pairs);
-        let (cands, capped) = candidates(&self.map, &scene, &previous, &pairs, &kept, self.config.max_candidates);
+        let closure = self.config.closure.then_some((&*self.map, &scene));
+        let (cands, capped) = candidates(closure, &previous, &pairs, &kept, self.config.max_candidates);
         let judged = judge_all(&predictor, &scene, cands);
         let ids = |p: &[(usize, usize)]| -> Vec<(u32, u32)> {
             p.iter().map(|&(a, b)| (scene.vehicles[a].id, scene.vehicles[b].id)).collect()

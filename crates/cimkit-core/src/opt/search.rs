@@ -86,12 +86,11 @@ pub fn closure(map: &MapTables, scene: &Scene, pairs: &[Assignment], (a, b): Ass
 
 /// The candidates of one cycle: the previous list (kept to pairs still open), the least list
 /// (the `held` assignments alone: empty unless one is), and per open pair not held its changes
-/// (add, remove or reverse the one assignment, and add or reverse it with its `closure`); the
-/// first `limit` without repeats, and whether more were left out (the paper: "the search is
-/// limited to the first 100 priority assignments").
+/// (add, remove or reverse the one assignment, and, given the map and scene, add or reverse it
+/// with its `closure`); the first `limit` without repeats, and whether more were left out (the
+/// paper: "the search is limited to the first 100 priority assignments").
 pub fn candidates(
-    map: &MapTables,
-    scene: &Scene,
+    closures: Option<(&MapTables, &Scene)>,
     previous: &[Assignment],
     pairs: &[Assignment],
     held: &[Assignment],
@@ -139,6 +138,7 @@ pub fn candidates(
         }
     }
     for q in added {
+        let Some((map, scene)) = closures else { break };
         let closed = closure(map, scene, pairs, q);
         if closed.len() > 1 && !closed.iter().any(|c| held.iter().any(|h| same_pair(c, h) && c != h)) {
             push(with(&closed), &mut out);
@@ -242,7 +242,8 @@ mod tests {
         let map = ulm_lehr();
         let sc = scene(&map, &[("E_to_W", -30.0), ("N_to_E", -30.0), ("W_to_N", -30.0)]);
         let pairs = [(0, 1), (0, 2)];
-        let c = |prev: &[Assignment], held: &[Assignment], limit| candidates(&map, &sc, prev, &pairs, held, limit);
+        let c =
+            |prev: &[Assignment], held: &[Assignment], limit| candidates(Some((&map, &sc)), prev, &pairs, held, limit);
         let (got, capped) = c(&[], &[], 100);
         assert_eq!(got, vec![vec![], vec![(0, 1)], vec![(1, 0)], vec![(0, 2)], vec![(2, 0)]]);
         assert!(!capped);
@@ -267,7 +268,8 @@ mod tests {
         assert_eq!(closure(&map, &sc, &pairs, (1, 2)), vec![(1, 2), (1, 3), (0, 2), (0, 3)]);
         // Pairs no longer open are left out.
         assert_eq!(closure(&map, &sc, &[(0, 2)], (2, 0)), vec![(2, 0)]);
-        let (got, _) = candidates(&map, &sc, &[], &pairs, &[], 100);
+        let (got, _) = candidates(Some((&map, &sc)), &[], &pairs, &[], 100);
+        assert!(!candidates(None, &[], &pairs, &[], 100).0.contains(&vec![(0, 2), (0, 3)]));
         assert!(got.contains(&vec![(0, 2)]) && got.contains(&vec![(0, 2), (0, 3)]));
         assert!(got.contains(&normalised(vec![(3, 0), (3, 1), (2, 0), (2, 1)])));
     }
@@ -277,7 +279,7 @@ mod tests {
         let map = ulm_lehr();
         let sc = scene(&map, &[("E_to_W", -30.0), ("N_to_E", -30.0), ("W_to_N", -30.0)]);
         let pairs = [(0, 1), (0, 2)];
-        let (c, _) = candidates(&map, &sc, &[(1, 0)], &pairs, &[(1, 0)], 100);
+        let (c, _) = candidates(Some((&map, &sc)), &[(1, 0)], &pairs, &[(1, 0)], 100);
         assert!(c.iter().all(|p| p.contains(&(1, 0))), "{c:?}");
         assert!(c.contains(&vec![(1, 0)]) && c.contains(&vec![(0, 2), (1, 0)]) && c.contains(&vec![(1, 0), (2, 0)]));
     }

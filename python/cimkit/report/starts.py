@@ -18,9 +18,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from cimkit.evaluation import EvalConfig, evaluate
-from cimkit.plotting import save_figure
 from cimkit.report.figures import efficiency_figures
 from cimkit.report.rows import load_rows, mode_rows
+from cimkit.report.studies import figure_page
 from cimkit.scenarios import SlotLayout
 
 FIRST_SLOTS = (55.0, 60.0, 65.0, 70.0, 75.0)
@@ -111,16 +111,14 @@ def starts_sweep(
     fig.suptitle(
         "The scenarios' starts: an assumption, and how much the results depend on it (grey: cimkit's)"
     )
-    png = save_figure(fig, d / "starts.png", dpi=110)
-    lines = [
-        "# The scenarios' starts",
-        "",
-        f"![starts]({png.name})",
-        "",
-        "| first slot [m] | spacing [m] | deviates, full: Opt / RL [%] | deviates, mixed: Opt / RL [%]"
-        " | minor-road change, full: Opt / RL [s] | minor-road change, mixed: Opt / RL [s] |",
-        "| --- | --- | --- | --- | --- | --- |",
+    columns = [
+        "first slot [m]",
+        "spacing [m]",
+        "deviates, full: Opt / RL [%]",
+        "deviates, mixed: Opt / RL [%]",
     ]
+    columns += ["minor-road change, full: Opt / RL [s]", "minor-road change, mixed: Opt / RL [s]"]
+    lines = figure_page(fig, d / "starts.png", "The scenarios' starts", "starts", columns)
     for p in sorted(points, key=lambda p: (p.layout.slot_spacing, p.layout.first_slot)):
         cells = [
             " / ".join(f"{table[mode, k]:{fmt}}" for k in PLANNERS)

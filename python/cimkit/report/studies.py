@@ -46,6 +46,14 @@ def _figures(rows: list[dict[str, Any]], mode: str) -> dict[str, float]:
     }
 
 
+def figure_page(fig: Any, png: Path, heading: str, alt: str, columns: list[str]) -> list[str]:
+    """Saves a study's figure and starts its Markdown page: the heading, the figure, the head of
+    its table."""
+    saved = save_figure(fig, png, dpi=110)
+    head = ["| " + " | ".join(columns) + " |", "| " + " | ".join("---" for _ in columns) + " |"]
+    return [f"# {heading}", "", f"![{alt}]({saved.name})", "", *head]
+
+
 def margin_sweep(
     out: str | Path,
     margins: tuple[float, ...] = MARGINS,
@@ -97,16 +105,9 @@ def margin_sweep(
     fig.suptitle(
         "opt: safety margin around conflict zones against efficiency and criticality (480 scenarios)"
     )
-    png = save_figure(fig, d / "margin.png", dpi=110)
-    lines = [
-        "# opt: safety margin sweep",
-        "",
-        f"![margin sweep]({png.name})",
-        "",
-        "| traffic | margin [s] | deviates from NC [%] | minor-road delay vs NC, median [s]"
-        " | minor road stopped [%] | m_PET [s] | p_PET [%] | p_DRAC [%] |",
-        "| --- | --- | --- | --- | --- | --- | --- | --- |",
-    ]
+    columns = ["traffic", "margin [s]", "deviates from NC [%]", "minor-road delay vs NC, median [s]"]
+    columns += ["minor road stopped [%]", "m_PET [s]", "p_PET [%]", "p_DRAC [%]"]
+    lines = figure_page(fig, d / "margin.png", "opt: safety margin sweep", "margin sweep", columns)
     for mode, t in table.items():
         for m, x in zip(margins, t, strict=True):
             lines.append(

@@ -335,7 +335,8 @@ mod tests {
     #[test]
     fn shared_rollouts_predict_what_each_candidate_predicts_alone() {
         let map = MapTables::new(builtin_map("ulm-lehr").unwrap());
-        let model = DriverModel::builtin();
+        // The class-weighted MLP_gap lets humans go boldly, so that some candidates clash.
+        let model = DriverModel::class_weighted();
         let at = [
             ("N_to_E", -40.0, true),
             ("E_to_W", -35.0, true),
@@ -379,7 +380,8 @@ mod tests {
                 let alone = predictor.rollout(&scene, &index, p, &[p], false, None).pop().unwrap();
                 assert_eq!(got, &alone, "{p:?}, margin {margin}");
             }
-            assert!(shared.iter().any(|p| p.violation.is_some()) && shared.iter().any(|p| p.violation.is_none()));
+            let clashing = shared.iter().filter(|p| p.violation.is_some()).count();
+            assert!(0 < clashing && clashing < shared.len(), "{clashing} of {} clash", shared.len());
         }
     }
 }

@@ -130,27 +130,27 @@ def test_the_planner_refuses_a_broken_environment_model(ulm_lehr):
         OptPlanner(ulm_lehr).plan(em)
 
 
-def test_the_safety_margin_keeps_pets_apart_and_bad_margins_are_refused(ulm_lehr):
+def test_the_safety_margin_delays_the_entry_window_and_bad_margins_are_refused(ulm_lehr):
     """The planner's margin (time kept between a prioritized CAV leaving a zone and the CAV it
-    goes before entering it): 0 s is the paper's planner; 1 s leaves fewer scenarios with a PET
-    under 1 s on a sample of the paper's set, fully automated."""
+    goes before entering it): 0 s is the paper's planner; with 1 s, the yielding CAV's entry
+    waypoint opens 1 s later after the same predicted leave. (Over the 480 scenarios that no
+    longer lowers the share of PETs under 1 s: a CAV that arrives on its window finds a late
+    favoured one still in the zone and waits for it to leave, the margin's second gone;
+    docs/planners.md, the margin sweep.)"""
     from cimkit import CimkitError
     from cimkit.planners import PlannerOptions, make_planner
 
-    sample = S.paper_set()[::10]
-    critical = {}
+    world = sim._core.World(
+        ulm_lehr._inner, sim.spawn_arrays(S.by_id("pilot-site"), ulm_lehr), 0, 60.0, 0.015, False
+    )
+    em = edge.EnvironmentModel.from_snapshot(world.snapshot())
+    entry = {}
     for margin in (0.0, 1.0):
-        pets = [
-            metrics.criticality(
-                sim.simulate(
-                    s, "full", ulm_lehr, make_planner("opt", ulm_lehr, PlannerOptions(margin=margin))
-                ),
-                ulm_lehr,
-            )["pet_min"]
-            for s in sample
-        ]
-        critical[margin] = int(np.sum(np.array(pets) < 1.0))
-    assert critical[1.0] < critical[0.0], critical
+        sent = make_planner("opt", ulm_lehr, PlannerOptions(margin=margin)).plan(em)
+        entry[margin] = {(m.vehicle, w.preceding): w.t_min for m in sent for w in m.waypoints if w.preceding}
+    assert entry[0.0] and entry[0.0].keys() == entry[1.0].keys(), entry
+    for key, t_min in entry[0.0].items():
+        assert entry[1.0][key] - t_min == pytest.approx(1.0, abs=1e-6), (key, entry)
     for bad in (-0.5, float("nan"), 11.0):
         with pytest.raises(CimkitError, match=r"safety margin .* is not within \[0, 10\] s"):
             make_planner("opt", ulm_lehr, PlannerOptions(margin=bad))

@@ -173,3 +173,8 @@ def test_a_reversal_comes_with_the_assignments_the_queue_behind_needs(ulm_lehr):
         orders[closure] = metrics.crossing_order(metrics.efficiency(r, ulm_lehr))
         assert all(c["candidates"] <= 100 and isinstance(c["capped"], bool) for c in planner.cycles)
     assert orders[False] == nc and orders[True] != nc, (nc, orders)
+    # A limit below what a cycle builds is reported, cycle by cycle and in the planner's stats.
+    few = OptPlanner(ulm_lehr, max_candidates=3)
+    sim.simulate(scenario, "full", ulm_lehr, planner=few)
+    assert few.stats()["capped"] > 0 and all(c["candidates"] <= 3 for c in few.cycles)
+    assert OptPlanner(ulm_lehr).stats() == {"cycles": 0, "cooperative": 0, "capped": 0}

@@ -47,5 +47,10 @@ class OptPlanner(PlannerBase):
         return [Maneuver.from_core(m) for m in out]
 
     def stats(self) -> dict[str, Any]:
-        """Cycles run, and how many of them chose at least one assignment."""
-        return {"cycles": len(self.cycles), "cooperative": sum(bool(c["chosen"]) for c in self.cycles)}
+        """Cycles run, how many of them chose at least one assignment, and how many had more
+        candidates than the limit of 100 let in."""
+        return {
+            "cycles": len(self.cycles),
+            "cooperative": sum(bool(c["chosen"]) for c in self.cycles),
+            "capped": sum(c["capped"] for c in self.cycles),
+        }

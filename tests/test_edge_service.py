@@ -587,3 +587,42 @@ def test_sites_on_three_service_processes_behind_two_routers_reach_vehicles_thro
             p.terminate()
         for p in procs:
             p.wait(timeout=10)
+
+
+def test_a_router_with_the_sites_certificates_is_mutual_tls_on_every_link(tmp_path, ulm_lehr):
+    """A TLS service behind a TLS router: the simulator with the site's certificate reaches the
+    site through the router; a peer without one gets nothing; a tcp/ endpoint beside TLS is
+    refused."""
+    from cimkit.service.router import Router
+    from cimkit.service.wire import Tls
+
+    d = tmp_path / "site"
+    subprocess.run(["bash", str(SITE_CA), str(d), "router", "simulator"], check=True, capture_output=True)
+    router_at = f"tls/127.0.0.1:{free_port()}"
+    (d / "site.toml").write_text(
+        f'[zenoh]\nmode = "client"\nconnect = ["{router_at}"]\n\n'
+        f'{TLS_TABLE}[[site]]\nid = 1\nplanner = "opt"\n'
+    )
+    mine = Tls(str(d / "ca.pem"), str(d / "router.pem"), str(d / "router.key"))
+    with pytest.raises(
+        errors.ConfigError, match=r"tcp/127\.0\.0\.1:1 would let peers in without a certificate"
+    ):
+        Router((router_at, "tcp/127.0.0.1:1"), tls=mine)
+    router = Router((router_at,), tls=mine)
+    cmd = [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(d / "site.toml"), "--duration", "60"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        assert proc.stdout is not None and "serving site 1" in proc.stdout.readline()
+        simulator = Tls(str(d / "ca.pem"), str(d / "simulator.pem"), str(d / "simulator.key"))
+        remote = RemotePlanner(ulm_lehr, router_at, 1, tls=simulator)
+        try:
+            r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)
+        finally:
+            remote.close()
+        assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr, "through the TLS router")
+        with pytest.raises(errors.CimkitError, match="no edge service answers"):
+            RemotePlanner(ulm_lehr, router_at, 1, timeout=0.5)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        router.close()

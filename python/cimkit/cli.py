@@ -274,8 +274,13 @@ def _serve(args: argparse.Namespace) -> None:
 
 def _router(args: argparse.Namespace) -> None:
     from cimkit.service.router import Router
+    from cimkit.service.wire import Tls
 
-    router = Router(tuple(args.listen or ()), tuple(args.connect or ()), args.unauthenticated)
+    files = (args.ca, args.cert, args.key)
+    if any(files) and not all(files):
+        raise CimkitError("a router with TLS needs --ca, --cert and --key (scripts/site-ca.sh makes them)")
+    tls = Tls(*(str(f) for f in files)) if all(files) else None
+    router = Router(tuple(args.listen or ()), tuple(args.connect or ()), args.unauthenticated, tls)
     print(f"routing; zenoh router, listen {list(router.listen)}, connect {list(router.connect)}", flush=True)
     _warn_open(router.open_without_tls)
     _run_until_stopped(router, args.duration)
@@ -578,8 +583,11 @@ def build_parser() -> argparse.ArgumentParser:
     ro.add_argument("--listen", action="append", help="endpoint to listen on (default tcp/127.0.0.1:7447)")
     ro.add_argument("--connect", action="append", help="another router to mesh with")
     ro.add_argument(
-        "--unauthenticated", action="store_true", help="allow listening beyond loopback (no TLS on a router)"
+        "--unauthenticated", action="store_true", help="without TLS, allow listening beyond loopback"
     )
+    ro.add_argument("--ca", type=Path, help="the site CA (scripts/site-ca.sh): mutual TLS on every link")
+    ro.add_argument("--cert", type=Path, help="the router's certificate, signed by the site CA")
+    ro.add_argument("--key", type=Path, help="the router's private key")
     ro.add_argument("--duration", type=float, help="stop after this many seconds")
     ro.set_defaults(func=_router)
 

@@ -582,6 +582,16 @@ def test_sites_on_three_service_processes_behind_two_routers_reach_vehicles_thro
         through(a, 2)
         serve(3, "opt", b)
         through(a, 3)
+        # The sites' claims travel through the mesh: a second service for site 3 behind a refuses.
+        cfg = tmp_path / "again.toml"
+        cfg.write_text(f'[zenoh]\nmode = "client"\nconnect = ["{a}"]\n\n[[site]]\nid = 3\n')
+        again = subprocess.run(
+            [sys.executable, "-m", "cimkit.cli", "serve", "--config", str(cfg), "--duration", "5"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+        assert again.returncode != 0 and "site 3 is already served by" in again.stderr + again.stdout
     finally:
         for p in procs:
             p.terminate()

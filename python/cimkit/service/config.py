@@ -134,6 +134,36 @@ def is_loopback(endpoint: str) -> bool:
     return host == "localhost" or host == "::1" or host.startswith("127.")
 
 
+def default_listen(tls: Tls | None) -> tuple[str, ...]:
+    """`LOOPBACK`, over TLS when there are certificates."""
+    return (f"{'tls' if tls else 'tcp'}/{LOOPBACK}",)
+
+
+def open_without_tls(listen: tuple[str, ...], tls: Tls | None) -> list[str]:
+    """Listen endpoints beyond this machine that take peers without a certificate."""
+    return [] if tls is not None else [e for e in listen if not is_loopback(e)]
+
+
+def check_endpoints(
+    listen: tuple[str, ...], connect: tuple[str, ...], tls: Tls | None, unauthenticated: bool, allow: str
+) -> None:
+    """Secure by default, for a service and a router alike: with TLS every endpoint must be
+    `tls/`; without, listening beyond this machine only when `unauthenticated` (`allow` says how
+    to say so)."""
+    if tls is not None:
+        plain = [e for e in (*listen, *connect) if not e.startswith("tls/")]
+        if plain:
+            raise ConfigError(
+                f"with [tls] every endpoint must be tls/: {', '.join(plain)} would let peers in"
+                " without a certificate"
+            )
+    elif (wide := open_without_tls(listen, tls)) and not unauthenticated:
+        raise ConfigError(
+            f"listen {', '.join(wide)} without [tls] lets anyone who reaches it in:"
+            f" add [tls], listen on loopback, or {allow}"
+        )
+
+
 @dataclass(frozen=True)
 class ServiceConfig:
     sites: tuple[SiteConfig, ...]
@@ -152,7 +182,7 @@ class ServiceConfig:
 
     def __post_init__(self) -> None:
         if not self.listen and self.mode != "client":
-            object.__setattr__(self, "listen", (f"{'tls' if self.tls else 'tcp'}/{LOOPBACK}",))
+            object.__setattr__(self, "listen", default_listen(self.tls))
         if self.access is not None and self.tls is None:
             raise ConfigError("[access] names certificate holders: it needs [tls]")
         if self.metrics is not None and not 0 < self.metrics[1] < 65536:
@@ -161,23 +191,13 @@ class ServiceConfig:
         twice = sorted({i for i in ids if ids.count(i) > 1})
         if twice:
             raise ConfigError(f"site id(s) {', '.join(map(str, twice))} configured more than once")
-        if self.tls is not None:
-            plain = [e for e in (*self.listen, *self.connect) if not e.startswith("tls/")]
-            if plain:
-                raise ConfigError(
-                    f"with [tls] every endpoint must be tls/: {', '.join(plain)} would let peers in"
-                    " without a certificate"
-                )
-        elif self.open_without_tls and not self.unauthenticated:
-            raise ConfigError(
-                f"listen {', '.join(self.open_without_tls)} without [tls] lets anyone who reaches it in:"
-                " add [tls], listen on loopback, or set unauthenticated = true in [zenoh]"
-            )
+        allow = "set unauthenticated = true in [zenoh]"
+        check_endpoints(self.listen, self.connect, self.tls, self.unauthenticated, allow)
 
     @property
     def open_without_tls(self) -> list[str]:
         """Listen endpoints beyond this machine that take peers without a certificate."""
-        return [] if self.tls is not None else [e for e in self.listen if not is_loopback(e)]
+        return open_without_tls(self.listen, self.tls)
 
     @classmethod
     def load(cls, path: str | Path) -> ServiceConfig:

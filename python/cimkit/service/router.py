@@ -11,8 +11,7 @@ from __future__ import annotations
 import threading
 from typing import Any
 
-from cimkit.errors import ConfigError
-from cimkit.service.config import LOOPBACK, is_loopback
+from cimkit.service.config import check_endpoints, default_listen, open_without_tls
 from cimkit.service.wire import Tls, session
 
 
@@ -24,21 +23,9 @@ class Router:
         unauthenticated: bool = False,
         tls: Tls | None = None,
     ) -> None:
-        self.listen = listen or (f"{'tls' if tls else 'tcp'}/{LOOPBACK}",)
-        self.connect = connect
-        if tls is not None:
-            plain = [e for e in (*self.listen, *self.connect) if not e.startswith("tls/")]
-            if plain:
-                raise ConfigError(
-                    f"router with TLS: {', '.join(plain)} would let peers in without a certificate;"
-                    " every endpoint must be tls/"
-                )
-        self.open_without_tls = [] if tls else [e for e in self.listen if not is_loopback(e)]
-        if self.open_without_tls and not unauthenticated:
-            raise ConfigError(
-                f"router listen {', '.join(self.open_without_tls)} lets anyone who reaches it in:"
-                " listen on loopback, or pass --unauthenticated"
-            )
+        self.listen, self.connect = listen or default_listen(tls), connect
+        check_endpoints(self.listen, self.connect, tls, unauthenticated, "pass --unauthenticated")
+        self.open_without_tls = open_without_tls(self.listen, tls)
         self._session: Any = session("router", self.listen, self.connect, tls)
         self._stop = threading.Event()
 

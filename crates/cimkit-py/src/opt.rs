@@ -116,8 +116,11 @@ pub struct EmArrays<'py> {
 /// `cimkit serve` in lock-step are one computation.
 pub fn as_received(a: &EmArrays<'_>, t: f64) -> PyResult<(Vec<EmVehicle>, f64)> {
     let em = em_vehicles(a)?;
-    let plan_err = |e: resolution::ResolutionError| PlanError::new_err(e.to_string());
     Ok((resolution::received(&em).map_err(plan_err)?, resolution::cycle_time(t).map_err(plan_err)?))
+}
+
+fn plan_err(e: resolution::ResolutionError) -> PyErr {
+    PlanError::new_err(e.to_string())
 }
 
 /// The cycle's maneuvers as the CAVs read them from their messages.
@@ -125,7 +128,7 @@ pub fn as_delivered(map: &MapTables, em: &[EmVehicle], out: Vec<Maneuver>) -> Py
     out.into_iter()
         .map(|m| {
             let m = match em.iter().find(|v| v.id == m.vehicle).and_then(|v| v.route) {
-                Some(r) => resolution::delivered(map, r, &m).map_err(|e| PlanError::new_err(e.to_string()))?,
+                Some(r) => resolution::delivered(map, r, &m).map_err(plan_err)?,
                 None => m,
             };
             Ok(maneuver_tuple(m))

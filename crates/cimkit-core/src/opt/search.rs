@@ -137,11 +137,12 @@ pub fn candidates(
             added.push(q);
         }
     }
-    for q in added {
-        let Some((map, scene)) = closures else { break };
-        let closed = closure(map, scene, pairs, q);
-        if closed.len() > 1 && !closed.iter().any(|c| held.iter().any(|h| same_pair(c, h) && c != h)) {
-            push(with(&closed), &mut out);
+    if let Some((map, scene)) = closures {
+        for q in added {
+            let closed = closure(map, scene, pairs, q);
+            if closed.len() > 1 && !closed.iter().any(|c| held.iter().any(|h| same_pair(c, h) && c != h)) {
+                push(with(&closed), &mut out);
+            }
         }
     }
     (out, capped)

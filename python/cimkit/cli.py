@@ -516,6 +516,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=0.0,
         help="the opt planner's safety margin [s] around conflict zones (the paper's: 0)",
     )
+    from cimkit.metrics import CRITICALITY_WINDOWS
     from cimkit.scenarios import SlotLayout
 
     starts = SlotLayout()
@@ -533,8 +534,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.add_argument(
         "--criticality-on",
-        choices=["segments", "run"],
-        default="segments",
+        choices=CRITICALITY_WINDOWS,
+        default=CRITICALITY_WINDOWS[0],
         help="criticality on the evaluation segments (the paper's) or over the whole run",
     )
     _add_run_settings(ev)

@@ -30,7 +30,7 @@ from typing import Any
 from cimkit import __version__
 from cimkit.errors import CimkitError
 from cimkit.map import DEFAULT_MAP, Map
-from cimkit.metrics import criticality, crossing_order, efficiency
+from cimkit.metrics import CRITICALITY_WINDOWS, criticality, crossing_order, efficiency
 from cimkit.planners import PLANNERS, PlannerOptions, opened_planner
 from cimkit.scenarios import SCENARIO_SET_VERSION, SlotLayout, Traffic, by_id, paper_set
 from cimkit.simulation import SimConfig, SimResult, simulate
@@ -74,7 +74,7 @@ class EvalConfig:
     starts: SlotLayout = field(default_factory=SlotLayout)
     """Where the paper's scenarios start their vehicles (an assumption: the paper shows the start
     only as a picture; `cimkit study starts` measures how much it matters)."""
-    criticality_window: str = "segments"
+    criticality_window: str = CRITICALITY_WINDOWS[0]
     """Where criticality is measured: on the vehicles' evaluation segments (the paper's) or over
     the whole `run`."""
     scenario_set: str = SCENARIO_SET_VERSION
@@ -87,8 +87,9 @@ class EvalConfig:
         bad = [t for t in self.traffic if t not in TRAFFIC_MODES]
         if bad:
             raise CimkitError(f"unknown traffic mode(s) {', '.join(bad)} (known: {', '.join(TRAFFIC_MODES)})")
-        if self.criticality_window not in ("segments", "run"):
-            raise CimkitError(f"criticality window '{self.criticality_window}' is not segments or run")
+        if self.criticality_window not in CRITICALITY_WINDOWS:
+            known = " or ".join(CRITICALITY_WINDOWS)
+            raise CimkitError(f"criticality window '{self.criticality_window}' is not {known}")
         unknown = [p for p in self.planners if p not in PLANNERS]
         if unknown:
             raise CimkitError(

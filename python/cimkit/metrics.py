@@ -148,7 +148,12 @@ def crossing_order(effs: Sequence[VehicleEfficiency]) -> tuple[int, ...]:
     return tuple(e.vehicle for e in sorted(effs, key=lambda e: (e.t_entry, e.vehicle)))
 
 
-def criticality(result: SimResult, map_: Map, window: str = "segments") -> Criticality:
+CRITICALITY_WINDOWS = ("segments", "run")
+"""Where criticality is measured: the vehicles' evaluation segments (the paper's, the default) or
+every step of the run."""
+
+
+def criticality(result: SimResult, map_: Map, window: str = CRITICALITY_WINDOWS[0]) -> Criticality:
     """Most critical TTC [s], DRAC [m/s^2] and PET [s] of a run, and every PET measured: on the
     vehicles' evaluation segments, the paper's (`window="run"`: over every step of the run)."""
     return _core.criticality(map_._inner, result.record, window)
@@ -165,6 +170,7 @@ def median_and_share(values: Sequence[float], threshold: float, critical_below: 
 
 
 __all__ = [
+    "CRITICALITY_WINDOWS",
     "DRAC_CRITICAL",
     "PET_CRITICAL",
     "SEGMENT_AFTER",

@@ -66,6 +66,7 @@ __all__ = [
     "edge_read_maneuver",
     "edge_status",
     "edge_unframe",
+    "edge_waypoints_on_route",
     "predict_scene",
     "simulate",
     "ttc_2d",
@@ -559,6 +560,12 @@ def edge_status(
     response: tuple[int, int, str] | None = None,
 ) -> bytes: ...
 def edge_objects(site: int, now_ms: int, sender: int, users: list[_UserTuple]) -> bytes: ...
+def edge_waypoints_on_route(
+    map: Map,
+    route: str,
+    waypoints: list[tuple[float, float, int, int, int | None, int | None]],
+    epoch_ms: int,
+) -> list[tuple[float, float, float, int | None, int | None]]: ...
 def edge_read_maneuver(
     message: bytes,
 ) -> tuple[int, int, int, list[int], list[_WaypointOut], str | None]: ...

@@ -145,22 +145,31 @@ pub fn maneuver_from_message(
         }
         ManeuverContent::Waypoints(Waypoints(wps)) => wps
             .iter()
-            .map(|w| {
-                let (x, y) = (f64::from(w.position.x.0) / 100.0, f64::from(w.position.y.0) / 100.0);
-                let p = map.map.project_on_route(route, x, y, None).map_err(|e| bad(e.to_string()))?;
-                Ok(CoreWaypoint {
-                    s: p.s,
-                    t_min: clock.seconds(w.min_arrival),
-                    t_max: clock.seconds(w.max_arrival),
-                    preceding: w.preceding.map(|s| s.0),
-                    following: w.following.map(|s| s.0),
-                })
-            })
+            .map(|w| waypoint_on_route(map, route, w, clock).map_err(|e| bad(e.to_string())))
             .collect::<Result<Vec<_>, ConvertError>>()?,
     };
     let m = Maneuver { vehicle, maneuver_id, update_id: msg.update_id.0, waypoints };
     m.validate().map_err(|e| bad(e.to_string()))?;
     Ok(m)
+}
+
+/// A received waypoint as the core's on the CAV's `route`: its position projected onto the route,
+/// its window in seconds on `clock`. The one reading of a waypoint, for every client.
+pub fn waypoint_on_route(
+    map: &MapTables,
+    route: usize,
+    w: &Waypoint,
+    clock: Clock,
+) -> Result<CoreWaypoint, cimkit_core::error::QueryError> {
+    let (x, y) = (f64::from(w.position.x.0) / 100.0, f64::from(w.position.y.0) / 100.0);
+    let p = map.map.project_on_route(route, x, y, None)?;
+    Ok(CoreWaypoint {
+        s: p.s,
+        t_min: clock.seconds(w.min_arrival),
+        t_max: clock.seconds(w.max_arrival),
+        preceding: w.preceding.map(|s| s.0),
+        following: w.following.map(|s| s.0),
+    })
 }
 
 /// The environment model's entry for a connected vehicle (a CAV with its route when the

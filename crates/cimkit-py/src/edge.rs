@@ -5,12 +5,13 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 
 use cimkit_edge::client::{self, RoadUser};
-use cimkit_edge::convert::Clock;
-use cimkit_edge::messages::{Answer, ManeuverContent, TimestampMs, Waypoints};
+use cimkit_edge::convert::{self, Clock};
+use cimkit_edge::messages::{Answer, ManeuverContent, StationId, TimestampMs, Waypoint, Waypoints};
 use cimkit_edge::site::{Site, SitePlanner};
 
-use crate::errors::PlanError;
+use crate::errors::{to_py, PlanError};
 use crate::map::PyMap;
+use crate::opt::WaypointTuple;
 
 fn client_err(e: client::ClientError) -> PyErr {
     PlanError::new_err(e.to_string())
@@ -187,6 +188,35 @@ fn edge_read_maneuver(message: &[u8]) -> PyResult<(u32, u32, u32, Vec<u32>, Vec<
     ))
 }
 
+/// A received maneuver's waypoints (`edge_read_maneuver`'s) as the simulator's on the CAV's
+/// route: (s, t_min, t_max, preceding, following), arc lengths projected, times in seconds since
+/// `epoch_ms`: the site's own reading (`convert::waypoint_on_route`), so that a lock-step client
+/// lands each waypoint where the in-process planner's land.
+#[pyfunction]
+fn edge_waypoints_on_route(
+    map: &PyMap,
+    route: &str,
+    waypoints: Vec<WaypointOut>,
+    epoch_ms: u64,
+) -> PyResult<Vec<WaypointTuple>> {
+    let r = map.inner.route_index(route).map_err(to_py)?;
+    let (tables, clock) = (map.tables(), Clock { epoch_ms });
+    waypoints
+        .into_iter()
+        .map(|(x, y, min_arrival, max_arrival, preceding, following)| {
+            let w = Waypoint {
+                position: convert::position(x, y).map_err(|e| PlanError::new_err(e.to_string()))?,
+                min_arrival: TimestampMs(min_arrival),
+                max_arrival: TimestampMs(max_arrival),
+                preceding: preceding.map(StationId),
+                following: following.map(StationId),
+            };
+            let c = convert::waypoint_on_route(&tables, r, &w, clock).map_err(to_py)?;
+            Ok((c.s, c.t_min, c.t_max, c.preceding, c.following))
+        })
+        .collect()
+}
+
 /// Messages as one payload, each behind its length.
 #[pyfunction]
 fn edge_frame<'py>(py: Python<'py>, messages: Vec<Vec<u8>>) -> Bound<'py, PyBytes> {
@@ -211,6 +241,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(edge_status, m)?)?;
     m.add_function(wrap_pyfunction!(edge_objects, m)?)?;
     m.add_function(wrap_pyfunction!(edge_read_maneuver, m)?)?;
+    m.add_function(wrap_pyfunction!(edge_waypoints_on_route, m)?)?;
     m.add_function(wrap_pyfunction!(edge_frame, m)?)?;
     m.add_function(wrap_pyfunction!(edge_unframe, m)?)?;
     m.add("EDGE_PROTOCOL_VERSION", cimkit_edge::PROTOCOL_VERSION)?;

@@ -113,14 +113,11 @@ def road_user(em: EnvironmentModel, k: int) -> tuple[int, float, float, float, f
 
 def waypoints_on_route(m: Map, route: str, waypoints: Any, epoch_ms: int) -> tuple[Waypoint, ...]:
     """A received maneuver's waypoints (positions, arrival windows on the site clock) as the
-    simulator's: arc lengths on the CAV's route, seconds since `epoch_ms`."""
-    out = []
-    for x, y, t_min, t_max, preceding, following in waypoints:
-        s = float(m.project_on_route(route, [x], [y])["s"][0])
-        out.append(
-            Waypoint(s, (t_min - epoch_ms) / 1000.0, (t_max - epoch_ms) / 1000.0, preceding, following)
-        )
-    return tuple(out)
+    simulator's: arc lengths on the CAV's route, seconds since `epoch_ms` (the core's reading of a
+    waypoint, the one the in-process planners' maneuvers go through)."""
+    return tuple(
+        Waypoint(*w) for w in _core.edge_waypoints_on_route(m._inner, route, list(waypoints), epoch_ms)
+    )
 
 
 def route_ahead(m: Map, route: str, s: float) -> list[tuple[float, float]]:

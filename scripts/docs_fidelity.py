@@ -10,6 +10,7 @@ import sys
 from datetime import date
 from pathlib import Path
 
+from cimkit.report.document import write_between
 from cimkit.report.fidelity import fidelity_table
 from cimkit.report.rows import load_rows
 
@@ -21,11 +22,9 @@ END = "<!-- end of the generated fidelity table -->"
 def main() -> None:
     results, pilot = Path(sys.argv[1]), Path(sys.argv[2])
     table = fidelity_table(load_rows(results), json.loads(pilot.read_text()))
-    text = DOC.read_text()
-    head, rest = text.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    made = f"The main job's run (`scripts/run.sh`), {date.today().isoformat()}:\n\n{table}\n"
-    DOC.write_text(f"{head}{BEGIN}\n{made}{END}{tail}")
+    write_between(
+        DOC, BEGIN, END, f"The main job's run (`scripts/run.sh`), {date.today().isoformat()}:\n\n{table}"
+    )
     print(table.splitlines()[-1])
 
 

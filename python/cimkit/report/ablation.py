@@ -22,6 +22,7 @@ from typing import Any
 
 from cimkit.evaluation import EvalConfig, evaluate
 from cimkit.planners import PlannerOptions
+from cimkit.report.document import write_between
 from cimkit.report.fidelity import claims
 from cimkit.report.rows import load_rows
 from cimkit.report.studies import pilot_site_study
@@ -95,11 +96,7 @@ def ablation(
     md = d / "ablation.md"
     md.write_text("# Ablation: each change toward the paper alone and all together\n\n" + table + "\n")
     if docs is not None:
-        doc = Path(docs)
-        text = doc.read_text()
-        head, rest = text.split(BEGIN, 1)
-        _, tail = rest.split(END, 1)
-        doc.write_text(f"{head}{BEGIN}\n{table}\n{END}{tail}")
+        write_between(docs, BEGIN, END, table)
     return md
 
 

@@ -8,6 +8,7 @@ import json
 from pathlib import Path
 from typing import Any
 
+from cimkit.errors import CimkitError
 from cimkit.evaluation import CONFIG
 from cimkit.report.fidelity import fidelity_table
 from cimkit.report.figures import criticality_table, panels, side_by_side
@@ -38,6 +39,18 @@ def assumptions(config: dict[str, Any]) -> str:
         f" {HUMAN_DRIVERS}; the planners' driver model: {model}; criticality on"
         f" {window}."
     )
+
+
+def write_between(path: str | Path, begin: str, end: str, content: str) -> None:
+    """Replaces what lies between the markers `begin` and `end` (each on its own line) in a
+    Markdown file with `content`: a generated block in a hand-written page."""
+    doc = Path(path)
+    text = doc.read_text()
+    if begin not in text or end not in text.split(begin, 1)[1]:
+        raise CimkitError(f"{doc}: no block between '{begin}' and '{end}' to write into")
+    head, rest = text.split(begin, 1)
+    tail = rest.split(end, 1)[1]
+    doc.write_text(f"{head}{begin}\n{content.rstrip()}\n{end}{tail}")
 
 
 def report(

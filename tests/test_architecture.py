@@ -222,13 +222,27 @@ def test_each_run_setting_is_defined_once_and_read_everywhere(monkeypatch):
     from cimkit.sumo.cosim import SumoConfig
 
     core = dict(_core.SIM_DEFAULTS)
-    assert core == {"t_max": 120.0, "comm_latency": 0.015, "follow_time": 0.0, "arrival_gap": 5.0}
-    changed = {k: v + 1.5 for k, v in core.items()}
+    assert core == {
+        "t_max": 120.0,
+        "comm_latency": 0.015,
+        "follow_time": 0.0,
+        "arrival_gap": 5.0,
+        "human_driver": "predictive",
+        "human_margin": 1.0,
+    }
+    changed: dict[str, object] = {k: v + 1.5 for k, v in core.items() if k != "human_driver"}
+    changed["human_driver"] = "gap-acceptance"
     for k, v in changed.items():
         monkeypatch.setitem(_core.SIM_DEFAULTS, k, v)
     for cfg in (sim.SimConfig(), SumoConfig().sim, EvalConfig().sim):
         assert {k: getattr(cfg, k) for k in changed} == changed
-    flags = {"t_max": "t_max", "cav_follow_time": "follow_time", "cav_arrival_gap": "arrival_gap"}
+    flags = {
+        "t_max": "t_max",
+        "cav_follow_time": "follow_time",
+        "cav_arrival_gap": "arrival_gap",
+        "human_driver": "human_driver",
+        "human_margin": "human_margin",
+    }
     for argv in (
         ["simulate", "--scenario", "x"],
         ["evaluate"],
@@ -242,7 +256,14 @@ def test_each_run_setting_is_defined_once_and_read_everywhere(monkeypatch):
 def test_a_bad_run_setting_is_refused_by_the_core_naming_it():
     from cimkit.sumo.cosim import SumoConfig
 
-    for name, bad in (("t_max", 0.0), ("comm_latency", -1.0), ("follow_time", float("nan"))):
+    bad_settings = (
+        ("t_max", 0.0),
+        ("comm_latency", -1.0),
+        ("follow_time", float("nan")),
+        ("human_margin", 0.0),
+        ("human_driver", "reckless"),
+    )
+    for name, bad in bad_settings:
         with pytest.raises(cimkit.errors.ConfigError, match=name):
             sim.SimConfig(**{name: bad})
         with pytest.raises(cimkit.errors.ConfigError, match=name):

@@ -99,3 +99,17 @@ def test_the_critic_values_every_scene_even_an_empty_one(ulm_lehr):
     actor, critic = (net() for net in make_networks())
     b = to_batch(graphs)
     assert critic(b, actor(b)).shape == (3,)
+
+
+def test_the_environments_take_the_human_driver_model_and_refuse_an_unknown_one(ulm_lehr):
+    import cimkit
+
+    for human in ("gap-acceptance", "predictive"):
+        env = E.TrafficVecEnv([ulm_lehr], worlds=1, episode=2.0, seed=3, human_driver=human)
+        obs, _ = env.reset()
+        for _ in range(5):
+            obs, *_ = env.step([np.zeros(len(obs[0]["ids"]))])
+    with pytest.raises(cimkit.errors.ConfigError, match="reckless"):
+        E.TrafficVecEnv([ulm_lehr], worlds=1, human_driver="reckless")
+    gym_env = E.make_gym_env(maps=[ulm_lehr], episode=2.0, human_driver="gap-acceptance")
+    assert gym_env.vec.human_driver == "gap-acceptance"

@@ -348,3 +348,14 @@ def test_a_cav_told_to_let_others_go_first_keeps_its_follow_time_after_them(ulm_
 
     plan_alone, own_time = nu_3_entry(0.0), nu_3_entry(1.0)
     assert plan_alone + 0.5 < own_time, (plan_alone, own_time)
+
+
+def test_the_gap_accepting_human_drivers_stay_selectable_and_collision_free(paper, ulm_lehr):
+    """Every fourth paper scenario with cimkit's first human drivers (HCM critical gaps), beside
+    the default predictive ones of the `runs` fixture."""
+    config = sim.SimConfig(human_driver="gap-acceptance")
+    for s in paper[::4]:
+        for traffic in ("hdv", "mixed"):
+            r = sim.simulate(s, traffic, ulm_lehr, config=config)
+            assert r.collisions == [] and r.outcome == "completed", (s.id, traffic)
+            assert r.config["human_driver"] == "gap-acceptance"

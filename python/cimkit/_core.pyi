@@ -20,6 +20,7 @@ __all__ = [
     "EDGE_TYPES",
     "GAP_INPUTS",
     "HDV_SIZE",
+    "HUMAN_DRIVERS",
     "LEAD_RANGE",
     "MAX_SPAWN_SPEED",
     "MAX_VEHICLES",
@@ -218,6 +219,8 @@ def simulate(
     record: bool = True,
     follow_time: float | None = None,
     arrival_gap: float | None = None,
+    human_driver: str | None = None,
+    human_margin: float | None = None,
 ) -> RunResult: ...
 
 """Runs one scenario to its end; a setting left at None takes `SIM_DEFAULTS`' value."""
@@ -228,15 +231,21 @@ class SimDefaults(TypedDict):
     comm_latency: float
     follow_time: float
     arrival_gap: float
+    human_driver: str
+    human_margin: float
 
 SIM_DEFAULTS: SimDefaults
-"""The core's defaults of the run settings a user may set [s]."""
+"""The core's defaults of the run settings a user may set ([s], and the human driver's name)."""
+HUMAN_DRIVERS: list[str]
+"""The simulated human drivers' models by name."""
 
 def check_sim_config(
     t_max: float | None = None,
     comm_latency: float | None = None,
     follow_time: float | None = None,
     arrival_gap: float | None = None,
+    human_driver: str | None = None,
+    human_margin: float | None = None,
 ) -> None: ...
 
 @final
@@ -251,6 +260,8 @@ class World:
         record: bool = True,
         follow_time: float | None = None,
         arrival_gap: float | None = None,
+        human_driver: str | None = None,
+        human_margin: float | None = None,
     ) -> World: ...
     @property
     def t(self) -> float: ...
@@ -470,6 +481,7 @@ class TrafficEnv:
         episode: float = 60.0,
         action_period: float = 0.1,
         seed: int = 0,
+        human_driver: str | None = None,
     ) -> TrafficEnv: ...
     def observe(self) -> list[WorldView]: ...
     def step(self, actions: list[_FloatArray]) -> list[WorldView]: ...

@@ -214,6 +214,8 @@ def _sim_config(args: argparse.Namespace, **more: Any) -> Any:
         "realtime": getattr(args, "realtime", None),
         "follow_time": getattr(args, "cav_follow_time", None),
         "arrival_gap": getattr(args, "cav_arrival_gap", None),
+        "human_driver": getattr(args, "human_driver", None),
+        "human_margin": getattr(args, "human_margin", None),
     }
     return SimConfig(**{k: v for k, v in given.items() if v is not None}, **more)
 
@@ -288,7 +290,7 @@ def _router(args: argparse.Namespace) -> None:
 
 def _add_run_settings(p: argparse.ArgumentParser) -> None:
     """The run settings a subcommand may set (`cimkit.simulation.SimConfig`; defaults the core's)."""
-    from cimkit.simulation import SimConfig
+    from cimkit.simulation import HUMAN_DRIVERS, SimConfig
 
     d = SimConfig()
     p.add_argument(
@@ -309,6 +311,21 @@ def _add_run_settings(p: argparse.ArgumentParser) -> None:
         help="[s] a CAV goes before a prioritized vehicle only if that one would reach their zone this "
         f"long after it (default {d.arrival_gap:g}, uulm-mrm/tpl's rule; 0: any gap its 1 s safety time"
         " allows)",
+    )
+    p.add_argument(
+        "--human-driver",
+        choices=HUMAN_DRIVERS,
+        default=d.human_driver,
+        help=f"how the simulated human drivers decide at the junction (default {d.human_driver}):"
+        " predictive, the paper's kind (the most progressing motion that keeps a margin to what it"
+        " predicts of the others), or gap-acceptance (HCM critical gaps)",
+    )
+    p.add_argument(
+        "--human-margin",
+        type=float,
+        default=d.human_margin,
+        help=f"[s] the predictive drivers' mean margin to the others (default {d.human_margin:g}, our"
+        " assumption)",
     )
 
 
@@ -392,6 +409,8 @@ def _train_driver_model(args: argparse.Namespace) -> None:
     overrides = {"ppo_iterations": args.ppo_iterations, "gap_runs": args.gap_runs, "seed": args.seed}
     cfg = replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
     cfg = replace(cfg, gap_class_weights=args.gap_class_weights)
+    if args.human_driver:
+        cfg = replace(cfg, human_driver=args.human_driver)
     ind = None
     if args.ind:
         if not (args.ind_map and args.ind_recording):
@@ -606,6 +625,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--gap-class-weights",
         action="store_true",
         help="weigh MLP_gap's classes equally (uncalibrated; cimkit's model before 2026-12-18)",
+    )
+    from cimkit.simulation import HUMAN_DRIVERS
+
+    dm.add_argument(
+        "--human-driver",
+        choices=HUMAN_DRIVERS,
+        help="the simulated human drivers whose gap decisions MLP_gap learns (default: the simulator's)",
     )
     dm.add_argument("--ind", type=Path, help="inD data folder: learn gap decisions from drone data instead")
     dm.add_argument("--ind-recording", nargs="+", help="inD recording ids, e.g. 07 08")

@@ -42,6 +42,10 @@ def _core_default(name: str) -> Any:
     return field(default_factory=lambda: _core.SIM_DEFAULTS[name])  # type: ignore[literal-required]
 
 
+HUMAN_DRIVERS: tuple[str, ...] = tuple(_core.HUMAN_DRIVERS)
+"""The simulated human drivers' models by name (`SimConfig.human_driver`)."""
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """The settings of one run. The times a run may set default to the core's and are checked
@@ -69,9 +73,23 @@ class SimConfig:
     """[s] a CAV goes before a prioritized vehicle only if that one would reach their zone this
     long after it (uulm-mrm/tpl's gap rule; an accepted gap is given up below 3 s while it can
     still stop); 0 takes any gap its 1 s safety time allows. docs/evaluation.md measures both."""
+    human_driver: str = _core_default("human_driver")
+    """How the simulated human drivers decide at the junction (`HUMAN_DRIVERS`): `predictive`,
+    the paper's kind (the most progressing motion that keeps its margin to what it predicts of
+    the others, every step), or `gap-acceptance` (HCM critical gaps)."""
+    human_margin: float = _core_default("human_margin")
+    """[s] the predictive drivers' mean margin to the others' predicted occupancy of a conflict
+    zone (log-normal per driver, CV 0.3): our assumption, docs/evaluation.md measures it."""
 
     def __post_init__(self) -> None:
-        _core.check_sim_config(self.t_max, self.comm_latency, self.follow_time, self.arrival_gap)
+        _core.check_sim_config(
+            self.t_max,
+            self.comm_latency,
+            self.follow_time,
+            self.arrival_gap,
+            self.human_driver,
+            self.human_margin,
+        )
         if self.realtime is not None and not (math.isfinite(self.realtime) and self.realtime > 0):
             raise ConfigError(
                 f"realtime pace must be a finite factor > 0 (1.0 is the wall clock), not {self.realtime}"
@@ -85,6 +103,8 @@ class SimConfig:
             "record": self.record,
             "follow_time": self.follow_time,
             "arrival_gap": self.arrival_gap,
+            "human_driver": self.human_driver,
+            "human_margin": self.human_margin,
         }
 
 

@@ -11,7 +11,11 @@ fn spawn(map: &Map, id: u32, route: &str, s: f64, kind: VehicleKind) -> VehicleS
 }
 
 fn run(map: Map, spawns: Vec<VehicleSpawn>) -> World {
-    let mut w = World::new(MapTables::new(map), SimConfig::default(), spawns).unwrap();
+    run_with(map, spawns, SimConfig::default())
+}
+
+fn run_with(map: Map, spawns: Vec<VehicleSpawn>, config: SimConfig) -> World {
+    let mut w = World::new(MapTables::new(map), config, spawns).unwrap();
     w.run();
     w
 }
@@ -57,6 +61,43 @@ fn a_follower_keeps_a_gap_behind_a_leader_that_stops_for_the_main_road() {
     assert!(stopped, "the minor-road leader stops for the main-road vehicle");
     assert!(min_gap > 1.0, "bumper gap shrank to {min_gap} m");
     assert!(w.events.iter().all(|e| !matches!(e.kind, EventKind::Collision { .. })));
+}
+
+#[test]
+fn the_predictive_driver_rolls_through_behind_the_oncoming_car_slower_than_the_gap_accepting_one_brakes() {
+    // A left turner from the east meets the oncoming car from the north at the junction.
+    let map = ulm_lehr();
+    let spawns =
+        || vec![spawn(&map, 0, "N_to_E", -60.0, VehicleKind::Hdv), spawn(&map, 1, "E_to_W", -60.0, VehicleKind::Hdv)];
+    let slowest = |human: HumanDriver| {
+        let w = run_with(map.clone(), spawns(), SimConfig { human_driver: human, ..SimConfig::default() });
+        assert_eq!(w.outcome, Outcome::Completed, "{human:?}");
+        assert!(w.events.iter().all(|e| !matches!(e.kind, EventKind::Collision { .. })), "{human:?}");
+        // The oncoming car goes first either way: it is through the junction first.
+        let left = |id: u32| w.events.iter().find(|e| e.vehicle == id && e.kind == EventKind::Left).unwrap().t;
+        assert!(left(0) < left(1), "{human:?}: the left turner went first");
+        rows(&w, 1).iter().map(|&k| w.record.speed[k]).fold(f64::INFINITY, f64::min)
+    };
+    let (gap_accepting, predictive) = (slowest(HumanDriver::GapAcceptance), slowest(HumanDriver::Predictive));
+    // Measured 1.1 and 2.4 m/s: the predictive driver times its turn behind the oncoming car.
+    assert!(
+        predictive > gap_accepting + 0.5,
+        "slowest speeds: predictive {predictive}, gap-accepting {gap_accepting} m/s"
+    );
+}
+
+#[test]
+fn a_human_driver_or_margin_out_of_range_is_refused_naming_it() {
+    let e = HumanDriver::parse("reckless").unwrap_err().to_string();
+    assert!(e.contains("reckless") && e.contains("predictive") && e.contains("gap-acceptance"), "{e}");
+    for margin in [0.0, -1.0, f64::NAN] {
+        let config = SimConfig { human_margin: margin, ..SimConfig::default() };
+        let e = World::new(MapTables::new(ulm_lehr()), config, vec![]).err().expect("refused").to_string();
+        assert!(e.contains("human_margin"), "{e}");
+    }
+    for name in HumanDriver::NAMES {
+        assert_eq!(HumanDriver::parse(name).unwrap().name(), name);
+    }
 }
 
 #[test]

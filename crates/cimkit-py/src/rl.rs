@@ -13,6 +13,7 @@ use cimkit_core::map::MapTables;
 use cimkit_core::rl::planner::RlPlanner;
 use cimkit_core::rl::policy::Policy;
 use cimkit_core::rl::{SceneGraph, EDGE_FEATURES, NODE_FEATURES};
+use cimkit_core::sim::HumanDriver;
 
 use cimkit_core::error::QueryError;
 
@@ -55,7 +56,8 @@ pub struct PyTrafficEnv {
 #[pymethods]
 impl PyTrafficEnv {
     #[new]
-    #[pyo3(signature = (maps, worlds, demand=(200.0, 700.0), cav_share=(0.5, 1.0), episode=60.0, action_period=0.1, seed=0))]
+    #[pyo3(signature = (maps, worlds, demand=(200.0, 700.0), cav_share=(0.5, 1.0), episode=60.0, action_period=0.1, seed=0, human_driver=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         maps: Vec<PyRef<'_, PyMap>>,
         worlds: usize,
@@ -64,12 +66,15 @@ impl PyTrafficEnv {
         episode: f64,
         action_period: f64,
         seed: u64,
+        human_driver: Option<&str>,
     ) -> PyResult<Self> {
+        let human_driver = human_driver.map_or(Ok(HumanDriver::default()), HumanDriver::parse).map_err(to_py)?;
         let config = TrafficConfig {
             demand: [demand.0, demand.1],
             cav_share: [cav_share.0, cav_share.1],
             episode,
             action_period,
+            human_driver,
         };
         TrafficEnv::new(maps.iter().map(|m| m.tables()).collect(), worlds, config, seed)
             .map(|inner| Self { inner })

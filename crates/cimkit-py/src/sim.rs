@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use cimkit_core::edge::{Maneuver, Waypoint};
-use cimkit_core::sim::{EventKind, Outcome, SimConfig, VehicleKind, VehicleSpawn, World};
+use cimkit_core::sim::{EventKind, HumanDriver, Outcome, SimConfig, VehicleKind, VehicleSpawn, World};
 
 use crate::errors::{same_length, to_py};
 use crate::map::PyMap;
@@ -52,6 +52,7 @@ fn spawns(a: &SpawnArrays<'_>) -> PyResult<Vec<VehicleSpawn>> {
 
 /// A run's configuration: what a run may set, each left out at the core's default
 /// (`SimConfig::default`; `World::new` checks them).
+#[allow(clippy::too_many_arguments)]
 fn config(
     seed: u64,
     t_max: Option<f64>,
@@ -59,16 +60,24 @@ fn config(
     record: bool,
     follow_time: Option<f64>,
     arrival_gap: Option<f64>,
-) -> SimConfig {
+    human_driver: Option<&str>,
+    human_margin: Option<f64>,
+) -> PyResult<SimConfig> {
     let d = SimConfig::default();
-    SimConfig {
+    let human = match human_driver {
+        None => d.human_driver,
+        Some(name) => HumanDriver::parse(name).map_err(to_py)?,
+    };
+    Ok(SimConfig {
         seed,
         t_max: t_max.unwrap_or(d.t_max),
         comm_latency: comm_latency.unwrap_or(d.comm_latency),
         record,
+        human_driver: human,
+        human_margin: human_margin.unwrap_or(d.human_margin),
         ..d
     }
-    .with_cav_times(follow_time.unwrap_or(d.cav.follow_time), arrival_gap.unwrap_or(d.cav.arrival_gap))
+    .with_cav_times(follow_time.unwrap_or(d.cav.follow_time), arrival_gap.unwrap_or(d.cav.arrival_gap)))
 }
 
 /// The run settings a user may set, at the core's defaults: the one definition that
@@ -80,20 +89,26 @@ fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     out.set_item("comm_latency", d.comm_latency)?;
     out.set_item("follow_time", d.cav.follow_time)?;
     out.set_item("arrival_gap", d.cav.arrival_gap)?;
+    out.set_item("human_driver", d.human_driver.name())?;
+    out.set_item("human_margin", d.human_margin)?;
     Ok(out)
 }
 
 /// Checks run settings as a run would (`SimConfig::validate`), raising ConfigError naming the
 /// one out of range.
 #[pyfunction]
-#[pyo3(signature = (t_max=None, comm_latency=None, follow_time=None, arrival_gap=None))]
+#[pyo3(signature = (t_max=None, comm_latency=None, follow_time=None, arrival_gap=None, human_driver=None, human_margin=None))]
 pub fn check_sim_config(
     t_max: Option<f64>,
     comm_latency: Option<f64>,
     follow_time: Option<f64>,
     arrival_gap: Option<f64>,
+    human_driver: Option<&str>,
+    human_margin: Option<f64>,
 ) -> PyResult<()> {
-    config(0, t_max, comm_latency, false, follow_time, arrival_gap).validate().map_err(to_py)
+    config(0, t_max, comm_latency, false, follow_time, arrival_gap, human_driver, human_margin)?
+        .validate()
+        .map_err(to_py)
 }
 
 fn outcome_str(o: Outcome) -> &'static str {
@@ -151,7 +166,7 @@ fn new_world(map: &PyMap, sp: Vec<VehicleSpawn>, cfg: SimConfig) -> PyResult<Wor
 
 /// Runs one scenario to its end (all vehicles left, or t_max).
 #[pyfunction]
-#[pyo3(signature = (map, spawn, seed=0, t_max=None, comm_latency=None, record=true, follow_time=None, arrival_gap=None))]
+#[pyo3(signature = (map, spawn, seed=0, t_max=None, comm_latency=None, record=true, follow_time=None, arrival_gap=None, human_driver=None, human_margin=None))]
 #[allow(clippy::too_many_arguments)]
 pub fn simulate<'py>(
     py: Python<'py>,
@@ -163,8 +178,10 @@ pub fn simulate<'py>(
     record: bool,
     follow_time: Option<f64>,
     arrival_gap: Option<f64>,
+    human_driver: Option<&str>,
+    human_margin: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let cfg = config(seed, t_max, comm_latency, record, follow_time, arrival_gap);
+    let cfg = config(seed, t_max, comm_latency, record, follow_time, arrival_gap, human_driver, human_margin)?;
     let mut w = new_world(map, spawns(&spawn)?, cfg)?;
     py.allow_threads(|| w.run());
     result_dict(py, &w)
@@ -179,7 +196,7 @@ pub struct PyWorld {
 impl PyWorld {
     #[new]
     #[allow(clippy::too_many_arguments)]
-    #[pyo3(signature = (map, spawn, seed=0, t_max=None, comm_latency=None, record=true, follow_time=None, arrival_gap=None))]
+    #[pyo3(signature = (map, spawn, seed=0, t_max=None, comm_latency=None, record=true, follow_time=None, arrival_gap=None, human_driver=None, human_margin=None))]
     fn new(
         map: &PyMap,
         spawn: SpawnArrays<'_>,
@@ -189,8 +206,10 @@ impl PyWorld {
         record: bool,
         follow_time: Option<f64>,
         arrival_gap: Option<f64>,
+        human_driver: Option<&str>,
+        human_margin: Option<f64>,
     ) -> PyResult<Self> {
-        let cfg = config(seed, t_max, comm_latency, record, follow_time, arrival_gap);
+        let cfg = config(seed, t_max, comm_latency, record, follow_time, arrival_gap, human_driver, human_margin)?;
         Ok(Self { inner: new_world(map, spawns(&spawn)?, cfg)? })
     }
 
@@ -295,6 +314,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(check_sim_config, m)?)?;
     m.add("SIM_DEFAULTS", defaults(m.py())?)?;
+    m.add("HUMAN_DRIVERS", HumanDriver::NAMES.to_vec())?;
     m.add_class::<PyWorld>()?;
     m.add("SIM_STEP", cimkit_core::sim::DT)?;
     m.add("MAX_SPAWN_SPEED", cimkit_core::sim::state::MAX_SPAWN_SPEED)?;

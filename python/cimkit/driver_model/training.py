@@ -14,7 +14,7 @@ from __future__ import annotations
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -51,6 +51,9 @@ class TrainConfig:
     """Weigh MLP_gap's two classes equally (cimkit's choice until 2026-12-18). Off: plain
     cross-entropy, so that its probabilities are how often the modelled drivers go, as the
     paper's MLP_gap, "trained using supervised learning on real driving data", models them."""
+    human_driver: str = field(default_factory=lambda: SimConfig().human_driver)
+    """The simulated human drivers whose gap decisions MLP_gap learns (`SimConfig.human_driver`):
+    the planners' model of the humans they plan around is trained on the humans they meet."""
 
     @classmethod
     def quick(cls) -> TrainConfig:
@@ -111,8 +114,8 @@ def random_traffic(map_: Map, n: int, seed: int) -> Scenario:
     return Scenario(f"train-{seed}", spawns, seed=seed)
 
 
-def hdv_runs(map_: Map, runs: int, seed: int) -> list[SimResult]:
-    cfg = SimConfig(t_max=90.0)
+def hdv_runs(map_: Map, runs: int, seed: int, human_driver: str | None = None) -> list[SimResult]:
+    cfg = SimConfig(t_max=90.0, human_driver=human_driver or SimConfig().human_driver)
     return [simulate(random_traffic(map_, 8, seed + k), "hdv", map_, config=cfg) for k in range(runs)]
 
 
@@ -483,9 +486,9 @@ def train_driver_model(
     # 1. Gap decisions: training runs on every layout, held-out runs (other seeds) on Ulm-Lehr.
     train_parts = []
     for k, m in enumerate(layouts):
-        for r in hdv_runs(m, cfg.gap_runs, cfg.seed * 100_000 + k * 10_000):
+        for r in hdv_runs(m, cfg.gap_runs, cfg.seed * 100_000 + k * 10_000, cfg.human_driver):
             train_parts.append(gap_samples(trajectories(r), m))
-    held_out = hdv_runs(layouts[0], cfg.eval_runs, cfg.seed * 100_000 + 90_000)
+    held_out = hdv_runs(layouts[0], cfg.eval_runs, cfg.seed * 100_000 + 90_000, cfg.human_driver)
     if ind is None:
         test = GapSamples.concat([gap_samples(trajectories(r), layouts[0]) for r in held_out])
         train = GapSamples.concat(train_parts)

@@ -15,9 +15,21 @@ from cimkit.report.figures import criticality_table, panels, side_by_side
 from cimkit.report.rows import load_rows, mode_rows
 from cimkit.scenarios import SlotLayout
 
-HUMAN_DRIVERS = "critical gaps (HCM 7th ed., 4.1-6.4 s) with a 1 s safety time and the occlusion crawl"
-"""The simulated human drivers (cimkit's only model so far; the paper's are DeepSIL's learned
+HUMAN_DRIVER_TEXT = {
+    "predictive": "predictive (each step the most progressing motion that keeps a margin of {margin:g} s on"
+    " average to what it predicts of the others, the paper's kind) with the occlusion crawl",
+    "gap-acceptance": "gap acceptance (HCM 7th ed. critical gaps, 4.1-6.4 s, with a 1 s safety time) with the"
+    " occlusion crawl",
+}
+"""The simulated human drivers by model (`SimConfig.human_driver`; the paper's are DeepSIL's learned
 trajectory prediction)."""
+
+
+def human_drivers(sim: dict[str, Any]) -> str:
+    """The human drivers a run's settings (`SimConfig` as a dict; missing: before the setting
+    existed, the gap-acceptance drivers) made."""
+    model = sim.get("human_driver", "gap-acceptance")
+    return HUMAN_DRIVER_TEXT[model].format(margin=sim.get("human_margin", 1.0))
 
 
 def assumptions(config: dict[str, Any]) -> str:
@@ -35,9 +47,8 @@ def assumptions(config: dict[str, Any]) -> str:
     return (
         f"Starts: the first slot {first:g} m before the entry, then every {spacing:g} m, at"
         f" {starts.get('initial_speed', default.initial_speed):g} m/s (an assumption: `cimkit study starts`);"
-        " human drivers:"
-        f" {HUMAN_DRIVERS}; the planners' driver model: {model}; criticality on"
-        f" {window}."
+        f" human drivers: {human_drivers(config.get('sim', {}))}; the planners' driver model: {model};"
+        f" criticality on {window}."
     )
 
 

@@ -41,7 +41,8 @@ def default_layouts() -> list[Map]:
 
 class TrafficVecEnv:
     """`worlds` simulated junctions stepped together: continuous random traffic at a demand and
-    CAV share drawn per episode, on the given layouts (default: Ulm-Lehr and three generated)."""
+    CAV share drawn per episode, on the given layouts (default: Ulm-Lehr and three generated),
+    with human drivers of the model `human_driver`."""
 
     def __init__(
         self,
@@ -52,8 +53,11 @@ class TrafficVecEnv:
         episode: float = 60.0,
         action_period: float = 0.1,
         seed: int = 0,
+        human_driver: str | None = None,
     ) -> None:
         self.maps = list(maps) if maps is not None else default_layouts()
+        self.human_driver = human_driver
+        """The human drivers' model (`cimkit.simulation.HUMAN_DRIVERS`; None: the default)."""
         self.demand, self.cav_share = demand, cav_share
         self.episode, self.action_period = episode, action_period
         self.num_envs = worlds
@@ -69,6 +73,7 @@ class TrafficVecEnv:
             episode=self.episode,
             action_period=self.action_period,
             seed=seed,
+            human_driver=self.human_driver,
         )
 
     def reset(self, seed: int | None = None) -> tuple[list[Graph], dict[str, Any]]:

@@ -21,7 +21,7 @@ use crate::rl::graph::{scene_graph, SceneGraph, ShieldView};
 use crate::rl::shield;
 use crate::scene::{leader, GapPolicy, Scene, SceneIndex, SceneState, SceneVehicle, CAV_SAFETY_TIME};
 use crate::sim::rng::Rng;
-use crate::sim::{EventKind, SimConfig, VehicleKind, VehicleSpawn, World, DT};
+use crate::sim::{EventKind, HumanDriver, SimConfig, VehicleKind, VehicleSpawn, World, DT};
 
 pub const REWARD_TERMS: [&str; 5] = ["speed", "smoothness", "collision", "stop", "shield"];
 pub const COLLISION_PENALTY: f64 = 10.0;
@@ -38,11 +38,19 @@ pub struct TrafficConfig {
     /// Episode length [s] and the time between actions [s] (a multiple of the 50 ms step).
     pub episode: f64,
     pub action_period: f64,
+    /// How the human drivers decide at the junction.
+    pub human_driver: HumanDriver,
 }
 
 impl Default for TrafficConfig {
     fn default() -> Self {
-        Self { demand: [200.0, 700.0], cav_share: [0.5, 1.0], episode: 60.0, action_period: 0.1 }
+        Self {
+            demand: [200.0, 700.0],
+            cav_share: [0.5, 1.0],
+            episode: 60.0,
+            action_period: 0.1,
+            human_driver: HumanDriver::default(),
+        }
     }
 }
 
@@ -147,7 +155,13 @@ impl TrafficEnv {
                 t += -(1.0 - self.rng.uniform()).ln() * 3600.0 / demand.max(1.0);
             }
         }
-        let config = SimConfig { seed: episode, t_max: c.episode + 1.0, record: false, ..SimConfig::default() };
+        let config = SimConfig {
+            seed: episode,
+            t_max: c.episode + 1.0,
+            record: false,
+            human_driver: c.human_driver,
+            ..SimConfig::default()
+        };
         World::new(m.clone(), config, spawns).expect("spawns are on the map")
     }
 

@@ -5,9 +5,15 @@
 //! time, s~ = (s(t - T') + T' (v_l - v)(t - T')) exp(V_s w(t)), w an Ornstein-Uhlenbeck process
 //! with correlation time tau. Emergencies (braking beyond b needed now) and stop points of its
 //! own decisions (yielding, the crawl towards an occluded junction) are answered at once.
+//!
+//! The gap-acceptance driver stops at a stop point until it is free. The predictive driver
+//! (`HumanDriver::Predictive`) plans with the predicted release instead: of a few candidate
+//! motions (IDM behind a phantom that passes the stop point at the release, at three speeds) it
+//! takes the most progressing one that passes no stop point before its release, re-judged every
+//! step, and stops only when none does.
 
 use super::interaction::{Obstacle, VIEW_DISTANCE};
-use super::params::{idm, HdvParams, DT};
+use super::params::{idm, HdvParams, HumanDriver, DT};
 use super::rng::Rng;
 use crate::map::profile::RouteTable;
 
@@ -15,6 +21,13 @@ use crate::map::profile::RouteTable;
 pub const CRAWL_SPEED: f64 = 2.5;
 /// How quickly it brings its speed down to the crawl profile [s].
 const CRAWL_RESPONSE: f64 = 0.5;
+/// The predictive driver's candidate speeds at a stop point, as shares of its speed there.
+const PASSING_FACTORS: [f64; 3] = [1.0, 0.7, 0.45];
+/// Its candidates' step and how far past the last release they look [s].
+const ROLLOUT_DT: f64 = 0.1;
+const ROLLOUT_AFTER: f64 = 2.0;
+/// The longest release it plans to roll through; beyond it, it stops as it would anyway [s].
+const ROLLOUT_HORIZON: f64 = 8.0;
 
 #[derive(Debug, Clone)]
 pub struct HdvState {
@@ -33,10 +46,12 @@ pub struct HdvState {
     rng: Rng,
     /// Time spent held at a stop point [s] (impatience).
     pub waited: f64,
+    /// Plans with the predicted releases of stop points (`HumanDriver::Predictive`).
+    pub predictive: bool,
 }
 
 impl HdvState {
-    pub fn new(params: HdvParams, table: &RouteTable, rng: Rng) -> Self {
+    pub fn new(params: HdvParams, table: &RouteTable, rng: Rng, human: HumanDriver) -> Self {
         let delay_steps = (params.reaction_time / DT).round().max(0.0) as usize;
         let decay = (-DT / params.error_correlation).exp();
         Self {
@@ -50,6 +65,7 @@ impl HdvState {
             error: 0.0,
             rng,
             waited: 0.0,
+            predictive: human == HumanDriver::Predictive,
         }
     }
 
@@ -114,11 +130,14 @@ impl HdvState {
             idm_of(f64::INFINITY, vl_old, v_old, v0_old)
         };
         // Stop points are the driver's own decisions, acted on at once; so are emergencies.
-        let a_stop = obstacles
-            .iter()
-            .filter(|o| o.stop)
-            .map(|o| idm_of(o.gap + p.min_gap, 0.0, v, v0))
-            .fold(f64::INFINITY, f64::min);
+        let rolling = if self.predictive { self.rolling_through(table, s, v, obstacles) } else { None };
+        let a_stop = rolling.unwrap_or_else(|| {
+            obstacles
+                .iter()
+                .filter(|o| o.stop)
+                .map(|o| idm_of(o.gap + p.min_gap, 0.0, v, v0))
+                .fold(f64::INFINITY, f64::min)
+        });
         // So is the crawl towards an occluded junction.
         // Tracks the cap one response time ahead, so it does not lag behind it.
         let a_crawl = if occluded {
@@ -128,5 +147,52 @@ impl HdvState {
         };
         let a = if a_now < -p.decel { delayed.min(a_now) } else { delayed }.min(a_stop).min(a_crawl);
         a.clamp(-9.0, p.accel)
+    }
+
+    /// The predictive driver's choice at stop points predicted to release: the first
+    /// acceleration of the most progressing candidate that passes none before its release, or
+    /// None (no stop point with a release in reach, or no candidate keeps them: it stops).
+    fn rolling_through(&self, table: &RouteTable, s: f64, v: f64, obstacles: &[Obstacle]) -> Option<f64> {
+        let p = self.params;
+        let last_release = obstacles.iter().filter(|o| o.stop).map(|o| o.release).fold(0.0, f64::max);
+        if !obstacles.iter().any(|o| o.stop) || last_release > ROLLOUT_HORIZON {
+            return None;
+        }
+        let first_stop = obstacles.iter().filter(|o| o.stop).map(|o| o.gap).fold(f64::INFINITY, f64::min);
+        let v_pass = self.profile[table.index(s + first_stop.max(0.0))];
+        let steps = ((last_release + ROLLOUT_AFTER) / ROLLOUT_DT).ceil() as usize;
+        let idm_of =
+            |gap: f64, vl: f64, v: f64, v0: f64| idm(v, v0, gap, vl, p.accel, p.decel, p.time_headway, p.min_gap);
+        let mut best: Option<(f64, f64)> = None; // (progress, first acceleration)
+        for factor in PASSING_FACTORS {
+            let vp = factor * v_pass;
+            let (mut x, mut vk, mut first, mut keeps) = (0.0, v, None, true);
+            for k in 0..steps {
+                let tk = k as f64 * ROLLOUT_DT;
+                let v0 = self.profile[table.index(s + x)];
+                let mut a = idm_of(f64::INFINITY, vk, vk, v0);
+                for o in obstacles {
+                    a = a.min(match (o.stop, tk < o.release) {
+                        (true, false) => continue, // predicted free by then
+                        // A phantom that passes the stop point at its release.
+                        (true, true) => idm_of(o.gap - vp * (o.release - tk) - x + p.min_gap, vp, vk, v0),
+                        (false, _) => idm_of(o.gap + o.v * tk - x, o.v, vk, v0),
+                    });
+                }
+                let a = a.clamp(-9.0, p.accel);
+                let dv = (a * ROLLOUT_DT).max(-vk);
+                let x_next = x + (vk + 0.5 * dv) * ROLLOUT_DT;
+                if obstacles.iter().any(|o| o.stop && tk < o.release && x_next > o.gap + 0.3) {
+                    keeps = false;
+                    break;
+                }
+                first.get_or_insert(dv / ROLLOUT_DT);
+                (x, vk) = (x_next, vk + dv);
+            }
+            if keeps && best.is_none_or(|(progress, _)| x > progress) {
+                best = Some((x, first.unwrap_or(0.0)));
+            }
+        }
+        best.map(|(_, a)| a)
     }
 }

@@ -10,6 +10,6 @@ pub mod state;
 pub mod vehicle_model;
 pub mod world;
 
-pub use params::{CavParams, VehicleKind, DT, HDV_LENGTH, HDV_WIDTH};
+pub use params::{CavParams, HumanDriver, VehicleKind, DT, HDV_LENGTH, HDV_WIDTH, HUMAN_MARGIN, STOP_SPEED};
 pub use state::{Event, EventKind, Outcome, Record, VehicleSpawn, Vehicles};
 pub use world::{SimConfig, World};

@@ -20,8 +20,53 @@ pub enum VehicleKind {
     Cav,
 }
 
+/// How the simulated human drivers decide at the junction (both follow their leader by the Human
+/// Driver Model and crawl towards an occluded junction).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum HumanDriver {
+    /// Critical gaps (HCM 7th ed.) shrinking with impatience, a 1 s safety time, and a stop at
+    /// the stop point until it is free: cimkit's first model.
+    GapAcceptance,
+    /// The paper's kind (DeepSIL: "the most progressing, non-conflicting prediction is used"
+    /// every 50 ms): no critical gap; each step it takes the most progressing of a few candidate
+    /// motions (cross now, or roll through the stop point after the other has cleared, at one of
+    /// three speeds) that keeps its own margin to what it predicts of the others, and stops
+    /// only when none does. The default: it holds more of the paper's rows (docs/evaluation.md).
+    #[default]
+    Predictive,
+}
+
+impl HumanDriver {
+    pub const NAMES: [&'static str; 2] = ["gap-acceptance", "predictive"];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::GapAcceptance => Self::NAMES[0],
+            Self::Predictive => Self::NAMES[1],
+        }
+    }
+
+    /// The model of that name, or a configuration error listing the names.
+    pub fn parse(name: &str) -> Result<Self, crate::error::Error> {
+        match name {
+            "gap-acceptance" => Ok(Self::GapAcceptance),
+            "predictive" => Ok(Self::Predictive),
+            _ => Err(crate::error::Error::Config(format!(
+                "human_driver: unknown model '{name}' (one of {})",
+                Self::NAMES.join(", ")
+            ))),
+        }
+    }
+}
+
+/// The predictive driver's mean margin between its own and another's occupancy of a conflict
+/// zone [s]: our assumption (the paper's drivers are learned from real data and state none), the
+/// gap-acceptance driver's 1 s safety time, spread per driver with `MARGIN_CV`.
+pub const HUMAN_MARGIN: f64 = 1.0;
+pub const MARGIN_CV: f64 = 0.3;
+
 /// Human driver: Intelligent Driver Model inside the Human Driver Model (Treiber et al. 2006),
-/// plus gap acceptance. Drawn per driver by `HdvParams::sample`.
+/// plus how it decides at the junction (`HumanDriver`). Drawn per driver by `HdvParams::sample`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HdvParams {
     /// Desired speed as a share of the speed limit [-].
@@ -46,6 +91,9 @@ pub struct HdvParams {
     /// How much the critical gap shrinks per second of waiting, and its floor [s/s], [s].
     pub impatience: f64,
     pub min_critical_gap: f64,
+    /// Time kept between its own and another's occupancy of a zone [s]: 1 s for the
+    /// gap-acceptance driver, drawn per predictive driver.
+    pub margin: f64,
 }
 
 /// Critical headways [s] (HCM 7th ed. ch. 20, 2-lane major road, T-junction).
@@ -60,10 +108,12 @@ pub fn hcm_critical_gap(from_major: bool, turn: Turn) -> f64 {
 
 impl HdvParams {
     /// Urban IDM values with a 10-15 % spread, critical gaps log-normal with CV 0.15 (our choices
-    /// within the literature's ranges: Treiber's IDM, HCM 7th ed. ch. 20, HBS 2015).
-    pub fn sample(rng: &mut Rng, from_major: bool, turn: Turn) -> Self {
+    /// within the literature's ranges: Treiber's IDM, HCM 7th ed. ch. 20, HBS 2015). A predictive
+    /// driver draws its margin last (log-normal around `margin_mean`), so that the
+    /// gap-acceptance drivers' draws stay those they always were.
+    pub fn sample(rng: &mut Rng, from_major: bool, turn: Turn, human: HumanDriver, margin_mean: f64) -> Self {
         let tc = rng.lognormal_mean_cv(hcm_critical_gap(from_major, turn), 0.15);
-        Self {
+        let mut p = Self {
             speed_factor: rng.range(0.92, 1.05),
             time_headway: rng.spread(1.3, 0.15),
             min_gap: rng.spread(2.0, 0.15),
@@ -76,7 +126,12 @@ impl HdvParams {
             critical_gap: tc,
             impatience: 0.05,
             min_critical_gap: 0.6 * tc,
+            margin: 1.0,
+        };
+        if human == HumanDriver::Predictive {
+            p.margin = rng.lognormal_mean_cv(margin_mean, MARGIN_CV);
         }
+        p
     }
 }
 

@@ -9,7 +9,7 @@ use crate::map::geometry::{OrientedBox, Vec2};
 use super::cav::CavState;
 use super::hdv::HdvState;
 use super::interaction::{perceive, GapJudgement, Obstacle, Placement, YieldMemory, VIEW_DISTANCE};
-use super::params::{CavParams, HdvParams, VehicleKind, DT, HDV_LENGTH, HDV_WIDTH};
+use super::params::{CavParams, HdvParams, HumanDriver, VehicleKind, DT, HDV_LENGTH, HDV_WIDTH, HUMAN_MARGIN};
 use super::rng::Rng;
 use super::state::{check_spawns, Event, EventKind, Outcome, Record, VehicleSpawn, Vehicles};
 use super::vehicle_model::{control, SingleTrack};
@@ -28,6 +28,9 @@ pub struct SimConfig {
     /// added per submission (`World::submit_maneuvers`).
     pub comm_latency: f64,
     pub record: bool,
+    /// How the human drivers decide at the junction, and the predictive driver's mean margin [s].
+    pub human_driver: HumanDriver,
+    pub human_margin: f64,
 }
 
 impl SimConfig {
@@ -58,6 +61,9 @@ impl SimConfig {
         if !(self.t_max.is_finite() && self.t_max > 0.0) {
             return Err(Error::Config(format!("t_max must be a finite time > 0 s, got {}", self.t_max)));
         }
+        if !(self.human_margin.is_finite() && self.human_margin > 0.0) {
+            return Err(Error::Config(format!("human_margin must be a finite time > 0 s, got {}", self.human_margin)));
+        }
         if !(self.comm_latency.is_finite() && self.comm_latency >= 0.0) {
             return Err(Error::Config(format!("comm_latency must be a finite time >= 0 s, got {}", self.comm_latency)));
         }
@@ -67,7 +73,15 @@ impl SimConfig {
 
 impl Default for SimConfig {
     fn default() -> Self {
-        Self { seed: 0, t_max: 120.0, cav: CavParams::default(), comm_latency: 0.015, record: true }
+        Self {
+            seed: 0,
+            t_max: 120.0,
+            cav: CavParams::default(),
+            comm_latency: 0.015,
+            record: true,
+            human_driver: HumanDriver::default(),
+            human_margin: HUMAN_MARGIN,
+        }
     }
 }
 
@@ -188,8 +202,9 @@ impl World {
             let model = match sp.kind {
                 VehicleKind::Hdv => {
                     let mut r = rng.clone();
-                    let params = HdvParams::sample(&mut r, self.map.major[sp.route], route.turn);
-                    Model::Hdv(Box::new(HdvState::new(params, table, r)))
+                    let (human, margin) = (self.config.human_driver, self.config.human_margin);
+                    let params = HdvParams::sample(&mut r, self.map.major[sp.route], route.turn, human, margin);
+                    Model::Hdv(Box::new(HdvState::new(params, table, r, human)))
                 }
                 VehicleKind::Cav => Model::Cav(Box::new(CavState::new(
                     SingleTrack::new(x, y, h, sp.speed, &self.config.cav),
@@ -370,9 +385,10 @@ impl World {
                 Model::External => continue,
                 Model::Hdv(h) => GapJudgement {
                     accel: h.params.accel,
-                    safety_time: 1.0,
-                    follow_time: 1.0,
-                    critical_gap: h.critical_gap(),
+                    safety_time: h.params.margin,
+                    follow_time: h.params.margin,
+                    // The predictive driver has no critical gap: its margin to the prediction decides.
+                    critical_gap: if h.predictive { 0.0 } else { h.critical_gap() },
                     arrival_gap: 0.0,
                     abort_gap: 0.0,
                     must_follow: [None; 2],

@@ -1,7 +1,9 @@
 //! The CAV's longitudinal planner: IDM-sampling. Every replanning period it rolls out IDM over
 //! the horizon with several desired speeds; for a stop point predicted to release, with a phantom
 //! leader that passes it at the release time (so it arrives rolling); for a waypoint it must not
-//! reach early, with a virtual stop released at different times. Candidates that pass a hold
+//! reach early, with a phantom leader that passes the waypoint at different times and speeds
+//! (so it meets its slot rolling, as the paper's CAVs "synchronize onto their assigned slot"),
+//! and a virtual stop released at those times. Candidates that pass a hold
 //! point before its release or miss a waypoint window lose to any that do not; among the rest,
 //! most progress with least jerk wins. A maneuver no candidate can meet is reported.
 
@@ -15,6 +17,8 @@ const SPEED_FACTORS: [f64; 6] = [1.0, 0.8, 0.6, 0.45, 0.3, 0.15];
 /// Speeds, as shares of the speed profile there, at which a phantom leader passes a hold point.
 const PHANTOM_FACTORS: [f64; 3] = [1.0, 0.7, 0.45];
 const RELEASE_OFFSETS: [f64; 5] = [0.0, 0.5, 1.0, 1.5, 2.5];
+/// The release offsets at which a phantom leader passes a waypoint before its t_min [s].
+const PHANTOM_OFFSETS: [f64; 3] = [0.0, 0.5, 1.0];
 /// Time over which the speed at the end of the horizon still counts as progress [s].
 const TERMINAL_LOOKAHEAD: f64 = 3.0;
 
@@ -63,8 +67,9 @@ struct Candidate {
     factor: f64,
     /// Speed of phantom leaders at hold points that release within the horizon.
     phantom: Option<f64>,
-    /// A virtual stop at arc length s until time t (for a waypoint's t_min).
-    hold: Option<(f64, f64)>,
+    /// Until time t, keep behind a point at arc length s that stands (speed 0: a virtual stop)
+    /// or passes s at t at that speed (a phantom leader): a waypoint's t_min, (s, t, speed).
+    hold: Option<(f64, f64, f64)>,
 }
 
 struct Rollout {
@@ -139,9 +144,9 @@ impl CavState {
                     _ => idm_to(v, v0, o.gap + o.v * tk - x + if o.stop { p.min_gap } else { 0.0 }, o.v),
                 });
             }
-            if let Some((hold_s, release)) = c.hold {
+            if let Some((hold_s, release, vp)) = c.hold {
                 if t + tk < release {
-                    a = a.min(idm_to(v, v0, hold_s - s - x + p.min_gap, 0.0));
+                    a = a.min(idm_to(v, v0, hold_s - vp * (release - t - tk) - s - x + p.min_gap, vp));
                 }
             }
             // Comfort bounds; harder braking only when IDM asks for it (safety first).
@@ -201,11 +206,13 @@ impl CavState {
             }));
         }
         if let Some(w) = waypoints.iter().find(|w| w.t_min > t) {
-            candidates.extend(RELEASE_OFFSETS.iter().map(|&off| Candidate {
-                factor: 1.0,
-                phantom: None,
-                hold: Some((w.s, w.t_min - off)),
-            }));
+            let hold =
+                |off: f64, vp: f64| Candidate { factor: 1.0, phantom: None, hold: Some((w.s, w.t_min - off, vp)) };
+            candidates.extend(RELEASE_OFFSETS.iter().map(|&off| hold(off, 0.0)));
+            let v_slot = self.profile[table.index(w.s)];
+            for off in PHANTOM_OFFSETS {
+                candidates.extend(PHANTOM_FACTORS.iter().map(|&f| hold(off, f * v_slot)));
+            }
         }
         let best = candidates
             .into_iter()

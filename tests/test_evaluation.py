@@ -159,7 +159,7 @@ def test_the_report_has_every_panel_and_table_with_the_papers_numbers(tmp_path):
     assert "table II" in text and "table III" in text
     assert "(4.5)" in text and "(3.2)" in text, "the paper's NC values beside ours"
     assert "Starts: the first slot 65 m before the entry, then every 15 m" in text
-    assert "human drivers: critical gaps" in text and "criticality on the evaluation segments" in text
+    assert "human drivers: predictive" in text and "criticality on the evaluation segments" in text
     assert "| HDV |" in text
 
 
@@ -306,12 +306,27 @@ def test_the_ablation_runs_each_change_alone_and_all_and_writes_its_table_into_a
         "closure alone",
         "segments alone",
         "calibrated alone",
+        "predictive alone",
         "all",
     ]
-    assert "| § | the paper says | none | closure alone | segments alone | calibrated alone | all |" in table
+    header = "| none | closure alone | segments alone | calibrated alone | predictive alone | all |"
+    assert f"| § | the paper says {header}" in table
     assert "rows that hold" in table and table.count("\n| V") >= 20
     text = doc.read_text()
     assert text.startswith("before\n") and text.endswith("after\n") and "STALE TABLE" not in text
     cfg = json.loads((tmp_path / "ab" / "none" / "config.json").read_text())
     assert cfg["planner_options"]["closure"] is False and cfg["criticality_window"] == "run"
     assert cfg["planner_options"]["driver_model"] == "class-weighted"
+    assert cfg["sim"]["human_driver"] == "gap-acceptance"
+    all_on = json.loads((tmp_path / "ab" / "all" / "config.json").read_text())
+    assert all_on["sim"]["human_driver"] == "predictive" and all_on["planner_options"]["closure"] is True
+
+
+def test_the_report_names_the_human_drivers_that_made_its_results():
+    from cimkit.report.document import assumptions
+
+    gap = assumptions({"sim": {"human_driver": "gap-acceptance"}})
+    assert "human drivers: gap acceptance (HCM 7th ed. critical gaps" in gap
+    predictive = assumptions({"sim": {"human_driver": "predictive", "human_margin": 0.5}})
+    assert "human drivers: predictive" in predictive and "0.5 s" in predictive
+    assert "gap acceptance" in assumptions({}), "results from before the setting: the first drivers"

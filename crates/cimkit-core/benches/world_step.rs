@@ -1,5 +1,7 @@
 //! The bare world step: 8 vehicles on Ulm-Lehr (the paper's largest scenarios) and 100 on a
-//! four-way junction with long arms, to show how the step scales. Reports vehicle-steps/s.
+//! four-way junction with long arms, to show how the step scales; the HDVs are the default
+//! (predictive) human drivers, and the 8 on Ulm-Lehr also the gap-accepting ones. Reports
+//! vehicle-steps/s.
 //!
 //! cargo bench -p cimkit-core --bench world_step
 
@@ -8,7 +10,7 @@ use criterion::{criterion_group, criterion_main, BatchSize, Criterion, Throughpu
 use cimkit_core::map::builder::JunctionParams;
 use cimkit_core::map::builtin::ulm_lehr;
 use cimkit_core::map::MapTables;
-use cimkit_core::sim::{SimConfig, VehicleKind, VehicleSpawn, World};
+use cimkit_core::sim::{HumanDriver, SimConfig, VehicleKind, VehicleSpawn, World};
 use cimkit_core::Map;
 
 const STEPS: usize = 200; // 10 s: every vehicle is still on the map
@@ -35,8 +37,12 @@ fn spawns(map: &Map, per_arm: usize, spacing: f64, kind: VehicleKind) -> Vec<Veh
 }
 
 fn bench_world(c: &mut Criterion, name: &str, map: Map, spawns: Vec<VehicleSpawn>) {
+    bench_world_with(c, name, map, spawns, HumanDriver::default());
+}
+
+fn bench_world_with(c: &mut Criterion, name: &str, map: Map, spawns: Vec<VehicleSpawn>, human: HumanDriver) {
     let sim_map = MapTables::new(map);
-    let config = SimConfig { record: false, ..SimConfig::default() };
+    let config = SimConfig { record: false, human_driver: human, ..SimConfig::default() };
     let n = spawns.len();
     let mut g = c.benchmark_group("world step");
     g.throughput(Throughput::Elements((n * STEPS) as u64));
@@ -63,6 +69,7 @@ fn bench(c: &mut Criterion) {
     let mut eight = spawns(&ulm, 3, 15.0, VehicleKind::Hdv);
     eight.truncate(8);
     bench_world(c, "Ulm-Lehr HDV", ulm.clone(), eight.clone());
+    bench_world_with(c, "Ulm-Lehr HDV (gap-acceptance)", ulm.clone(), eight.clone(), HumanDriver::GapAcceptance);
     let cavs = eight.iter().map(|s| VehicleSpawn { kind: VehicleKind::Cav, ..s.clone() }).collect();
     bench_world(c, "Ulm-Lehr CAV", ulm.clone(), cavs);
     // 28 vehicles: the load of benchmarks/sumo_compare.py's SUMO figure.

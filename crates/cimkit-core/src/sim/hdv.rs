@@ -24,8 +24,8 @@ const CRAWL_RESPONSE: f64 = 0.5;
 /// The predictive driver's candidate speeds at a stop point, as shares of its speed there.
 const PASSING_FACTORS: [f64; 3] = [1.0, 0.7, 0.45];
 /// Its candidates' step and how far past the last release they look [s].
-const ROLLOUT_DT: f64 = 0.1;
-const ROLLOUT_AFTER: f64 = 2.0;
+const ROLLOUT_DT: f64 = 0.2;
+const ROLLOUT_AFTER: f64 = 0.4;
 /// The longest release it plans to roll through; beyond it, it stops as it would anyway [s].
 const ROLLOUT_HORIZON: f64 = 8.0;
 

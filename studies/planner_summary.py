@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import statistics
 from pathlib import Path
+from typing import Any
 
 import pyarrow.parquet as pq
 
@@ -28,7 +29,9 @@ def _pct(xs: list[bool]) -> str:
     return f"{100 * sum(xs) / len(xs):.0f} %" if xs else "-"
 
 
-def summary(rows: dict[tuple[str, str, str], dict], traffic: str, planner: str, only_deviating: bool) -> str:
+def summary(
+    rows: dict[tuple[str, str, str], dict[str, Any]], traffic: str, planner: str, only_deviating: bool
+) -> str:
     scenarios = sorted(s for t, p, s in rows if t == traffic and p == planner)
     deltas: dict[tuple[str, str], list[float]] = {}
     stops: dict[str, list[bool]] = {"none": [], planner: []}
@@ -42,7 +45,8 @@ def summary(rows: dict[tuple[str, str, str], dict], traffic: str, planner: str, 
             continue
         base = {v: (d, st) for v, d, st in zip(nc["vehicle"], nc["duration"], nc["stopped"], strict=True)}
         total = 0.0
-        for v, d, st, road, kind in zip(r["vehicle"], r["duration"], r["stopped"], r["road"], r["kind"], strict=True):
+        vehicles = zip(r["vehicle"], r["duration"], r["stopped"], r["road"], r["kind"], strict=True)
+        for v, d, st, road, kind in vehicles:
             d0, st0 = base[v]
             if d is None or d0 is None:
                 continue

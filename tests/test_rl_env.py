@@ -1,10 +1,14 @@
 """The RL planner's environment as others would use it: the batched vector API, Gymnasium's and
 PettingZoo's own API checks, and graphs ready for PyTorch Geometric."""
 
+import warnings
+
 import numpy as np
 import pytest
 
+import cimkit
 from cimkit import rl
+from cimkit._core import ACCEL_RANGE
 from cimkit.rl import env as E
 
 gymnasium = pytest.importorskip("gymnasium")
@@ -102,8 +106,6 @@ def test_the_critic_values_every_scene_even_an_empty_one(ulm_lehr):
 
 
 def test_the_environments_take_the_human_driver_model_and_refuse_an_unknown_one(ulm_lehr):
-    import cimkit
-
     for human in ("gap-acceptance", "predictive"):
         env = E.TrafficVecEnv([ulm_lehr], worlds=1, episode=2.0, seed=3, human_driver=human)
         obs, _ = env.reset()
@@ -113,3 +115,44 @@ def test_the_environments_take_the_human_driver_model_and_refuse_an_unknown_one(
         E.TrafficVecEnv([ulm_lehr], worlds=1, human_driver="reckless")
     gym_env = E.make_gym_env(maps=[ulm_lehr], episode=2.0, human_driver="gap-acceptance")
     assert gym_env.vec.human_driver == "gap-acceptance"
+
+
+def test_the_flat_observation_has_the_nearest_vehicles_first_and_a_presence_column(ulm_lehr):
+    env = E.TrafficVecEnv([ulm_lehr], worlds=1, demand=(700.0, 700.0), seed=5)
+    obs, _ = env.reset()
+    for _ in range(80):  # 8 s: vehicles on every approach, some inside the junction
+        obs, *_ = env.step([env.teacher_actions()[0]])
+    g = obs[0]
+    n = len(g["ids"])
+    flat, order = E.flat_observation(g, vehicles=n + 3)
+    assert flat.dtype == np.float32 and flat.shape == (n + 3, len(E.KINEMATICS))
+    assert (flat[:n, 0] == 1).all() and (flat[n:] == 0).all() and (order[n:] == -1).all()
+    assert sorted(order[:n]) == list(range(n)), "every vehicle once"
+    d_entry = flat[:n, E.KINEMATICS.index("d_entry")]
+    ahead = d_entry[d_entry > 0]
+    assert (np.diff(ahead) >= 0).all(), "before the entry: nearest first"
+    np.testing.assert_allclose(flat[:n, 5:], g["x"][order[:n]])
+    assert np.abs(flat[:n, 1:3]).max() < 300.0 / E.POSITION_SCALE, "positions around the junction"
+    few, _ = E.flat_observation(g, vehicles=2)
+    np.testing.assert_array_equal(few, flat[:2])
+    np.testing.assert_allclose(E.scaled_accelerations([-1.0, 1.0, 7.0]), [*ACCEL_RANGE, ACCEL_RANGE[1]])
+
+
+def test_stable_baselines3_ppo_trains_on_the_flat_observation_and_check_env_warns_of_nothing(ulm_lehr):
+    sb3 = pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_checker import check_env
+
+    env = E.make_gym_env(observation="kinematics", maps=[ulm_lehr], episode=10.0, seed=3)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env)
+    assert [str(w.message) for w in caught] == []
+    model = sb3.PPO("MlpPolicy", env, n_steps=512, batch_size=128, n_epochs=2, seed=0, device="cpu")
+    model.learn(2048)
+    obs, _ = env.reset(seed=1)
+    action, _ = model.predict(obs, deterministic=True)
+    assert env.action_space.contains(action)
+    _, reward, _, _, info = env.step(action)
+    assert np.isfinite(reward) and set(info["reward_terms"]) == set(rl.REWARD_TERMS)
+    with pytest.raises(cimkit.errors.CimkitError, match="observation"):
+        E.make_gym_env(observation="pixels")

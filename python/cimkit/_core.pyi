@@ -465,6 +465,8 @@ class SceneGraph(TypedDict):
 @type_check_only
 class WorldView(SceneGraph):
     ids: _U32Array
+    pose: _FloatArray
+    """n x 3: position relative to the junction's centre [m] and heading [rad], per vehicle."""
     reward: dict[str, _FloatArray]
     """Per reward term, one entry per id of `reward_ids`."""
     reward_ids: _U32Array

@@ -38,6 +38,8 @@ fn view_dict<'py>(py: Python<'py>, v: WorldView) -> PyResult<Bound<'py, PyDict>>
     graph_dict(py, &v.graph, &d)?;
     d.set_item("ids", v.ids.into_pyarray(py))?;
     d.set_item("is_cav", v.cav.into_pyarray(py))?;
+    let pose: Vec<f64> = v.pose.iter().flatten().copied().collect();
+    d.set_item("pose", pose.into_pyarray(py).reshape([v.pose.len(), 3])?)?;
     let r = PyDict::new(py);
     for (name, values) in REWARD_TERMS.iter().zip(v.reward) {
         r.set_item(name, values.into_pyarray(py))?;

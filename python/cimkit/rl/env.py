@@ -6,6 +6,11 @@ for PyTorch Geometric. An action is one longitudinal acceleration [m/s^2] per ve
 last observation (HDV entries are ignored; values are clipped to [-6, 3], then capped by the
 safety shield, `crates/cimkit-core/src/rl/shield.rs`). Rewards come by term (`REWARD_TERMS`:
 speed, smoothness, collision, stop, shield), per vehicle (0 for HDVs).
+
+For libraries that take only fixed-size arrays (Stable-Baselines3, RLlib, CleanRL),
+`make_gym_env(observation="kinematics")` gives highway-env's kind of observation instead: a
+matrix of the nearest vehicles' features with a presence column (`KINEMATICS`), and actions in
+[-1, 1] (float32) scaled to the acceleration range.
 """
 
 from __future__ import annotations
@@ -130,10 +135,60 @@ def graph_instance(g: Graph) -> Any:
     return _gymnasium().spaces.GraphInstance(g["x"], g["edge_attr"], g["edge_index"].T)
 
 
-def make_gym_env(**kwargs: Any) -> Any:
-    """A single-world `gymnasium.Env`: the observation is a `GraphInstance` (edge types and ids
-    in `info`), the action a vector of `MAX_VEHICLES` accelerations, entry k for node k; the
-    reward the sum of the CAVs' reward terms."""
+KINEMATICS: tuple[str, ...] = ("presence", "x", "y", "heading_cos", "heading_sin", *NODE_FEATURES)
+"""The columns of the flat observation, one row per vehicle: present (1) or an empty row (0);
+the position relative to the junction's centre in 50 m and the heading; the scene graph's node
+features (`NODE_FEATURES`, already scaled)."""
+FLAT_VEHICLES = 32
+"""Rows of the flat observation by default: the scene's vehicles nearest to the junction."""
+POSITION_SCALE = 50.0
+"""[m] per unit of the flat observation's x and y (the node features' distance scale)."""
+
+
+def flat_observation(
+    g: Graph, vehicles: int = FLAT_VEHICLES
+) -> tuple[npt.NDArray[np.float32], npt.NDArray[np.int64]]:
+    """The flat observation of a scene graph: `vehicles` rows of `KINEMATICS`, the vehicles
+    nearest to the junction first (before the entry by their distance to it, inside it first,
+    past the exit by their distance from it), empty rows last; and for each row the graph's node
+    index (-1 for an empty row)."""
+    x, pose = g["x"], g["pose"]
+    d_entry, d_exit = x[:, NODE_FEATURES.index("d_entry")], x[:, NODE_FEATURES.index("d_exit")]
+    distance = np.where(d_entry > 0, d_entry, np.where(d_exit > 0, 0.0, -d_exit))
+    nodes = np.argsort(distance, kind="stable")[:vehicles]
+    obs = np.zeros((vehicles, len(KINEMATICS)), np.float32)
+    k = len(nodes)
+    obs[:k, 0] = 1.0
+    obs[:k, 1:3] = pose[nodes, :2] / POSITION_SCALE
+    obs[:k, 3], obs[:k, 4] = np.cos(pose[nodes, 2]), np.sin(pose[nodes, 2])
+    obs[:k, 5:] = x[nodes]
+    order = np.full(vehicles, -1, np.int64)
+    order[:k] = nodes
+    return obs, order
+
+
+def scaled_accelerations(action: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Actions in [-1, 1] (clipped) as accelerations over `ACCEL_RANGE` [m/s^2]."""
+    lo, hi = ACCEL_RANGE
+    a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+    return lo + 0.5 * (a + 1.0) * (hi - lo)
+
+
+def make_gym_env(observation: str = "graph", vehicles: int = FLAT_VEHICLES, **kwargs: Any) -> Any:
+    """A single-world `gymnasium.Env`; the reward is the sum of the CAVs' reward terms.
+
+    `observation="graph"`: a `GraphInstance` (edge types and ids in `info`), the action a vector
+    of `MAX_VEHICLES` accelerations [m/s^2], entry k for node k. `observation="kinematics"`: the
+    flat observation (`flat_observation`: `vehicles` rows of `KINEMATICS`, float32, as one
+    vector row by row; `info["ids"]` the vehicle of each row, -1 for none) that
+    Stable-Baselines3, RLlib and CleanRL take as it is, the action `vehicles` values in [-1, 1]
+    (float32), entry k for row k, scaled to `ACCEL_RANGE`; a CAV beyond the rows drives by the
+    teacher (IDM within the shield's caps), an HDV's entry is ignored. `kwargs` go to
+    `TrafficVecEnv` (maps, demand, cav_share, episode, action_period, human_driver)."""
+    if observation == "kinematics":
+        return _make_flat_env(vehicles, kwargs)
+    if observation != "graph":
+        raise CimkitError(f"unknown observation '{observation}' (graph or kinematics)")
     gym = _gymnasium()
 
     class TrafficGymEnv(gym.Env):  # type: ignore[misc, name-defined]
@@ -161,6 +216,47 @@ def make_gym_env(**kwargs: Any) -> Any:
             return g, reward, bool(terminated[0].any()), bool(truncated[0]), info
 
     return TrafficGymEnv()
+
+
+def _make_flat_env(vehicles: int, kwargs: dict[str, Any]) -> Any:
+    gym = _gymnasium()
+    if vehicles < 1:
+        raise CimkitError(f"the flat observation needs at least one row, not {vehicles}")
+
+    class TrafficKinematicsEnv(gym.Env):  # type: ignore[misc, name-defined]
+        metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+        def __init__(self) -> None:
+            self.vec = TrafficVecEnv(worlds=1, **kwargs)
+            # One vector, the matrix row by row: the common libraries' MLPs take 1-D observations.
+            shape = (vehicles * len(KINEMATICS),)
+            self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape, np.float32)
+            self.action_space = gym.spaces.Box(-1.0, 1.0, (vehicles,), np.float32)
+            self._order = np.full(vehicles, -1, np.int64)
+
+        def _out(self, g: Graph) -> tuple[npt.NDArray[np.float32], dict[str, Any]]:
+            obs, self._order = flat_observation(g, vehicles)
+            rows = self._order >= 0
+            ids = np.full(vehicles, -1, np.int64)
+            ids[rows] = g["ids"][self._order[rows]]
+            return obs.ravel(), {"ids": ids}
+
+        def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+            super().reset(seed=seed)
+            obs, _ = self.vec.reset(seed)
+            return self._out(obs[0])
+
+        def step(self, action: Any) -> Any:
+            accel = self.vec.teacher_actions()[0].copy()
+            rows = self._order >= 0
+            accel[self._order[rows]] = scaled_accelerations(np.asarray(action).ravel()[: len(rows)])[rows]
+            obs, rewards, terminated, truncated, _ = self.vec.step([accel])
+            reward = float(total_reward({k: v[0] for k, v in rewards.items()}).sum())
+            out, info = self._out(obs[0])
+            info["reward_terms"] = {k: float(v[0].sum()) for k, v in rewards.items()}
+            return out, reward, bool(terminated[0].any()), bool(truncated[0]), info
+
+    return TrafficKinematicsEnv()
 
 
 def make_parallel_env(**kwargs: Any) -> Any:

@@ -60,6 +60,9 @@ pub struct WorldView {
     pub graph: SceneGraph,
     pub ids: Vec<u32>,
     pub cav: Vec<bool>,
+    /// Each vehicle's position on its centerline relative to the junction's centre (the mean of
+    /// the routes' entry points) [m] and its heading [rad]: for observations without edges.
+    pub pose: Vec<[f64; 3]>,
     /// reward[term][k]: the term for vehicle reward_ids[k] (0 for HDVs). The same vehicles as
     /// `ids`, except when the episode ended: then the rewards are the old episode's last and the
     /// graph is the new episode's first.
@@ -303,10 +306,23 @@ fn look(map: &MapTables, w: &mut EnvWorld, config: &TrafficConfig, outcome: Opti
         }
     }
     let ids: Vec<u32> = scene.vehicles.iter().map(|v| v.id).collect();
+    let entries: Vec<(f64, f64, f64)> = map.tables.iter().map(|t| t.pose(0.0)).collect();
+    let centre = entries.iter().fold((0.0, 0.0), |(x, y), e| (x + e.0, y + e.1));
+    let centre = (centre.0 / entries.len().max(1) as f64, centre.1 / entries.len().max(1) as f64);
+    let pose = scene
+        .vehicles
+        .iter()
+        .zip(&st.s)
+        .map(|(v, &s)| {
+            let (x, y, h) = map.tables[v.route].pose(s);
+            [x - centre.0, y - centre.1, h]
+        })
+        .collect();
     WorldView {
         graph,
         reward_ids: ids.clone(),
         ids,
+        pose,
         cav: scene.vehicles.iter().map(|v| v.cav).collect(),
         reward,
         done: false,

@@ -18,7 +18,7 @@ import statistics
 from pathlib import Path
 from typing import Any
 
-import pyarrow.parquet as pq
+from cimkit.report.rows import load_rows
 
 
 def _fmt(xs: list[float]) -> str:
@@ -67,10 +67,9 @@ def summary(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("results", type=Path)
-    args = ap.parse_args()
-    path = args.results / "results.parquet" if args.results.is_dir() else args.results
-    rows = {(r["traffic"], r["planner"], r["scenario"]): r for r in pq.read_table(path).to_pylist()}
+    ap.add_argument("results", type=Path, help="an evaluation's folder or its results.parquet")
+    # The report's reading of the rows: a clear error for a folder without a results table.
+    rows = {(r["traffic"], r["planner"], r["scenario"]): r for r in load_rows(ap.parse_args().results)}
     for traffic in ("full", "mixed"):
         for planner in ("opt", "rl"):
             if (traffic, planner) in {(t, p) for t, p, _ in rows}:

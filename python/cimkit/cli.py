@@ -290,7 +290,8 @@ def _router(args: argparse.Namespace) -> None:
 
 def _add_run_settings(p: argparse.ArgumentParser) -> None:
     """The run settings a subcommand may set (`cimkit.simulation.SimConfig`; defaults the core's)."""
-    from cimkit.simulation import HUMAN_DRIVERS, SimConfig
+    from cimkit._core import HUMAN_DRIVERS
+    from cimkit.simulation import SimConfig
 
     d = SimConfig()
     p.add_argument(
@@ -626,7 +627,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="weigh MLP_gap's classes equally (uncalibrated; cimkit's model before 2026-12-18)",
     )
-    from cimkit.simulation import HUMAN_DRIVERS
+    from cimkit._core import HUMAN_DRIVERS
 
     dm.add_argument(
         "--human-driver",

@@ -42,10 +42,6 @@ def _core_default(name: str) -> Any:
     return field(default_factory=lambda: _core.SIM_DEFAULTS[name])  # type: ignore[literal-required]
 
 
-HUMAN_DRIVERS: tuple[str, ...] = tuple(_core.HUMAN_DRIVERS)
-"""The simulated human drivers' models by name (`SimConfig.human_driver`)."""
-
-
 @dataclass(frozen=True)
 class SimConfig:
     """The settings of one run. The times a run may set default to the core's and are checked
@@ -74,7 +70,7 @@ class SimConfig:
     long after it (uulm-mrm/tpl's gap rule; an accepted gap is given up below 3 s while it can
     still stop); 0 takes any gap its 1 s safety time allows. docs/evaluation.md measures both."""
     human_driver: str = _core_default("human_driver")
-    """How the simulated human drivers decide at the junction (`HUMAN_DRIVERS`): `predictive`,
+    """How the simulated human drivers decide at the junction (`_core.HUMAN_DRIVERS`): `predictive`,
     the paper's kind (the most progressing motion that keeps its margin to what it predicts of
     the others, every step), or `gap-acceptance` (HCM critical gaps)."""
     human_margin: float = _core_default("human_margin")

@@ -62,7 +62,7 @@ class TrafficVecEnv:
     ) -> None:
         self.maps = list(maps) if maps is not None else default_layouts()
         self.human_driver = human_driver
-        """The human drivers' model (`cimkit.simulation.HUMAN_DRIVERS`; None: the default)."""
+        """The human drivers' model (`cimkit._core.HUMAN_DRIVERS`; None: the default)."""
         self.demand, self.cav_share = demand, cav_share
         self.episode, self.action_period = episode, action_period
         self.num_envs = worlds

@@ -96,6 +96,22 @@ def test_the_shipped_policy_lets_nu1_and_nu2_cross_first_over_varied_timings(ulm
     assert first >= 5, first
 
 
+def test_each_planning_run_says_how_often_the_shield_overrode_the_policy_and_why(ulm_lehr):
+    from cimkit.planners.rl import OVERRIDE_REASONS
+
+    planner = RlPlanner(ulm_lehr)
+    r = sim.simulate(S.by_id("rand-045"), "full", ulm_lehr, planner=planner)
+    assert r.outcome == "completed" and planner.runs
+    for run in planner.runs:
+        o = run["overrides"]
+        assert set(o) == {*OVERRIDE_REASONS, "actions", "cut"}
+        assert sum(o[k] for k in OVERRIDE_REASONS) <= o["actions"] and o["cut"] >= 0.0
+    stats = planner.stats()
+    assert stats["actions"] == sum(run["overrides"]["actions"] for run in planner.runs) > 0
+    assert set(stats["overridden"]) == set(OVERRIDE_REASONS)
+    assert 0.0 <= sum(stats["overridden"].values()) <= 1.0
+
+
 @dataclass
 class Comparison:
     """rl against NC over SAMPLE."""

@@ -165,6 +165,45 @@ fn the_rl_planner_turns_a_rollout_into_maneuvers() {
 }
 
 #[test]
+fn the_rl_planner_counts_how_often_the_shield_overrode_the_policy_and_why() {
+    use cimkit_core::driver::DriverModel;
+    use cimkit_core::edge::EmVehicle;
+    use cimkit_core::rl::planner::RlPlanner;
+
+    // Two CAVs queued on the minor road behind an HDV that stands at the stop line, the main road
+    // busy: a policy pressing on at full throttle is capped for its leader and its yield.
+    let map = ulm_lehr();
+    let em: Vec<EmVehicle> =
+        [("W_to_E", 7u32, -6.0, 0.0), ("W_to_E", 1, -20.0, 6.0), ("W_to_N", 2, -40.0, 8.0), ("N_to_E", 8, -30.0, 8.0)]
+            .iter()
+            .map(|&(r, id, s, speed)| {
+                let r = route(&map, r);
+                let (x, y, heading) = map.tables[r].pose(s);
+                let cav = id < 7;
+                EmVehicle { id, x, y, heading, speed, length: 4.6, cav, route: cav.then_some(r) }
+            })
+            .collect();
+    let mut planner = RlPlanner::new(map.clone(), DriverModel::builtin());
+    assert!(planner.overrides().is_err(), "no rollout yet");
+    let run = |planner: &mut RlPlanner, accel: f64| {
+        planner.begin(&em, 0.0).unwrap();
+        for _ in 0..40 {
+            planner.step(&[0.0, accel, accel, 0.0]).unwrap();
+        }
+        planner.overrides().unwrap()
+    };
+    let (pressing, braking) = (run(&mut planner, 3.0), run(&mut planner, -6.0));
+    for o in [pressing, braking] {
+        assert_eq!(o.actions, 80, "two CAVs, 40 steps");
+        assert_eq!(o.overridden(), o.held + o.following + o.other);
+        assert!(o.cut >= 0.0);
+    }
+    assert!(pressing.following > 0 && pressing.overridden() > 20, "{pressing:?}");
+    assert!(pressing.cut > 10.0 * braking.cut.max(0.1), "{pressing:?} / {braking:?}");
+    assert!(braking.overridden() < pressing.overridden(), "{braking:?}");
+}
+
+#[test]
 fn the_shielded_teacher_drives_continuous_traffic_without_collisions() {
     // The teacher presses on towards the limit; only the shield's caps keep it from hitting
     // anyone: leaders, siblings turning off, vehicles in a zone, zones claimed by other CAVs, HDVs

@@ -63,7 +63,7 @@ impl SitePlanner {
     fn plan(&mut self, em: &[EmVehicle], t: f64) -> Result<Vec<Maneuver>, cimkit_core::Error> {
         match self {
             SitePlanner::Opt(p) => p.plan(em, t),
-            SitePlanner::Rl { planner, policy, horizon } => planner.plan(policy, em, t, *horizon).map(|(m, _)| m),
+            SitePlanner::Rl { planner, policy, horizon } => planner.plan(policy, em, t, *horizon).map(|(m, _report)| m),
         }
     }
 }

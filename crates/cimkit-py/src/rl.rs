@@ -10,7 +10,7 @@ use pyo3::types::PyDict;
 use cimkit_core::edge::EmVehicle;
 use cimkit_core::envs::{TrafficConfig, TrafficEnv, WorldView, REWARD_TERMS};
 use cimkit_core::map::MapTables;
-use cimkit_core::rl::planner::RlPlanner;
+use cimkit_core::rl::planner::{Overrides, RlPlanner};
 use cimkit_core::rl::policy::Policy;
 use cimkit_core::rl::{SceneGraph, EDGE_FEATURES, NODE_FEATURES};
 use cimkit_core::sim::HumanDriver;
@@ -47,6 +47,19 @@ fn view_dict<'py>(py: Python<'py>, v: WorldView) -> PyResult<Bound<'py, PyDict>>
     d.set_item("reward", r)?;
     d.set_item("reward_ids", v.reward_ids.into_pyarray(py))?;
     d.set_item("done", v.done)?;
+    Ok(d)
+}
+
+/// A planning run's shield overrides: the CAVs' actions, those the shield capped by reason
+/// (held for another vehicle, following a leader or stop point, other), and the acceleration
+/// the caps cut off in all [m/s^2].
+fn overrides_dict<'py>(py: Python<'py>, o: &Overrides) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item("actions", o.actions)?;
+    d.set_item("held", o.held)?;
+    d.set_item("following", o.following)?;
+    d.set_item("other", o.other)?;
+    d.set_item("cut", o.cut)?;
     Ok(d)
 }
 
@@ -213,17 +226,23 @@ impl PyRlPlanner {
     /// horizon / 0.1 s, fewer once every CAV pair is through).
     #[pyo3(signature = (em, t, horizon=cimkit_core::rl::planner::HORIZON))]
     #[allow(clippy::type_complexity)]
-    fn plan(
+    fn plan<'py>(
         &mut self,
-        py: Python<'_>,
+        py: Python<'py>,
         em: EmArrays<'_>,
         t: f64,
         horizon: f64,
-    ) -> PyResult<(Vec<ManeuverTuple>, usize)> {
+    ) -> PyResult<(Vec<ManeuverTuple>, usize, Bound<'py, PyDict>)> {
         let (vehicles, t) = as_received(&em, t)?;
         let (inner, policy) = (&mut self.inner, &self.policy);
-        let (out, steps) = py.allow_threads(|| inner.plan(policy, &vehicles, t, horizon)).map_err(to_py)?;
-        Ok((as_delivered(&self.map, &vehicles, out)?, steps))
+        let (out, report) = py.allow_threads(|| inner.plan(policy, &vehicles, t, horizon)).map_err(to_py)?;
+        Ok((as_delivered(&self.map, &vehicles, out)?, report.steps, overrides_dict(py, &report.overrides)?))
+    }
+
+    /// How often the shield has overridden the policy in the rollout so far (`plan`'s third
+    /// value for a whole run).
+    fn overrides<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        overrides_dict(py, &self.inner.overrides().map_err(to_py)?)
     }
 
     fn begin(&mut self, em: EmArrays<'_>, t: f64) -> PyResult<()> {

@@ -41,6 +41,11 @@ def load_policy(path: str | Path | None = None) -> _core.RlPolicy:
     return _core.RlPolicy.from_file(p)
 
 
+OVERRIDE_REASONS = ("held", "following", "other")
+"""Why the shield capped a CAV's action: held for another vehicle at a zone, keeping behind a
+leader or stop point, or neither (`_core.RlPlanner.plan`'s overrides)."""
+
+
 class RlPlanner(PlannerBase):
     name = "rl"
 
@@ -56,14 +61,26 @@ class RlPlanner(PlannerBase):
         self.period, self.latency, self.horizon = period, latency, horizon
         self._core = _core.RlPlanner(map_._inner, model=model, policy=load_policy(policy))
         self.runs: list[dict[str, Any]] = []
-        """Per planning run: the time, rollout steps done and seconds taken."""
+        """Per planning run: the time, rollout steps done, seconds taken, and how often the safety
+        shield overrode the policy (`overrides`: the CAVs' actions, those capped while held for
+        another vehicle, while following a leader or stop point, for another reason, and the
+        acceleration cut off in all [m/s^2])."""
 
     def plan(self, em: EnvironmentModel) -> list[Maneuver]:
         started = time.perf_counter()
-        out, steps = self._core.plan(em.arrays(), em.t, self.horizon)
-        self.runs.append({"t": em.t, "steps": steps, "seconds": time.perf_counter() - started})
+        out, steps, overrides = self._core.plan(em.arrays(), em.t, self.horizon)
+        run = {"t": em.t, "steps": steps, "seconds": time.perf_counter() - started, "overrides": overrides}
+        self.runs.append(run)
         return [Maneuver.from_core(m) for m in out]
 
     def stats(self) -> dict[str, Any]:
-        """Planning runs so far and the longest one took [s]."""
-        return {"runs": len(self.runs), "seconds_max": max((r["seconds"] for r in self.runs), default=0.0)}
+        """Planning runs so far, the longest one took [s], and the share of the CAVs' actions over
+        all runs that the shield overrode, by reason."""
+        total = {k: sum(r["overrides"][k] for r in self.runs) for k in OVERRIDE_REASONS + ("actions",)}
+        share = {k: total[k] / total["actions"] if total["actions"] else 0.0 for k in OVERRIDE_REASONS}
+        return {
+            "runs": len(self.runs),
+            "seconds_max": max((r["seconds"] for r in self.runs), default=0.0),
+            "actions": total["actions"],
+            "overridden": share,
+        }

@@ -40,6 +40,53 @@ struct Run {
     caps: Vec<f64>,
     /// s of every vehicle at every step so far (NaN once gone).
     s: Vec<Vec<f64>>,
+    overrides: Overrides,
+}
+
+/// How often the safety shield overrode the policy in one planning run, and why: of the CAVs'
+/// actions (one per CAV and step), those the shield's cap lowered, by what the cap came from.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Overrides {
+    pub actions: usize,
+    /// Capped while held for another vehicle at a zone (one it yields to, or one that claimed
+    /// the zone first).
+    pub held: usize,
+    /// Capped to keep behind a leader or a stop point, not held for anyone.
+    pub following: usize,
+    /// Capped with neither (the shield's own limits, e.g. a zone it can no longer clear).
+    pub other: usize,
+    /// Sum of what the caps cut off [m/s^2].
+    pub cut: f64,
+}
+
+impl Overrides {
+    pub fn overridden(&self) -> usize {
+        self.held + self.following + self.other
+    }
+}
+
+/// What one planning run did besides its maneuvers.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RunReport {
+    /// Rollout steps of 0.1 s taken.
+    pub steps: usize,
+    pub overrides: Overrides,
+}
+
+impl Overrides {
+    /// Counts one CAV action `wanted` [m/s^2] against the shield's cap and the view it came from.
+    fn count(&mut self, wanted: f64, cap: f64, view: &View) {
+        self.actions += 1;
+        if wanted <= cap + 1e-9 {
+            return;
+        }
+        self.cut += wanted - cap;
+        match (view.held_by, view.lead) {
+            (Some(_), _) => self.held += 1,
+            (None, Some(_)) => self.following += 1,
+            (None, None) => self.other += 1,
+        }
+    }
 }
 
 pub struct RlPlanner {
@@ -64,7 +111,7 @@ impl RlPlanner {
         let mut views = Vec::new();
         let caps =
             shield::caps(&self.map, &scene, &index, &mut st, GapPolicy::Model(&self.model.gap), &mut views, STEP);
-        self.run = Some(Run { scene, index, st, accel: vec![0.0; n], views, caps, s });
+        self.run = Some(Run { scene, index, st, accel: vec![0.0; n], views, caps, s, overrides: Overrides::default() });
         Ok(())
     }
 
@@ -107,7 +154,11 @@ impl RlPlanner {
         for (i, &commanded) in cav_accel.iter().enumerate() {
             let v = &r.scene.vehicles[i];
             r.accel[i] = if v.cav {
-                commanded.clamp(model.accel_min, model.accel_max).min(r.caps[i])
+                let wanted = commanded.clamp(model.accel_min, model.accel_max);
+                if r.st.active[i] {
+                    r.overrides.count(wanted, r.caps[i], &r.views[i]);
+                }
+                wanted.min(r.caps[i])
             } else {
                 model.accel(&r.st.observe(map, &r.scene, i, r.views[i].lead))
             };
@@ -118,16 +169,22 @@ impl RlPlanner {
         Ok(())
     }
 
+    /// How often the shield has overridden the policy in the rollout so far.
+    pub fn overrides(&self) -> Result<Overrides, Error> {
+        Ok(self.run()?.overrides)
+    }
+
     /// One whole planning run: a rollout of at most `horizon` [s] from the environment model at
     /// time `t` in which `policy` drives the CAVs, ended early once every CAV pair that can meet
-    /// is through its conflict; the maneuvers it implies, and the rollout steps it took.
+    /// is through its conflict; the maneuvers it implies, the rollout steps it took and how often
+    /// the shield overrode the policy.
     pub fn plan(
         &mut self,
         policy: &Policy,
         em: &[EmVehicle],
         t: f64,
         horizon: f64,
-    ) -> Result<(Vec<Maneuver>, usize), Error> {
+    ) -> Result<(Vec<Maneuver>, RunReport), Error> {
         if !(horizon.is_finite() && horizon >= 0.0) {
             return Err(Error::Config(format!("rollout horizon must be >= 0 s, got {horizon}")));
         }
@@ -140,7 +197,8 @@ impl RlPlanner {
             self.step(&accel)?;
             done += 1;
         }
-        Ok((self.finish()?, done))
+        let overrides = self.overrides()?;
+        Ok((self.finish()?, RunReport { steps: done, overrides }))
     }
 
     /// The maneuvers the rollout so far implies (ids follow earlier cycles').

@@ -32,13 +32,28 @@ def trained(tmp_path_factory):
 
 
 def test_train_rl_writes_a_policy_checkpoints_and_a_learning_curve_and_resumes(trained, capsys):
-    for f in ("policy.safetensors", "policy.pt", "checkpoint.pt", "curve.json", "learning-curve.png"):
+    for f in (
+        "policy.safetensors",
+        "policy.pt",
+        "checkpoint.pt",
+        "curve.json",
+        "learning-curve.png",
+        "held-out.png",
+    ):
         assert (trained / f).stat().st_size > 0, f
+    # The actor on held-out worlds where training starts, every 60 steps and at the end, the
+    # teacher beside it on the same worlds.
+    held_out = (trained / "held-out.csv").read_text().splitlines()
+    assert held_out[0].startswith("step,policy_reward_per_cav_s,policy_collisions_per_1000_cav_s,teacher_")
+    assert [row.split(",")[0] for row in held_out[1:]] == ["0", "60", "120"]
+    assert len({row.split(",")[3] for row in held_out[1:]}) == 1, "one teacher figure: the same worlds"
     curve = json.loads((trained / "curve.json").read_text())
     assert curve[-1]["step"] == 120 and {"speed_per_cav_s", "collision_per_cav_s"} <= set(curve[-1])
     assert cli.main(["train", "rl", "--quick", "--resume", "--steps", "160", "-o", str(trained)]) == 0
     assert "resumed at step 120" in capsys.readouterr().out
     assert json.loads((trained / "curve.json").read_text())[-1]["step"] == 160
+    steps = [row.split(",")[0] for row in (trained / "held-out.csv").read_text().splitlines()[1:]]
+    assert steps == ["0", "60", "120", "160"], "the resumed run goes on with the held-out curve"
 
 
 def test_the_rl_planner_plans_in_the_loop_and_never_over_an_hdv(trained, ulm_lehr):

@@ -76,7 +76,7 @@ class RlPlanner(PlannerBase):
     def stats(self) -> dict[str, Any]:
         """Planning runs so far, the longest one took [s], and the share of the CAVs' actions over
         all runs that the shield overrode, by reason."""
-        total = {k: sum(r["overrides"][k] for r in self.runs) for k in OVERRIDE_REASONS + ("actions",)}
+        total = {k: sum(r["overrides"][k] for r in self.runs) for k in (*OVERRIDE_REASONS, "actions")}
         share = {k: total[k] / total["actions"] if total["actions"] else 0.0 for k in OVERRIDE_REASONS}
         return {
             "runs": len(self.runs),

@@ -10,13 +10,16 @@ scene graph, in the batched traffic environment. Reads top to bottom:
    critics towards r + gamma min(Q1', Q2')(s', pi'(s') + clipped noise); after `critic_warmup`
    updates, every `policy_delay` updates the actor ascends Q1(s, pi(s)), kept near the teacher's
    action by a behaviour-cloning term (TD3+BC), and the targets follow by Polyak averaging;
-3. every `log_every` steps a row of the learning curve; every `checkpoint_every` a checkpoint
-   (networks, optimisers, curve, step), from which `--resume` continues.
+3. every `log_every` steps a row of the learning curve; every `eval_every` steps and at the end
+   the actor without noise on worlds of seeds the training never draws (`held_out`), beside the
+   teacher on the same worlds, into `held-out.csv` and `held-out.png`; every `checkpoint_every`
+   a checkpoint (networks, optimisers, curves, step), from which `--resume` continues.
 """
 
 from __future__ import annotations
 
 import copy
+import itertools
 import json
 import random
 import time
@@ -71,6 +74,14 @@ class TD3Config:
     """Steps of demonstrations by the shielded teacher before TD3 (0: none)."""
     clone_updates: int = 1_500
     log_every: int = 200
+    eval_every: int = 1_000
+    """Environment steps between evaluations of the actor on held-out worlds."""
+    eval_worlds: int = 4
+    eval_steps: int = 600
+    """[0.1 s] of each held-out evaluation: 60 s of traffic in each of `eval_worlds` worlds."""
+    eval_seed: int = 1_000_000
+    """The held-out worlds' seed (plus `seed`): the training's worlds are drawn from `seed` plus
+    the step it starts or resumes at, far below."""
     checkpoint_every: int = 2_000
     seed: int = 0
     threads: int = 1
@@ -87,6 +98,9 @@ class TD3Config:
             warmup=40,
             batch=32,
             log_every=40,
+            eval_every=60,
+            eval_worlds=2,
+            eval_steps=30,
             checkpoint_every=60,
             demo_steps=600,
             clone_updates=800,
@@ -110,6 +124,70 @@ def world_reward(
     return terms, paid, scene_reward(terms, paid)
 
 
+Act = Callable[[TrafficVecEnv, list["WorldView"]], list[np.ndarray]]
+"""Accelerations for every world's vehicles from the env and its last observations."""
+
+
+def held_out(act: Act, cfg: TD3Config) -> dict[str, float]:
+    """Reward and collisions per CAV-second of `act` driving the CAVs on the held-out worlds
+    (the same `eval_worlds` worlds every time: seed `eval_seed + seed`)."""
+    env = TrafficVecEnv(worlds=cfg.eval_worlds, demand=cfg.demand, seed=cfg.eval_seed + cfg.seed)
+    obs, _ = env.reset()
+    earned, collisions, cav_steps = 0.0, 0, 0
+    for _ in range(cfg.eval_steps):
+        nxt, rewards, _, _, _ = env.step(act(env, obs))
+        for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
+            terms, paid, _ = world_reward(rewards, w, o, o2)
+            earned += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
+            collisions += int((terms["collision"][paid] < 0).sum())
+            cav_steps += int(paid.sum())
+        obs = nxt
+    cav_s = max(1, cav_steps) * 0.1
+    return {"reward_per_cav_s": earned / cav_s, "collisions_per_1000_cav_s": 1000 * collisions / cav_s}
+
+
+def teacher_act(env: TrafficVecEnv, obs: list[WorldView]) -> list[np.ndarray]:
+    return env.teacher_actions()
+
+
+def actor_act(actor: Any) -> Act:
+    """The actor's accelerations without exploration noise."""
+    torch, _ = _pyg()
+
+    def act(env: TrafficVecEnv, obs: list[WorldView]) -> list[np.ndarray]:
+        if not any(len(o["ids"]) for o in obs):
+            return [np.zeros(0) for _ in obs]
+        with torch.no_grad():
+            mean = actor(to_batch(obs)).numpy().astype(np.float64)
+        bounds = np.cumsum([0, *(len(o["ids"]) for o in obs)])
+        return [np.clip(mean[a:b], -6.0, 3.0) for a, b in itertools.pairwise(bounds)]
+
+    return act
+
+
+def write_held_out(rows: list[dict[str, float]], teacher: dict[str, float], out: Path) -> None:
+    """`held-out.csv` (step, the actor's and the teacher's reward and collisions per CAV-second on
+    the held-out worlds) and `held-out.png`."""
+    import csv
+
+    keys = ("reward_per_cav_s", "collisions_per_1000_cav_s")
+    with (out / "held-out.csv").open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["step", *(f"policy_{k}" for k in keys), *(f"teacher_{k}" for k in keys)])
+        for r in rows:
+            w.writerow([r["step"], *(f"{r[k]:.6g}" for k in keys), *(f"{teacher[k]:.6g}" for k in keys)])
+    from cimkit.plotting import learning_curve
+
+    panels = [
+        ("reward_per_cav_s", "reward per CAV-second"),
+        ("collisions_per_1000_cav_s", "collisions per 1000 CAV-s"),
+    ]
+    refs = {k: (teacher[k], "teacher") for k in keys}
+    learning_curve(
+        rows, "step", "environment step", panels, "RL planner on held-out worlds", out / "held-out.png", refs
+    )
+
+
 def train_rl(
     output: str | Path, cfg: TD3Config | None = None, resume: bool = False, progress: Progress = print
 ) -> dict[str, Any]:
@@ -129,6 +207,8 @@ def train_rl(
     step, curve = 0, []
     teacher_reward: float | None = None
     """The demonstrations' reward per CAV-second: the baseline of the curve."""
+    evaluations: list[dict[str, float]] = []
+    teacher_held_out: dict[str, float] | None = None
     ckpt = out / "checkpoint.pt"
     if resume and ckpt.exists():
         state = torch.load(ckpt, weights_only=False)
@@ -145,6 +225,7 @@ def train_rl(
         opt_critic.load_state_dict(state["opt_critic"])
         step, curve = state["step"], state["curve"]
         teacher_reward = state.get("teacher_reward")
+        evaluations, teacher_held_out = state.get("evaluations", []), state.get("teacher_held_out")
         progress(f"resumed at step {step} from {ckpt}")
     env = TrafficVecEnv(worlds=cfg.worlds, demand=cfg.demand, seed=cfg.seed + step)
     obs, _ = env.reset()
@@ -154,6 +235,17 @@ def train_rl(
     started, updates = time.perf_counter(), 0
     if step == 0 and cfg.demo_steps:
         obs, teacher_reward = demonstrate(env, obs, buffer, cfg, actor, progress)
+    if teacher_held_out is None:
+        teacher_held_out = held_out(teacher_act, cfg)
+        progress(f"held-out worlds: the teacher's reward {teacher_held_out['reward_per_cav_s']:.3f}/s")
+
+    def evaluate_actor() -> None:
+        row = {"step": step, **held_out(actor_act(actor), cfg)}
+        evaluations.append(row)
+        progress(f"held-out worlds at step {step}: reward {row['reward_per_cav_s']:.3f}/s")
+
+    if not evaluations:
+        evaluate_actor()  # where training starts: the cloned (or untrained) actor
     while step < cfg.steps:
         # 1. Act in every world and store the transitions.
         with torch.no_grad():
@@ -235,6 +327,8 @@ def train_rl(
                 f"collisions {row['collisions_per_1000_cav_s']:.1f} per 1000 CAV-s, "
                 f"v/v_max {row['mean_speed_ratio']:.2f}"
             )
+        if step % cfg.eval_every == 0 or step == cfg.steps:
+            evaluate_actor()
         if step % cfg.checkpoint_every == 0 or step == cfg.steps:
             torch.save(
                 {
@@ -249,6 +343,8 @@ def train_rl(
                     "step": step,
                     "curve": curve,
                     "teacher_reward": teacher_reward,
+                    "evaluations": evaluations,
+                    "teacher_held_out": teacher_held_out,
                     "config": asdict(cfg),
                 },
                 ckpt,
@@ -259,7 +355,15 @@ def train_rl(
     (out / "curve.json").write_text(json.dumps(curve) + "\n", encoding="utf-8")
     if curve:
         plot_curve(curve, out / "learning-curve.png", teacher_reward)
-    return {"step": step, "updates": updates, "curve": curve, "teacher_reward": teacher_reward}
+    write_held_out(evaluations, teacher_held_out, out)
+    return {
+        "step": step,
+        "updates": updates,
+        "curve": curve,
+        "teacher_reward": teacher_reward,
+        "held_out": evaluations,
+        "teacher_held_out": teacher_held_out,
+    }
 
 
 def demonstrate(

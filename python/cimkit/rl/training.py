@@ -176,14 +176,14 @@ def write_held_out(rows: list[dict[str, float]], teacher: dict[str, float], out:
         w.writerow(["step", *(f"policy_{k}" for k in keys), *(f"teacher_{k}" for k in keys)])
         for r in rows:
             w.writerow([r["step"], *(f"{r[k]:.6g}" for k in keys), *(f"{teacher[k]:.6g}" for k in keys)])
-    from cimkit.plotting import learning_curve
+    from cimkit.plotting import evaluation_curve
 
     panels = [
         ("reward_per_cav_s", "reward per CAV-second"),
         ("collisions_per_1000_cav_s", "collisions per 1000 CAV-s"),
     ]
-    refs = {k: (teacher[k], "teacher") for k in keys}
-    learning_curve(
+    refs = {k: (teacher[k], "teacher, same worlds") for k in keys}
+    evaluation_curve(
         rows, "step", "environment step", panels, "RL planner on held-out worlds", out / "held-out.png", refs
     )
 

@@ -156,3 +156,18 @@ def test_stable_baselines3_ppo_trains_on_the_flat_observation_and_check_env_warn
     assert np.isfinite(reward) and set(info["reward_terms"]) == set(rl.REWARD_TERMS)
     with pytest.raises(cimkit.errors.CimkitError, match="observation"):
         E.make_gym_env(observation="pixels")
+
+
+def test_the_cavs_own_planners_step_as_the_baseline_and_poses_follow_the_episode(ulm_lehr):
+    env = E.TrafficVecEnv([ulm_lehr], worlds=2, episode=1.0, seed=6)
+    obs, _ = env.reset()
+    ended = 0
+    for k in range(25):  # over two episode ends
+        obs, rewards, _, truncated, _ = env.step_own_planners() if k % 2 else env.step(env.teacher_actions())
+        ended += int(truncated.sum())
+        for g in obs:
+            assert g["pose"].shape == (len(g["ids"]), 3), "one pose per vehicle of this episode's graph"
+            E.flat_observation(g)
+        assert all(np.isfinite(v).all() for terms in rewards.values() for v in terms)
+        assert all((r == 0).all() for r in rewards["shield"]) or k % 2 == 0, "nothing cut for own planners"
+    assert ended >= 2

@@ -45,6 +45,7 @@ def test_train_rl_writes_a_policy_checkpoints_and_a_learning_curve_and_resumes(t
     # teacher beside it on the same worlds.
     held_out = (trained / "held-out.csv").read_text().splitlines()
     assert held_out[0].startswith("step,policy_reward_per_cav_s,policy_collisions_per_1000_cav_s,teacher_")
+    assert "nc_reward_per_cav_s" in held_out[0], "the non-cooperative CAVs beside the teacher"
     assert [row.split(",")[0] for row in held_out[1:]] == ["0", "60", "120"]
     assert len({row.split(",")[3] for row in held_out[1:]}) == 1, "one teacher figure: the same worlds"
     curve = json.loads((trained / "curve.json").read_text())

@@ -114,6 +114,13 @@ impl PyTrafficEnv {
         out.into_iter().map(|v| view_dict(py, v)).collect()
     }
 
+    /// One action period with every CAV driving by its own planner (the non-cooperative
+    /// baseline); rewards as after `step`.
+    fn step_own_planners<'py>(&mut self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyDict>>> {
+        let out = py.allow_threads(|| self.inner.step_own_planners()).map_err(to_py)?;
+        out.into_iter().map(|v| view_dict(py, v)).collect()
+    }
+
     /// The demonstrations' actions for every world's last view (the teacher: IDM's free-road
     /// acceleration within the safety shield's caps).
     fn teacher_actions<'py>(&self, py: Python<'py>) -> Vec<Bound<'py, numpy::PyArray1<f64>>> {

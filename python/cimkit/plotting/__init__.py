@@ -67,18 +67,18 @@ def evaluation_curve(
     panels: list[tuple[str, str]],
     title: str,
     out: Path,
-    references: dict[str, tuple[float, str]],
+    references: dict[str, list[tuple[float, str]]],
 ) -> Path:
-    """One panel per (key, label) of a few evaluations (each a point, joined), with
-    `references[key]` = (value, label) as a dashed line kept in view: few rows, no smoothing."""
+    """One panel per (key, label) of a few evaluations (each a point, joined), with each
+    (value, label) of `references[key]` as a dashed line kept in view: few rows, no smoothing."""
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))
     for a, (key, label) in zip(list(axes) if len(panels) > 1 else [axes], panels, strict=True):
         xs = [r[x] for r in rows]
         a.plot(xs, [r[key] for r in rows], "o-", color="tab:blue", ms=3, label="policy")
-        if key in references and xs:
-            value, ref_label = references[key]
+        for k, (value, ref_label) in enumerate(references.get(key, []) if xs else []):
+            color = ("tab:gray", "tab:orange", "tab:green", "tab:red")[k % 4]
             # A line over the evaluations' span, not axhline: the axis scales to keep it in view.
-            a.plot([min(xs), max(xs)], [value, value], color="tab:gray", ls="--", lw=1, label=ref_label)
+            a.plot([min(xs), max(xs)], [value, value], color=color, ls="--", lw=1, label=ref_label)
         a.legend(fontsize=8)
         a.set_xlabel(xlabel)
         a.set_title(label, fontsize=10)

@@ -96,6 +96,11 @@ class TrafficVecEnv:
         acts = [np.ascontiguousarray(a, dtype=np.float64).ravel() for a in actions]
         return self._result(self._env.step(acts))
 
+    def step_own_planners(self) -> StepResult:
+        """One step with every CAV driving by its own planner (the simulator's CAVs under the
+        right-of-way rules: the non-cooperative baseline), returning as `step` does."""
+        return self._result(self._env.step_own_planners())
+
     def teacher_actions(self) -> list[npt.NDArray[np.float64]]:
         """Per world, the demonstrations' action for every vehicle of the last observation: the
         teacher (IDM's free-road acceleration towards the limit) within the safety shield's caps."""

@@ -124,8 +124,9 @@ def world_reward(
     return terms, paid, scene_reward(terms, paid)
 
 
-Act = Callable[[TrafficVecEnv, list["WorldView"]], list[np.ndarray]]
-"""Accelerations for every world's vehicles from the env and its last observations."""
+Act = Callable[[TrafficVecEnv, list["WorldView"]], list[np.ndarray] | None]
+"""Accelerations for every world's vehicles from the env and its last observations (None: the
+CAVs drive by their own planners, the non-cooperative baseline)."""
 
 
 def held_out(act: Act, cfg: TD3Config) -> dict[str, float]:
@@ -135,7 +136,8 @@ def held_out(act: Act, cfg: TD3Config) -> dict[str, float]:
     obs, _ = env.reset()
     earned, collisions, cav_steps = 0.0, 0, 0
     for _ in range(cfg.eval_steps):
-        nxt, rewards, _, _, _ = env.step(act(env, obs))
+        actions = act(env, obs)
+        nxt, rewards, _, _, _ = env.step_own_planners() if actions is None else env.step(actions)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
             terms, paid, _ = world_reward(rewards, w, o, o2)
             earned += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
@@ -148,6 +150,15 @@ def held_out(act: Act, cfg: TD3Config) -> dict[str, float]:
 
 def teacher_act(env: TrafficVecEnv, obs: list[WorldView]) -> list[np.ndarray]:
     return env.teacher_actions()
+
+
+def own_planners(env: TrafficVecEnv, obs: list[WorldView]) -> None:
+    return None
+
+
+BASELINES: dict[str, Act] = {"teacher": teacher_act, "nc": own_planners}
+"""What the held-out curve is drawn against: the teacher (IDM within the shield's caps) and the
+non-cooperative CAVs (their own planners under the right-of-way rules)."""
 
 
 def actor_act(actor: Any) -> Act:
@@ -165,24 +176,24 @@ def actor_act(actor: Any) -> Act:
     return act
 
 
-def write_held_out(rows: list[dict[str, float]], teacher: dict[str, float], out: Path) -> None:
-    """`held-out.csv` (step, the actor's and the teacher's reward and collisions per CAV-second on
-    the held-out worlds) and `held-out.png`."""
+def write_held_out(rows: list[dict[str, float]], baselines: dict[str, dict[str, float]], out: Path) -> None:
+    """`held-out.csv` (step; the actor's, then each baseline's reward and collisions per
+    CAV-second on the held-out worlds) and `held-out.png`."""
     import csv
 
     keys = ("reward_per_cav_s", "collisions_per_1000_cav_s")
     with (out / "held-out.csv").open("w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
-        w.writerow(["step", *(f"policy_{k}" for k in keys), *(f"teacher_{k}" for k in keys)])
+        w.writerow(["step", *(f"{who}_{k}" for who in ("policy", *baselines) for k in keys)])
         for r in rows:
-            w.writerow([r["step"], *(f"{r[k]:.6g}" for k in keys), *(f"{teacher[k]:.6g}" for k in keys)])
+            w.writerow([r["step"], *(f"{v[k]:.6g}" for v in (r, *baselines.values()) for k in keys)])
     from cimkit.plotting import evaluation_curve
 
     panels = [
         ("reward_per_cav_s", "reward per CAV-second"),
         ("collisions_per_1000_cav_s", "collisions per 1000 CAV-s"),
     ]
-    refs = {k: (teacher[k], "teacher, same worlds") for k in keys}
+    refs = {k: [(b[k], f"{name}, same worlds") for name, b in baselines.items()] for k in keys}
     evaluation_curve(
         rows, "step", "environment step", panels, "RL planner on held-out worlds", out / "held-out.png", refs
     )
@@ -208,7 +219,8 @@ def train_rl(
     teacher_reward: float | None = None
     """The demonstrations' reward per CAV-second: the baseline of the curve."""
     evaluations: list[dict[str, float]] = []
-    teacher_held_out: dict[str, float] | None = None
+    baselines: dict[str, dict[str, float]] = {}
+    """On the held-out worlds: the teacher, and the CAVs' own planners (NC)."""
     ckpt = out / "checkpoint.pt"
     if resume and ckpt.exists():
         state = torch.load(ckpt, weights_only=False)
@@ -225,7 +237,7 @@ def train_rl(
         opt_critic.load_state_dict(state["opt_critic"])
         step, curve = state["step"], state["curve"]
         teacher_reward = state.get("teacher_reward")
-        evaluations, teacher_held_out = state.get("evaluations", []), state.get("teacher_held_out")
+        evaluations, baselines = state.get("evaluations", []), state.get("baselines", {})
         progress(f"resumed at step {step} from {ckpt}")
     env = TrafficVecEnv(worlds=cfg.worlds, demand=cfg.demand, seed=cfg.seed + step)
     obs, _ = env.reset()
@@ -235,9 +247,10 @@ def train_rl(
     started, updates = time.perf_counter(), 0
     if step == 0 and cfg.demo_steps:
         obs, teacher_reward = demonstrate(env, obs, buffer, cfg, actor, progress)
-    if teacher_held_out is None:
-        teacher_held_out = held_out(teacher_act, cfg)
-        progress(f"held-out worlds: the teacher's reward {teacher_held_out['reward_per_cav_s']:.3f}/s")
+    for name, act in BASELINES.items():
+        if name not in baselines:
+            baselines[name] = held_out(act, cfg)
+            progress(f"held-out worlds: {name}'s reward {baselines[name]['reward_per_cav_s']:.3f}/s")
 
     def evaluate_actor() -> None:
         row = {"step": step, **held_out(actor_act(actor), cfg)}
@@ -344,7 +357,7 @@ def train_rl(
                     "curve": curve,
                     "teacher_reward": teacher_reward,
                     "evaluations": evaluations,
-                    "teacher_held_out": teacher_held_out,
+                    "baselines": baselines,
                     "config": asdict(cfg),
                 },
                 ckpt,
@@ -355,14 +368,14 @@ def train_rl(
     (out / "curve.json").write_text(json.dumps(curve) + "\n", encoding="utf-8")
     if curve:
         plot_curve(curve, out / "learning-curve.png", teacher_reward)
-    write_held_out(evaluations, teacher_held_out, out)
+    write_held_out(evaluations, baselines, out)
     return {
         "step": step,
         "updates": updates,
         "curve": curve,
         "teacher_reward": teacher_reward,
         "held_out": evaluations,
-        "teacher_held_out": teacher_held_out,
+        "baselines": baselines,
     }
 
 

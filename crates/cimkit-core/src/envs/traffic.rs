@@ -178,6 +178,14 @@ impl TrafficEnv {
         self.worlds.iter_mut().map(|w| look(&maps[w.map], w, config, None)).collect()
     }
 
+    /// One action period with every CAV driving by its own planner (the simulator's CAV: IDM
+    /// sampling under the right-of-way rules), as the non-cooperative baseline: rewards as for
+    /// commanded CAVs, with no shield term (nothing is cut).
+    pub fn step_own_planners(&mut self) -> Result<Vec<WorldView>, Error> {
+        let none: Vec<Option<Vec<f64>>> = vec![None; self.worlds.len()];
+        self.advance(&none)
+    }
+
     /// Applies `actions[w]` (one acceleration per vehicle of world w's last view, HDVs ignored)
     /// for one action period.
     pub fn step(&mut self, actions: &[Vec<f64>]) -> Result<Vec<WorldView>, Error> {
@@ -199,6 +207,13 @@ impl TrafficEnv {
                 return Err(QueryError::Invalid(format!("world {w}: action {k} is not finite")).into());
             }
         }
+        let commanded: Vec<Option<Vec<f64>>> = actions.iter().cloned().map(Some).collect();
+        self.advance(&commanded)
+    }
+
+    /// One action period of every world: its CAVs commanded (`Some`, checked) or driving by their
+    /// own planners (`None`).
+    fn advance(&mut self, actions: &[Option<Vec<f64>>]) -> Result<Vec<WorldView>, Error> {
         let substeps = (self.config.action_period / DT).round() as usize;
         let mut out = Vec::with_capacity(self.worlds.len());
         for (w, acts) in actions.iter().enumerate() {
@@ -207,10 +222,14 @@ impl TrafficEnv {
             let (mut before, mut cut) = (Vec::new(), Vec::new());
             for (k, &id) in ids.iter().enumerate() {
                 if ew.world.vehicles.kind[k] == VehicleKind::Cav {
+                    before.push((id, ew.world.vehicles.a[k]));
+                    let Some(acts) = acts else {
+                        ew.world.command(id, None)?;
+                        continue;
+                    };
                     let commanded = acts[k].clamp(ACCEL_RANGE[0], ACCEL_RANGE[1]);
                     let applied = commanded.min(ew.caps[k]);
                     ew.world.command(id, Some(applied))?;
-                    before.push((id, ew.world.vehicles.a[k]));
                     cut.push((id, commanded - applied));
                 }
             }
@@ -237,7 +256,8 @@ impl TrafficEnv {
                 let ew = &mut self.worlds[w];
                 (ew.world, ew.episode, ew.claims) = (world, episode, Vec::new());
                 let first = look(&self.maps[map], ew, &self.config, None);
-                (view.graph, view.ids, view.cav, view.done) = (first.graph, first.ids, first.cav, true);
+                (view.graph, view.ids, view.cav, view.pose, view.done) =
+                    (first.graph, first.ids, first.cav, first.pose, true);
             }
             out.push(view);
         }

@@ -79,7 +79,7 @@ fn the_predictive_driver_rolls_through_behind_the_oncoming_car_slower_than_the_g
         rows(&w, 1).iter().map(|&k| w.record.speed[k]).fold(f64::INFINITY, f64::min)
     };
     let (gap_accepting, predictive) = (slowest(HumanDriver::GapAcceptance), slowest(HumanDriver::Predictive));
-    // Measured 1.1 and 2.4 m/s: the predictive driver times its turn behind the oncoming car.
+    // Measured 1.1 and 2.6 m/s: the predictive driver times its turn behind the oncoming car.
     assert!(
         predictive > gap_accepting + 0.5,
         "slowest speeds: predictive {predictive}, gap-accepting {gap_accepting} m/s"

@@ -94,6 +94,8 @@ struct StepOutcome<'a> {
 
 pub struct TrafficEnv {
     maps: Vec<Arc<MapTables>>,
+    /// Each map's junction centre, which the views' poses are relative to (`junction_centre`).
+    centres: Vec<(f64, f64)>,
     worlds: Vec<EnvWorld>,
     pub config: TrafficConfig,
     rng: Rng,
@@ -117,7 +119,8 @@ impl TrafficEnv {
         {
             return Err(Error::Config(format!("invalid traffic config {config:?}")));
         }
-        let mut env = Self { maps, worlds: Vec::new(), config, rng: Rng::new(seed) };
+        let centres = maps.iter().map(|m| junction_centre(m)).collect();
+        let mut env = Self { maps, centres, worlds: Vec::new(), config, rng: Rng::new(seed) };
         for w in 0..worlds {
             let map = w % env.maps.len();
             let world = env.episode(map, w as u64);
@@ -130,7 +133,7 @@ impl TrafficEnv {
                 caps: Vec::new(),
                 teacher: Vec::new(),
             };
-            look(&env.maps[map], &mut ew, &env.config, None);
+            look(&env.maps[map], env.centres[map], &mut ew, &env.config, None);
             env.worlds.push(ew);
         }
         Ok(env)
@@ -174,16 +177,15 @@ impl TrafficEnv {
 
     /// The current views, without stepping (rewards zero).
     pub fn observe(&mut self) -> Vec<WorldView> {
-        let (maps, config) = (&self.maps, &self.config);
-        self.worlds.iter_mut().map(|w| look(&maps[w.map], w, config, None)).collect()
+        let (maps, centres, config) = (&self.maps, &self.centres, &self.config);
+        self.worlds.iter_mut().map(|w| look(&maps[w.map], centres[w.map], w, config, None)).collect()
     }
 
     /// One action period with every CAV driving by its own planner (the simulator's CAV: IDM
     /// sampling under the right-of-way rules), as the non-cooperative baseline: rewards as for
     /// commanded CAVs, with no shield term (nothing is cut).
     pub fn step_own_planners(&mut self) -> Result<Vec<WorldView>, Error> {
-        let none: Vec<Option<Vec<f64>>> = vec![None; self.worlds.len()];
-        self.advance(&none)
+        self.advance(&vec![None; self.worlds.len()])
     }
 
     /// Applies `actions[w]` (one acceleration per vehicle of world w's last view, HDVs ignored)
@@ -207,13 +209,13 @@ impl TrafficEnv {
                 return Err(QueryError::Invalid(format!("world {w}: action {k} is not finite")).into());
             }
         }
-        let commanded: Vec<Option<Vec<f64>>> = actions.iter().cloned().map(Some).collect();
+        let commanded: Vec<Option<&[f64]>> = actions.iter().map(|a| Some(a.as_slice())).collect();
         self.advance(&commanded)
     }
 
     /// One action period of every world: its CAVs commanded (`Some`, checked) or driving by their
     /// own planners (`None`).
-    fn advance(&mut self, actions: &[Option<Vec<f64>>]) -> Result<Vec<WorldView>, Error> {
+    fn advance(&mut self, actions: &[Option<&[f64]>]) -> Result<Vec<WorldView>, Error> {
         let substeps = (self.config.action_period / DT).round() as usize;
         let mut out = Vec::with_capacity(self.worlds.len());
         for (w, acts) in actions.iter().enumerate() {
@@ -248,14 +250,14 @@ impl TrafficEnv {
             let done = ew.world.t >= self.config.episode - 1e-9 || ew.world.outcome != crate::sim::Outcome::Running;
             ew.accel = before;
             let map = self.worlds[w].map;
-            let mut view =
-                look(&self.maps[map], &mut self.worlds[w], &self.config, Some(StepOutcome { hit: &hit, cut: &cut }));
+            let outcome = Some(StepOutcome { hit: &hit, cut: &cut });
+            let mut view = look(&self.maps[map], self.centres[map], &mut self.worlds[w], &self.config, outcome);
             if done {
                 let episode = self.worlds[w].episode + self.worlds.len() as u64;
                 let world = self.episode(map, episode);
                 let ew = &mut self.worlds[w];
                 (ew.world, ew.episode, ew.claims) = (world, episode, Vec::new());
-                let first = look(&self.maps[map], ew, &self.config, None);
+                let first = look(&self.maps[map], self.centres[map], ew, &self.config, None);
                 (view.graph, view.ids, view.cav, view.pose, view.done) =
                     (first.graph, first.ids, first.cav, first.pose, true);
             }
@@ -271,9 +273,22 @@ impl TrafficEnv {
     }
 }
 
+/// The mean of the routes' entry points: the origin of the views' poses.
+fn junction_centre(map: &MapTables) -> (f64, f64) {
+    let n = map.tables.len().max(1) as f64;
+    let (x, y) = map.tables.iter().map(|t| t.pose(0.0)).fold((0.0, 0.0), |(x, y), e| (x + e.0, y + e.1));
+    (x / n, y / n)
+}
+
 /// World w's view now: the scene graph and, after a step, the rewards. Updates the shield's
 /// claims, caps and the teacher's actions for the next step.
-fn look(map: &MapTables, w: &mut EnvWorld, config: &TrafficConfig, outcome: Option<StepOutcome<'_>>) -> WorldView {
+fn look(
+    map: &MapTables,
+    centre: (f64, f64),
+    w: &mut EnvWorld,
+    config: &TrafficConfig,
+    outcome: Option<StepOutcome<'_>>,
+) -> WorldView {
     let (scene, accel) = scene_of(map, &w.world);
     let index = SceneIndex::new(map, &scene);
     let mut st = SceneState::new(map, &scene);
@@ -326,9 +341,6 @@ fn look(map: &MapTables, w: &mut EnvWorld, config: &TrafficConfig, outcome: Opti
         }
     }
     let ids: Vec<u32> = scene.vehicles.iter().map(|v| v.id).collect();
-    let entries: Vec<(f64, f64, f64)> = map.tables.iter().map(|t| t.pose(0.0)).collect();
-    let centre = entries.iter().fold((0.0, 0.0), |(x, y), e| (x + e.0, y + e.1));
-    let centre = (centre.0 / entries.len().max(1) as f64, centre.1 / entries.len().max(1) as f64);
     let pose = scene
         .vehicles
         .iter()

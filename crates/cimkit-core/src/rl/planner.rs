@@ -63,17 +63,7 @@ impl Overrides {
     pub fn overridden(&self) -> usize {
         self.held + self.following + self.other
     }
-}
 
-/// What one planning run did besides its maneuvers.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub struct RunReport {
-    /// Rollout steps of 0.1 s taken.
-    pub steps: usize,
-    pub overrides: Overrides,
-}
-
-impl Overrides {
     /// Counts one CAV action `wanted` [m/s^2] against the shield's cap and the view it came from.
     fn count(&mut self, wanted: f64, cap: f64, view: &View) {
         self.actions += 1;
@@ -87,6 +77,14 @@ impl Overrides {
             (None, None) => self.other += 1,
         }
     }
+}
+
+/// What one planning run did besides its maneuvers.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct RunReport {
+    /// Rollout steps of 0.1 s taken.
+    pub steps: usize,
+    pub overrides: Overrides,
 }
 
 pub struct RlPlanner {

@@ -28,9 +28,8 @@ def main() -> None:
         for sc in scenarios:
             planner = RlPlanner(m, policy=args.policy)
             sim.simulate(sc, traffic, m, planner=planner)
-            for run in planner.runs:
-                for k, v in run["overrides"].items():
-                    total[k] += v
+            for k, v in planner.stats()["overrides"].items():
+                total[k] += v
         capped = sum(total[k] for k in OVERRIDE_REASONS)
         shares = ", ".join(f"{k} {100 * total[k] / max(total['actions'], 1):.1f} %" for k in OVERRIDE_REASONS)
         print(

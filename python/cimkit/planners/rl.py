@@ -74,13 +74,14 @@ class RlPlanner(PlannerBase):
         return [Maneuver.from_core(m) for m in out]
 
     def stats(self) -> dict[str, Any]:
-        """Planning runs so far, the longest one took [s], and the share of the CAVs' actions over
-        all runs that the shield overrode, by reason."""
-        total = {k: sum(r["overrides"][k] for r in self.runs) for k in (*OVERRIDE_REASONS, "actions")}
+        """Planning runs so far, the longest one took [s], the runs' `overrides` summed, and the
+        share of the CAVs' actions over all runs that the shield overrode, by reason."""
+        total = {k: sum(r["overrides"][k] for r in self.runs) for k in (*OVERRIDE_REASONS, "actions", "cut")}
         share = {k: total[k] / total["actions"] if total["actions"] else 0.0 for k in OVERRIDE_REASONS}
         return {
             "runs": len(self.runs),
             "seconds_max": max((r["seconds"] for r in self.runs), default=0.0),
             "actions": total["actions"],
+            "overrides": total,
             "overridden": share,
         }

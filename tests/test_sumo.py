@@ -118,10 +118,22 @@ def test_hdvs_in_sumo_follow_sumos_models_not_cimkits(cosim, ulm_lehr):
     assert t_sumo.keys() == t_own.keys() and t_sumo != t_own
 
 
-def test_bad_scenarios_are_refused_before_sumo_starts(cosim):
-    late = Scenario("late", (VehicleSpawn(0, "N_to_E", 0, -65.0, 8.0, t_spawn=3.0),))
-    with pytest.raises(CimkitError, match="co-simulation starts every vehicle at t = 0"):
-        cosim.run(late)
+def test_later_entries_enter_the_world_when_sumo_inserts_them(cosim):
+    """Continuous traffic in co-simulation: SUMO's insertion decides when a later vehicle enters,
+    and cimkit's world takes it in then; perception errors are cimkit's simulator's alone."""
+    late = Scenario(
+        "late",
+        (VehicleSpawn(0, "N_to_E", 0, -65.0, 8.0), VehicleSpawn(1, "W_to_E", 0, -65.0, 8.0, t_spawn=3.0)),
+    )
+    run = cosim.run(late, "full").result
+    assert run.outcome == "completed" and not run.collisions
+    first = {v: float(run.of(v)["t"][0]) for v in run.vehicles}
+    assert first[0] == 0.0 and 3.0 <= first[1] < 3.5, first
+    with pytest.raises(CimkitError, match="perception errors are simulated in cimkit's simulator"):
+        cosim.run(late, config=SumoConfig(sim=SimConfig(message_loss=0.1)))
+
+
+def test_bad_settings_are_refused_before_sumo_starts():
     with pytest.raises(CimkitError, match="t_max must be a finite time > 0 s"):
         SumoConfig(sim=SimConfig(t_max=-1.0))
 

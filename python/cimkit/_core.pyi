@@ -274,6 +274,10 @@ class World:
     def drive_externally(self, id: int) -> None: ...
     def sync(self, state: SyncArrays) -> None: ...
     def remove_vehicle(self, id: int) -> None: ...
+    def enter_externally(self) -> None:
+        """Later entries wait for `insert` (co-simulation: the other simulator decides when)."""
+    def insert(self, id: int) -> None:
+        """The waiting vehicle `id` enters now, at its start."""
 
 @type_check_only
 class SyncArrays(TypedDict):

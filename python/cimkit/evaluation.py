@@ -28,16 +28,28 @@ from pathlib import Path
 from typing import Any
 
 from cimkit import __version__
+from cimkit.demand import Demand, demand_metrics, demand_scenario, free_flow_times, is_demand, run_config
 from cimkit.errors import CimkitError
 from cimkit.map import DEFAULT_MAP, Map
 from cimkit.metrics import CRITICALITY_WINDOWS, criticality, crossing_order, efficiency
 from cimkit.planners import PLANNERS, PlannerOptions, opened_planner
-from cimkit.scenarios import SCENARIO_SET_VERSION, SlotLayout, Traffic, by_id, paper_set
+from cimkit.scenarios import SCENARIO_SET_VERSION, SlotLayout, Traffic, by_id, check_traffic, paper_set
 from cimkit.simulation import SimConfig, SimResult, simulate
 
 TRAFFIC_MODES = tuple(t.value for t in Traffic)
 SIMULATORS = ("cimkit", "sumo")
 """cimkit's own simulator, or SUMO co-simulation (`cimkit.sumo`, the `sumo` extra)."""
+CONTINUOUS_COLUMNS = (
+    "flow_vehicle",
+    "flow_kind",
+    "flow_road",
+    "flow_delay",
+    "flow_stopped",
+    "flow_served",
+    "throughput",
+    "pet_critical",
+)
+"""The columns only continuous-traffic runs fill (`cimkit.demand.demand_metrics`)."""
 JOURNAL = "journal.jsonl"
 RESULTS = "results.parquet"
 CONFIG = "config.json"
@@ -63,7 +75,9 @@ class EvalConfig:
     planners: tuple[str, ...] = ("none",)
     """Planners for the automated modes; `none` is the NC baseline. HDV traffic has no planner."""
     scenarios: tuple[str, ...] = ()
-    """Scenario ids; empty means the paper's 480."""
+    """Scenario ids; empty means the paper's 480. `demand-<veh/h>-<seed>` ids are continuous
+    traffic of the shape `demand` gives (`cimkit.demand`)."""
+    demand: Demand = field(default_factory=Demand)
     map: str = DEFAULT_MAP
     sim: SimConfig = field(default_factory=SimConfig)
     """Every run's settings (timeout, link, the CAVs' follow time and arrival gap), in either
@@ -84,9 +98,8 @@ class EvalConfig:
     def __post_init__(self) -> None:
         if self.simulator not in SIMULATORS:
             raise CimkitError(f"unknown simulator '{self.simulator}' (known: {', '.join(SIMULATORS)})")
-        bad = [t for t in self.traffic if t not in TRAFFIC_MODES]
-        if bad:
-            raise CimkitError(f"unknown traffic mode(s) {', '.join(bad)} (known: {', '.join(TRAFFIC_MODES)})")
+        for t in self.traffic:
+            check_traffic(t)
         if self.criticality_window not in CRITICALITY_WINDOWS:
             known = " or ".join(CRITICALITY_WINDOWS)
             raise CimkitError(f"criticality window '{self.criticality_window}' is not {known}")
@@ -106,11 +119,19 @@ class EvalConfig:
 
     def tasks(self) -> list[tuple[str, str, str]]:
         """(traffic, planner, scenario) for every run of the grid."""
-        out = []
+        return list(self.iter_tasks())
+
+    def iter_tasks(self) -> Iterator[tuple[str, str, str]]:
+        """The grid's runs one by one (a large grid is never held as a list)."""
+        scenarios = self.scenario_ids()
         for traffic in self.traffic:
-            planners = ("none",) if traffic == "hdv" else self.planners
-            out += [(traffic, p, s) for p in planners for s in self.scenario_ids()]
-        return out
+            for p in ("none",) if traffic == "hdv" else self.planners:
+                for s in scenarios:
+                    yield traffic, p, s
+
+    def n_tasks(self) -> int:
+        n_planners = sum(1 if t == "hdv" else len(self.planners) for t in self.traffic)
+        return n_planners * len(self.scenario_ids())
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2, sort_keys=True)
@@ -121,6 +142,7 @@ class EvalConfig:
         d: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in json.loads(text).items()}
         d["sim"], d["planner_options"] = SimConfig(**d["sim"]), PlannerOptions(**d["planner_options"])
         d["starts"] = SlotLayout(**d.get("starts", {}))
+        d["demand"] = Demand(**d.get("demand", {}))
         return cls(**d)
 
 
@@ -133,18 +155,20 @@ class _Worker:
     scenarios: dict[str, Any] = field(default_factory=dict)
     cosim: Any = None
     """The worker's SUMO co-simulation (its exported network), made on its first SUMO run."""
+    free_flow: dict[tuple[str, str], float] | None = None
+    """Travel times alone per (route, kind), made on the first continuous-traffic run."""
 
     def _simulate(
-        self, scenario: Any, traffic: str, m: Map, planner: Any
+        self, scenario: Any, traffic: str, m: Map, planner: Any, sim: SimConfig
     ) -> tuple[SimResult, dict[str, Any]]:
         """One run in the configured simulator, and the columns only that simulator has."""
         if self.config.simulator == "cimkit":
-            return simulate(scenario, traffic, m, planner, self.config.sim), {}
+            return simulate(scenario, traffic, m, planner, sim), {}
         from cimkit.sumo.cosim import Cosimulation, SumoConfig
 
         if self.cosim is None:
             self.cosim = Cosimulation(m)
-        run = self.cosim.run(scenario, traffic, planner, SumoConfig(sim=self.config.sim))
+        run = self.cosim.run(scenario, traffic, planner, SumoConfig(sim=sim))
         extra = {f"ssm_{k}": v for k, v in run.ssm.items()}
         pets = [[cimkit, ssm] for _, _, cimkit, ssm in run.crossing_pets(m)]
         return run.result, {**extra, "teleports": run.teleports, "crossing_pets": pets}
@@ -162,23 +186,33 @@ class _Worker:
                 self.map = Map.open(self.config.map)
                 self.scenarios = {s.id: s for s in paper_set(layout=self.config.starts)}
             m = self.map
-            # The paper's set is generated once per worker; other ids (pilot-site[-N]) by name.
-            scenario = self.scenarios.get(scenario_id) or by_id(scenario_id)
+            sim, continuous = self.config.sim, is_demand(scenario_id)
+            if continuous:
+                scenario = demand_scenario(m, self.config.demand, scenario_id)
+                sim = run_config(sim, self.config.demand)
+            else:  # the paper's set is generated once per worker; other ids (pilot-site[-N]) by name
+                scenario = self.scenarios.get(scenario_id) or by_id(scenario_id)
             with opened_planner(planner_name, m, self.config.options_for(planner_name)) as planner:
                 started = time.perf_counter()
-                r, extra = self._simulate(scenario, traffic, m, planner)
+                r, extra = self._simulate(scenario, traffic, m, planner, sim)
             effs = efficiency(r, m)
-            crit = criticality(r, m, self.config.criticality_window)
+            if continuous:  # a queue left at the end is a result of the demand, not a failed run
+                if self.free_flow is None:
+                    record = replace(self.config.sim, record=True)
+                    self.free_flow = free_flow_times(m, lambda s, t: self._simulate(s, t, m, None, record)[0])
+                extra.update(demand_metrics(r, scenario.with_traffic(traffic), m, self.free_flow))
+            else:
+                crit = criticality(r, m, self.config.criticality_window)
+                extra.update({k: crit[k] for k in ("ttc_min", "drac_max", "pet_min")})  # type: ignore[literal-required]
+            ok = r.outcome == "completed" or continuous
             row.update(
-                status="ok" if r.outcome == "completed" else "failed",
-                reason="" if r.outcome == "completed" else f"timeout after {self.config.sim.t_max:.0f} s",
+                status="ok" if ok else "failed",
+                reason="" if ok else f"timeout after {sim.t_max:.0f} s",
                 seconds=time.perf_counter() - started,
                 t_end=r.t_end,
                 n_vehicles=len(scenario.vehicles),
                 collisions=len(r.collisions),
-                ttc_min=crit["ttc_min"],
-                drac_max=crit["drac_max"],
-                pet_min=crit["pet_min"],
+                collided=[list(c) for c in r.collisions],
                 order=list(crossing_order(effs)),
                 vehicle=[e.vehicle for e in effs],
                 route=[e.route for e in effs],
@@ -208,15 +242,34 @@ def _run_in_worker(task: tuple[str, str, str]) -> dict[str, Any]:
     return _WORKER.run(task)
 
 
-def _read_journal(path: Path) -> list[dict[str, Any]]:
-    rows = []
-    if path.exists():
-        for line in path.read_text().splitlines():
+def _iter_journal(path: Path) -> Iterator[dict[str, Any]]:
+    """The journal's rows, read as they are needed, up to a line cut off by a kill."""
+    if not path.exists():
+        return
+    with path.open("rb") as f:
+        for line in f:
             try:
-                rows.append(json.loads(line))
+                yield json.loads(line)
             except json.JSONDecodeError:
-                break  # a line cut off by a kill: that run is simply redone
-    return rows
+                return  # a line cut off by a kill: that run is simply redone
+
+
+def _journal_keys(path: Path) -> set[tuple[str, str, str]]:
+    """The runs the journal holds; a cut-off last line is cut away, so that appending goes on
+    from the last whole row."""
+    done, whole = set(), 0
+    if path.exists():
+        with path.open("rb") as f:
+            for line in f:
+                try:
+                    r = json.loads(line)
+                except json.JSONDecodeError:
+                    break
+                done.add((r["traffic"], r["planner"], r["scenario"]))
+                whole += len(line)
+        if whole < path.stat().st_size:
+            os.truncate(path, whole)
+    return done
 
 
 class Progress:
@@ -282,26 +335,67 @@ def _local(config: EvalConfig, tasks: list[tuple[str, str, str]], workers: int) 
         yield from pool.imap_unordered(_run_in_worker, tasks, chunksize=4)
 
 
+RAY_BATCH = 32
+"""Runs per Ray call: enough that the call's overhead is small beside the runs'."""
+RAY_IN_FLIGHT = 2
+"""Batches each actor holds: one running, one waiting, so it never idles between calls."""
+
+
+def ray_scheduler(
+    tasks: Iterable[Any], actors: list[Any], batch: int = RAY_BATCH, in_flight: int = RAY_IN_FLIGHT
+) -> Iterator[Any]:
+    """Streams `actor.run.remote(batch)` results over warm actors, at most `in_flight` batches per
+    actor out at a time; `tasks` is read as batches are sent, so a million tasks never sit in
+    memory, nor their results (the caller writes each away as it comes)."""
+    import itertools
+
+    import ray
+
+    source = iter(tasks)
+    out: dict[Any, Any] = {}
+
+    def send(actor: Any) -> None:
+        chunk = list(itertools.islice(source, batch))
+        if chunk:
+            out[actor.run.remote(chunk)] = actor
+
+    for actor in actors:
+        for _ in range(in_flight):
+            send(actor)
+    while out:
+        (ready,), _ = ray.wait(list(out), num_returns=1)
+        actor = out.pop(ready)
+        send(actor)
+        yield from ray.get(ready)
+
+
+class _RayWorker:
+    """A Ray actor: one warm `_Worker` (map, scenarios, planners' models loaded once) for every
+    batch it is given."""
+
+    def __init__(self, config_json: str) -> None:
+        self.worker = _Worker(EvalConfig.from_json(config_json))
+
+    def run(self, batch: list[tuple[str, str, str]]) -> list[dict[str, Any]]:
+        return [self.worker.run(t) for t in batch]
+
+
 def _ray(
-    config: EvalConfig, tasks: list[tuple[str, str, str]], address: str | None
+    config: EvalConfig, tasks: Iterable[tuple[str, str, str]], address: str | None, workers: int | None
 ) -> Iterator[dict[str, Any]]:
     try:
         import ray
     except ImportError:
         raise CimkitError("the ray executor needs Ray: pip install 'cimkit[ray]'") from None
-    ray.init(address=address, ignore_reinit_error=True)
-
-    @ray.remote  # type: ignore[untyped-decorator]
-    def run_batch(config_json: str, batch: list[tuple[str, str, str]]) -> list[dict[str, Any]]:
-        w = _Worker(EvalConfig.from_json(config_json))
-        return [w.run(t) for t in batch]
-
-    batches = [tasks[k : k + 16] for k in range(0, len(tasks), 16)]
-    pending = [run_batch.remote(config.to_json(), b) for b in batches]
-    while pending:
-        ready, pending = ray.wait(pending, num_returns=1)
-        for rows in ray.get(ready):
-            yield from rows
+    ray.init(address=address, ignore_reinit_error=True, include_dashboard=False, log_to_driver=False)
+    n = workers or max(int(ray.cluster_resources().get("CPU", 1)), 1)
+    actor = ray.remote(num_cpus=1)(_RayWorker)
+    actors = [actor.remote(config.to_json()) for _ in range(n)]
+    try:
+        yield from ray_scheduler(tasks, actors)
+    finally:
+        for a in actors:
+            ray.kill(a)
 
 
 @contextlib.contextmanager
@@ -370,19 +464,17 @@ def _evaluate_into(
     else:
         cfg_path.write_text(config.to_json() + "\n")
     journal = d / JOURNAL
-    done_rows = _read_journal(journal)
-    done = {(r["traffic"], r["planner"], r["scenario"]) for r in done_rows}
-    # Rewrite the journal without a cut-off last line before appending to it.
-    journal.write_text("".join(json.dumps(r) + "\n" for r in done_rows))
-    todo = [t for t in config.tasks() if t not in done]
-    if todo:
+    done = _journal_keys(journal)
+    total = config.n_tasks()
+    if len(done) < total:
+        todo = (t for t in config.iter_tasks() if t not in done)
         if executor == "local":
             rows: Iterable[dict[str, Any]] = _local(config, todo, workers or os.cpu_count() or 1)
         elif executor == "ray":
-            rows = _ray(config, todo, address)
+            rows = _ray(config, todo, address, workers)
         else:
             raise CimkitError(f"unknown executor '{executor}' (local, ray)")
-        bar = Progress(len(config.tasks()), len(done)) if progress else None
+        bar = Progress(total, len(done)) if progress else None
         with journal.open("a") as f, bar or contextlib.nullcontext():
             for row in rows:
                 f.write(json.dumps(row) + "\n")
@@ -396,41 +488,37 @@ def _evaluate_into(
     return d / RESULTS
 
 
+def _results_schema() -> Any:
+    import pyarrow as pa
+
+    f, i, text, flag = pa.float64(), pa.int64(), pa.string(), pa.bool_()
+    scalars = {k: text for k in ("traffic", "planner", "scenario", "simulator", "status", "reason")}
+    scalars |= {k: f for k in ("seconds", "t_end", "ttc_min", "drac_max", "pet_min", "throughput")}
+    scalars |= {k: f for k in ("ssm_ttc_min", "ssm_drac_max", "ssm_pet_min")}
+    scalars |= {k: i for k in ("n_vehicles", "collisions", "maneuvers", "teleports", "pet_critical")}
+    lists = {k: pa.list_(i) for k in ("order", "vehicle", "flow_vehicle")}
+    lists |= {k: pa.list_(text) for k in ("route", "road", "kind", "flow_kind", "flow_road")}
+    lists |= {k: pa.list_(f) for k in ("duration", "avg_speed", "flow_delay")}
+    lists |= {k: pa.list_(flag) for k in ("stopped", "flow_stopped", "flow_served")}
+    lists |= {k: pa.list_(pa.list_(f)) for k in ("crossing_pets", "collided")}
+    return pa.schema([*scalars.items(), *lists.items()]), set(lists)
+
+
+RESULTS_PART = 5000
+"""Rows per Parquet row group: the results are written part by part, never held whole."""
+
+
 def write_results(d: Path) -> Path:
+    """The journal as `results.parquet`, written a row group at a time."""
+    import itertools
+
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    rows = _read_journal(d / JOURNAL)
-    keys = [
-        "traffic",
-        "planner",
-        "scenario",
-        "simulator",
-        "status",
-        "reason",
-        "seconds",
-        "t_end",
-        "n_vehicles",
-        "collisions",
-        "ttc_min",
-        "drac_max",
-        "pet_min",
-        "maneuvers",
-        "ssm_ttc_min",
-        "ssm_drac_max",
-        "ssm_pet_min",
-        "teleports",
-        "crossing_pets",
-        "order",
-        "vehicle",
-        "route",
-        "road",
-        "kind",
-        "duration",
-        "stopped",
-        "avg_speed",
-    ]
-    lists = {"order", "vehicle", "route", "road", "kind", "duration", "stopped", "avg_speed", "crossing_pets"}
-    cols = {k: [r.get(k, [] if k in lists else None) for r in rows] for k in keys}
-    pq.write_table(pa.table(cols), d / RESULTS)
+    schema, lists = _results_schema()
+    rows = _iter_journal(d / JOURNAL)
+    with pq.ParquetWriter(d / RESULTS, schema) as out:
+        while part := list(itertools.islice(rows, RESULTS_PART)):
+            cols = {k: [r.get(k, [] if k in lists else None) for r in part] for k in schema.names}
+            out.write_table(pa.table(cols, schema=schema))
     return d / RESULTS

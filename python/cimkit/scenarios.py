@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import random
 from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass, field, replace
@@ -41,6 +42,28 @@ class Traffic(StrEnum):
     HDV = "hdv"
     FULL = "full"
     MIXED = "mixed"
+
+
+PENETRATION_PREFIX = "cav-"
+"""Traffic modes at any CAV share: `cav-30` is 30 % CAVs (`cimkit study penetration`)."""
+
+
+def check_traffic(traffic: Traffic | str) -> str:
+    """The traffic mode's name: `hdv`, `full`, `mixed` (the paper's) or `cav-N` (N % CAVs,
+    0 <= N <= 100)."""
+    t = str(traffic.value if isinstance(traffic, Traffic) else traffic)
+    if t in Traffic.__members__.values():
+        return t
+    share = t.removeprefix(PENETRATION_PREFIX)
+    if t.startswith(PENETRATION_PREFIX) and share.isdigit() and 0 <= int(share) <= 100:
+        return t
+    known = ", ".join(m.value for m in Traffic)
+    raise ScenarioError(f"unknown traffic mode '{t}' ({known}, or cav-N for N % CAVs, 0 <= N <= 100)")
+
+
+def penetration(percent: int) -> str:
+    """The traffic mode with `percent` % CAVs."""
+    return check_traffic(f"{PENETRATION_PREFIX}{percent}")
 
 
 @dataclass(frozen=True)
@@ -89,8 +112,14 @@ class Scenario:
 
     def with_traffic(self, traffic: Traffic | str) -> Scenario:
         """The same scenario with vehicle kinds set for a traffic mode."""
-        t = Traffic(traffic)
+        name = check_traffic(traffic)
         n = len(self.vehicles)
+        if name.startswith(PENETRATION_PREFIX):
+            kinds = self._penetration(int(name.removeprefix(PENETRATION_PREFIX)) / 100.0)
+            return replace(
+                self, vehicles=tuple(replace(v, kind=k) for v, k in zip(self.vehicles, kinds, strict=True))
+            )
+        t = Traffic(name)
         if t is not Traffic.MIXED:
             kind = VehicleKind.HDV if t is Traffic.HDV else VehicleKind.CAV
             kinds = [kind] * n
@@ -106,6 +135,22 @@ class Scenario:
         return replace(
             self, vehicles=tuple(replace(v, kind=k) for v, k in zip(self.vehicles, kinds, strict=True))
         )
+
+    def _penetration(self, share: float) -> list[VehicleKind]:
+        """Kinds at a CAV share: the vehicles in one shuffled order per scenario, the first
+        share x n CAVs (the fraction left over by a coin weighed by it). The order and the coin
+        are the same at every share, so a higher share only turns more vehicles into CAVs."""
+        rng = random.Random(f"{self.version}/{self.id}/penetration/{self.seed}")
+        n = len(self.vehicles)
+        order = list(range(n))
+        rng.shuffle(order)
+        coin = rng.random()
+        whole = math.floor(share * n + 1e-9)
+        count = whole + (1 if coin < share * n - whole - 1e-9 else 0)
+        kinds = [VehicleKind.HDV] * n
+        for i in order[:count]:
+            kinds[i] = VehicleKind.CAV
+        return kinds
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)

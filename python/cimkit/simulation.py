@@ -26,7 +26,8 @@ from cimkit import __version__, _core
 from cimkit.edge import EnvironmentModel
 from cimkit.errors import CimkitError, ConfigError
 from cimkit.map import Map
-from cimkit.scenarios import SCENARIO_SET_VERSION, Scenario, Traffic, VehicleKind
+from cimkit.perception import Perception, PerceptionError
+from cimkit.scenarios import SCENARIO_SET_VERSION, Scenario, Traffic, VehicleKind, check_traffic
 
 if TYPE_CHECKING:
     from cimkit._core import Record, SpawnArrays
@@ -76,6 +77,13 @@ class SimConfig:
     human_margin: float = _core_default("human_margin")
     """[s] the predictive drivers' mean margin to the others' predicted occupancy of a conflict
     zone (log-normal per driver, CV 0.3): our assumption, docs/evaluation.md measures it."""
+    perception_noise: float = 0.0
+    """[m] the environment model's position error along each vehicle's heading (standard deviation;
+    `cimkit.perception`)."""
+    perception_latency: float = 0.0
+    """[s] the environment model's age when a cycle plans on it."""
+    message_loss: float = 0.0
+    """Probability that a vehicle's update or a maneuver is lost."""
 
     def __post_init__(self) -> None:
         _core.check_sim_config(
@@ -90,6 +98,12 @@ class SimConfig:
             raise ConfigError(
                 f"realtime pace must be a finite factor > 0 (1.0 is the wall clock), not {self.realtime}"
             )
+        if not self.perception.perfect and self.realtime is not None:
+            raise ConfigError("perception errors are simulated in lock-step runs, not with realtime")
+
+    @property
+    def perception(self) -> PerceptionError:
+        return PerceptionError(self.perception_noise, self.perception_latency, self.message_loss)
 
     def core_settings(self) -> dict[str, Any]:
         """The keyword arguments of `_core.World` / `_core.simulate` this config sets."""
@@ -239,13 +253,22 @@ def spawn_arrays(scenario: Scenario, map_: Map) -> SpawnArrays:
     }
 
 
-def _run_lockstep(world: _core.World, planner: Planner, config: SimConfig) -> dict[str, float]:
-    """The world waits for each cycle's answer; the planner's latency applies in simulated time."""
-    t_next = 0.0
-    while world.run_until(t_next) == "running":
-        em = EnvironmentModel.from_snapshot(world.snapshot())
+def _run_lockstep(world: _core.World, planner: Planner, config: SimConfig, seed: int) -> dict[str, float]:
+    """The world waits for each cycle's answer; the planner's latency applies in simulated time.
+    With a perception error, each cycle plans on the world as perceived (`cimkit.perception`):
+    the snapshot it needs is taken `perception_latency` before the cycle."""
+    view = Perception(config.perception, seed)
+    cycle, t_next = 0, 0.0
+    while True:
+        while cycle * planner.period - config.perception_latency <= t_next + 1e-9:
+            world.run_until(max(cycle * planner.period - config.perception_latency, 0.0))
+            view.observe(world.snapshot())
+            cycle += 1
+        if world.run_until(t_next) != "running":
+            break
+        em = view.model(t_next)
         started = time.perf_counter()
-        maneuvers = planner.plan(em)
+        maneuvers = view.deliver(planner.plan(em))
         compute = time.perf_counter() - started
         latency = planner.latency + (compute if config.measured_latency else 0.0)
         world.submit_maneuvers([m.to_core() for m in maneuvers], extra_latency=latency)
@@ -333,7 +356,7 @@ def simulate(
     """Runs one scenario. Without a planner, CAVs are non-cooperative (NC)."""
     map_ = map_ or Map.builtin()
     config = config or SimConfig()
-    mode = Traffic(traffic)
+    mode = check_traffic(traffic)
     sc = scenario.with_traffic(mode)
     spawn = spawn_arrays(sc, map_)
     check_clock(planner, config.realtime)
@@ -346,7 +369,7 @@ def simulate(
         clock = (
             _run_paced(world, planner, config.realtime)
             if config.realtime
-            else _run_lockstep(world, planner, config)
+            else _run_lockstep(world, planner, config, sc.seed)
         )
         out = world.result()
         name = planner.name
@@ -355,7 +378,7 @@ def simulate(
         resolved["clock"] = clock
     return SimResult(
         sc.id,
-        mode.value,
+        mode,
         name,
         out["outcome"],
         out["t"],

@@ -291,6 +291,16 @@ impl PyWorld {
     fn remove_vehicle(&mut self, id: u32) -> PyResult<()> {
         self.inner.remove_vehicle(id).map_err(to_py)
     }
+
+    /// Later entries wait for `insert` (co-simulation: the other simulator decides when).
+    fn enter_externally(&mut self) {
+        self.inner.enter_externally();
+    }
+
+    /// The waiting vehicle `id` enters now, at its start.
+    fn insert(&mut self, id: u32) -> PyResult<()> {
+        self.inner.insert(id).map_err(to_py)
+    }
 }
 
 /// The state `World.sync` takes from another simulator.

@@ -33,10 +33,10 @@ import numpy as np
 
 from cimkit import _core
 from cimkit.edge import EnvironmentModel
-from cimkit.errors import CimkitError
+from cimkit.errors import CimkitError, ConfigError
 from cimkit.map import Map
 from cimkit.metrics import criticality
-from cimkit.scenarios import Scenario, Traffic, VehicleKind
+from cimkit.scenarios import Scenario, Traffic, VehicleKind, check_traffic
 from cimkit.simulation import DT, PacedCycles, SimConfig, SimResult, check_clock, spawn_arrays
 from cimkit.sumo.install import libsumo, sumo_binary
 from cimkit.sumo.network import SumoNetwork, export_network
@@ -212,12 +212,11 @@ class Cosimulation:
     ) -> SumoRun:
         """Runs one scenario in SUMO; without a planner, CAVs are non-cooperative (NC)."""
         config = config or SumoConfig()
-        mode = Traffic(traffic)
+        mode = check_traffic(traffic)
+        if not config.sim.perception.perfect:
+            raise ConfigError("perception errors are simulated in cimkit's simulator, not in co-simulation")
         sc = scenario.with_traffic(mode)
-        late = [v.id for v in sc.vehicles if v.t_spawn > 0]
-        if late:
-            raise CimkitError(f"scenario {sc.id}: co-simulation starts every vehicle at t = 0 (not {late})")
-        stem = self.workdir / f"{sc.id}-{mode.value}-{planner.name if planner else 'none'}"
+        stem = self.workdir / f"{sc.id}-{mode}-{planner.name if planner else 'none'}"
         routes = write_routes(sc, self.map, self.network, stem.with_suffix(".rou.xml"))
         ssm_file = stem.with_suffix(".ssm.xml")
         started = time.perf_counter()
@@ -254,7 +253,7 @@ class Cosimulation:
         self._ls.start(cmd)
 
     def _loop(
-        self, sc: Scenario, mode: Traffic, planner: Planner | None, config: SumoConfig
+        self, sc: Scenario, mode: str, planner: Planner | None, config: SumoConfig
     ) -> tuple[SimResult, int]:
         import traci.constants as tc
 
@@ -263,21 +262,27 @@ class Cosimulation:
         world = _core.World(
             m._inner, spawn_arrays(sc, m), sc.seed, **{**config.sim.core_settings(), "record": False}
         )
+        world.enter_externally()  # later entries enter the world when SUMO inserts them
         kinds = {v.id: v.kind for v in sc.vehicles}
         length = {
             v.id: (_core.CAV_SIZE if v.kind is VehicleKind.CAV else _core.HDV_SIZE)[0] for v in sc.vehicles
         }
         ls.simulationStep()  # SUMO inserts the vehicles: its state now is the world's at t = 0
         inserted = {int(v) for v in ls.vehicle.getIDList()}
-        missing = sorted(set(kinds) - inserted)
+        first = {v.id for v in sc.vehicles if v.t_spawn <= 0}
+        missing = sorted(first - inserted)
         if missing:
             raise CimkitError(f"scenario {sc.id}: SUMO could not insert vehicles {missing} at their start")
-        for vid in inserted:
+
+        def enter(vid: int) -> None:
             ls.vehicle.subscribe(str(vid), variables)
             if kinds[vid] is VehicleKind.CAV:
                 ls.vehicle.setSpeedMode(str(vid), 0)  # cimkit's speed, as commanded
             else:
                 world.drive_externally(vid)
+
+        for vid in inserted:
+            enter(vid)
         rows: dict[str, list[Any]] = {k: [] for k in _RECORD_FIELDS}
         sumo_events: list[tuple[float, int, str, int | None, str]] = []
         teleports, t_next = 0, 0.0
@@ -289,6 +294,11 @@ class Cosimulation:
         in_world = set(inserted)
         waiting = _WaitingCavs(m)
         while True:
+            for v in ls.simulation.getDepartedIDList():  # later entries, when SUMO found room
+                if int(v) not in in_world and int(v) not in first:
+                    world.insert(int(v))
+                    enter(int(v))
+                    in_world.add(int(v))
             for vid in ls.simulation.getArrivedIDList():
                 if int(vid) in in_world:
                     world.remove_vehicle(int(vid))
@@ -323,7 +333,9 @@ class Cosimulation:
                     sumo_events.append((t, pair[0], "collision", pair[1], f"sumo {c.type}"))
             colliding = touching
             teleports += len(ls.simulation.getStartingTeleportIDList())
-            if world.outcome != "running" or len(snap["id"]) == 0:
+            if world.outcome != "running" or (
+                len(snap["id"]) == 0 and ls.simulation.getMinExpectedNumber() == 0
+            ):
                 break
             if clock is not None:
                 clock.poll(world)
@@ -362,7 +374,7 @@ class Cosimulation:
         return (
             SimResult(
                 sc.id,
-                mode.value,
+                mode,
                 planner.name if planner else "none",
                 outcome,
                 out["t"],

@@ -50,8 +50,10 @@ def departure(m: Map, route: str, s_center: float, length: float) -> float:
 
 def write_routes(scenario: Scenario, m: Map, network: SumoNetwork, path: str | Path) -> Path:
     """Writes the scenario (vehicle kinds as set, see `Scenario.with_traffic`) as a `.rou.xml`.
-    Vehicles start where and how fast the scenario says, without SUMO's insertion checks (the
-    paper's starts are 15 m apart at 8 m/s, closer than SUMO's drivers would choose)."""
+    Vehicles at t = 0 start where and how fast the scenario says, without SUMO's insertion checks
+    (the paper's starts are 15 m apart at 8 m/s, closer than SUMO's drivers would choose); later
+    entries (continuous traffic) enter when SUMO's insertion checks find room, as its own traffic
+    does."""
     size = {VehicleKind.HDV: _core.HDV_SIZE, VehicleKind.CAV: _core.CAV_SIZE}
     used = sorted({v.route for v in scenario.vehicles})
     lines = vehicle_types()
@@ -59,9 +61,10 @@ def write_routes(scenario: Scenario, m: Map, network: SumoNetwork, path: str | P
     for v in sorted(scenario.vehicles, key=lambda v: (v.t_spawn, v.id)):
         kind = CAV_TYPE if v.kind is VehicleKind.CAV else HDV_TYPE
         pos = departure(m, v.route, v.s, size[v.kind][0])
+        checks = ' insertionChecks="none"' if v.t_spawn <= 0 else ""
         lines.append(
             f'  <vehicle id="{v.id}" type="{kind}" route="{v.route}" depart="{v.t_spawn:.2f}"'
-            f' departLane="0" departPos="{pos:.3f}" departSpeed="{v.speed:.3f}" insertionChecks="none"/>'
+            f' departLane="0" departPos="{pos:.3f}" departSpeed="{v.speed:.3f}"{checks}/>'
         )
     out = Path(path)
     out.write_text("<routes>\n" + "\n".join(lines) + "\n</routes>\n")

@@ -120,6 +120,8 @@ pub struct World {
     memory: Vec<YieldMemory>,
     pending: Vec<VehicleSpawn>,
     maneuvers_in_flight: Vec<(f64, Maneuver)>,
+    /// Later entries wait for `insert` (another simulator decides when they enter).
+    external_entries: bool,
     pub events: Vec<Event>,
     pub record: Record,
     colliding: Vec<(u32, u32)>,
@@ -152,6 +154,7 @@ impl World {
             memory: Vec::new(),
             pending,
             maneuvers_in_flight: Vec::new(),
+            external_entries: false,
             events: Vec::new(),
             record: Record::default(),
             colliding: Vec::new(),
@@ -176,59 +179,89 @@ impl World {
             if sp.t_spawn > self.t + 1e-9 {
                 break;
             }
-            let (len, wid) = match sp.kind {
-                VehicleKind::Hdv => (HDV_LENGTH, HDV_WIDTH),
-                VehicleKind::Cav => (self.config.cav.length, self.config.cav.width),
-            };
-            let table = &self.map.tables[sp.route];
-            let (x, y, h) = table.pose(sp.s);
-            let spot = OrientedBox::new(Vec2::new(x, y), h, len + 2.0, wid);
-            // Free means no overlap, and room to stop behind whoever is ahead on the same lanes
-            // (braking at SPAWN_DECEL from the spawn speed, with a car length to spare).
-            let route = self.map.map.route(sp.route);
-            let room = sp.speed * sp.speed / (2.0 * SPAWN_DECEL) + len + 2.0;
-            let blocked = (0..self.vehicles.len()).any(|j| {
-                let at = self.map.map.route(self.vehicles.route[j]).locate(self.vehicles.s[j]);
-                spot.overlaps(&self.box_of(j))
-                    || route.arc_length_of(at.lane, at.lane_s).is_some_and(|sj| sj > sp.s - len && sj < sp.s + room)
-            });
-            if blocked && sp.t_spawn > 0.0 {
-                k += 1; // continuous traffic: wait until the start is free
+            if sp.t_spawn > 0.0 && (self.external_entries || self.start_blocked(sp)) {
+                k += 1; // continuous traffic: wait until the start is free (or for `insert`)
                 continue;
             }
-            let sp = self.pending.remove(k);
-            let rng = Rng::derive(self.config.seed, u64::from(sp.id));
-            let route = self.map.map.route(sp.route);
-            let model = match sp.kind {
-                VehicleKind::Hdv => {
-                    let mut r = rng.clone();
-                    let (human, margin) = (self.config.human_driver, self.config.human_margin);
-                    let params = HdvParams::sample(&mut r, self.map.major[sp.route], route.turn, human, margin);
-                    Model::Hdv(Box::new(HdvState::new(params, table, r, human)))
-                }
-                VehicleKind::Cav => Model::Cav(Box::new(CavState::new(
-                    SingleTrack::new(x, y, h, sp.speed, &self.config.cav),
-                    table,
-                    &self.config.cav,
-                ))),
-            };
-            let v = &mut self.vehicles;
-            v.id.push(sp.id);
-            v.kind.push(sp.kind);
-            v.route.push(sp.route);
-            v.s.push(sp.s);
-            v.v.push(sp.speed);
-            v.a.push(0.0);
-            v.x.push(x);
-            v.y.push(y);
-            v.heading.push(h);
-            v.length.push(len);
-            v.width.push(wid);
-            v.collided.push(false);
-            self.models.push(model);
-            self.memory.push(YieldMemory::default());
-            self.events.push(Event { t: self.t, vehicle: sp.id, kind: EventKind::Spawned });
+            self.spawn(k);
         }
+    }
+
+    /// Whether a vehicle's start is taken: an overlap, or no room to stop behind whoever is ahead
+    /// on the same lanes (braking at SPAWN_DECEL from the spawn speed, with a car length to spare).
+    fn start_blocked(&self, sp: &VehicleSpawn) -> bool {
+        let (len, wid) = self.size_of(sp.kind);
+        let (x, y, h) = self.map.tables[sp.route].pose(sp.s);
+        let spot = OrientedBox::new(Vec2::new(x, y), h, len + 2.0, wid);
+        let route = self.map.map.route(sp.route);
+        let room = sp.speed * sp.speed / (2.0 * SPAWN_DECEL) + len + 2.0;
+        (0..self.vehicles.len()).any(|j| {
+            let at = self.map.map.route(self.vehicles.route[j]).locate(self.vehicles.s[j]);
+            spot.overlaps(&self.box_of(j))
+                || route.arc_length_of(at.lane, at.lane_s).is_some_and(|sj| sj > sp.s - len && sj < sp.s + room)
+        })
+    }
+
+    /// Later entries (t_spawn > 0) wait for `insert` instead of entering by the world's own rule:
+    /// co-simulation, where the other simulator decides when a vehicle enters.
+    pub fn enter_externally(&mut self) {
+        self.external_entries = true;
+    }
+
+    /// The waiting vehicle `id` enters now, at its start.
+    pub fn insert(&mut self, id: u32) -> Result<(), Error> {
+        let k = self
+            .pending
+            .iter()
+            .position(|sp| sp.id == id)
+            .ok_or_else(|| QueryError::Invalid(format!("no vehicle {id} is waiting to enter")))?;
+        self.spawn(k);
+        Ok(())
+    }
+
+    fn size_of(&self, kind: VehicleKind) -> (f64, f64) {
+        match kind {
+            VehicleKind::Hdv => (HDV_LENGTH, HDV_WIDTH),
+            VehicleKind::Cav => (self.config.cav.length, self.config.cav.width),
+        }
+    }
+
+    fn spawn(&mut self, k: usize) {
+        let sp = self.pending.remove(k);
+        let (len, wid) = self.size_of(sp.kind);
+        let table = &self.map.tables[sp.route];
+        let (x, y, h) = table.pose(sp.s);
+        let rng = Rng::derive(self.config.seed, u64::from(sp.id));
+        let route = self.map.map.route(sp.route);
+        let model = match sp.kind {
+            VehicleKind::Hdv => {
+                let mut r = rng.clone();
+                let (human, margin) = (self.config.human_driver, self.config.human_margin);
+                let params = HdvParams::sample(&mut r, self.map.major[sp.route], route.turn, human, margin);
+                Model::Hdv(Box::new(HdvState::new(params, table, r, human)))
+            }
+            VehicleKind::Cav => Model::Cav(Box::new(CavState::new(
+                SingleTrack::new(x, y, h, sp.speed, &self.config.cav),
+                table,
+                &self.config.cav,
+            ))),
+        };
+        let v = &mut self.vehicles;
+        v.id.push(sp.id);
+        v.kind.push(sp.kind);
+        v.route.push(sp.route);
+        v.s.push(sp.s);
+        v.v.push(sp.speed);
+        v.a.push(0.0);
+        v.x.push(x);
+        v.y.push(y);
+        v.heading.push(h);
+        v.length.push(len);
+        v.width.push(wid);
+        v.collided.push(false);
+        self.models.push(model);
+        self.memory.push(YieldMemory::default());
+        self.events.push(Event { t: self.t, vehicle: sp.id, kind: EventKind::Spawned });
     }
 
     pub fn box_of(&self, i: usize) -> OrientedBox {

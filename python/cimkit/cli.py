@@ -128,24 +128,33 @@ def _scenarios_list(args: argparse.Namespace) -> None:
         print(f"  {s.id:<12} {len(s.vehicles)} vehicles: {routes}")
 
 
-def _scenario_and_map(spec: str, map_spec: str | None) -> tuple[Any, Map]:
+def _scenario_and_map(spec: str, map_spec: str | None, demand: Any = None) -> tuple[Any, Map]:
     """A scenario id or file and the map it runs on: `--map` if given (for a file too), else the
-    map a scenario file names, else the default."""
+    map a scenario file names, else the default. A `demand-<veh/h>-<seed>` id is continuous
+    traffic of the shape `demand` (`cimkit.demand.Demand`) gives."""
     from cimkit import scenario_file, scenarios
+    from cimkit.demand import Demand, demand_scenario, is_demand
 
     m = Map.open(map_spec) if map_spec else None
     if spec.endswith(".json") or Path(spec).exists():
         return scenario_file.open_with_map(spec, m)
-    return scenarios.by_id(spec), m or Map.builtin(DEFAULT_MAP)
+    m = m or Map.builtin(DEFAULT_MAP)
+    if is_demand(spec):
+        return demand_scenario(m, demand or Demand(), spec), m
+    return scenarios.by_id(spec), m
 
 
 def _simulate(args: argparse.Namespace) -> None:
     from cimkit import simulation
+    from cimkit.demand import is_demand, run_config
     from cimkit.planners import opened_planner
     from cimkit.plotting.run_plot import animate_run, plot_run
 
-    scenario, m = _scenario_and_map(args.scenario, args.map)
+    demand = _demand(args)
+    scenario, m = _scenario_and_map(args.scenario, args.map, demand)
     cfg = _sim_config(args, measured_latency=args.measured_latency)
+    if is_demand(scenario.id):
+        cfg = run_config(cfg, demand)
     with opened_planner(args.planner, m, _planner_options(args)) as planner:
         result = simulation.simulate(scenario, args.traffic, m, planner, cfg)
     out = Path(args.output or f"runs/{scenario.id}-{args.traffic}-{args.planner}")
@@ -216,6 +225,9 @@ def _sim_config(args: argparse.Namespace, **more: Any) -> Any:
         "arrival_gap": getattr(args, "cav_arrival_gap", None),
         "human_driver": getattr(args, "human_driver", None),
         "human_margin": getattr(args, "human_margin", None),
+        "perception_noise": getattr(args, "perception_noise", None),
+        "perception_latency": getattr(args, "perception_latency", None),
+        "message_loss": getattr(args, "message_loss", None),
     }
     return SimConfig(**{k: v for k, v in given.items() if v is not None}, **more)
 
@@ -328,6 +340,13 @@ def _add_run_settings(p: argparse.ArgumentParser) -> None:
         help=f"[s] the predictive drivers' mean margin to the others (default {d.human_margin:g}, our"
         " assumption)",
     )
+    p.add_argument(
+        "--perception-noise",
+        type=float,
+        help="[m] the environment model's position error (std, along the lane)",
+    )
+    p.add_argument("--perception-latency", type=float, help="[s] the environment model's age")
+    p.add_argument("--message-loss", type=float, help="probability that an update or a maneuver is lost")
 
 
 def _add_planner_options(p: argparse.ArgumentParser) -> None:
@@ -365,6 +384,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         simulator=args.simulator,
         starts=SlotLayout(first_slot=args.first_slot, slot_spacing=args.slot_spacing),
         criticality_window=args.criticality_on,
+        demand=_demand(args),
     )
     path = evaluate(cfg, args.output, workers=args.workers, executor=args.executor, address=args.address)
     print(f"wrote {path}")
@@ -395,6 +415,72 @@ def _study_margin(args: argparse.Namespace) -> None:
     from cimkit.report.studies import margin_sweep
 
     print(f"wrote {margin_sweep(args.output, tuple(args.margins), workers=args.workers)}")
+
+
+def _study_run(args: argparse.Namespace) -> Any:
+    from cimkit.report.traffic_studies import Run
+
+    return Run(workers=args.workers, executor=args.executor, address=args.address)
+
+
+def _demand(args: argparse.Namespace) -> Any:
+    from cimkit.demand import Demand
+
+    return Demand(duration=args.duration, warmup=args.warmup)
+
+
+def _study_demand(args: argparse.Namespace) -> None:
+    from cimkit.report.traffic_studies import demand_study
+
+    md = demand_study(
+        args.output,
+        tuple(args.volumes),
+        args.seeds,
+        tuple(args.traffic),
+        tuple(args.planner),
+        _demand(args),
+        _sim_config(args),
+        _study_run(args),
+    )
+    print(f"wrote {md}")
+
+
+def _study_penetration(args: argparse.Namespace) -> None:
+    from cimkit.report.traffic_studies import penetration_study
+
+    md = penetration_study(
+        args.output,
+        tuple(args.shares),
+        tuple(args.planner),
+        args.seeds,
+        args.volume,
+        tuple(args.scenario),
+        _demand(args),
+        _study_run(args),
+    )
+    print(f"wrote {md}")
+
+
+def _study_perception(args: argparse.Namespace) -> None:
+    from cimkit.report.traffic_studies import PERCEPTION_AXES, perception_study
+
+    levels = {"noise": args.noise, "latency": args.latency, "loss": args.loss}
+    axes = {k: (f, tuple(levels[k] or default), label) for k, (f, default, label) in PERCEPTION_AXES.items()}
+    md = perception_study(
+        args.output, axes, tuple(args.planner), scenarios=tuple(args.scenario), run=_study_run(args)
+    )
+    print(f"wrote {md}")
+
+
+def _add_study_executor(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--workers", type=int, help="processes or Ray actors (default: all cores)")
+    p.add_argument("--executor", choices=["local", "ray"], default="local", help="where the runs run")
+    p.add_argument("--address", help="Ray cluster address (with --executor ray)")
+
+
+def _add_demand_shape(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--duration", type=float, default=300.0, help="[s] arrivals over this long")
+    p.add_argument("--warmup", type=float, default=60.0, help="[s] arrivals before this are not measured")
 
 
 def _report(args: argparse.Namespace) -> None:
@@ -496,12 +582,13 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--scenario", required=True, help="scenario id (see 'cimkit scenarios list') or scenario file"
     )
-    sim.add_argument("--traffic", choices=traffic_modes, default=Traffic.FULL.value)
+    sim.add_argument("--traffic", default=Traffic.FULL.value, help="hdv, full, mixed, or cav-N for N %% CAVs")
     sim.add_argument("--planner", choices=sorted(PLANNERS), default="none", help="none: non-cooperative CAVs")
     sim.add_argument(
         "--map", help=f"built-in map name or map file (default: the scenario file's map, else {DEFAULT_MAP})"
     )
     _add_run_settings(sim)
+    _add_demand_shape(sim)
     sim.add_argument(
         "--measured-latency", action="store_true", help="add the planner's compute time to its latency"
     )
@@ -520,11 +607,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     ev = sub.add_parser("evaluate", help="run traffic modes x planners x scenarios; resumable")
     ev.add_argument("-o", "--output", type=Path, default=Path("results/evaluation"), help="results folder")
-    ev.add_argument("--traffic", nargs="+", default=traffic_modes, choices=traffic_modes)
+    ev.add_argument(
+        "--traffic", nargs="+", default=traffic_modes, help="hdv, full, mixed, or cav-N for N %% CAVs"
+    )
     ev.add_argument(
         "--planner", nargs="+", default=["none"], help="planners for automated traffic (none: NC)"
     )
-    ev.add_argument("--scenario", nargs="*", default=[], help="scenario ids (default: the paper's 480)")
+    ev.add_argument(
+        "--scenario",
+        nargs="*",
+        default=[],
+        help="scenario ids (default: the paper's 480); demand-<veh/h>-<seed> is continuous traffic",
+    )
+    _add_demand_shape(ev)
     ev.add_argument("--map", default=DEFAULT_MAP, help=map_help)
     ev.add_argument("--workers", type=int, help="local processes (default: all cores)")
     ev.add_argument("--executor", choices=["local", "ray"], default="local")
@@ -681,6 +776,51 @@ def build_parser() -> argparse.ArgumentParser:
     sp_.add_argument("--rl", type=int, default=20, help="runs with rl (the paper's 20)")
     _add_run_settings(sp_)
     sp_.set_defaults(func=_study_pilot_site)
+
+    from cimkit.report.traffic_studies import (
+        DEMAND_SEEDS,
+        DEMAND_VOLUMES,
+        PENETRATION_SHARES,
+        PENETRATION_VOLUME,
+    )
+
+    sd = stsub.add_parser(
+        "demand", help="delay, stops, throughput per planner against steady demand, with 95 %% CIs (a figure)"
+    )
+    sd.add_argument("-o", "--output", type=Path, default=Path("results/demand"), help="results folder")
+    sd.add_argument("--volumes", type=float, nargs="+", default=list(DEMAND_VOLUMES), help="[veh/h] in all")
+    sd.add_argument("--seeds", type=int, default=DEMAND_SEEDS, help="runs per volume (the CIs' units)")
+    sd.add_argument("--traffic", nargs="+", default=["full", "mixed"], help="full, mixed or cav-N")
+    sd.add_argument("--planner", nargs="+", default=["none", "opt", "rl"])
+    _add_demand_shape(sd)
+    _add_run_settings(sd)
+    _add_study_executor(sd)
+    sd.set_defaults(func=_study_demand)
+    spn = stsub.add_parser(
+        "penetration",
+        help="each planner at 0-100 %% CAVs: the paper's scenarios and steady demand (a figure)",
+    )
+    spn.add_argument("-o", "--output", type=Path, default=Path("results/penetration"), help="results folder")
+    spn.add_argument("--shares", type=int, nargs="+", default=list(PENETRATION_SHARES), help="[%% CAVs]")
+    spn.add_argument("--planner", nargs="+", default=["none", "opt", "rl"])
+    spn.add_argument("--seeds", type=int, default=DEMAND_SEEDS, help="steady-demand runs per share")
+    spn.add_argument("--volume", type=float, default=PENETRATION_VOLUME, help="[veh/h] the steady demand")
+    spn.add_argument("--scenario", nargs="*", default=[], help="scenario ids (default: the paper's 480)")
+    _add_demand_shape(spn)
+    _add_study_executor(spn)
+    spn.set_defaults(func=_study_penetration)
+    spc = stsub.add_parser(
+        "perception",
+        help="position noise, latency, message loss against efficiency and criticality (a figure)",
+    )
+    spc.add_argument("-o", "--output", type=Path, default=Path("results/perception"), help="results folder")
+    spc.add_argument("--noise", type=float, nargs="+", help="[m] levels (default 0 0.25 0.5 1)")
+    spc.add_argument("--latency", type=float, nargs="+", help="[s] levels (default 0 0.1 0.2 0.5)")
+    spc.add_argument("--loss", type=float, nargs="+", help="levels (default 0 0.1 0.25 0.5)")
+    spc.add_argument("--planner", nargs="+", default=["opt", "rl"])
+    spc.add_argument("--scenario", nargs="*", default=[], help="scenario ids (default: the paper's 480)")
+    _add_study_executor(spc)
+    spc.set_defaults(func=_study_perception)
 
     rp = sub.add_parser(
         "report", help="write the report (figures 5/6 panels, tables II/III) of an evaluation"

@@ -203,7 +203,7 @@ class _Worker:
                 extra.update(demand_metrics(r, scenario.with_traffic(traffic), m, self.free_flow))
             else:
                 crit = criticality(r, m, self.config.criticality_window)
-                extra.update({k: crit[k] for k in ("ttc_min", "drac_max", "pet_min")})  # type: ignore[literal-required]
+                extra.update(ttc_min=crit["ttc_min"], drac_max=crit["drac_max"], pet_min=crit["pet_min"])
             ok = r.outcome == "completed" or continuous
             row.update(
                 status="ok" if ok else "failed",
@@ -323,7 +323,9 @@ class Progress:
         sys.stderr.flush()
 
 
-def _local(config: EvalConfig, tasks: list[tuple[str, str, str]], workers: int) -> Iterator[dict[str, Any]]:
+def _local(
+    config: EvalConfig, tasks: Iterable[tuple[str, str, str]], workers: int
+) -> Iterator[dict[str, Any]]:
     if workers <= 1:
         w = _Worker(config)
         yield from (w.run(t) for t in tasks)
@@ -395,7 +397,7 @@ def _ray(
         yield from ray_scheduler(tasks, actors)
     finally:
         for a in actors:
-            ray.kill(a)
+            ray.kill(a)  # type: ignore[arg-type]
 
 
 @contextlib.contextmanager

@@ -85,6 +85,7 @@ class Perception:
         snap = self._as_of(t)
         if self.error.perfect:
             return EnvironmentModel.from_snapshot(snap)
+        fields: dict[str, Any] = {f: np.asarray(snap[f]) for f in FIELDS}  # type: ignore[literal-required]
         rows: list[dict[str, Any]] = []
         lost = self._rng.random(len(snap["id"])) < self.error.loss
         for k, vid in enumerate(snap["id"]):
@@ -93,16 +94,15 @@ class Perception:
                 if old is not None:
                     rows.append(old)
                 continue
-            row = {f: snap[f][k] for f in FIELDS}  # type: ignore[literal-required]
+            row = {f: fields[f][k] for f in FIELDS}
             self._last[int(vid)] = row
             rows.append(row)
-        cols = {f: np.array([r[f] for r in rows], dtype=np.asarray(snap[f]).dtype) for f in FIELDS}  # type: ignore[literal-required]
+        cols = {f: np.array([r[f] for r in rows], dtype=fields[f].dtype) for f in FIELDS}
         if self.error.noise > 0:
             along = self._rng.normal(0.0, self.error.noise, len(rows))
             cols["x"] = cols["x"] + along * np.cos(cols["heading"])
             cols["y"] = cols["y"] + along * np.sin(cols["heading"])
-        cols["t"] = snap["t"]
-        return EnvironmentModel.from_snapshot(cols)  # type: ignore[arg-type]
+        return EnvironmentModel.from_snapshot({**cols, "t": snap["t"]})  # type: ignore[typeddict-item]
 
     def deliver(self, maneuvers: Sequence[Maneuver]) -> list[Maneuver]:
         if self.error.loss == 0:

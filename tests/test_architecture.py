@@ -27,19 +27,21 @@ LAYERS = {
     "cimkit.edge": 3,
     "cimkit.scenarios": 3,
     "cimkit.plotting": 3,
+    "cimkit.perception": 4,
     "cimkit.scenario_file": 4,
-    "cimkit.simulation": 4,
-    "cimkit.metrics": 5,
-    "cimkit.plotting.map_plot": 5,
-    "cimkit.plotting.run_plot": 5,
-    "cimkit.driver_model": 6,
-    "cimkit.service": 6,
-    "cimkit.planners": 7,
-    "cimkit.rl": 7,
-    "cimkit.sumo": 7,
-    "cimkit.evaluation": 8,
-    "cimkit.report": 9,
-    "cimkit.cli": 10,
+    "cimkit.simulation": 5,
+    "cimkit.metrics": 6,
+    "cimkit.plotting.map_plot": 6,
+    "cimkit.plotting.run_plot": 6,
+    "cimkit.demand": 7,
+    "cimkit.driver_model": 7,
+    "cimkit.service": 7,
+    "cimkit.planners": 8,
+    "cimkit.rl": 8,
+    "cimkit.sumo": 8,
+    "cimkit.evaluation": 9,
+    "cimkit.report": 10,
+    "cimkit.cli": 11,
 }
 """Bottom to top (docs/architecture.md): a module imports only modules of lower layers, or of its
 own package (`cimkit.<unit>.*`) without a cycle. A module's layer is its longest prefix's here."""
@@ -113,7 +115,7 @@ def test_every_module_imports_only_lower_layers_and_no_cycle():
 def test_the_layer_check_fails_on_an_upward_import_and_on_a_cycle():
     sources = package_sources()
     upward = {**sources, "cimkit.map": sources["cimkit.map"] + "\nfrom cimkit.planners import PLANNERS\n"}
-    assert "cimkit.map (layer 2) imports cimkit.planners (layer 7)" in layer_violations(upward)
+    assert "cimkit.map (layer 2) imports cimkit.planners (layer 8)" in layer_violations(upward)
     opt = sources["cimkit.planners.opt"]
     cycle = {
         **sources,

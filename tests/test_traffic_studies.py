@@ -68,6 +68,15 @@ def test_a_continuous_run_measures_delay_throughput_and_unserved_vehicles():
     assert np.mean(light["flow_delay"]) < 5.0, "at 300 veh/h a vehicle is hardly held up"
     assert not all(heavy["flow_served"]), "at 3,000 veh/h the queue outlasts the run"
     assert np.mean(heavy["flow_delay"]) > 5 * np.mean(light["flow_delay"])
+    assert light["standstill"] is None and heavy["standstill"] is None, "the queue still crawls"
+
+
+def test_a_gridlock_is_reported_as_a_standstill():
+    """Mixed NC traffic at 1,200 veh/h, seed 1: three vehicles in the junction each yield to
+    another from about t = 140 s (docs/studies.md); the run says when everything stopped."""
+    row = evaluation._Worker(evaluation.EvalConfig()).run(("mixed", "none", "demand-1200-1"))
+    assert row["standstill"] is not None and 100 < row["standstill"] < 390
+    assert row["flow_served"].count(False) > 10
 
 
 class _Seen(edge.PlannerBase):

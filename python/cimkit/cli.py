@@ -441,6 +441,7 @@ def _study_demand(args: argparse.Namespace) -> None:
         _demand(args),
         _sim_config(args),
         _study_run(args),
+        args.simulator,
     )
     print(f"wrote {md}")
 
@@ -462,7 +463,8 @@ def _study_penetration(args: argparse.Namespace) -> None:
 
 
 def _study_perception(args: argparse.Namespace) -> None:
-    from cimkit.report.traffic_studies import PERCEPTION_AXES, perception_study
+    from cimkit.perception import PERCEPTION_AXES
+    from cimkit.report.traffic_studies import perception_study
 
     levels = {"noise": args.noise, "latency": args.latency, "loss": args.loss}
     axes = {k: (f, tuple(levels[k] or default), label) for k, (f, default, label) in PERCEPTION_AXES.items()}
@@ -777,12 +779,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_settings(sp_)
     sp_.set_defaults(func=_study_pilot_site)
 
-    from cimkit.report.traffic_studies import (
-        DEMAND_SEEDS,
-        DEMAND_VOLUMES,
-        PENETRATION_SHARES,
-        PENETRATION_VOLUME,
-    )
+    from cimkit.demand import DEMAND_SEEDS, DEMAND_VOLUMES, PENETRATION_SHARES, PENETRATION_VOLUME
+    from cimkit.perception import PERCEPTION_AXES
 
     sd = stsub.add_parser(
         "demand", help="delay, stops, throughput per planner against steady demand, with 95 %% CIs (a figure)"
@@ -792,6 +790,7 @@ def build_parser() -> argparse.ArgumentParser:
     sd.add_argument("--seeds", type=int, default=DEMAND_SEEDS, help="runs per volume (the CIs' units)")
     sd.add_argument("--traffic", nargs="+", default=["full", "mixed"], help="full, mixed or cav-N")
     sd.add_argument("--planner", nargs="+", default=["none", "opt", "rl"])
+    sd.add_argument("--simulator", choices=["cimkit", "sumo"], default="cimkit", help="sumo: co-simulation")
     _add_demand_shape(sd)
     _add_run_settings(sd)
     _add_study_executor(sd)
@@ -814,9 +813,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="position noise, latency, message loss against efficiency and criticality (a figure)",
     )
     spc.add_argument("-o", "--output", type=Path, default=Path("results/perception"), help="results folder")
-    spc.add_argument("--noise", type=float, nargs="+", help="[m] levels (default 0 0.25 0.5 1)")
-    spc.add_argument("--latency", type=float, nargs="+", help="[s] levels (default 0 0.1 0.2 0.5)")
-    spc.add_argument("--loss", type=float, nargs="+", help="levels (default 0 0.1 0.25 0.5)")
+    for axis, (_, levels, label) in PERCEPTION_AXES.items():
+        default = " ".join(f"{x:g}" for x in levels)
+        spc.add_argument(f"--{axis}", type=float, nargs="+", help=f"levels of {label} (default {default})")
     spc.add_argument("--planner", nargs="+", default=["opt", "rl"])
     spc.add_argument("--scenario", nargs="*", default=[], help="scenario ids (default: the paper's 480)")
     _add_study_executor(spc)

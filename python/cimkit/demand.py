@@ -19,7 +19,9 @@ is free, and that wait counts as delay. What is measured, per vehicle arriving a
 - served: it left the junction before the run ended; one that did not (the run ends
   `Demand.drain` seconds after the last arrival) is counted with the delay it had by then;
 - throughput: exits per hour between the warm-up and the last arrival;
-- conflicts: the measured vehicles in a pair at a conflict zone with a PET under 1 s.
+- conflicts: the measured vehicles in a pair at a conflict zone with a PET under 1 s;
+- standstill: when every vehicle stopped for good, if the run ended `STANDSTILL` seconds or more
+  after that (a gridlock: vehicles in the junction each yielding to another).
 """
 
 from __future__ import annotations
@@ -44,6 +46,17 @@ SPAWN_BEFORE = 120.0
 where the approach is shorter)."""
 SPAWN_SPEED = 8.0
 """[m/s] their speed there: the paper's initial speed."""
+DEMAND_VOLUMES = (300.0, 600.0, 900.0, 1200.0, 1500.0)
+"""[veh/h entering the junction] the demand study's volumes (`cimkit study demand`)."""
+DEMAND_SEEDS = 3
+"""Runs per volume at the studies' default size."""
+PENETRATION_SHARES = tuple(range(0, 101, 10))
+"""[% CAVs] the penetration study's shares."""
+PENETRATION_VOLUME = 600.0
+"""[veh/h] the steady demand the penetration study also runs (below every planner's capacity in
+the demand study)."""
+STANDSTILL = 30.0
+"""[s] a run whose vehicles all stood this long at its end ended in a standstill."""
 
 
 @dataclass(frozen=True)
@@ -186,10 +199,14 @@ def demand_metrics(
     crit = criticality(result, map_, "run")
     critical = {v for a, b, p in crit["pets"] if p < PET_CRITICAL for v in (a, b) if v in ids}
     window = [t for t in exits if warmup <= t <= duration]
+    rec = result.record
+    moving = rec["t"][rec["speed"] >= STOP_SPEED]
+    since = float(moving.max()) if moving.size else 0.0
     return {
         **{f"flow_{k}": v for k, v in out.items()},
         "throughput": 3600.0 * len(window) / (duration - warmup),
         "pet_critical": len(critical),
+        "standstill": since if result.t_end - since >= STANDSTILL and len(rec["t"]) else None,
         "ttc_min": crit["ttc_min"],
         "drac_max": crit["drac_max"],
         "pet_min": crit["pet_min"],

@@ -48,6 +48,7 @@ CONTINUOUS_COLUMNS = (
     "flow_served",
     "throughput",
     "pet_critical",
+    "standstill",
 )
 """The columns only continuous-traffic runs fill (`cimkit.demand.demand_metrics`)."""
 JOURNAL = "journal.jsonl"
@@ -495,7 +496,9 @@ def _results_schema() -> Any:
 
     f, i, text, flag = pa.float64(), pa.int64(), pa.string(), pa.bool_()
     scalars = {k: text for k in ("traffic", "planner", "scenario", "simulator", "status", "reason")}
-    scalars |= {k: f for k in ("seconds", "t_end", "ttc_min", "drac_max", "pet_min", "throughput")}
+    scalars |= {
+        k: f for k in ("seconds", "t_end", "ttc_min", "drac_max", "pet_min", "throughput", "standstill")
+    }
     scalars |= {k: f for k in ("ssm_ttc_min", "ssm_drac_max", "ssm_pet_min")}
     scalars |= {k: i for k in ("n_vehicles", "collisions", "maneuvers", "teleports", "pet_critical")}
     lists = {k: pa.list_(i) for k in ("order", "vehicle", "flow_vehicle")}

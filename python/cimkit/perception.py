@@ -36,6 +36,12 @@ if TYPE_CHECKING:
     from cimkit._core import Snapshot
     from cimkit.edge import Maneuver
 
+PERCEPTION_AXES = {
+    "noise": ("perception_noise", (0.0, 0.25, 0.5, 1.0), "position noise [m]"),
+    "latency": ("perception_latency", (0.0, 0.1, 0.2, 0.5), "perception latency [s]"),
+    "loss": ("message_loss", (0.0, 0.1, 0.25, 0.5), "message loss [share]"),
+}
+"""Each axis of `cimkit study perception`: its `SimConfig` field, its levels, its label."""
 FIELDS = ("id", "x", "y", "heading", "speed", "accel", "length", "width", "is_cav", "route", "s")
 
 

@@ -17,9 +17,10 @@ from typing import Any
 import matplotlib.pyplot as plt
 import numpy as np
 
-from cimkit.demand import Demand
+from cimkit.demand import DEMAND_SEEDS, DEMAND_VOLUMES, PENETRATION_SHARES, PENETRATION_VOLUME, Demand
 from cimkit.evaluation import EvalConfig, evaluate
 from cimkit.metrics import PET_CRITICAL
+from cimkit.perception import PERCEPTION_AXES
 from cimkit.report.rows import load_rows
 from cimkit.report.studies import figure_page
 from cimkit.scenarios import paper_set, penetration
@@ -28,24 +29,10 @@ from cimkit.simulation import SimConfig
 PLANNERS = ("none", "opt", "rl")
 NAMES = {"none": "NC", "opt": "Opt", "rl": "RL"}
 COLORS = {"HDV": "tab:gray", "NC": "k", "Opt": "tab:blue", "RL": "tab:orange"}
-DEMAND_VOLUMES = (300.0, 600.0, 900.0, 1200.0, 1500.0)
-"""[veh/h entering the junction] the demand study's volumes."""
-DEMAND_SEEDS = 3
 LOS_F_DELAY = 50.0
 """[s] the HCM's level of service F for two-way stop-controlled approaches: mean control delay
 above 50 s. With fewer than `SERVED_SHARE` of the arrivals through, the junction is over capacity."""
 SERVED_SHARE = 0.95
-PENETRATION_SHARES = tuple(range(0, 101, 10))
-"""[% CAVs]"""
-PENETRATION_VOLUME = 600.0
-"""[veh/h] the continuous demand the penetration study also runs (below every planner's capacity
-in the demand study)."""
-PERCEPTION_AXES = {
-    "noise": ("perception_noise", (0.0, 0.25, 0.5, 1.0), "position noise [m]"),
-    "latency": ("perception_latency", (0.0, 0.1, 0.2, 0.5), "perception latency [s]"),
-    "loss": ("message_loss", (0.0, 0.1, 0.25, 0.5), "message loss [share]"),
-}
-"""Each axis of the perception study: its `SimConfig` field, its levels, its label."""
 BOOTSTRAP = 2000
 
 
@@ -89,6 +76,17 @@ def collision_lines(rows: Iterable[dict[str, Any]]) -> list[str]:
     return out or ["No collision in any run."]
 
 
+def standstill_lines(rows: Iterable[dict[str, Any]]) -> list[str]:
+    """Every run that ended with all its vehicles standing (`cimkit.demand.STANDSTILL`)."""
+    out = [
+        f"- {r['scenario']}, {r['traffic']}, {name(r)}: from t = {r['standstill']:.1f} s,"
+        f" {r['flow_served'].count(False)} measured vehicles not through"
+        for r in rows
+        if r.get("standstill") is not None
+    ]
+    return out or ["No run ended in a standstill."]
+
+
 def _band(ax: Any, x: Sequence[float], stats: Sequence[tuple[float, float, float]], label: str) -> None:
     color = COLORS.get(label.split(" ")[0])
     ls = "--" if label == "HDV" else "-"
@@ -115,6 +113,7 @@ def _flow(rows: list[dict[str, Any]]) -> dict[str, float]:
         "served": served / max(n, 1),
         "critical": 100.0 * sum(r["pet_critical"] for r in rows) / max(n, 1),
         "collisions": float(sum(r["collisions"] for r in rows)),
+        "standstills": float(sum(r.get("standstill") is not None for r in rows)),
         "runs": float(len(rows)),
     }
 
@@ -138,9 +137,11 @@ def demand_study(
     demand: Demand | None = None,
     sim: SimConfig | None = None,
     run: Run | None = None,
+    simulator: str = "cimkit",
 ) -> Path:
     """Delay, stops, throughput and conflicts per planner against the junction's volume, on
-    continuous traffic (`cimkit.demand`), with human traffic beside; returns `demand.md`."""
+    continuous traffic (`cimkit.demand`), with human traffic beside, in either simulator;
+    returns `demand.md`."""
     d, run, demand = Path(out), run or Run(), demand or Demand()
     ids = tuple(demand.scenario_id(v, k) for v in volumes for k in range(seeds))
     config = EvalConfig(
@@ -159,6 +160,7 @@ def demand_study(
     fig, axes = plt.subplots(2, len(traffic), figsize=(6.5 * len(traffic), 8.4), squeeze=False)
     columns = ["traffic", "planner", "volume [veh/h]", "mean delay [s] (95 % CI)", "stopped [%]"]
     columns += ["throughput [veh/h]", "served [%]", f"in a PET < {PET_CRITICAL:g} s [%]", "collisions"]
+    columns += ["runs ending in a standstill"]
     table: list[str] = []
     caps: list[str] = []
     for col, mode in enumerate(traffic):
@@ -175,7 +177,8 @@ def demand_study(
                     table.append(
                         f"| {key[0]} | {key[1]} | {v:g} | {s['delay']:.1f} ({s['lo']:.1f}-{s['hi']:.1f})"
                         f" | {s['stopped']:.0f} | {s['throughput']:.0f} | {100 * s['served']:.0f}"
-                        f" | {s['critical']:.1f} | {s['collisions']:.0f} |"
+                        f" | {s['critical']:.1f} | {s['collisions']:.0f}"
+                        f" | {s['standstills']:.0f} of {s['runs']:.0f} |"
                     )
         top.axhline(LOS_F_DELAY, color="tab:red", ls=":", lw=1, label=f"LOS F ({LOS_F_DELAY:g} s)")
         top.set_ylabel("mean delay per vehicle [s]")
@@ -195,7 +198,8 @@ def demand_study(
     )
     lines += [*table, "", "Capacity: the highest volume with at least 95 % of the arrivals served and a mean"]
     lines += [f"delay at most {LOS_F_DELAY:g} s (HCM LOS F).", "", "| traffic | planner | capacity [veh/h] |"]
-    lines += ["| --- | --- | --- |", *caps, "", "## Collisions", "", *collision_lines(rows), ""]
+    lines += ["| --- | --- | --- |", *caps, "", "## Standstills", "", *standstill_lines(rows)]
+    lines += ["", "## Collisions", "", *collision_lines(rows), ""]
     md = d / "demand.md"
     md.write_text("\n".join(lines))
     return md

@@ -57,15 +57,21 @@ CONFIG = "config.json"
 LOCK = "lock"
 
 
+WRITE_UP = ("report/", "plotting/", "cli.py")
+"""What reads results and makes nothing of them: left out of the fingerprint, so that a table or a
+figure can be written again from finished runs."""
+
+
 @functools.cache
 def code_fingerprint() -> str:
-    """A hash of the installed cimkit (its Python files and compiled core): results made by other
-    code are not mixed into a resumed evaluation."""
+    """A hash of the installed cimkit code that makes results (its Python files and compiled
+    core, not `WRITE_UP`): results made by other code are not mixed into a resumed evaluation."""
     h = hashlib.sha256()
     root = Path(__file__).parent
     for f in sorted(root.rglob("*")):
-        if f.is_file() and f.suffix in (".py", ".so", ".pyd", ".json"):
-            h.update(f.relative_to(root).as_posix().encode())
+        name = f.relative_to(root).as_posix()
+        if f.is_file() and f.suffix in (".py", ".so", ".pyd", ".json") and not name.startswith(WRITE_UP):
+            h.update(name.encode())
             h.update(f.read_bytes())
     return h.hexdigest()[:16]
 

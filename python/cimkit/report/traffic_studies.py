@@ -34,6 +34,7 @@ LOS_F_DELAY = 50.0
 above 50 s. With fewer than `SERVED_SHARE` of the arrivals through, the junction is over capacity."""
 SERVED_SHARE = 0.95
 BOOTSTRAP = 2000
+NO_COLLISION = "No collision in any run."
 
 
 @dataclass(frozen=True)
@@ -65,15 +66,21 @@ def name(row: dict[str, Any]) -> str:
     return "HDV" if row["traffic"] == "hdv" else NAMES[row["planner"]]
 
 
-def collision_lines(rows: Iterable[dict[str, Any]]) -> list[str]:
+def collision_lines(rows: Iterable[dict[str, Any]], where: str = "") -> list[str]:
     """Every collision, with what reproduces it: the scenario (its seed in its id or the paper's
-    set), the traffic mode, the planner."""
+    set), the traffic mode, the planner, and `where` (the study's setting) before them."""
     out = []
     for r in rows:
         for t, a, b in r.get("collided") or []:
-            who = f"{r['scenario']}, {r['traffic']}, {name(r)}"
+            who = f"{where}{r['scenario']}, {r['traffic']}, {name(r)}"
             out.append(f"- {who}: vehicles {int(a)} and {int(b)} at t = {t:.2f} s")
-    return out or ["No collision in any run."]
+    return out
+
+
+def _ci(cell: dict[str, float], key: str) -> str:
+    """A cell's mean with its interval: signed for a change, plain for a level."""
+    f = "+.2f" if key == "change" else ".1f"
+    return f"{cell[key]:{f}} ({cell['lo']:{f}} to {cell['hi']:{f}})"
 
 
 def standstill_lines(rows: Iterable[dict[str, Any]]) -> list[str]:
@@ -87,9 +94,12 @@ def standstill_lines(rows: Iterable[dict[str, Any]]) -> list[str]:
     return out or ["No run ended in a standstill."]
 
 
-def _band(ax: Any, x: Sequence[float], stats: Sequence[tuple[float, float, float]], label: str) -> None:
+def _band(
+    ax: Any, x: Sequence[float], stats: Sequence[tuple[float, float, float]], label: str, dashed: bool = False
+) -> None:
+    """A mean's line with its confidence band, coloured by planner."""
     color = COLORS.get(label.split(" ")[0])
-    ls = "--" if label == "HDV" else "-"
+    ls = "--" if dashed or label == "HDV" else "-"
     ax.plot(x, [s[0] for s in stats], "o" + ls, color=color, label=label, ms=4)
     ax.fill_between(x, [s[1] for s in stats], [s[2] for s in stats], color=color, alpha=0.18, lw=0)
 
@@ -175,7 +185,7 @@ def demand_study(
                 caps.append(f"| {key[0]} | {key[1]} | {capacity(volumes, stats)} |")
                 for v, s in zip(volumes, stats, strict=True):
                     table.append(
-                        f"| {key[0]} | {key[1]} | {v:g} | {s['delay']:.1f} ({s['lo']:.1f}-{s['hi']:.1f})"
+                        f"| {key[0]} | {key[1]} | {v:g} | {_ci(s, 'delay')}"
                         f" | {s['stopped']:.0f} | {s['throughput']:.0f} | {100 * s['served']:.0f}"
                         f" | {s['critical']:.1f} | {s['collisions']:.0f}"
                         f" | {s['standstills']:.0f} of {s['runs']:.0f} |"
@@ -241,6 +251,27 @@ def _against_nc(rows: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, f
     return out
 
 
+def _paired_delay(rows: list[dict[str, Any]], mode: str, planner: str) -> dict[str, float]:
+    """A planner's mean delay on continuous traffic, and its change against NC on the same
+    arrivals (seed by seed: the seeds' demand differs more than the planners do)."""
+    runs = {r["scenario"]: r for r in rows if r["traffic"] == mode and r["planner"] == planner}
+    nc = {r["scenario"]: r for r in rows if r["traffic"] == mode and r["planner"] == "none"}
+    mean = {
+        s: float(np.mean(r["flow_delay"])) for s, r in runs.items() if r["status"] == "ok" and r["flow_delay"]
+    }
+    base = {
+        s: float(np.mean(r["flow_delay"])) for s, r in nc.items() if r["status"] == "ok" and r["flow_delay"]
+    }
+    change, lo, hi = bootstrap([mean[s] - base[s] for s in mean if s in base])
+    return {
+        "delay": float(np.mean(list(mean.values()))) if mean else math.nan,
+        "change": change,
+        "lo": lo,
+        "hi": hi,
+        "collisions": float(sum(r["collisions"] for r in runs.values())),
+    }
+
+
 def penetration_study(
     out: str | Path,
     shares: Sequence[int] = PENETRATION_SHARES,
@@ -263,38 +294,37 @@ def penetration_study(
     against = _against_nc(paper)
     fig, (left, right) = plt.subplots(1, 2, figsize=(13, 4.8))
     columns = ["CAVs [%]", "planner", "travel time vs NC [s] (95 % CI)", f"p_PET (< {PET_CRITICAL:g} s) [%]"]
-    columns += [f"mean delay at {volume:g} veh/h [s] (95 % CI)", "collisions"]
+    columns += [f"mean delay at {volume:g} veh/h [s]", "delay vs NC [s] (95 % CI)", "collisions"]
     table = []
     for p in planners:
         label = NAMES[p]
         cells = [against.get((m, p)) for m in modes]
-        flows = [
-            _flow([r for r in flow if r["traffic"] == m and r["planner"] == p and r["status"] == "ok"])
-            for m in modes
-        ]
+        flows = [_paired_delay(flow, m, p) for m in modes]
         x = [s for s, c in zip(shares, cells, strict=True) if c]
         _band(left, x, [(c["change"], c["lo"], c["hi"]) for c in cells if c], label)
-        _band(right, shares, [(f["delay"], f["lo"], f["hi"]) for f in flows], label)
+        _band(right, shares, [(f["change"], f["lo"], f["hi"]) for f in flows], label)
         for s, c, f in zip(shares, cells, flows, strict=True):
             if c is None:
                 continue
             collisions = c["collisions"] + f["collisions"]
             table.append(
-                f"| {s} | {label} | {c['change']:+.2f} ({c['lo']:+.2f} to {c['hi']:+.2f}) | {c['p_pet']:.1f}"
-                f" | {f['delay']:.1f} ({f['lo']:.1f}-{f['hi']:.1f}) | {collisions:.0f} |"
+                f"| {s} | {label} | {_ci(c, 'change')} | {c['p_pet']:.1f} | {f['delay']:.1f}"
+                f" | {_ci(f, 'change')} | {collisions:.0f} |"
             )
     left.axhline(0.0, color="k", lw=0.6)
     left.set_ylabel("mean travel-time change per vehicle vs NC [s]")
     n = len(scenarios) or len(paper_set())
     left.set_title(f"the paper's {n} scenarios (bands: 95 % CI over scenarios)")
-    right.set_ylabel("mean delay per vehicle [s]")
+    right.axhline(0.0, color="k", lw=0.6)
+    right.set_ylabel("mean delay per vehicle vs NC, same arrivals [s]")
     right.set_title(f"continuous demand, {volume:g} veh/h, {seeds} seeds (bands: 95 % CI over seeds)")
     for ax in (left, right):
         ax.set_xlabel("CAVs [%]")
         ax.legend(fontsize=8)
     fig.suptitle("CAV penetration: each planner from 0 to 100 % CAVs")
     lines = figure_page(fig, d / "penetration.png", "CAV penetration", "penetration curves", columns)
-    lines += [*table, "", "## Collisions", "", *collision_lines([*paper, *flow]), ""]
+    crashes = collision_lines(paper, "the paper's scenarios: ") + collision_lines(flow, "steady demand: ")
+    lines += [*table, "", "## Collisions", "", *(crashes or [NO_COLLISION]), ""]
     md = d / "penetration.md"
     md.write_text("\n".join(lines))
     return md
@@ -335,16 +365,19 @@ def perception_study(
         "p_PET [%]",
         "collisions",
     ]
-    table, breaks, every = [], [], []
+    table, breaks, collisions = [], [], []
     for col, (axis, (field, levels, xlabel)) in enumerate(levels_of.items()):
         results = {x: level(field, x) for x in levels}
-        every += [r for x, rows in results.items() if x != 0 for r in rows if r["planner"] != "none"]
+        for x, rows in results.items():
+            if x != 0:
+                collisions += collision_lines([r for r in rows if r["planner"] != "none"], f"{axis} {x:g}: ")
         figures = {x: _against_nc(rows) for x, rows in results.items()}
         for mode in traffic:
             for p in planners:
                 cells = [figures[x][mode, p] for x in levels]
                 label = f"{NAMES[p]} {mode}"
-                _band(grid[0][col], levels, [(c["change"], c["lo"], c["hi"]) for c in cells], label)
+                stats = [(c["change"], c["lo"], c["hi"]) for c in cells]
+                _band(grid[0][col], levels, stats, label, dashed=mode != "full")
                 grid[1][col].plot(
                     levels,
                     [c["p_pet"] for c in cells],
@@ -355,8 +388,8 @@ def perception_study(
                 )
                 for x, c in zip(levels, cells, strict=True):
                     table.append(
-                        f"| {axis} | {x:g} | {mode} | {NAMES[p]} | {c['change']:+.2f} ({c['lo']:+.2f} to"
-                        f" {c['hi']:+.2f}) | {c['p_pet']:.1f} | {c['collisions']:.0f} |"
+                        f"| {axis} | {x:g} | {mode} | {NAMES[p]} | {_ci(c, 'change')} | {c['p_pet']:.1f}"
+                        f" | {c['collisions']:.0f} |"
                     )
                 breaks.append(f"- {axis}, {label}: {_first_break(levels, cells)}")
         grid[0][col].axhline(0.0, color="k", lw=0.6)
@@ -369,7 +402,7 @@ def perception_study(
     fig.suptitle(f"perception quality, one axis at a time, on the paper's {n} scenarios (bands: 95 % CI)")
     lines = figure_page(fig, d / "perception.png", "Perception quality", "perception quality", columns)
     lines += [*table, "", "What breaks first (the first level at which it happens):", "", *breaks]
-    lines += ["", "## Collisions", "", *collision_lines(every), ""]
+    lines += ["", "## Collisions", "", *(collisions or [NO_COLLISION]), ""]
     md = d / "perception.md"
     md.write_text("\n".join(lines))
     return md

@@ -123,12 +123,16 @@ def test_later_entries_enter_the_world_when_sumo_inserts_them(cosim):
     and cimkit's world takes it in then; perception errors are cimkit's simulator's alone."""
     late = Scenario(
         "late",
-        (VehicleSpawn(0, "N_to_E", 0, -65.0, 8.0), VehicleSpawn(1, "W_to_E", 0, -65.0, 8.0, t_spawn=3.0)),
+        (
+            VehicleSpawn(0, "N_to_E", 0, -65.0, 8.0),
+            VehicleSpawn(1, "W_to_E", 0, -65.0, 8.0, t_spawn=3.0),
+            VehicleSpawn(2, "E_to_W", 0, -65.0, 8.0, t_spawn=0.03),  # inserted in SUMO's first step
+        ),
     )
     run = cosim.run(late, "full").result
     assert run.outcome == "completed" and not run.collisions
     first = {v: float(run.of(v)["t"][0]) for v in run.vehicles}
-    assert first[0] == 0.0 and 3.0 <= first[1] < 3.5, first
+    assert first[0] == 0.0 and 3.0 <= first[1] < 3.5 and 0.0 < first[2] < 0.2, first
     with pytest.raises(CimkitError, match="perception errors are simulated in cimkit's simulator"):
         cosim.run(late, config=SumoConfig(sim=SimConfig(message_loss=0.1)))
 

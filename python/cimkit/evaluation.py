@@ -345,7 +345,11 @@ def _local(
 
 
 RAY_BATCH = 32
-"""Runs per Ray call: enough that the call's overhead is small beside the runs'."""
+"""Runs per Ray call at most: enough that the call's overhead is small beside the runs'."""
+RAY_BATCHES_PER_ACTOR = 16
+"""A smaller grid gets smaller batches, at least this many per actor: runs of very different
+lengths (continuous traffic at 300 and at 1,500 veh/h) then spread over the actors instead of
+leaving one with a long last batch."""
 RAY_IN_FLIGHT = 2
 """Batches each actor holds: one running, one waiting, so it never idles between calls."""
 
@@ -390,7 +394,11 @@ class _RayWorker:
 
 
 def _ray(
-    config: EvalConfig, tasks: Iterable[tuple[str, str, str]], address: str | None, workers: int | None
+    config: EvalConfig,
+    tasks: Iterable[tuple[str, str, str]],
+    count: int,
+    address: str | None,
+    workers: int | None,
 ) -> Iterator[dict[str, Any]]:
     try:
         import ray
@@ -400,8 +408,9 @@ def _ray(
     n = workers or max(int(ray.cluster_resources().get("CPU", 1)), 1)
     actor = ray.remote(num_cpus=1)(_RayWorker)
     actors = [actor.remote(config.to_json()) for _ in range(n)]
+    batch = max(1, min(RAY_BATCH, count // (RAY_BATCHES_PER_ACTOR * n)))
     try:
-        yield from ray_scheduler(tasks, actors)
+        yield from ray_scheduler(tasks, actors, batch)
     finally:
         for a in actors:
             ray.kill(a)  # type: ignore[arg-type]
@@ -480,7 +489,7 @@ def _evaluate_into(
         if executor == "local":
             rows: Iterable[dict[str, Any]] = _local(config, todo, workers or os.cpu_count() or 1)
         elif executor == "ray":
-            rows = _ray(config, todo, address, workers)
+            rows = _ray(config, todo, total - len(done), address, workers)
         else:
             raise CimkitError(f"unknown executor '{executor}' (local, ray)")
         bar = Progress(total, len(done)) if progress else None

@@ -53,7 +53,8 @@ class Run:
 
 def bootstrap(values: Sequence[float], seed: int = 0) -> tuple[float, float, float]:
     """Mean and its 95 % confidence interval (percentile bootstrap over the values)."""
-    a = np.asarray([v for v in values if math.isfinite(v)], dtype=np.float64)
+    # Sorted: the same values in whatever order the runs finished give the same interval.
+    a = np.sort(np.asarray([v for v in values if math.isfinite(v)], dtype=np.float64))
     if a.size == 0:
         return math.nan, math.nan, math.nan
     rng = np.random.default_rng(seed)

@@ -268,8 +268,8 @@ class Cosimulation:
             v.id: (_core.CAV_SIZE if v.kind is VehicleKind.CAV else _core.HDV_SIZE)[0] for v in sc.vehicles
         }
         ls.simulationStep()  # SUMO inserts the vehicles: its state now is the world's at t = 0
-        inserted = {int(v) for v in ls.vehicle.getIDList()}
         first = {v.id for v in sc.vehicles if v.t_spawn <= 0}
+        inserted = {int(v) for v in ls.vehicle.getIDList()} & first  # later ones: see the loop
         missing = sorted(first - inserted)
         if missing:
             raise CimkitError(f"scenario {sc.id}: SUMO could not insert vehicles {missing} at their start")

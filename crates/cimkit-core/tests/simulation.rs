@@ -216,6 +216,25 @@ fn a_vehicle_driven_by_another_simulator_moves_only_by_sync_and_the_world_cav_st
 }
 
 #[test]
+fn later_entries_wait_for_insert_when_another_simulator_decides_when_they_enter() {
+    let map = ulm_lehr();
+    let late = VehicleSpawn { t_spawn: 1.0, ..spawn(&map, 1, "W_to_E", -65.0, VehicleKind::Cav) };
+    let spawns = vec![spawn(&map, 0, "E_to_W", -65.0, VehicleKind::Cav), late];
+    let mut own = World::new(MapTables::new(map.clone()), SimConfig::default(), spawns.clone()).unwrap();
+    let mut external = World::new(MapTables::new(map), SimConfig::default(), spawns).unwrap();
+    external.enter_externally();
+    own.run_until(2.0);
+    external.run_until(2.0);
+    assert!(own.index_of(1).is_some(), "by its own rule it entered at t = 1 s");
+    assert!(external.index_of(1).is_none(), "it waits for insert");
+    assert!(external.insert(7).is_err() && external.insert(0).is_err(), "only a waiting vehicle enters");
+    external.insert(1).unwrap();
+    let i = external.index_of(1).unwrap();
+    assert!((external.vehicles.s[i] + 65.0).abs() < 1e-9, "at its start");
+    assert!(external.events.iter().any(|e| e.vehicle == 1 && e.kind == EventKind::Spawned && (e.t - 2.0).abs() < 1e-6));
+}
+
+#[test]
 fn sync_refuses_unknown_vehicles_non_finite_states_and_poses_off_the_route() {
     let map = ulm_lehr();
     let mut w = World::new(

@@ -258,14 +258,17 @@ def _run_lockstep(world: _core.World, planner: Planner, config: SimConfig, seed:
     With a perception error, each cycle plans on the world as perceived (`cimkit.perception`):
     the snapshot it needs is taken `perception_latency` before the cycle."""
     view = Perception(config.perception, seed)
+    late = config.perception_latency
     cycle, t_next = 0, 0.0
     while True:
-        while cycle * planner.period - config.perception_latency <= t_next + 1e-9:
-            world.run_until(max(cycle * planner.period - config.perception_latency, 0.0))
+        while late and cycle * planner.period - late <= t_next + 1e-9:
+            world.run_until(max(cycle * planner.period - late, 0.0))
             view.observe(world.snapshot())
             cycle += 1
         if world.run_until(t_next) != "running":
             break
+        if not late:
+            view.observe(world.snapshot())
         em = view.model(t_next)
         started = time.perf_counter()
         maneuvers = view.deliver(planner.plan(em))

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 from cimkit.errors import ScenarioError
 from cimkit.map import Map
 from cimkit.metrics import PET_CRITICAL, STOP_SPEED, criticality
-from cimkit.scenarios import SCENARIO_SET_VERSION, Scenario, VehicleKind, VehicleSpawn
+from cimkit.scenarios import SCENARIO_SET_VERSION, Scenario, SlotLayout, VehicleKind, VehicleSpawn, approaches
 
 if TYPE_CHECKING:
     from cimkit.simulation import SimConfig, SimResult
@@ -44,7 +44,7 @@ DEMAND_PREFIX = "demand-"
 SPAWN_BEFORE = 120.0
 """[m] where arriving vehicles start before the intersection entry (or at their route's start
 where the approach is shorter)."""
-SPAWN_SPEED = 8.0
+SPAWN_SPEED = SlotLayout().initial_speed
 """[m/s] their speed there: the paper's initial speed."""
 DEMAND_VOLUMES = (300.0, 600.0, 900.0, 1200.0, 1500.0)
 """[veh/h entering the junction] the demand study's volumes (`cimkit study demand`)."""
@@ -119,9 +119,7 @@ def _shares(names: list[str], given: dict[str, float], what: str) -> list[float]
 def demand_scenario(map_: Map, demand: Demand, scenario_id: str) -> Scenario:
     """The arrivals a `demand-<V>-<seed>` id names, on `map_`."""
     volume, seed = parse_id(scenario_id)
-    arms: dict[str, list[str]] = {}
-    for r in map_.routes:
-        arms.setdefault(r.from_arm, []).append(r.id)
+    arms = approaches(map_)
     unknown = sorted(set(demand.route_shares) - set(map_.route_ids))
     if unknown:
         raise ScenarioError(f"unknown route(s) {', '.join(unknown)} (known: {', '.join(map_.route_ids)})")
@@ -175,16 +173,12 @@ def demand_metrics(
     spawned = {int(v) for v in result.record["id"]}
     measured = [v for v in scenario.vehicles if v.t_spawn >= warmup]
     out: dict[str, list[Any]] = {k: [] for k in ("vehicle", "kind", "road", "delay", "stopped", "served")}
-    exits = []
-    for v in scenario.vehicles:
-        if v.id not in spawned:
-            continue
-        t_exit = result.reached(v.id, map_.route(v.route).exit_s)
-        if math.isfinite(t_exit):
-            exits.append(t_exit)
+    exit_at = {
+        v.id: result.reached(v.id, map_.route(v.route).exit_s) for v in scenario.vehicles if v.id in spawned
+    }
     for v in measured:
         kind = v.kind.value
-        t_exit = result.reached(v.id, map_.route(v.route).exit_s) if v.id in spawned else math.inf
+        t_exit = exit_at.get(v.id, math.inf)
         served = math.isfinite(t_exit)
         delay = (t_exit if served else result.t_end) - v.t_spawn - free_flow[v.route, kind]
         stopped = False
@@ -198,7 +192,7 @@ def demand_metrics(
     ids = set(out["vehicle"])
     crit = criticality(result, map_, "run")
     critical = {v for a, b, p in crit["pets"] if p < PET_CRITICAL for v in (a, b) if v in ids}
-    window = [t for t in exits if warmup <= t <= duration]
+    window = [t for t in exit_at.values() if warmup <= t <= duration]
     rec = result.record
     moving = rec["t"][rec["speed"] >= STOP_SPEED]
     since = float(moving.max()) if moving.size else 0.0

@@ -159,7 +159,7 @@ class Scenario:
         return d
 
 
-def _approaches(map_: Map) -> dict[str, list[str]]:
+def approaches(map_: Map) -> dict[str, list[str]]:
     """Routes per approach arm, in map order."""
     out: dict[str, list[str]] = {}
     for r in map_.routes:
@@ -188,11 +188,9 @@ def enumerated(map_: Map | None = None, layout: SlotLayout | None = None) -> lis
     """All combinations of nothing, one or two vehicles per approach with a conflicting pair."""
     map_ = map_ or Map.builtin()
     layout = layout or SlotLayout()
-    approaches = _approaches(map_)
+    arms = approaches(map_)
     conflicts = _conflicting_pairs(map_)
-    options = {
-        arm: [(), *((r,) for r in rs), *itertools.product(rs, repeat=2)] for arm, rs in approaches.items()
-    }
+    options = {arm: [(), *((r,) for r in rs), *itertools.product(rs, repeat=2)] for arm, rs in arms.items()}
     out: list[Scenario] = []
     for combo in itertools.product(*options.values()):
         routes = [r for per in combo for r in per]
@@ -214,17 +212,15 @@ def random_set(
         raise ScenarioError("count >= 0, max_per_approach >= 1 and max_vehicles >= 2 are required")
     map_ = map_ or Map.builtin()
     layout = layout or SlotLayout()
-    approaches = _approaches(map_)
+    arms = approaches(map_)
     conflicts = _conflicting_pairs(map_)
     rng = random.Random(f"{SCENARIO_SET_VERSION}/random/{seed}")
     out: list[Scenario] = []
     while len(out) < count:
-        counts = [rng.randint(0, max_per_approach) for _ in approaches]
+        counts = [rng.randint(0, max_per_approach) for _ in arms]
         if not 2 <= sum(counts) <= max_vehicles:
             continue
-        combo = [
-            tuple(rng.choice(rs) for _ in range(k)) for rs, k in zip(approaches.values(), counts, strict=True)
-        ]
+        combo = [tuple(rng.choice(rs) for _ in range(k)) for rs, k in zip(arms.values(), counts, strict=True)]
         if not has_conflict([r for per in combo for r in per], conflicts):
             continue
         out.append(Scenario(f"rand-{len(out):03d}", _spawns(combo, layout), seed=10_000 + len(out)))

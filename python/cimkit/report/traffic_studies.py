@@ -19,7 +19,7 @@ import numpy as np
 
 from cimkit.demand import DEMAND_SEEDS, DEMAND_VOLUMES, PENETRATION_SHARES, PENETRATION_VOLUME, Demand
 from cimkit.evaluation import EvalConfig, evaluate
-from cimkit.metrics import PET_CRITICAL
+from cimkit.metrics import PET_CRITICAL, median_and_share
 from cimkit.perception import PERCEPTION_AXES
 from cimkit.report.rows import load_rows
 from cimkit.report.studies import figure_page
@@ -108,9 +108,14 @@ def _band(
 # -- steady demand -----------------------------------------------------------------------------
 
 
+def _mean_delay(row: dict[str, Any]) -> float:
+    """A continuous-traffic run's mean delay per measured vehicle [s] (NaN: none measured)."""
+    return float(np.mean(row["flow_delay"])) if row["flow_delay"] else math.nan
+
+
 def _flow(rows: list[dict[str, Any]]) -> dict[str, float]:
     """A (traffic, planner, volume) cell over its seeds."""
-    delay = [float(np.mean(r["flow_delay"])) if r["flow_delay"] else math.nan for r in rows]
+    delay = [_mean_delay(r) for r in rows]
     n = sum(len(r["flow_delay"]) for r in rows)
     stopped = sum(sum(r["flow_stopped"]) for r in rows)
     served = sum(sum(r["flow_served"]) for r in rows)
@@ -245,7 +250,7 @@ def _against_nc(rows: list[dict[str, Any]]) -> dict[tuple[str, str], dict[str, f
                 "change": mean,
                 "lo": lo,
                 "hi": hi,
-                "p_pet": 100.0 * float(np.mean([x < PET_CRITICAL for x in pets])) if pets else math.nan,
+                "p_pet": median_and_share(pets, PET_CRITICAL, critical_below=True)[1],
                 "collisions": float(sum(runs[s]["collisions"] for s in runs)),
                 "scenarios": float(len(keep)),
             }
@@ -257,12 +262,8 @@ def _paired_delay(rows: list[dict[str, Any]], mode: str, planner: str) -> dict[s
     arrivals (seed by seed: the seeds' demand differs more than the planners do)."""
     runs = {r["scenario"]: r for r in rows if r["traffic"] == mode and r["planner"] == planner}
     nc = {r["scenario"]: r for r in rows if r["traffic"] == mode and r["planner"] == "none"}
-    mean = {
-        s: float(np.mean(r["flow_delay"])) for s, r in runs.items() if r["status"] == "ok" and r["flow_delay"]
-    }
-    base = {
-        s: float(np.mean(r["flow_delay"])) for s, r in nc.items() if r["status"] == "ok" and r["flow_delay"]
-    }
+    mean = {s: _mean_delay(r) for s, r in runs.items() if r["status"] == "ok" and r["flow_delay"]}
+    base = {s: _mean_delay(r) for s, r in nc.items() if r["status"] == "ok" and r["flow_delay"]}
     change, lo, hi = bootstrap([mean[s] - base[s] for s in mean if s in base])
     return {
         "delay": float(np.mean(list(mean.values()))) if mean else math.nan,

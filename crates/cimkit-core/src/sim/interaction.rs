@@ -14,7 +14,8 @@
 //! Everyone, also with priority, waits before a zone that a conflicting vehicle occupies, when it
 //! can still stop. Routes of others are unknown until they leave their approach lane: until then
 //! every route of that approach is assumed (the most conflicting one counts), except that a
-//! vehicle queued behind one that a maneuver lets us go before cannot come first on its route.
+//! vehicle queued behind one that a maneuver lets us go before cannot come first on its route,
+//! and that two vehicles standing at the junction see each other's indicator.
 
 use super::params::VehicleKind;
 use super::state::Vehicles;
@@ -27,6 +28,9 @@ use crate::scene::routes_of;
 /// Vehicles further apart than this do not interact [m]: at urban speeds the IDM term of a
 /// leader this far ahead is about 1 % of the acceleration, and no conflict is that close in time.
 pub const INTERACTION_RANGE: f64 = 250.0;
+/// A vehicle standing this close to its entry [m] shows its route by its indicator to one
+/// standing at the junction too.
+pub const INDICATOR_RANGE: f64 = 30.0;
 /// Humans on the minor road see the junction only from this far before the entry [m].
 pub const VIEW_DISTANCE: f64 = 2.0;
 
@@ -286,8 +290,12 @@ pub fn perceive(
         if occluded {
             continue;
         }
-        // Conflicts, with every route j may still take.
-        let candidates: &[usize] = if at[j].slot == 0 { &map.siblings[rj] } else { std::slice::from_ref(&routes[j]) };
+        // Conflicts, with every route j may still take; when both stand, j near its entry, its
+        // indicator tells its route (else two opposing left turns would each wait for ever for
+        // the other to go straight on).
+        let indicated = vi < HOLDING_SPEED && vs[j] < HOLDING_SPEED && ss[j] > -INDICATOR_RANGE;
+        let candidates: &[usize] =
+            if at[j].slot == 0 && !indicated { &map.siblings[rj] } else { std::slice::from_ref(&routes[j]) };
         for &rc in candidates {
             let Some(pz) = map.pair_zone(ri, rc) else { continue };
             let (ci, zi, zj) = (pz.conflict, pz.ours, pz.theirs);

@@ -122,7 +122,8 @@ class EvalConfig:
         return o if planner == "opt" else replace(o, margin=0.0)
 
     def scenario_ids(self) -> list[str]:
-        return list(self.scenarios) or [s.id for s in paper_set(layout=self.starts)]
+        """The runs' scenarios: those given, else the paper's kind of set on the map."""
+        return list(self.scenarios) or [s.id for s in paper_set(Map.open(self.map), self.starts)]
 
     def tasks(self) -> list[tuple[str, str, str]]:
         """(traffic, planner, scenario) for every run of the grid."""
@@ -191,14 +192,14 @@ class _Worker:
         try:
             if self.map is None:
                 self.map = Map.open(self.config.map)
-                self.scenarios = {s.id: s for s in paper_set(layout=self.config.starts)}
+                self.scenarios = {s.id: s for s in paper_set(self.map, self.config.starts)}
             m = self.map
             sim, continuous = self.config.sim, is_demand(scenario_id)
             if continuous:
                 scenario = demand_scenario(m, self.config.demand, scenario_id)
                 sim = run_config(sim, self.config.demand)
             else:  # the paper's set is generated once per worker; other ids (pilot-site[-N]) by name
-                scenario = self.scenarios.get(scenario_id) or by_id(scenario_id)
+                scenario = self.scenarios.get(scenario_id) or by_id(scenario_id, m)
             with opened_planner(planner_name, m, self.config.options_for(planner_name)) as planner:
                 started = time.perf_counter()
                 r, extra = self._simulate(scenario, traffic, m, planner, sim)

@@ -14,6 +14,12 @@ all at the same initial speed.
   with a per-scenario seed, the first half CAVs, the second HDVs, the odd one drawn at random).
 - `pilot-site`: the real-world maneuver of section VI, CAVs nu_1 E->W, nu_2 W->E, nu_3 N->E
   (nu_3 `PILOT_NU_3_BEHIND` further out).
+
+Any other map gets the same kind of set by the same rules (`paper_set(map_)`): where its
+enumeration holds more than the paper's `ENUMERATED_COUNT` (a four-way junction with three
+routes per approach has 28,561 combinations), a seeded sample of that many, in enumeration order
+(our choice: the set keeps the paper's size); an approach too short for a slot takes fewer
+vehicles.
 """
 
 from __future__ import annotations
@@ -167,6 +173,21 @@ def approaches(map_: Map) -> dict[str, list[str]]:
     return out
 
 
+ENUMERATED_COUNT = 280
+"""The paper's enumerated scenarios on its T-junction; a map with more combinations is sampled."""
+
+
+def slots_on(map_: Map, routes: Iterable[str], layout: SlotLayout) -> int:
+    """How many slots fit on every one of `routes` (a start needs room behind it)."""
+    from cimkit._core import SPAWN_MARGIN
+
+    first = max(map_.route(r).s_min for r in routes) + SPAWN_MARGIN
+    n = 0
+    while layout.s(n) >= first:
+        n += 1
+    return n
+
+
 def _conflicting_pairs(map_: Map) -> set[frozenset[str]]:
     return {frozenset(c.routes) for c in map_.conflicts}
 
@@ -184,19 +205,33 @@ def _spawns(per_approach: Iterable[tuple[str, ...]], layout: SlotLayout) -> tupl
     return tuple(vehicles)
 
 
-def enumerated(map_: Map | None = None, layout: SlotLayout | None = None) -> list[Scenario]:
-    """All combinations of nothing, one or two vehicles per approach with a conflicting pair."""
+def enumerated(
+    map_: Map | None = None, layout: SlotLayout | None = None, count: int = ENUMERATED_COUNT
+) -> list[Scenario]:
+    """All combinations of nothing, one or two vehicles per approach with a conflicting pair
+    (a seeded sample of `count` where there are more)."""
     map_ = map_ or Map.builtin()
     layout = layout or SlotLayout()
     arms = approaches(map_)
     conflicts = _conflicting_pairs(map_)
-    options = {arm: [(), *((r,) for r in rs), *itertools.product(rs, repeat=2)] for arm, rs in arms.items()}
-    out: list[Scenario] = []
-    for combo in itertools.product(*options.values()):
-        routes = [r for per in combo for r in per]
-        if routes and has_conflict(routes, conflicts):
-            out.append(Scenario(f"enum-{len(out):03d}", _spawns(combo, layout), seed=len(out)))
-    return out
+    options = {
+        arm: [
+            (),
+            *(p for k in (1, 2) if k <= slots_on(map_, rs, layout) for p in itertools.product(rs, repeat=k)),
+        ]
+        for arm, rs in arms.items()
+    }
+    combos = [
+        combo
+        for combo in itertools.product(*options.values())
+        if has_conflict([r for per in combo for r in per], conflicts)
+    ]
+    if len(combos) > count:
+        keep = sorted(
+            random.Random(f"{SCENARIO_SET_VERSION}/enumerated/{map_.name}").sample(range(len(combos)), count)
+        )
+        combos = [combos[k] for k in keep]
+    return [Scenario(f"enum-{k:03d}", _spawns(c, layout), seed=k) for k, c in enumerate(combos)]
 
 
 def random_set(
@@ -215,9 +250,12 @@ def random_set(
     arms = approaches(map_)
     conflicts = _conflicting_pairs(map_)
     rng = random.Random(f"{SCENARIO_SET_VERSION}/random/{seed}")
+    room = [min(max_per_approach, slots_on(map_, rs, layout)) for rs in arms.values()]
+    if sum(room) < 2:
+        raise ScenarioError(f"map {map_.name}: its approaches have room for {sum(room)} vehicle(s) in all")
     out: list[Scenario] = []
     while len(out) < count:
-        counts = [rng.randint(0, max_per_approach) for _ in arms]
+        counts = [rng.randint(0, k) for k in room]
         if not 2 <= sum(counts) <= max_vehicles:
             continue
         combo = [tuple(rng.choice(rs) for _ in range(k)) for rs, k in zip(arms.values(), counts, strict=True)]
@@ -261,20 +299,27 @@ def pilot_site(variation: int | None = None, layout: SlotLayout | None = None) -
     )
 
 
-def by_id(scenario_id: str) -> Scenario:
-    """A scenario of the paper set, or the pilot-site maneuver, by id."""
-    if scenario_id == "pilot-site":
+def by_id(scenario_id: str, map_: Map | None = None) -> Scenario:
+    """A scenario of the paper's kind of set on `map_` (default: the paper's, on Ulm-Lehr), or,
+    on Ulm-Lehr, the pilot-site maneuver, by id."""
+    on_default = map_ is None or map_.name == "ulm-lehr"
+    if on_default and scenario_id == "pilot-site":
         return pilot_site()
-    if scenario_id.startswith("pilot-site-"):
+    if on_default and scenario_id.startswith("pilot-site-"):
         try:
             return pilot_site(int(scenario_id.removeprefix("pilot-site-")))
         except ValueError:
             pass
-    for s in paper_set():
+    found = paper_set(map_)
+    for s in found:
         if s.id == scenario_id:
             return s
+    pilot = ", pilot-site[-N]" if on_default else ""
+    n_enum = sum(1 for s in found if s.id.startswith("enum-"))
+    n_rand = len(found) - n_enum
     raise ScenarioError(
-        f"unknown scenario '{scenario_id}' (enum-000..enum-279, rand-000..rand-199, pilot-site[-N])"
+        f"unknown scenario '{scenario_id}' (enum-000..enum-{n_enum - 1:03d},"
+        f" rand-000..rand-{n_rand - 1:03d}{pilot})"
     )
 
 

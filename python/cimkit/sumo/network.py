@@ -1,6 +1,7 @@
 """A cimkit map as a SUMO network: one edge per approach and exit lane (its centerline as the
 shape), one connection per route whose internal lane takes the route's junction centerline as
-its custom shape, priorities from the arms' ranks, speed limits from the lanes. `netconvert`
+its custom shape, priorities from the arms' ranks, the arm's id as the street name (so that an
+import finds the arms again), speed limits from the lanes. `netconvert`
 builds the junction (its right of way, internal junctions, foe matrix) from that.
 
 `lane_deviation` checks the result: SUMO's lane shapes along every route, projected onto
@@ -67,7 +68,8 @@ def export_network(m: Map, directory: str | Path) -> SumoNetwork:
         frm, to = (node, JUNCTION) if lane["kind"] == "approach" else (JUNCTION, node)
         priority = 2 if rank[lane["arm"]] == "major" else 1
         edges.append(
-            f'  <edge id="{lane["id"]}" from="{frm}" to="{to}" priority="{priority}" numLanes="1"'
+            f'  <edge id="{lane["id"]}" name="{lane["arm"]}" from="{frm}" to="{to}" priority="{priority}"'
+            ' numLanes="1"'
             f' speed="{lane["speed_limit"]:.4f}" shape="{_shape(pts)}" spreadType="center"/>'
         )
     cx, cy = np.mean(near_ends, axis=0)

@@ -16,8 +16,11 @@ from cimkit.map import Map
 from cimkit.planners import PlannerOptions, opened_planner
 
 
-def loop_before(world: Any, planner: Any, config: simulation.SimConfig, seed: int) -> dict[str, float]:
-    """The lock-step loop as it was before the perception layer (commit b512772)."""
+def loop_before(
+    world: Any, planner: Any, config: simulation.SimConfig, seed: int, cycles: list[dict[str, Any]]
+) -> dict[str, float]:
+    """The lock-step loop as it was before the perception layer (commit b512772); it keeps no
+    cycles."""
     t_next = 0.0
     while world.run_until(t_next) == "running":
         em = EnvironmentModel.from_snapshot(world.snapshot())

@@ -35,6 +35,16 @@ rust_log=target/rust-checks.log
 rust=$!
 trap 'kill "$rust" 2>/dev/null || true' EXIT
 
+# The replay's browser test needs a Chromium: Debian's, installed beside the setup where the
+# system allows it (root and apt); elsewhere that test is skipped and says why.
+browser_log=target/chromium.log
+(
+  if ! command -v chromium >/dev/null && command -v apt-get >/dev/null && [ "$(id -u)" = 0 ]; then
+    apt-get install -y -q chromium || { apt-get update -q && apt-get install -y -q chromium; }
+  fi
+) > "$browser_log" 2>&1 &
+browser=$!
+
 say "setup"
 CARGO_TARGET_DIR=target/wheel scripts/setup.sh dev
 py_dirs=(python tests benchmarks studies scripts)
@@ -56,6 +66,7 @@ if [ "$rust_ok" -ne 0 ]; then
   exit "$rust_ok"
 fi
 
+wait "$browser" || echo "no Chromium installed (the replay's browser test is skipped): see $browser_log"
 say "pytest"
 rust_env .venv/bin/pytest -q -n 2 --dist loadfile
 say "all checks passed"

@@ -33,6 +33,8 @@ LAYERS = {
     "cimkit.metrics": 6,
     "cimkit.plotting.map_plot": 6,
     "cimkit.plotting.run_plot": 6,
+    "cimkit.plotting.mcap_file": 6,
+    "cimkit.plotting.replay": 7,
     "cimkit.demand": 7,
     "cimkit.driver_model": 7,
     "cimkit.service": 7,

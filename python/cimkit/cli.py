@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import replace
@@ -102,23 +103,73 @@ def _map_generate(args: argparse.Namespace) -> None:
     print(f"wrote {args.output}: {m!r}")
 
 
+def _map_import(args: argparse.Namespace) -> None:
+    from cimkit.sumo.network_import import import_network
+
+    m, report = import_network(args.source, args.junction, args.name)
+    out = args.output or Path(f"{m.name}.json")
+    m.save(out)
+    report_file = out.with_suffix(".import.json")
+    report_file.write_text(json.dumps(report.to_dict(), indent=2) + "\n")
+    print(f"wrote {out}: {m!r}")
+    for line in report.lines():
+        print(f"  {line}")
+    print(f"  (the comparison with SUMO in {report_file})")
+
+
 def _scenarios_dump(args: argparse.Namespace) -> None:
     from cimkit import scenario_file, scenarios
 
-    args.output.write_text(scenario_file.dump(scenarios.by_id(args.scenario)) + "\n")
+    m = Map.open(args.map)
+    # a map file is named relative to the scenario file, as its loader reads it
+    name = (
+        args.map
+        if args.map in Map.builtin_names()
+        else os.path.relpath(Path(args.map).resolve(), args.output.resolve().parent)
+    )
+    args.output.write_text(scenario_file.dump(scenarios.by_id(args.scenario, m), map_name=name) + "\n")
     print(f"wrote {args.output}")
+
+
+def _scenario_set(args: argparse.Namespace) -> list[Any]:
+    """The paper's kind of set on `--map` (on Ulm-Lehr with the pilot-site maneuver)."""
+    from cimkit import scenarios
+
+    m = Map.open(args.map)
+    items = scenarios.paper_set(m)
+    if m.name == DEFAULT_MAP:
+        items.append(scenarios.pilot_site())
+    return [s.with_traffic(args.traffic) for s in items] if args.traffic else items
+
+
+def _scenario_set_json(args: argparse.Namespace, items: list[Any]) -> str:
+    from cimkit import scenarios
+
+    return json.dumps(
+        {
+            "version": scenarios.SCENARIO_SET_VERSION,
+            "map": args.map,
+            "scenarios": [s.to_dict() for s in items],
+        }
+    )
+
+
+def _scenarios_generate(args: argparse.Namespace) -> None:
+    items = _scenario_set(args)
+    args.output.write_text(_scenario_set_json(args, items) + "\n")
+    n_enum = sum(1 for s in items if s.id.startswith("enum-"))
+    print(
+        f"wrote {args.output}: {len(items)} scenarios on map {Map.open(args.map).name}"
+        f" ({n_enum} enumerated, {sum(1 for s in items if s.id.startswith('rand-'))} random)"
+    )
 
 
 def _scenarios_list(args: argparse.Namespace) -> None:
     from cimkit import scenarios
 
-    items = [*scenarios.paper_set(), scenarios.pilot_site()]
-    if args.traffic:
-        items = [s.with_traffic(args.traffic) for s in items]
+    items = _scenario_set(args)
     if args.json:
-        print(
-            json.dumps({"version": scenarios.SCENARIO_SET_VERSION, "scenarios": [s.to_dict() for s in items]})
-        )
+        print(_scenario_set_json(args, items))
         return
     print(f"scenario set {scenarios.SCENARIO_SET_VERSION}: {len(items)} scenarios")
     for s in items:
@@ -141,14 +192,41 @@ def _scenario_and_map(spec: str, map_spec: str | None, demand: Any = None) -> tu
     m = m or Map.builtin(DEFAULT_MAP)
     if is_demand(spec):
         return demand_scenario(m, demand or Demand(), spec), m
-    return scenarios.by_id(spec), m
+    return scenarios.by_id(spec, m), m
+
+
+def _write_run(result: Any, m: Map, out: Path, args: argparse.Namespace) -> None:
+    """A run's folder: its record, a picture, and what the flags ask for (animation, replay,
+    MCAP); the map beside it where it is not built in, for 'cimkit replay'."""
+    from cimkit.plotting.run_plot import animate_run, plot_run
+
+    result.save(out)
+    if m.name not in Map.builtin_names():
+        m.save(out / "map.json")
+    plot_run(result, m, out / "run.png")
+    if getattr(args, "animate", False):
+        animate_run(result, m, out / "run.gif")
+    if args.replay:
+        from cimkit.plotting.replay import write_replay
+
+        write_replay(result, m, out / "replay.html")
+    if args.mcap:
+        from cimkit.plotting.mcap_file import write_mcap
+
+        write_mcap(result, m, out / "run.mcap")
+
+
+def _add_run_outputs(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--replay", action="store_true", help="also write replay.html (see 'cimkit replay')")
+    parser.add_argument(
+        "--mcap", action="store_true", help="also write run.mcap (Foxglove schemas; the mcap extra)"
+    )
 
 
 def _simulate(args: argparse.Namespace) -> None:
     from cimkit import simulation
     from cimkit.demand import is_demand, run_config
     from cimkit.planners import opened_planner
-    from cimkit.plotting.run_plot import animate_run, plot_run
 
     demand = _demand(args)
     scenario, m = _scenario_and_map(args.scenario, args.map, demand)
@@ -158,10 +236,7 @@ def _simulate(args: argparse.Namespace) -> None:
     with opened_planner(args.planner, m, _planner_options(args)) as planner:
         result = simulation.simulate(scenario, args.traffic, m, planner, cfg)
     out = Path(args.output or f"runs/{scenario.id}-{args.traffic}-{args.planner}")
-    result.save(out)
-    plot_run(result, m, out / "run.png")
-    if args.animate:
-        animate_run(result, m, out / "run.gif")
+    _write_run(result, m, out, args)
     left = sum(1 for e in result.events if e[2] == "left")
     print(
         f"{scenario.id}: {args.traffic} traffic, planner {args.planner}: {result.outcome}"
@@ -177,10 +252,34 @@ def _simulate(args: argparse.Namespace) -> None:
         )
 
 
+def _replay(args: argparse.Namespace) -> None:
+    from cimkit.plotting.mcap_file import write_mcap
+    from cimkit.plotting.replay import write_replay
+    from cimkit.simulation import SimResult
+
+    result = SimResult.load(args.run)
+    name = result.config.get("map", DEFAULT_MAP)
+    if args.map:
+        m = Map.open(args.map)
+    elif (args.run / "map.json").exists():
+        m = Map.load(args.run / "map.json")
+    elif name in Map.builtin_names():
+        m = Map.builtin(name)
+    else:
+        raise MapError(f"{args.run} ran on map '{name}', which is not built in: give its file with --map")
+    if m.name != name:
+        raise MapError(f"{args.run} ran on map '{name}', not on '{m.name}'")
+    out = args.output or args.run / "replay.html"
+    write_replay(result, m, out)
+    print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB)")
+    if args.mcap:
+        write_mcap(result, m, args.mcap)
+        print(f"wrote {args.mcap} ({args.mcap.stat().st_size / 1e6:.1f} MB)")
+
+
 def _sumo(args: argparse.Namespace) -> None:
     from cimkit.metrics import criticality, crossing_order, efficiency
     from cimkit.planners import opened_planner
-    from cimkit.plotting.run_plot import plot_run
     from cimkit.sumo.cosim import Cosimulation, SumoConfig
 
     scenario, m = _scenario_and_map(args.scenario, args.map)
@@ -197,8 +296,7 @@ def _sumo(args: argparse.Namespace) -> None:
     with opened_planner(args.planner, m, _planner_options(args)) as planner:
         run = cosim.run(scenario, args.traffic, planner, SumoConfig(sim=_sim_config(args)))
     r = run.result
-    r.save(out)
-    plot_run(r, m, out / "run.png")
+    _write_run(r, m, out, args)
     order = crossing_order(efficiency(r, m))
     names = {v: k for k, v in scenario.meta.get("nu", {}).items()}
     crit = criticality(r, m)
@@ -548,6 +646,19 @@ def build_parser() -> argparse.ArgumentParser:
     sample.add_argument("--csv", action="store_true", help="comma-separated (default: tab-separated)")
     sample.set_defaults(func=_map_sample)
 
+    imp = msub.add_parser(
+        "import",
+        help="one junction of a SUMO network, OpenStreetMap or OpenDRIVE file as a map file",
+        description="Reads a .net.xml (sumolib), or an .osm / .xodr file through SUMO's netconvert"
+        " (the sumo extra), and writes one unsignalized junction of it as a cimkit map, with a"
+        " report of how its conflicts and right of way compare with SUMO's foe matrix.",
+    )
+    imp.add_argument("source", type=Path, help=".net.xml[.gz], .osm or .xodr file")
+    imp.add_argument("--junction", help="SUMO junction id (default: the only unsignalized one)")
+    imp.add_argument("--name", help="the map's name (default: FILE-JUNCTION)")
+    imp.add_argument("-o", "--output", type=Path, help="map file to write (default: NAME.json)")
+    imp.set_defaults(func=_map_import)
+
     gen = msub.add_parser("generate", help="write a parametric junction as a map file")
     gen.add_argument(
         "--arm",
@@ -566,14 +677,24 @@ def build_parser() -> argparse.ArgumentParser:
     from cimkit.scenarios import Traffic
 
     traffic_modes = [t.value for t in Traffic]
-    sp = sub.add_parser("scenarios", help="the paper's scenario set")
+    sp = sub.add_parser("scenarios", help="the paper's scenario set, on its junction or any map")
     ssub = sp.add_subparsers(dest="scenarios_command", required=True)
+    set_map = (
+        f"built-in map name or map file: the set is made for it by the paper's rules (default: {DEFAULT_MAP})"
+    )
     sl = ssub.add_parser("list", help="the 480 scenarios of the paper and the pilot-site maneuver")
     sl.add_argument("--json", action="store_true", help="print JSON")
     sl.add_argument("--traffic", choices=traffic_modes, help="assign vehicle kinds for a traffic mode")
+    sl.add_argument("--map", default=DEFAULT_MAP, help=set_map)
     sl.set_defaults(func=_scenarios_list)
+    sg = ssub.add_parser("generate", help="write the paper's kind of scenario set for a map (JSON)")
+    sg.add_argument("--map", default=DEFAULT_MAP, help=set_map)
+    sg.add_argument("--traffic", choices=traffic_modes, help="assign vehicle kinds for a traffic mode")
+    sg.add_argument("-o", "--output", type=Path, required=True)
+    sg.set_defaults(func=_scenarios_generate)
     sd = ssub.add_parser("dump", help="write one scenario as a scenario file (to edit and run)")
     sd.add_argument("scenario", help="scenario id, e.g. enum-000, rand-017, pilot-site")
+    sd.add_argument("--map", default=DEFAULT_MAP, help=set_map)
     sd.add_argument("-o", "--output", type=Path, required=True)
     sd.set_defaults(func=_scenarios_dump)
 
@@ -603,6 +724,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="pace the run to the wall clock (PACE times as fast, default 1), the planner beside it",
     )
     sim.add_argument("--animate", action="store_true", help="also write run.gif")
+    _add_run_outputs(sim)
     _add_planner_options(sim)
     sim.add_argument("-o", "--output", type=Path, help="directory (default runs/SCENARIO-TRAFFIC-PLANNER)")
     sim.set_defaults(func=_simulate)
@@ -664,6 +786,18 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.set_defaults(func=_evaluate)
 
+    rp = sub.add_parser(
+        "replay",
+        help="a run as one interactive HTML file: map, vehicles, maneuvers, speed, TTC / PET over time",
+        description="Reads a run folder (cimkit simulate or sumo) and writes one self-contained HTML"
+        " file (Plotly embedded, opens offline) with a time slider and a play button.",
+    )
+    rp.add_argument("run", type=Path, help="a run folder (trajectories.parquet, events.json, run.json)")
+    rp.add_argument("-o", "--output", type=Path, help="HTML file to write (default: RUN/replay.html)")
+    rp.add_argument("--map", help="the run's map file, if it is neither built in nor in the run folder")
+    rp.add_argument("--mcap", type=Path, help="also write the run as this MCAP file (Foxglove schemas)")
+    rp.set_defaults(func=_replay)
+
     su = sub.add_parser(
         "sumo", help="run one scenario in SUMO (co-simulation: SUMO's traffic, cimkit's CAVs and planner)"
     )
@@ -684,6 +818,7 @@ def build_parser() -> argparse.ArgumentParser:
     su.add_argument(
         "--export-only", action="store_true", help="only write the SUMO network and the scenario's routes"
     )
+    _add_run_outputs(su)
     su.add_argument(
         "-o", "--output", type=Path, help="directory (default runs/sumo-SCENARIO-TRAFFIC-PLANNER)"
     )

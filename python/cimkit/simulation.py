@@ -30,8 +30,11 @@ from cimkit.perception import Perception, PerceptionError
 from cimkit.scenarios import SCENARIO_SET_VERSION, Scenario, Traffic, VehicleKind, check_traffic
 
 if TYPE_CHECKING:
+    from collections.abc import Iterable
+
     from cimkit._core import Record, SpawnArrays
     from cimkit.edge import Planner
+    from cimkit.edge.maneuver import Maneuver
 
 DT = _core.SIM_STEP
 """The simulation step [s] (the core's)."""
@@ -132,6 +135,10 @@ class SimResult:
     events: list[tuple[float, int, str, int | None, str]]
     routes: list[str] = field(default_factory=list)
     config: dict[str, Any] = field(default_factory=dict)
+    cycles: list[dict[str, Any]] = field(default_factory=list)
+    """The planner's cycles, in order: when each planned (`t` [s]) and the maneuvers it sent
+    (`vehicle`, `waypoints` as [s, t_min, t_max, preceding, following]); empty without a
+    planner."""
 
     @property
     def collisions(self) -> list[tuple[float, int, int]]:
@@ -198,6 +205,8 @@ class SimResult:
             "scenario_set": SCENARIO_SET_VERSION,
         }
         (d / "run.json").write_text(json.dumps(meta, indent=2))
+        if self.cycles:
+            (d / "cycles.json").write_text(json.dumps(self.cycles))
         return d
 
     @classmethod
@@ -209,6 +218,7 @@ class SimResult:
             meta = json.loads((d / "run.json").read_text())
             t = pq.read_table(d / "trajectories.parquet").to_pydict()
             events = json.loads((d / "events.json").read_text())
+            cycles = json.loads((d / "cycles.json").read_text()) if (d / "cycles.json").exists() else []
         except (OSError, ValueError, KeyError) as e:
             raise CimkitError(f"{d}: not a readable simulation result: {e}") from None
         index = {r: i for i, r in enumerate(meta["routes"])}
@@ -237,6 +247,7 @@ class SimResult:
             ev,
             meta["routes"],
             meta["config"],
+            cycles,
         )
 
 
@@ -253,7 +264,23 @@ def spawn_arrays(scenario: Scenario, map_: Map) -> SpawnArrays:
     }
 
 
-def _run_lockstep(world: _core.World, planner: Planner, config: SimConfig, seed: int) -> dict[str, float]:
+def cycle_record(t: float, maneuvers: Iterable[Maneuver]) -> dict[str, Any]:
+    """One planner cycle as `SimResult.cycles` keeps it."""
+    return {
+        "t": round(t, 6),
+        "maneuvers": [
+            {
+                "vehicle": m.vehicle,
+                "waypoints": [[w.s, w.t_min, w.t_max, w.preceding, w.following] for w in m.waypoints],
+            }
+            for m in maneuvers
+        ],
+    }
+
+
+def _run_lockstep(
+    world: _core.World, planner: Planner, config: SimConfig, seed: int, cycles: list[dict[str, Any]]
+) -> dict[str, float]:
     """The world waits for each cycle's answer; the planner's latency applies in simulated time.
     With a perception error, each cycle plans on the world as perceived (`cimkit.perception`):
     the snapshot it needs is taken `perception_latency` before the cycle."""
@@ -273,6 +300,7 @@ def _run_lockstep(world: _core.World, planner: Planner, config: SimConfig, seed:
         started = time.perf_counter()
         maneuvers = view.deliver(planner.plan(em))
         compute = time.perf_counter() - started
+        cycles.append(cycle_record(t_next, maneuvers))
         latency = planner.latency + (compute if config.measured_latency else 0.0)
         world.submit_maneuvers([m.to_core() for m in maneuvers], extra_latency=latency)
         t_next += planner.period
@@ -285,8 +313,9 @@ class PacedCycles:
     as it is then, unless the last one is still out (skipped, counted); its maneuvers go out in
     the step its answer arrives. Call `poll` before and `wait` after each world step."""
 
-    def __init__(self, planner: Planner, pace: float) -> None:
+    def __init__(self, planner: Planner, pace: float, cycles: list[dict[str, Any]] | None = None) -> None:
         self.planner, self.pace = planner, pace
+        self.cycles = cycles if cycles is not None else []
         self._pool = ThreadPoolExecutor(1, thread_name_prefix="planner")
         self._pending: tuple[float, Future[list[Any]]] | None = None
         self._started = time.perf_counter()
@@ -297,7 +326,9 @@ class PacedCycles:
 
     def poll(self, world: _core.World) -> None:
         if self._pending is not None and self._pending[1].done():
-            world.submit_maneuvers([m.to_core() for m in self._pending[1].result()], extra_latency=0.0)
+            maneuvers = self._pending[1].result()
+            world.submit_maneuvers([m.to_core() for m in maneuvers], extra_latency=0.0)
+            self.cycles.append(cycle_record(self._pending[0], maneuvers))
             self.latencies.append(world.t - self._pending[0])
             self._pending = None
         if world.t >= self._t_next - 1e-9:
@@ -337,8 +368,10 @@ def check_clock(planner: Planner | None, realtime: float | None) -> None:
         raise CimkitError(f"planner {planner.name} runs on the wall clock: use realtime = 1.0 (--realtime)")
 
 
-def _run_paced(world: _core.World, planner: Planner, pace: float) -> dict[str, float]:
-    clock = PacedCycles(planner, pace)
+def _run_paced(
+    world: _core.World, planner: Planner, pace: float, cycles: list[dict[str, Any]]
+) -> dict[str, float]:
+    clock = PacedCycles(planner, pace, cycles)
     try:
         while world.outcome == "running":
             clock.poll(world)
@@ -364,15 +397,16 @@ def simulate(
     spawn = spawn_arrays(sc, map_)
     check_clock(planner, config.realtime)
     setup = (map_._inner, spawn, sc.seed)
+    cycles: list[dict[str, Any]] = []
     if planner is None:
         out = _core.simulate(*setup, **config.core_settings())
         name = "none"
     else:
         world = _core.World(*setup, **config.core_settings())
         clock = (
-            _run_paced(world, planner, config.realtime)
+            _run_paced(world, planner, config.realtime, cycles)
             if config.realtime
-            else _run_lockstep(world, planner, config, sc.seed)
+            else _run_lockstep(world, planner, config, sc.seed, cycles)
         )
         out = world.result()
         name = planner.name
@@ -389,4 +423,5 @@ def simulate(
         out["events"],
         map_.route_ids,
         resolved,
+        cycles,
     )

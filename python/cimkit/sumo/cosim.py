@@ -37,7 +37,7 @@ from cimkit.errors import CimkitError, ConfigError
 from cimkit.map import Map
 from cimkit.metrics import criticality
 from cimkit.scenarios import Scenario, Traffic, VehicleKind, check_traffic
-from cimkit.simulation import DT, PacedCycles, SimConfig, SimResult, check_clock, spawn_arrays
+from cimkit.simulation import DT, PacedCycles, SimConfig, SimResult, check_clock, cycle_record, spawn_arrays
 from cimkit.sumo.install import libsumo, sumo_binary
 from cimkit.sumo.network import SumoNetwork, export_network
 from cimkit.sumo.routes import write_routes
@@ -286,9 +286,12 @@ class Cosimulation:
         rows: dict[str, list[Any]] = {k: [] for k in _RECORD_FIELDS}
         sumo_events: list[tuple[float, int, str, int | None, str]] = []
         teleports, t_next = 0, 0.0
+        cycles: list[dict[str, Any]] = []
         check_clock(planner, config.sim.realtime)
         clock = (
-            PacedCycles(planner, config.sim.realtime) if planner is not None and config.sim.realtime else None
+            PacedCycles(planner, config.sim.realtime, cycles)
+            if planner is not None and config.sim.realtime
+            else None
         )
         colliding: set[tuple[int, int]] = set()
         in_world = set(inserted)
@@ -343,6 +346,7 @@ class Cosimulation:
                 em = EnvironmentModel.from_snapshot(snap)
                 maneuvers = planner.plan(em)
                 world.submit_maneuvers([mv.to_core() for mv in maneuvers], extra_latency=planner.latency)
+                cycles.append(cycle_record(t, maneuvers))
                 t_next += planner.period
             world.run_until(t + DT)
             after = world.snapshot()
@@ -382,6 +386,7 @@ class Cosimulation:
                 events,
                 m.route_ids,
                 resolved,
+                cycles,
             ),
             teleports,
         )

@@ -15,10 +15,10 @@ from matplotlib.image import imread
 from cimkit import scenarios
 from cimkit.planners import make_planner
 from cimkit.plotting.mcap_file import write_mcap
-from cimkit.plotting.replay import KIND_COLOR, write_replay
+from cimkit.plotting.replay import KIND_COLOR, browse_replay, find_browser, write_replay
 from cimkit.simulation import SimResult, simulate
 
-CHROMIUM = next((p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)
+CHROMIUM = find_browser()
 
 
 @pytest.fixture(scope="module")
@@ -76,32 +76,12 @@ def test_a_run_without_a_planner_replays_without_maneuvers(ulm_lehr, tmp_path):
     CHROMIUM is None, reason="no Chromium installed (scripts/test.sh installs Debian's where it can)"
 )
 def test_the_replay_opens_offline_in_headless_chromium_without_console_errors(pilot_run, ulm_lehr, tmp_path):
-    from playwright.sync_api import sync_playwright
-
     _, result = pilot_run
     page_file = write_replay(result, ulm_lehr, tmp_path / "replay.html")
-    problems: list[str] = []
     shot = tmp_path / "replay.png"
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-        page = browser.new_page(viewport={"width": 1600, "height": 900})
-        page.on(
-            "console",
-            lambda m: problems.append(f"{m.type}: {m.text}") if m.type in ("error", "warning") else None,
-        )
-        page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
-        page.route("**/*", lambda r: r.continue_() if r.request.url.startswith("file:") else r.abort())
-        page.goto(page_file.as_uri())
-        page.wait_for_selector("body[data-ready=true]", timeout=60_000)
-        assert int(page.get_attribute("body", "data-frames") or 0) == len(
-            figure_of(page_file.read_text())["frames"]
-        )
-        page.evaluate("replaySeek(40)")
-        page.wait_for_timeout(300)
-        assert page.evaluate("document.getElementById('replay').layout.sliders[0].active") == 40
-        page.screenshot(path=str(shot))
-        browser.close()
-    assert problems == []
+    seen = browse_replay(page_file, shot, frame=40)
+    assert seen["problems"] == []
+    assert seen["frames"] == len(figure_of(page_file.read_text())["frames"]) and seen["slider"] == 40
     pixels = imread(shot)[..., :3]
     orange = np.array([int(KIND_COLOR[True][k : k + 2], 16) / 255 for k in (1, 3, 5)])
     assert np.sum(np.all(np.abs(pixels - orange) < 0.03, axis=-1)) > 200, "the CAVs' boxes are drawn"

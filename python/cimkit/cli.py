@@ -586,7 +586,7 @@ def _add_demand_shape(p: argparse.ArgumentParser) -> None:
 def _report(args: argparse.Namespace) -> None:
     from cimkit.report import report
 
-    print(f"wrote {report(args.results, args.output, sumo=args.sumo, pilot=args.pilot)}")
+    print(f"wrote {report(args.results, args.output, sumo=args.sumo, pilot=args.pilot, replays=args.replay)}")
 
 
 def _train_driver_model(args: argparse.Namespace) -> None:
@@ -786,17 +786,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ev.set_defaults(func=_evaluate)
 
-    rp = sub.add_parser(
+    rpl = sub.add_parser(
         "replay",
         help="a run as one interactive HTML file: map, vehicles, maneuvers, speed, TTC / PET over time",
         description="Reads a run folder (cimkit simulate or sumo) and writes one self-contained HTML"
         " file (Plotly embedded, opens offline) with a time slider and a play button.",
     )
-    rp.add_argument("run", type=Path, help="a run folder (trajectories.parquet, events.json, run.json)")
-    rp.add_argument("-o", "--output", type=Path, help="HTML file to write (default: RUN/replay.html)")
-    rp.add_argument("--map", help="the run's map file, if it is neither built in nor in the run folder")
-    rp.add_argument("--mcap", type=Path, help="also write the run as this MCAP file (Foxglove schemas)")
-    rp.set_defaults(func=_replay)
+    rpl.add_argument("run", type=Path, help="a run folder (trajectories.parquet, events.json, run.json)")
+    rpl.add_argument("-o", "--output", type=Path, help="HTML file to write (default: RUN/replay.html)")
+    rpl.add_argument("--map", help="the run's map file, if it is neither built in nor in the run folder")
+    rpl.add_argument("--mcap", type=Path, help="also write the run as this MCAP file (Foxglove schemas)")
+    rpl.set_defaults(func=_replay)
 
     su = sub.add_parser(
         "sumo", help="run one scenario in SUMO (co-simulation: SUMO's traffic, cimkit's CAVs and planner)"
@@ -968,6 +968,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rp.add_argument(
         "--pilot", type=Path, help="a pilot-site study's pilot.json (study pilot-site): its rows too"
+    )
+    rp.add_argument(
+        "--replay",
+        type=Path,
+        action="append",
+        default=[],
+        help="a replay.html of an example run to link (repeatable)",
     )
     rp.set_defaults(func=_report)
     return p

@@ -18,6 +18,7 @@ import gzip
 import html
 import json
 import math
+import shutil
 from functools import cache
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from cimkit import _core
+from cimkit.errors import CimkitError
 from cimkit.map import Map
 from cimkit.metrics import criticality
 from cimkit.simulation import SimResult
@@ -533,3 +535,51 @@ def write_replay(result: SimResult, map_: Map, out: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(PAGE.format(title=title, plotly=_plotly_js_packed(), figure=figure), encoding="utf-8")
     return path
+
+
+BROWSERS = ("chromium", "chromium-browser", "google-chrome")
+"""Where `browse_replay` looks for a browser (Debian's Chromium first)."""
+
+
+def find_browser() -> str | None:
+    """An installed Chromium, or None."""
+    return next((p for p in map(shutil.which, BROWSERS) if p), None)
+
+
+def browse_replay(
+    page: str | Path, screenshot: str | Path, frame: int = 0, browser: str | None = None
+) -> dict[str, Any]:
+    """Opens a replay in headless Chromium (through Playwright, the `browser` extra) with every
+    network request refused, moves to `frame`, and saves a screenshot. Returns what the page
+    said (`problems`: console errors and warnings, page errors), its frame count and the
+    slider's position."""
+    executable = browser or find_browser()
+    if executable is None:
+        raise CimkitError(f"no Chromium found (looked for {', '.join(BROWSERS)})")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        raise CimkitError(
+            "browsing a replay needs the browser extra: pip install 'cimkit[browser]'"
+        ) from None
+    problems: list[str] = []
+    with sync_playwright() as p:
+        chromium = p.chromium.launch(executable_path=executable, args=["--no-sandbox"])
+        tab = chromium.new_page(viewport={"width": 1600, "height": 900})
+        tab.on(
+            "console",
+            lambda m: problems.append(f"{m.type}: {m.text}") if m.type in ("error", "warning") else None,
+        )
+        tab.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+        tab.route("**/*", lambda r: r.continue_() if r.request.url.startswith("file:") else r.abort())
+        tab.goto(Path(page).resolve().as_uri())
+        tab.wait_for_selector("body[data-ready=true]", timeout=60_000)
+        tab.evaluate(f"replaySeek({int(frame)})")
+        tab.wait_for_timeout(300)
+        shown = {
+            "frames": int(tab.get_attribute("body", "data-frames") or 0),
+            "slider": tab.evaluate("document.getElementById('replay').layout.sliders[0].active"),
+        }
+        tab.screenshot(path=str(screenshot))
+        chromium.close()
+    return {"problems": problems, **shown}

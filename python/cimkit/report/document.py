@@ -5,6 +5,8 @@ side."""
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -69,11 +71,13 @@ def report(
     out: str | Path | None = None,
     sumo: str | Path | None = None,
     pilot: str | Path | None = None,
+    replays: Sequence[str | Path] = (),
 ) -> Path:
     """Writes report.md and its figures next to the results (or into `out`): the fidelity table
     (the paper's claims against ours; with `pilot`, a pilot-site study's `pilot.json`, its
     section VI rows too), then the panels and tables; with `sumo`, the results of the same grid
-    in SUMO (`cimkit evaluate --simulator sumo`) side by side."""
+    in SUMO (`cimkit evaluate --simulator sumo`) side by side; `replays` (`cimkit replay` files
+    of example runs) are linked at the end."""
     src = Path(results)
     rows = load_rows(src)
     folder = src if src.is_dir() else src.parent
@@ -120,6 +124,17 @@ def report(
         ]
     if sumo is not None:
         parts += side_by_side(rows, load_rows(sumo), d)
+    if replays:
+        parts += [
+            "## Example runs",
+            "",
+            "Each opens in a browser, offline: map, vehicles, maneuvers, speed, TTC / PET.",
+            "",
+        ]
+        for r in map(Path, replays):
+            link = os.path.relpath(r.resolve(), d.resolve())
+            parts.append(f"- [{r.parent.name}]({link})")
+        parts.append("")
     path = d / "report.md"
     path.write_text("\n".join(parts))
     return path

@@ -23,6 +23,7 @@ import numpy as np
 
 from cimkit.errors import CimkitError
 from cimkit.map import Map
+from cimkit.plotting.map_lines import stop_lines, zone_lines
 from cimkit.simulation import SimResult
 
 FRAME = "map"
@@ -145,19 +146,10 @@ def write_mcap(result: SimResult, map_: Map, out: str | Path) -> Path:
         for lane in map_.lane_ids:
             c = map_.lane_centerline(lane)
             lanes.append(line(c["x"][::4], c["y"][::4], (0.6, 0.6, 0.6, 1.0), 0.3))
-        for conflict in map_.conflicts:
-            rgba = (0.84, 0.15, 0.16, 0.6) if conflict.kind == "crossing" else (1.0, 0.5, 0.05, 0.6)
-            for z in conflict.zones:
-                p = map_.route_points(z.route, np.linspace(z.s[0], z.s[1], 12))
-                lanes.append(line(p["x"], p["y"], rgba, 1.0))
-        stop_lines = []
-        for route in map_.routes:
-            p = map_.route_points(route.id, [route.stop_line_s])
-            h = float(p["heading"][0])
-            xs = [float(p["x"][0]) - math.sin(h) * d for d in (-1.8, 1.8)]
-            ys = [float(p["y"][0]) + math.cos(h) * d for d in (-1.8, 1.8)]
-            stop_lines.append(line(xs, ys, (0.0, 0.0, 0.0, 1.0), 0.4))
-        entity = Entity(frame_id=FRAME, id="map", lines=[*lanes, *stop_lines])
+        colour = {"crossing": (0.84, 0.15, 0.16, 0.6), "merging": (1.0, 0.5, 0.05, 0.6)}
+        lanes += [line(xs, ys, colour[kind], 1.0) for kind, xs, ys in zone_lines(map_)]
+        stops = [line(xs, ys, (0.0, 0.0, 0.0, 1.0), 0.4) for xs, ys in stop_lines(map_)]
+        entity = Entity(frame_id=FRAME, id="map", lines=[*lanes, *stops])
         emit("/map", 0.0, SceneUpdate(entities=[entity]).SerializeToString())
 
         r = result.record

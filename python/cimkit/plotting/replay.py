@@ -29,6 +29,7 @@ from cimkit import _core
 from cimkit.errors import CimkitError
 from cimkit.map import Map
 from cimkit.metrics import criticality
+from cimkit.plotting.map_lines import stop_lines, zone_lines
 from cimkit.simulation import SimResult
 
 KIND_COLOR = {True: "#ff7f0e", False: "#1f77b4"}
@@ -82,11 +83,9 @@ def _map_traces(map_: Map) -> list[dict[str, Any]]:
     for kind, colour in (("crossing", "rgba(214,39,40,0.45)"), ("merging", "rgba(255,127,14,0.45)")):
         xs: list[float | None] = []
         ys: list[float | None] = []
-        for conflict in (c for c in map_.conflicts if c.kind == kind):
-            for z in conflict.zones:
-                p = map_.route_points(z.route, np.linspace(z.s[0], z.s[1], 12))
-                xs += [*np.round(p["x"], 2).tolist(), None]
-                ys += [*np.round(p["y"], 2).tolist(), None]
+        for _, zx, zy in (z for z in zone_lines(map_) if z[0] == kind):
+            xs += [*zx, None]
+            ys += [*zy, None]
         traces.append(
             {
                 "type": "scatter",
@@ -101,16 +100,10 @@ def _map_traces(map_: Map) -> list[dict[str, Any]]:
                 "legendgroup": "map",
             }
         )
-    xs, ys, seen = [], [], set()
-    for r in map_.routes:
-        if r.lanes[0] in seen:
-            continue
-        seen.add(r.lanes[0])
-        p = map_.route_points(r.id, [r.stop_line_s])
-        h = float(p["heading"][0])
-        for side in (-1.8, 1.8, None):
-            xs.append(None if side is None else round(float(p["x"][0]) - math.sin(h) * side, 2))
-            ys.append(None if side is None else round(float(p["y"][0]) + math.cos(h) * side, 2))
+    xs, ys = [], []
+    for sx, sy in stop_lines(map_):
+        xs += [*sx, None]
+        ys += [*sy, None]
     traces.append(
         {
             "type": "scatter",

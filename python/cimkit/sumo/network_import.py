@@ -11,8 +11,10 @@ junction that a one-junction map leaves out. Where the network ends sooner (a de
 border), the lane goes on straight. Arms are the roads around the junction: incoming
 and outgoing edges leaving the junction within `ARM_ANGLE` of one another. Right of way: the arms
 with a major link (SUMO's link state `M`, which netconvert derives from the edges' priorities)
-are the major road; a `right_before_left`, `unregulated` or `allway_stop` junction has none. Speed limits from
-the lanes (a junction lane: the lower of its approach and exit).
+are the major road; a `right_before_left`, `unregulated` or `allway_stop` junction has none.
+Speed limits from the lanes (a junction lane: the lower of its approach and exit). A turn that
+netconvert draws tighter than a car drives, or that kinks where it joins, is redrawn the way
+cimkit draws its own junctions (`_cutbacks`, `_connector`).
 
 Conflicts are then computed from geometry as for any cimkit map and compared with SUMO's foe
 matrix and responses (`ImportReport`): a difference is reported, never patched over.
@@ -229,18 +231,9 @@ def _join(first: list[Any], second: list[Any]) -> list[Any]:
     return [*first, *second[1:]] if first and math.dist(first[-1], second[0]) < 1e-6 else [*first, *second]
 
 
-def _cut_from_end(points: list[tuple[float, float]], length: float) -> list[tuple[float, float]]:
+def _cut_from_end(points: list[Any], length: float) -> list[Any]:
     """The last `length` metres of a polyline."""
-    out, left = [points[-1]], length
-    for a, b in zip(reversed(points[1:]), reversed(points[:-1]), strict=True):
-        d = math.dist(a, b)
-        if d >= left:
-            f = left / d
-            out.append((a[0] + (b[0] - a[0]) * f, a[1] + (b[1] - a[1]) * f))
-            break
-        out.append(b)
-        left -= d
-    return out[::-1]
+    return _split(points, _length(points) - length)[1]
 
 
 def _length(points: list[Any]) -> float:

@@ -47,6 +47,8 @@ def main() -> None:
     m = Map.builtin()
     result = simulate(scenarios.pilot_site(), "full", m, make_planner("opt", m))
     with tempfile.TemporaryDirectory() as d:
+        first = median_seconds(lambda: write_replay(result, m, Path(d) / "r.html"), 1)
+        print(f"replay, the first in a process (Plotly packed once): {first:.2f} s")
         t = median_seconds(lambda: write_replay(result, m, Path(d) / "r.html"), args.repeat)
         size = (Path(d) / "r.html").stat().st_size / 1e6
         print(f"replay of the pilot-site run with opt ({result.t_end:.1f} s): {t:.2f} s, {size:.1f} MB")

@@ -12,6 +12,7 @@ from typing import Any
 
 from cimkit.errors import CimkitError
 from cimkit.evaluation import CONFIG
+from cimkit.map import DEFAULT_MAP
 from cimkit.report.fidelity import fidelity_table
 from cimkit.report.figures import criticality_table, panels, side_by_side
 from cimkit.report.rows import load_rows, mode_rows
@@ -93,14 +94,20 @@ def report(
         config.strip(),
         "```",
         "",
-        "## Fidelity to the paper",
-        "",
-        "Every claim of the paper's sections V and VI that these results can test: the paper's words and"
-        " number, ours, and whether it holds (docs/evaluation.md says why where it does not).",
-        "",
-        fidelity_table(rows, json.loads(Path(pilot).read_text()) if pilot else None),
-        "",
     ]
+    map_name = json.loads(config).get("map", DEFAULT_MAP)
+    if Path(map_name).stem == DEFAULT_MAP or map_name == DEFAULT_MAP:
+        parts += [
+            "## Fidelity to the paper",
+            "",
+            "Every claim of the paper's sections V and VI that these results can test: the paper's words"
+            " and number, ours, and whether it holds (docs/evaluation.md says why where it does not).",
+            "",
+            fidelity_table(rows, json.loads(Path(pilot).read_text()) if pilot else None),
+            "",
+        ]
+    else:  # the paper's claims are about its junction: on another map they test nothing
+        parts += [f"Map `{map_name}`: the paper's claims are about its junction, so no fidelity table.", ""]
     for mode in ("full", "mixed"):
         runs, excluded = mode_rows(rows, mode)
         if mode not in {r["traffic"] for r in rows}:

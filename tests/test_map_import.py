@@ -15,7 +15,8 @@ import pytest
 from cimkit import MapError, scenarios
 from cimkit.evaluation import EvalConfig, evaluate
 from cimkit.map import Map
-from cimkit.report import load_rows, report
+from cimkit.report import load_rows
+from cimkit.report import report as write_report
 from cimkit.simulation import simulate
 from cimkit.sumo.install import sumo_home
 from cimkit.sumo.network import export_network
@@ -223,7 +224,7 @@ def test_opt_and_rl_run_generated_scenarios_on_real_junctions_without_a_collisio
             [r["scenario"] for r in rows if r["collisions"]],
         )
         assert sum(r["status"] == "ok" for r in rows) >= 0.9 * len(rows), key
-    text = report(tmp_path / m.name).read_text()  # the report of the last: tables, no paper claims
+    text = write_report(tmp_path / m.name).read_text()  # the report of the last: tables, no paper claims
     assert "### Criticality (table II)" in text and "## Fidelity to the paper" not in text
 
 

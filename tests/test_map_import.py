@@ -20,7 +20,7 @@ from cimkit.report import report as write_report
 from cimkit.simulation import simulate
 from cimkit.sumo.install import sumo_home
 from cimkit.sumo.network import export_network
-from cimkit.sumo.network_import import import_network
+from cimkit.sumo.network_import import import_network, list_junctions
 
 GAME = sumo_home() / "tools" / "game"
 REAL_JUNCTIONS = [
@@ -166,6 +166,22 @@ def test_a_hand_written_opendrive_junction_imports_through_netconvert(tmp_path):
     assert len(m.route_ids) == 6 and len({r.from_arm for r in m.routes}) == 3
     assert len(m.conflicts) >= 3
     assert report.junction_type in ("priority", "right_before_left")
+
+
+def test_the_junctions_a_file_offers_are_listed_with_their_arms(tmp_path):
+    rows = list_junctions(osm_file(tmp_path / "junction.osm", four_way=True))
+    assert rows == [
+        {"junction": "2", "type": "priority", "arms": 4, "streets": ["Hauptstraße", "Nordweg", "Südweg"]}
+    ]
+    listed = {r["junction"]: r["arms"] for r in list_junctions(GAME / "bs3d" / "bs.net.xml")}
+    assert listed["247378385"] == 3 and listed["269964106"] == 4 and min(listed.values()) >= 3
+    done = subprocess.run(
+        [sys.executable, "-m", "cimkit.cli", "map", "import", str(GAME / "bs3d" / "bs.net.xml"), "--list"],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0 and "247378385\tpriority\t3 arms" in done.stdout
+    assert f"{len(listed)} junctions an import can take" in done.stderr
 
 
 def test_import_errors_name_the_problem(tmp_path):

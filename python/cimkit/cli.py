@@ -104,8 +104,14 @@ def _map_generate(args: argparse.Namespace) -> None:
 
 
 def _map_import(args: argparse.Namespace) -> None:
-    from cimkit.sumo.network_import import import_network
+    from cimkit.sumo.network_import import import_network, list_junctions
 
+    if args.list:
+        rows = list_junctions(args.source)
+        for r in rows:
+            print(f"{r['junction']}\t{r['type']}\t{r['arms']} arms\t{', '.join(r['streets'])}")
+        print(f"{len(rows)} junctions an import can take in {args.source}", file=sys.stderr)
+        return
     m, report = import_network(args.source, args.junction, args.name)
     out = args.output or Path(f"{m.name}.json")
     m.save(out)
@@ -655,6 +661,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     imp.add_argument("source", type=Path, help=".net.xml[.gz], .osm or .xodr file")
     imp.add_argument("--junction", help="SUMO junction id (default: the only unsignalized one)")
+    imp.add_argument(
+        "--list", action="store_true", help="list the junctions it can take (id, type, arms, streets)"
+    )
     imp.add_argument("--name", help="the map's name (default: FILE-JUNCTION)")
     imp.add_argument("-o", "--output", type=Path, help="map file to write (default: NAME.json)")
     imp.set_defaults(func=_map_import)

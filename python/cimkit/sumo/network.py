@@ -1,6 +1,6 @@
 """A cimkit map as a SUMO network: one edge per approach and exit lane (its centerline as the
 shape), one connection per route whose internal lane takes the route's junction centerline as
-its custom shape, priorities from the arms' ranks, the arm's id as the street name (so that an
+its custom shape, priorities from the arms' ranks, the arm's id as the edge parameter `cimkit.arm` (so that an
 import finds the arms again), speed limits from the lanes. `netconvert`
 builds the junction (its right of way, internal junctions, foe matrix) from that.
 
@@ -68,9 +68,9 @@ def export_network(m: Map, directory: str | Path) -> SumoNetwork:
         frm, to = (node, JUNCTION) if lane["kind"] == "approach" else (JUNCTION, node)
         priority = 2 if rank[lane["arm"]] == "major" else 1
         edges.append(
-            f'  <edge id="{lane["id"]}" name="{lane["arm"]}" from="{frm}" to="{to}" priority="{priority}"'
-            ' numLanes="1"'
-            f' speed="{lane["speed_limit"]:.4f}" shape="{_shape(pts)}" spreadType="center"/>'
+            f'  <edge id="{lane["id"]}" from="{frm}" to="{to}" priority="{priority}" numLanes="1"'
+            f' speed="{lane["speed_limit"]:.4f}" shape="{_shape(pts)}" spreadType="center">'
+            f'<param key="cimkit.arm" value="{lane["arm"]}"/></edge>'
         )
     cx, cy = np.mean(near_ends, axis=0)
     nodes.append(f'  <node id="{JUNCTION}" x="{cx:.3f}" y="{cy:.3f}" type="priority"/>')

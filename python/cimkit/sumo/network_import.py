@@ -65,6 +65,8 @@ MAX_SPACING = 5.0
 POINT_SPACING = 0.5
 """[m] shape points closer than this to the previous one are dropped (a spline through them
 would wiggle)."""
+ARM_PARAM = "cimkit.arm"
+"""The edge parameter in which `cimkit.sumo.network.export_network` names each edge's arm."""
 CAR = "passenger"
 UNREGULATED = ("right_before_left", "left_before_right", "unregulated", "allway_stop")
 SIGNALIZED = ("traffic_light", "traffic_light_unregulated", "traffic_light_right_on_red", "rail_signal")
@@ -142,6 +144,7 @@ def convert(source: str | Path, directory: str | Path) -> Path:
         str(out),
         "--no-turnarounds",
         "--junctions.join",  # OSM draws a junction as several nodes; SUMO's clusters join them
+        "--output.street-names",  # kept for `list_junctions`
         "--no-warnings",
     ]
     done = subprocess.run(cmd, capture_output=True, text=True, check=False)
@@ -168,17 +171,38 @@ def _car_connections(node: Any) -> list[Any]:
     return conns
 
 
-def candidates(net: Any) -> list[Any]:
-    """The junctions that an import can take: three arms or more driven by cars, no signals."""
+def _junction_arms(node: Any) -> tuple[list[Any], dict[str, tuple[Any, bool]], dict[str, str]]:
+    """A junction's car connections, their edges (edge id -> (edge, incoming)) and each edge's
+    arm."""
+    conns = _car_connections(node)
+    edges = {c.getFrom().getID(): (c.getFrom(), True) for c in conns}
+    edges.update({c.getTo().getID(): (c.getTo(), False) for c in conns})
+    return conns, edges, _arms(edges, tuple(map(float, node.getCoord())))  # type: ignore[arg-type]
+
+
+def candidates(net: Any) -> list[tuple[Any, int]]:
+    """The junctions that an import can take, with their arm counts: three arms or more that
+    cars drive, two or more of them into the junction, no signals."""
     out = []
     for node in net.getNodes():
         if node.getType() in SIGNALIZED or node.getType() in ("dead_end", "internal"):
             continue
-        conns = _car_connections(node)
-        arms = {c.getFrom().getID() for c in conns} | {c.getTo().getID() for c in conns}
-        if len({c.getFrom().getID() for c in conns}) >= 2 and len(arms) >= 3:
-            out.append(node)
+        conns, _, arm_of = _junction_arms(node)
+        into = {arm_of[c.getFrom().getID()] for c in conns}
+        if len(set(arm_of.values())) >= 3 and len(into) >= 2:
+            out.append((node, len(set(arm_of.values()))))
     return out
+
+
+def list_junctions(source: str | Path) -> list[dict[str, Any]]:
+    """The junctions of a file that `import_network` can take: id, type, arms, street names."""
+    net = _read(Path(source))
+    rows = []
+    for node, arms in candidates(net):
+        _, edges, _ = _junction_arms(node)
+        streets = sorted({e.getName() for e, _ in edges.values() if e.getName()})
+        rows.append({"junction": node.getID(), "type": node.getType(), "arms": arms, "streets": streets})
+    return rows
 
 
 def _pick(net: Any, junction: str | None, source: Path) -> Any:
@@ -194,12 +218,12 @@ def _pick(net: Any, junction: str | None, source: Path) -> Any:
         if not _car_connections(node):
             raise MapError(f"{source}: junction '{junction}' has no connection a car may drive")
         return node
-    found = candidates(net)
+    found = [n for n, _ in candidates(net)]
     if len(found) != 1:
         listed = ", ".join(n.getID() for n in found[:20]) + (" ..." if len(found) > 20 else "")
         raise MapError(
             f"{source}: {len(found)} unsignalized junctions; pick one with --junction ID"
-            + (f" ({listed})" if found else "")
+            + (f" ({listed}; --list shows them all)" if found else "")
         )
     return found[0]
 
@@ -436,8 +460,8 @@ def _bearing(shape: list[Any], centre: tuple[float, float], incoming: bool) -> f
 
 
 def _arms(edges: dict[str, tuple[Any, bool]], centre: tuple[float, float]) -> dict[str, str]:
-    """SUMO edge -> arm id: the street name where each arm has one of its own, else a compass
-    point (a digit added where two arms share one)."""
+    """SUMO edge -> arm id: the one cimkit's own export gave each edge (`ARM_PARAM`), else a
+    compass point (a digit added where two arms share one)."""
     groups: list[tuple[float, list[str]]] = []
     for eid, (edge, incoming) in sorted(edges.items()):
         b = _bearing(list(edge.getShape()), centre, incoming)
@@ -448,15 +472,13 @@ def _arms(edges: dict[str, tuple[Any, bool]], centre: tuple[float, float]) -> di
                 break
         else:
             groups.append((b, [eid]))
-    streets = [{edges[m][0].getName() for m in members} for _, members in groups]
-    named = all(len(n) == 1 and "" not in n for n in streets) and len({n.pop() for n in streets}) == len(
-        groups
-    )
+    given = [{edges[m][0].getParam(ARM_PARAM, "") for m in members} for _, members in groups]
+    named = all(len(g) == 1 and "" not in g for g in given) and len(set().union(*given)) == len(groups)
     names: dict[str, int] = {}
     out = {}
     for b, members in sorted(groups, key=lambda g: g[0] % (2 * math.pi)):
         if named:
-            out.update(dict.fromkeys(members, _safe(edges[members[0]][0].getName())))
+            out.update(dict.fromkeys(members, _safe(edges[members[0]][0].getParam(ARM_PARAM))))
             continue
         name = COMPASS[round((b % (2 * math.pi)) / (math.pi / 4)) % 8]
         names[name] = names.get(name, 0) + 1
@@ -489,25 +511,27 @@ def _georeference(net: Any, centre: tuple[float, float]) -> dict[str, Any] | Non
     return {"epsg": epsg, "origin_east": centre[0] - dx, "origin_north": centre[1] - dy}
 
 
+def _read(src: Path) -> Any:
+    """The SUMO network of `src` (converted by netconvert where it is OSM or OpenDRIVE)."""
+    sumolib = _sumolib()
+    with tempfile.TemporaryDirectory(prefix="cimkit-import-") as tmp:
+        net_file = convert(src, tmp)
+        try:
+            return sumolib.net.readNet(str(net_file), withInternal=True, withPedestrianConnections=False)
+        except Exception as e:  # sumolib raises whatever its XML parser does
+            raise MapError(f"{src}: not a readable SUMO network: {e}") from None
+
+
 def import_network(
     source: str | Path, junction: str | None = None, name: str | None = None
 ) -> tuple[Map, ImportReport]:
     """One junction of a SUMO network, OSM or OpenDRIVE file as a cimkit map, and how its
     conflicts compare with SUMO's."""
     src = Path(source)
-    sumolib = _sumolib()
-    with tempfile.TemporaryDirectory(prefix="cimkit-import-") as tmp:
-        net_file = convert(src, tmp)
-        try:
-            net = sumolib.net.readNet(str(net_file), withInternal=True, withPedestrianConnections=False)
-        except Exception as e:  # sumolib raises whatever its XML parser does
-            raise MapError(f"{src}: not a readable SUMO network: {e}") from None
+    net = _read(src)
     node = _pick(net, junction, src)
-    conns = _car_connections(node)
+    conns, _, arm_of = _junction_arms(node)
     centre = tuple(map(float, node.getCoord()))
-    edges = {c.getFrom().getID(): (c.getFrom(), True) for c in conns}
-    edges.update({c.getTo().getID(): (c.getTo(), False) for c in conns})
-    arm_of = _arms(edges, centre)  # type: ignore[arg-type]
     ranks = _ranks(node, conns, arm_of)
     report = ImportReport(node.getID(), node.getType(), centre)  # type: ignore[arg-type]
     if node.getType() == "allway_stop":

@@ -350,10 +350,17 @@ def _planner_options(args: argparse.Namespace) -> Any:
     )
 
 
+CLOSE_TIMEOUT = 5.0
+"""[s] a stopped service or router waits this long for its network session to close; then it
+exits anyway (a zenoh session whose peers died can take longer, seen in the test of three
+services behind two routers, and a service manager's stop must not hang)."""
+
+
 def _run_until_stopped(server: Any, duration: float | None) -> None:
     """Runs a service or router until `duration`, Ctrl-C or SIGTERM (a service manager's stop),
-    then closes it cleanly and says so."""
+    then closes it (at most `CLOSE_TIMEOUT`) and says so."""
     import signal
+    import threading
 
     signal.signal(signal.SIGTERM, lambda *_: server.stop())
     try:
@@ -361,7 +368,13 @@ def _run_until_stopped(server: Any, duration: float | None) -> None:
     except KeyboardInterrupt:
         pass
     finally:
-        server.close()
+        closing = threading.Thread(target=server.close, daemon=True)
+        closing.start()
+        closing.join(CLOSE_TIMEOUT)
+        if closing.is_alive():
+            print(f"stopped (the network session did not close within {CLOSE_TIMEOUT:g} s)", flush=True)
+            sys.stderr.flush()
+            os._exit(0)  # the session's own threads would hold the interpreter's exit
         print("stopped", flush=True)
 
 

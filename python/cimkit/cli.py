@@ -137,15 +137,15 @@ def _scenarios_dump(args: argparse.Namespace) -> None:
     print(f"wrote {args.output}")
 
 
-def _scenario_set(args: argparse.Namespace) -> list[Any]:
-    """The paper's kind of set on `--map` (on Ulm-Lehr with the pilot-site maneuver)."""
+def _scenario_set(args: argparse.Namespace) -> tuple[Map, list[Any]]:
+    """`--map` and the paper's kind of set on it (on Ulm-Lehr with the pilot-site maneuver)."""
     from cimkit import scenarios
 
     m = Map.open(args.map)
     items = scenarios.paper_set(m)
     if m.name == DEFAULT_MAP:
         items.append(scenarios.pilot_site())
-    return [s.with_traffic(args.traffic) for s in items] if args.traffic else items
+    return m, [s.with_traffic(args.traffic) for s in items] if args.traffic else items
 
 
 def _scenario_set_json(args: argparse.Namespace, items: list[Any]) -> str:
@@ -161,11 +161,11 @@ def _scenario_set_json(args: argparse.Namespace, items: list[Any]) -> str:
 
 
 def _scenarios_generate(args: argparse.Namespace) -> None:
-    items = _scenario_set(args)
+    m, items = _scenario_set(args)
     args.output.write_text(_scenario_set_json(args, items) + "\n")
     n_enum = sum(1 for s in items if s.id.startswith("enum-"))
     print(
-        f"wrote {args.output}: {len(items)} scenarios on map {Map.open(args.map).name}"
+        f"wrote {args.output}: {len(items)} scenarios on map {m.name}"
         f" ({n_enum} enumerated, {sum(1 for s in items if s.id.startswith('rand-'))} random)"
     )
 
@@ -173,7 +173,7 @@ def _scenarios_generate(args: argparse.Namespace) -> None:
 def _scenarios_list(args: argparse.Namespace) -> None:
     from cimkit import scenarios
 
-    items = _scenario_set(args)
+    _, items = _scenario_set(args)
     if args.json:
         print(_scenario_set_json(args, items))
         return

@@ -33,8 +33,9 @@ from dataclasses import asdict, dataclass, field, replace
 from enum import StrEnum
 from typing import Any
 
+from cimkit._core import SPAWN_MARGIN
 from cimkit.errors import ScenarioError
-from cimkit.map import Map
+from cimkit.map import DEFAULT_MAP, Map
 
 SCENARIO_SET_VERSION = "paper-v1"
 
@@ -179,8 +180,6 @@ ENUMERATED_COUNT = 280
 
 def slots_on(map_: Map, routes: Iterable[str], layout: SlotLayout) -> int:
     """How many slots fit on every one of `routes` (a start needs room behind it)."""
-    from cimkit._core import SPAWN_MARGIN
-
     first = max(map_.route(r).s_min for r in routes) + SPAWN_MARGIN
     n = 0
     while layout.s(n) >= first:
@@ -302,7 +301,7 @@ def pilot_site(variation: int | None = None, layout: SlotLayout | None = None) -
 def by_id(scenario_id: str, map_: Map | None = None) -> Scenario:
     """A scenario of the paper's kind of set on `map_` (default: the paper's, on Ulm-Lehr), or,
     on Ulm-Lehr, the pilot-site maneuver, by id."""
-    on_default = map_ is None or map_.name == "ulm-lehr"
+    on_default = map_ is None or map_.name == DEFAULT_MAP
     if on_default and scenario_id == "pilot-site":
         return pilot_site()
     if on_default and scenario_id.startswith("pilot-site-"):

@@ -66,49 +66,24 @@ MANEUVER_SCHEMA = {
 }
 
 
-def _modules() -> tuple[Any, ...]:
+def write_mcap(result: SimResult, map_: Map, out: str | Path) -> Path:
+    """Writes `result` on `map_` to `out` (an .mcap file)."""
     try:
-        from foxglove_schemas_protobuf import (
-            Color_pb2,
-            CubePrimitive_pb2,
-            LinePrimitive_pb2,
-            Point3_pb2,
-            Pose_pb2,
-            Quaternion_pb2,
-            SceneEntity_pb2,
-            SceneEntityDeletion_pb2,
-            SceneUpdate_pb2,
-            TextPrimitive_pb2,
-            Vector3_pb2,
-        )
+        from foxglove_schemas_protobuf.Color_pb2 import Color
+        from foxglove_schemas_protobuf.CubePrimitive_pb2 import CubePrimitive as Cube
+        from foxglove_schemas_protobuf.LinePrimitive_pb2 import LinePrimitive as Line
+        from foxglove_schemas_protobuf.Point3_pb2 import Point3
+        from foxglove_schemas_protobuf.Pose_pb2 import Pose
+        from foxglove_schemas_protobuf.Quaternion_pb2 import Quaternion
+        from foxglove_schemas_protobuf.SceneEntity_pb2 import SceneEntity as Entity
+        from foxglove_schemas_protobuf.SceneEntityDeletion_pb2 import SceneEntityDeletion as Deletion
+        from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
+        from foxglove_schemas_protobuf.TextPrimitive_pb2 import TextPrimitive as Text
+        from foxglove_schemas_protobuf.Vector3_pb2 import Vector3
         from mcap.writer import Writer
         from mcap_protobuf.schema import register_schema
     except ImportError:
         raise CimkitError("writing MCAP needs the mcap extra: pip install 'cimkit[mcap]'") from None
-    return (
-        Writer,
-        register_schema,
-        Color_pb2.Color,
-        CubePrimitive_pb2.CubePrimitive,
-        LinePrimitive_pb2.LinePrimitive,
-        Point3_pb2.Point3,
-        Pose_pb2.Pose,
-        Quaternion_pb2.Quaternion,
-        SceneEntity_pb2.SceneEntity,
-        SceneEntityDeletion_pb2.SceneEntityDeletion,
-        SceneUpdate_pb2.SceneUpdate,
-        TextPrimitive_pb2.TextPrimitive,
-        Vector3_pb2.Vector3,
-    )
-
-
-def write_mcap(result: SimResult, map_: Map, out: str | Path) -> Path:
-    """Writes `result` on `map_` to `out` (an .mcap file)."""
-    modules = _modules()
-    Writer, register_schema, Color, Cube, Line, Point3, Pose, Quaternion, Entity, Deletion, SceneUpdate = (
-        modules[:11]
-    )
-    Text, Vector3 = modules[11:]
     path = Path(out)
     path.parent.mkdir(parents=True, exist_ok=True)
 
@@ -198,5 +173,5 @@ def write_mcap(result: SimResult, map_: Map, out: str | Path) -> Path:
             gone.timestamp.FromNanoseconds(ns(float(t)))
             emit("/vehicles", float(t), SceneUpdate(deletions=[gone], entities=entities).SerializeToString())
             emit("/vehicle_state", float(t), json.dumps({"t": float(t), "vehicles": state}).encode())
-        w.finish()
+        w.finish()  # type: ignore[no-untyped-call]
     return path

@@ -30,11 +30,11 @@ from cimkit.errors import CimkitError
 from cimkit.map import Map
 from cimkit.metrics import criticality
 from cimkit.plotting.map_lines import stop_lines, zone_lines
+from cimkit.plotting.run_plot import KIND_LABEL, box_corners
 from cimkit.simulation import SimResult
 
 KIND_COLOR = {True: "#ff7f0e", False: "#1f77b4"}
 """CAV orange, HDV blue, as in the PNG pictures (`run_plot`)."""
-KIND_LABEL = {True: "CAV", False: "HDV"}
 FRAME_STEP = 0.2
 """[s] between frames: the planner's period."""
 MAX_FRAMES = 600
@@ -51,15 +51,6 @@ def _plotly_js_packed() -> str:
     from plotly.offline import get_plotlyjs
 
     return base64.b64encode(gzip.compress(get_plotlyjs().encode(), compresslevel=9, mtime=0)).decode()
-
-
-def _box(x: float, y: float, h: float, length: float, width: float) -> tuple[list[float], list[float]]:
-    c, s = math.cos(h), math.sin(h)
-    corners = [(0.5 * length, 0.5 * width), (0.5 * length, -0.5 * width), (-0.5 * length, -0.5 * width)]
-    corners += [(-0.5 * length, 0.5 * width), (0.5 * length, 0.5 * width)]
-    return [round(x + c * a - s * b, 2) for a, b in corners], [
-        round(y + s * a + c * b, 2) for a, b in corners
-    ]
 
 
 def _map_traces(map_: Map) -> list[dict[str, Any]]:
@@ -152,10 +143,9 @@ def _ttc_series(result: SimResult) -> tuple[np.ndarray, np.ndarray]:
     return times, lowest
 
 
-def _pets(result: SimResult, map_: Map) -> list[tuple[float, float, str]]:
+def _pets(result: SimResult, map_: Map, routes: dict[int, str]) -> list[tuple[float, float, str]]:
     """(when the second vehicle entered the shared zone [s], PET [s], what) for every PET."""
     out = []
-    routes = {v: result.route_of(v) for v in result.vehicles}
     for first, second, pet in criticality(result, map_, "run")["pets"]:
         zone = next(
             (
@@ -184,16 +174,16 @@ def _order_text(cycle: dict[str, Any] | None) -> str:
     return head + ("<br>" + ", ".join(pairs) if pairs else "")
 
 
-def _waypoints(cycle: dict[str, Any] | None, result: SimResult, map_: Map) -> dict[str, Any]:
+def _waypoints(cycle: dict[str, Any] | None, routes: dict[int, str], map_: Map) -> dict[str, Any]:
+    """The cycle's waypoints of the vehicles in the run (`routes`: each one's route)."""
     xs: list[float] = []
     ys: list[float] = []
     text: list[str] = []
     labels: list[str] = []
-    present = set(result.vehicles)
     for m in cycle["maneuvers"] if cycle else []:
-        if m["vehicle"] not in present:
+        if m["vehicle"] not in routes:
             continue
-        route = result.route_of(m["vehicle"])
+        route = routes[m["vehicle"]]
         for s, t_min, t_max, before, after in m["waypoints"]:
             p = map_.route_points(route, [s])
             xs.append(round(float(p["x"][0]), 2))
@@ -218,6 +208,7 @@ def replay_figure(result: SimResult, map_: Map) -> dict[str, Any]:
     # vehicles' boxes (one trace each), then the waypoints: what the frames update
     legend_shown: set[bool] = set()
     per_vehicle = {v: result.of(v) for v in vehicles}
+    routes = {v: result.routes[int(per_vehicle[v]["route"][0])] for v in vehicles}
     for v in vehicles:
         cav = bool(per_vehicle[v]["is_cav"][0])
         traces.append(
@@ -306,7 +297,7 @@ def replay_figure(result: SimResult, map_: Map) -> dict[str, Any]:
             "yaxis": "y3",
         }
     )
-    pets = _pets(result, map_)
+    pets = _pets(result, map_, routes)
     traces.append(
         {
             "type": "scatter",
@@ -331,7 +322,8 @@ def replay_figure(result: SimResult, map_: Map) -> dict[str, Any]:
             d = per_vehicle[v]
             i = int(np.searchsorted(d["t"], t - 1e-6))
             if i < len(d["t"]) and abs(d["t"][i] - t) <= step:
-                x, y = _box(d["x"][i], d["y"][i], d["heading"][i], d["length"][i], d["width"][i])
+                corners = box_corners(d["x"][i], d["y"][i], d["heading"][i], d["length"][i], d["width"][i])
+                x, y = (np.round([*corners[:, k], corners[0, k]], 2).tolist() for k in (0, 1))
                 label = f"vehicle {v} ({KIND_LABEL[bool(d['is_cav'][0])]}), {d['speed'][i]:.1f} m/s"
                 data.append({"x": x, "y": y, "text": label})
                 ids["x"].append(round(float(d["x"][i]), 2))
@@ -342,7 +334,7 @@ def replay_figure(result: SimResult, map_: Map) -> dict[str, Any]:
         c = int(np.searchsorted(cycle_times, t + 1e-9)) - 1 if len(cycles) else -1
         cycle = cycles[c] if c >= 0 else None
         data.append(ids)
-        data.append(_waypoints(cycle, result, map_))
+        data.append(_waypoints(cycle, routes, map_))
         cursor = [
             {
                 "type": "line",

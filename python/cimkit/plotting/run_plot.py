@@ -78,7 +78,8 @@ def plot_run(result: SimResult, map_: Map, out: str | Path) -> Path:
     return save_figure(fig, out, dpi=110)
 
 
-def _box(x: float, y: float, h: float, length: float, width: float) -> np.ndarray:
+def box_corners(x: float, y: float, h: float, length: float, width: float) -> np.ndarray:
+    """A vehicle's footprint: its four corners (front left first, then round)."""
     f = np.array([np.cos(h), np.sin(h)]) * length / 2
     side = np.array([-np.sin(h), np.cos(h)]) * width / 2
     c = np.array([x, y])
@@ -108,7 +109,7 @@ def animate_run(result: SimResult, map_: Map, out: str | Path, fps: int = 10, ev
         rows = zip(*(r[f][m] for f in fields), strict=True)  # type: ignore[literal-required]
         for x, y, h, length, width, cav, vid in rows:  # each vehicle's own box, as recorded
             patch = Polygon(
-                _box(x, y, h, length, width), closed=True, fc=KIND_COLOR[bool(cav)], ec="k", lw=0.6
+                box_corners(x, y, h, length, width), closed=True, fc=KIND_COLOR[bool(cav)], ec="k", lw=0.6
             )
             ax.add_patch(patch)
             artists.append(patch)

@@ -96,7 +96,7 @@ def report(
         "",
     ]
     map_name = json.loads(config).get("map", DEFAULT_MAP)
-    if Path(map_name).stem == DEFAULT_MAP or map_name == DEFAULT_MAP:
+    if Path(map_name).stem == DEFAULT_MAP:
         parts += [
             "## Fidelity to the paper",
             "",

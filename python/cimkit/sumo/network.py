@@ -14,6 +14,7 @@ import itertools
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -112,13 +113,19 @@ def route_lanes(network: SumoNetwork, route: str) -> list[str]:
     net = sumolib.net.readNet(str(network.net), withInternal=True)
     approach, exit_ = network.edges[route]
     (conn,) = net.getEdge(approach).getOutgoing()[net.getEdge(exit_)]
-    lanes = [f"{approach}_0"]
+    return [f"{approach}_0", *internal_lanes(net, conn), f"{exit_}_0"]
+
+
+def internal_lanes(net: Any, conn: Any) -> list[str]:
+    """A connection's internal lanes in driving order (sumolib objects): one, or two where a left
+    turn's is split where it waits (an internal junction)."""
+    lanes = []
     via = conn.getViaLaneID()
-    while via:  # a left turn's internal lane is split where it waits (an internal junction)
+    while via:
         lanes.append(via)
-        (conn,) = net.getLane(via).getOutgoing()
-        via = conn.getViaLaneID()
-    return [*lanes, f"{exit_}_0"]
+        after = net.getLane(via).getOutgoing()
+        via = after[0].getViaLaneID() if after else ""
+    return lanes
 
 
 def lane_deviation(m: Map, network: SumoNetwork, step: float = 0.25) -> dict[str, float]:

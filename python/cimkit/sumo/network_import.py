@@ -35,6 +35,7 @@ from typing import Any
 from cimkit.errors import MapError
 from cimkit.map import Map
 from cimkit.sumo.install import sumo_binary
+from cimkit.sumo.network import internal_lanes
 
 APPROACH_LENGTH = 150.0
 """[m] of approach lane kept before the junction (the paper's scenarios start vehicles up to
@@ -283,12 +284,8 @@ def _straightest(options: list[Any], heading: float, ahead: bool) -> Any:
 
 def _internal_shape(net: Any, conn: Any) -> list[Any]:
     shape: list[Any] = []
-    via = conn.getViaLaneID()
-    while via:
-        lane = net.getLane(via)
-        shape = _join(shape, list(lane.getShape()))
-        nxt = lane.getOutgoing()
-        via = nxt[0].getViaLaneID() if nxt else ""
+    for lane in internal_lanes(net, conn):
+        shape = _join(shape, list(net.getLane(lane).getShape()))
     return shape
 
 

@@ -16,11 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from cimkit import scenarios
+from cimkit.demand import Demand, demand_scenario, run_config
 from cimkit.map import Map
 from cimkit.planners import make_planner
 from cimkit.plotting.mcap_file import write_mcap
 from cimkit.plotting.replay import write_replay
-from cimkit.simulation import simulate
+from cimkit.simulation import SimConfig, simulate
 from cimkit.sumo.install import sumo_home
 from cimkit.sumo.network_import import import_network
 
@@ -55,6 +56,15 @@ def main() -> None:
         t = median_seconds(lambda: write_mcap(result, m, Path(d) / "r.mcap"), args.repeat)
         size = (Path(d) / "r.mcap").stat().st_size / 1e6
         print(f"MCAP of the same run: {t:.2f} s, {size:.2f} MB")
+        demand = simulate(
+            demand_scenario(m, Demand(), "demand-900-0"), "mixed", m, None, run_config(SimConfig(), Demand())
+        )
+        t = median_seconds(lambda: write_replay(demand, m, Path(d) / "d.html"), args.repeat)
+        size = (Path(d) / "d.html").stat().st_size / 1e6
+        print(
+            f"replay of demand-900-0, mixed, NC ({demand.t_end:.0f} s, {len(demand.vehicles)} vehicles):"
+            f" {t:.2f} s, {size:.1f} MB"
+        )
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ pub mod association;
 pub mod client;
 pub mod codec;
 pub mod convert;
+pub mod etsi;
 pub mod messages;
 pub mod resolution;
 pub mod site;

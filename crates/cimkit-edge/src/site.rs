@@ -11,6 +11,12 @@
 //! a status is that vehicle, and sightings of one vehicle by several sensors are one road user
 //! (`association`). What has not been heard of for `stale_after` is left out, and a message
 //! older than what is already known of the same road user (out of order) is dropped.
+//!
+//! Besides cimkit's own module a site reads the standard's messages (`etsi`) once it knows its
+//! frame on the earth (`frame`): a CPM's objects join the perceived objects, a CAM gives a
+//! station's state and, joined by station id with the station's own status (its route, its
+//! answer), the newer of the two states is the one planned on; a station heard of only by CAMs
+//! is a connected human-driven vehicle.
 
 use std::collections::{BTreeMap, HashMap, VecDeque};
 use std::sync::Arc;
@@ -26,6 +32,10 @@ use cimkit_core::rl::policy::Policy;
 use crate::association::{Identity, ObjectKey, Sighting, Tracks};
 use crate::codec::{decode, encode, MessageError};
 use crate::convert::{em_from_object, em_from_status, maneuver_message, Clock};
+use crate::etsi::cam::{read_cam, CamStatus};
+use crate::etsi::cpm::read_cpm;
+use crate::etsi::geo::SiteFrame;
+use crate::etsi::{self, EtsiError, MESSAGE_CAM, MESSAGE_CPM};
 use crate::messages::{
     Body, EdgeMessage, PerceivedObject, ProtocolVersion, SiteId, StationType, TimestampMs, VehicleStatus,
     PROTOCOL_VERSION,
@@ -83,7 +93,8 @@ pub struct Stats {
     /// Road users forgotten after `Site::retention` without a word.
     pub forgotten: u64,
     /// Messages dropped, by reason (`MessageError::reason`, and `other_site`, `stale`,
-    /// `future`, `not_for_the_service`, `plan_failed`).
+    /// `future`, `not_for_the_service`, `plan_failed`; for the standard's messages
+    /// `EtsiError::reason`, `no_site_frame` and a CPM's refused objects' reasons).
     pub dropped: BTreeMap<&'static str, u64>,
 }
 
@@ -131,6 +142,11 @@ pub struct Site {
     pub future_tolerance: f64,
     /// Each connected vehicle's latest status, with its time (site clock).
     statuses: HashMap<u32, (TimestampMs, VehicleStatus)>,
+    /// Where the site's frame lies on the earth: needed to read CAMs and CPMs (None: they are
+    /// dropped as `no_site_frame`).
+    pub frame: Option<SiteFrame>,
+    /// Each station's latest CAM (its time is `generated_ms`, site clock).
+    cams: HashMap<u32, CamStatus>,
     /// Each perceived object's latest sighting, by sender and the sender's id for it.
     objects: HashMap<ObjectKey, PerceivedObject>,
     /// The road-user ids the objects were given (`association`).
@@ -151,6 +167,8 @@ impl Site {
             retention: RETENTION,
             future_tolerance: FUTURE_TOLERANCE,
             statuses: HashMap::new(),
+            frame: None,
+            cams: HashMap::new(),
             objects: HashMap::new(),
             tracks: Tracks::default(),
             routes: HashMap::new(),
@@ -158,13 +176,70 @@ impl Site {
         }
     }
 
-    /// Takes one message off the wire at site time `now`; what cannot be used is counted and
-    /// dropped.
+    /// Takes one message off the wire at site time `now`, cimkit's own or (by its ITS PDU
+    /// header) a CAM or CPM; what cannot be used is counted and dropped.
     pub fn receive(&mut self, bytes: &[u8], now: TimestampMs) {
+        if etsi::is_its_pdu(bytes) {
+            return self.receive_etsi(bytes, now);
+        }
         self.stats.messages_in += 1;
         match decode(bytes) {
             Ok(m) => self.ingest(m, now),
             Err(e) => self.stats.drop(e.reason()),
+        }
+    }
+
+    /// Takes one ETSI message (CAM or CPM, UPER, no GeoNetworking or BTP header) at site time
+    /// `now`; what cannot be used is counted and dropped.
+    pub fn receive_etsi(&mut self, bytes: &[u8], now: TimestampMs) {
+        self.stats.messages_in += 1;
+        if let Err(e) = self.ingest_etsi(bytes, now) {
+            self.stats.drop(e.reason());
+        }
+    }
+
+    fn ingest_etsi(&mut self, bytes: &[u8], now: TimestampMs) -> Result<(), EtsiError> {
+        let (version, message_id, _) = etsi::header(bytes)?;
+        let Some(frame) = self.frame else {
+            self.stats.drop("no_site_frame");
+            return Ok(());
+        };
+        let latest_allowed = now.0.saturating_add((self.future_tolerance.max(0.0) * 1e3) as u64);
+        match (version, message_id) {
+            (etsi::PROTOCOL_VERSION, MESSAGE_CAM) => {
+                let cam = read_cam(bytes, &frame, now.0)?;
+                if cam.generated_ms > latest_allowed {
+                    self.stats.drop("future");
+                } else if self.cams.get(&cam.station_id).is_some_and(|known| cam.generated_ms < known.generated_ms) {
+                    self.stats.drop("stale");
+                } else {
+                    self.cams.insert(cam.station_id, cam);
+                }
+            }
+            (etsi::PROTOCOL_VERSION, MESSAGE_CPM) => {
+                let report = read_cpm(bytes, &frame)?;
+                for reason in report.refused {
+                    self.stats.drop(reason);
+                }
+                self.take_objects(report.sender, report.objects, latest_allowed);
+            }
+            _ => return Err(EtsiError::Unsupported { message_id, version }),
+        }
+        Ok(())
+    }
+
+    /// Keeps each object's newest sighting, known by (sender, the sender's id for it).
+    fn take_objects(&mut self, sender: u32, objects: Vec<PerceivedObject>, latest_allowed: u64) {
+        for o in objects {
+            let key = (sender, o.object_id.0);
+            if o.measured.0 > latest_allowed {
+                self.stats.drop("future");
+                continue;
+            }
+            if self.objects.get(&key).is_some_and(|known| o.measured < known.measured) {
+                continue; // an older sighting adds nothing
+            }
+            self.objects.insert(key, o);
         }
     }
 
@@ -189,17 +264,7 @@ impl Site {
                 if m.timestamp.0 > latest_allowed {
                     return self.stats.drop("future");
                 }
-                for o in em.objects {
-                    let key = (em.sender.0, o.object_id.0);
-                    if o.measured.0 > latest_allowed {
-                        self.stats.drop("future");
-                        continue;
-                    }
-                    if self.objects.get(&key).is_some_and(|known| o.measured < known.measured) {
-                        continue; // an older sighting adds nothing
-                    }
-                    self.objects.insert(key, o);
-                }
+                self.take_objects(em.sender.0, em.objects, latest_allowed);
             }
             Body::Maneuver(_) => self.stats.drop("not_for_the_service"),
         }
@@ -217,6 +282,7 @@ impl Site {
             }
             keep
         });
+        self.cams.retain(|_, c| c.generated_ms >= cutoff.0);
         self.objects.retain(|key, o| {
             let keep = o.measured >= cutoff;
             if !keep {
@@ -227,16 +293,18 @@ impl Site {
         self.stats.forgotten += (before - self.known()) as u64;
     }
 
-    /// How many statuses and perceived objects the site holds (heard of within `retention`).
+    /// How many statuses, CAMs and perceived objects the site holds (heard of within
+    /// `retention`).
     pub fn known(&self) -> usize {
-        self.statuses.len() + self.objects.len()
+        self.statuses.len() + self.cams.len() + self.objects.len()
     }
 
     /// The latest site time any road user was heard of at (0 before the first): a client whose
     /// clock starts later is heard as newer.
     pub fn latest(&self) -> TimestampMs {
         let statuses = self.statuses.values().map(|(t, _)| *t);
-        statuses.chain(self.objects.values().map(|o| o.measured)).max().unwrap_or(TimestampMs(0))
+        let cams = self.cams.values().map(|c| TimestampMs(c.generated_ms));
+        statuses.chain(cams).chain(self.objects.values().map(|o| o.measured)).max().unwrap_or(TimestampMs(0))
     }
 
     /// The route a CAV's desired waypoints (and its position) lie on, if one is close enough.
@@ -285,18 +353,44 @@ impl Site {
         self.forget_before(now);
         let fresh_ms = (fresh.max(0.0) * 1e3) as u64;
         let fresh = |t: TimestampMs| now.0.saturating_sub(t.0) <= fresh_ms;
-        let mut statuses: Vec<(u32, TimestampMs)> =
-            self.statuses.iter().filter(|(_, (t, _))| fresh(*t)).map(|(&id, (t, _))| (id, *t)).collect();
+        let mut statuses: Vec<u32> = self.statuses.iter().filter(|(_, (t, _))| fresh(*t)).map(|(&id, _)| id).collect();
+        statuses.extend(self.cams.values().filter(|c| fresh(TimestampMs(c.generated_ms))).map(|c| c.station_id));
         statuses.sort_unstable();
+        statuses.dedup();
         let mut objects: Vec<ObjectKey> =
             self.objects.iter().filter(|(_, o)| fresh(o.measured)).map(|(&k, _)| k).collect();
         objects.sort_unstable();
         let mut em: Vec<EmVehicle> = Vec::new();
         let mut sightings = Vec::new();
-        for &(id, t) in &statuses {
-            let s = self.statuses[&id].1.clone();
-            let route = if s.station_type == StationType::ConnectedAutomatedVehicle { self.route_of(&s) } else { None };
-            let v = em_from_status(&s, route);
+        for &id in &statuses {
+            let status = self.statuses.get(&id).filter(|(t, _)| fresh(*t)).cloned();
+            let cam = self.cams.get(&id).filter(|c| fresh(TimestampMs(c.generated_ms))).cloned();
+            let (t, v) = match (status, cam) {
+                (Some((t, s)), cam) => {
+                    let cav = s.station_type == StationType::ConnectedAutomatedVehicle;
+                    let route = if cav { self.route_of(&s) } else { None };
+                    let v = em_from_status(&s, route);
+                    // The newer word on where the vehicle is; the status alone says where it goes.
+                    match cam.filter(|c| c.generated_ms > t.0) {
+                        Some(c) => (TimestampMs(c.generated_ms), with_cam_state(v, &c)),
+                        None => (t, v),
+                    }
+                }
+                (None, Some(c)) => {
+                    let v = EmVehicle {
+                        id,
+                        x: 0.0,
+                        y: 0.0,
+                        heading: 0.0,
+                        speed: 0.0,
+                        length: 0.0,
+                        cav: false,
+                        route: None,
+                    };
+                    (TimestampMs(c.generated_ms), with_cam_state(v, &c))
+                }
+                (None, None) => unreachable!("a listed station has a fresh status or CAM"),
+            };
             let (vx, vy) = (v.speed * v.heading.cos(), v.speed * v.heading.sin());
             sightings.push((id, Sighting { x: v.x, y: v.y, vx, vy, t_ms: t.0 }));
             em.push(v);
@@ -368,4 +462,10 @@ impl Site {
         self.stats.planned(started.elapsed().as_secs_f64());
         out
     }
+}
+
+/// A station's environment-model entry with the state its CAM gives (position, heading, speed,
+/// length); whether it is automated and its route stay as they were.
+fn with_cam_state(v: EmVehicle, c: &CamStatus) -> EmVehicle {
+    EmVehicle { x: c.x, y: c.y, heading: c.heading, speed: c.speed, length: c.length, ..v }
 }

@@ -3,9 +3,14 @@
 fully automated and mixed (960 runs) next to `cimkit evaluate --planner opt` on the same; every
 column of every row compared but the run's CPU seconds and the planner's name.
 
-    .venv/bin/python benchmarks/lockstep_rows.py [OUT] [--first N]
+    .venv/bin/python benchmarks/lockstep_rows.py [OUT] [--first N] [--v2x etsi]
 
-Exits 1 when a row differs, printing the first ten that do and their differing columns.
+Exits 1 when a row differs, printing the first ten that do and their differing columns. With
+`--v2x etsi` the simulator sends the standard's messages (CPMs for the HDVs, CAMs and cimkit
+statuses for the CAVs), whose resolution is coarser than cimkit's module (a CAM's position
+1e-7 deg, its heading 0.1 deg; a CPM's angle 0.1 deg): rows may differ; it exits 1 on a
+collision or when fewer than 95 % of the runs keep the in-process crossing order, and says by
+how much the differing runs' mean travel time moved.
 """
 
 import argparse
@@ -37,6 +42,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("out", nargs="?", default="results/lockstep-rows")
     ap.add_argument("--first", type=int, default=None, help="the paper's first N scenarios only")
+    ap.add_argument("--v2x", choices=("cimkit", "etsi"), default="cimkit")
     a = ap.parse_args()
     out = Path(a.out)
     ids = [s.id for s in S.paper_set()][: a.first] if a.first else []
@@ -52,7 +58,9 @@ def main() -> None:
     try:
         serve.stdout.readline()  # type: ignore[union-attr]
         # One worker: two would share the one site.
-        remote = evaluate(out / "remote", "remote", ids, "--endpoint", endpoint, "--workers", "1")
+        remote = evaluate(
+            out / f"remote-{a.v2x}", "remote", ids, "--endpoint", endpoint, "--workers", "1", "--v2x", a.v2x
+        )
     finally:
         serve.terminate()
         serve.wait()
@@ -70,7 +78,21 @@ def main() -> None:
     )
     for k, d in sorted(differing.items())[:10]:
         print("  differs:", k, d)
-    if differing:
+    if a.v2x == "cimkit":
+        sys.exit(1 if differing else 0)
+    collisions = sum(int(r["collisions"]) for r in remote.values())
+
+    def mean_duration(row: dict[str, Any]) -> float:
+        return sum(row["duration"]) / max(len(row["duration"]), 1)
+
+    moved = [abs(mean_duration(remote[k]) - mean_duration(local[k])) for k in differing]
+    if moved:
+        print(
+            f"  the differing runs' mean travel time moved by {sum(moved) / len(moved):.3f} s"
+            f" on average, at most {max(moved):.3f} s"
+        )
+    print(f"  {collisions} collisions through the ETSI messages")
+    if collisions or same_order < 0.95 * len(local):
         sys.exit(1)
 
 

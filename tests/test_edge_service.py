@@ -69,7 +69,7 @@ def test_over_the_network_nu1_and_nu2_cross_before_nu3_as_in_process(service, ul
         remote.close()
     assert r.outcome == "completed" and r.collisions == []
     assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr)
-    assert stats["cycles"] > 0 and stats["messages_out"] > 0 and not stats["dropped"], stats
+    assert stats["cycles"] > 0 and stats["messages_out"] > 0 and not stats["dropped"], json.dumps(stats)
     # Lock-step with the planner's latency in simulated time: the same run as in process, every
     # vehicle's trajectory bit for bit (both plan on what the messages carry).
     from cimkit.planners import make_planner
@@ -146,6 +146,59 @@ def test_ten_thousand_garbage_messages_are_counted_and_the_service_plans_on(serv
     finally:
         remote.close()
     assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr, "still plans")
+
+
+@pytest.mark.parametrize("site", [1, 2])
+def test_the_pilot_site_through_cams_and_cpms_gives_the_in_process_order(service, ulm_lehr, site):
+    """`--v2x etsi`: the HDVs as a roadside unit's CPMs, each CAV's state as its CAM beside its
+    cimkit status (its route); the site reads them in its UTM frame (the map's georeference)."""
+    from cimkit.planners import make_planner
+
+    for traffic in ("full", "mixed"):  # mixed: the pilot site's third vehicle is an HDV, in CPMs
+        remote = RemotePlanner(ulm_lehr, service, site, v2x="etsi")
+        try:
+            r = sim.simulate(S.pilot_site(), traffic, ulm_lehr, planner=remote)
+            stats = remote.stats()
+        finally:
+            remote.close()
+        assert r.outcome == "completed" and r.collisions == [], traffic
+        assert stats["cycles"] > 0 and not stats["dropped"], stats
+        local = sim.simulate(
+            S.pilot_site(), traffic, ulm_lehr, planner=make_planner(remote.planner, ulm_lehr)
+        )
+        order = [e.vehicle for e in sorted(metrics.efficiency(r, ulm_lehr), key=lambda e: e.t_entry)]
+        in_process = [e.vehicle for e in sorted(metrics.efficiency(local, ulm_lehr), key=lambda e: e.t_entry)]
+        assert order == in_process, (traffic, order, in_process)
+        if traffic == "full":  # (mixed: the HDV on the main road goes first, no CAV needs a maneuver)
+            assert stats["messages_out"] > 0, stats
+            assert_nu1_and_nu2_cross_before_nu3(r, ulm_lehr, "etsi")
+
+
+def _stats(z) -> dict:
+    return json.loads(next(iter(z.get(key(1, "stats"), timeout=5))).ok.payload.to_bytes())
+
+
+def test_cams_and_cpms_on_the_live_keys_are_read_and_a_malformed_cpm_is_counted(service, ulm_lehr):
+    z = session("peer", connect=(service,))
+    try:
+        time.sleep(0.5)
+        before = _stats(z)
+        now = int(time.time() * 1000)
+        cam = _core.etsi_cam(ulm_lehr._inner, now, (41, -60.0, -20.0, 0.3, 8.0, 4.6, 1.8))
+        cpm = _core.etsi_cpm(ulm_lehr._inner, now, 900, (0.0, 0.0), [(7, 20.0, -10.0, 2.6, 6.0, 4.6, 1.8)])
+        z.put(key(1, "etsi", "cam", 41), cam)
+        z.put(key(1, "etsi", "cpm", 900), cpm)
+        z.put(key(1, "etsi", "cpm", 900), cpm[: len(cpm) // 2])
+        deadline, stats = time.time() + 10, before
+        while time.time() < deadline and stats["messages_in"] < before["messages_in"] + 3:
+            time.sleep(0.1)
+            stats = _stats(z)
+    finally:
+        z.close()
+    assert stats["messages_in"] - before["messages_in"] == 3, stats
+    dropped = {r: n - before["dropped"].get(r, 0) for r, n in stats["dropped"].items()}
+    assert {r: n for r, n in dropped.items() if n} == {"etsi_malformed": 1}, stats
+    assert stats["known"] >= before["known"] + 2, stats
 
 
 def test_a_service_file_with_problems_names_them(tmp_path):

@@ -68,6 +68,10 @@ __all__ = [
     "edge_status",
     "edge_unframe",
     "edge_waypoints_on_route",
+    "etsi_cam",
+    "etsi_cpm",
+    "map_from_mapem",
+    "map_to_mapem",
     "predict_scene",
     "simulate",
     "ttc_2d",
@@ -570,8 +574,10 @@ class EdgeSite:
         stale_after: float = 1.0,
         retention: float | None = None,
         future_tolerance: float | None = None,
+        reference: tuple[float, float, float] | None = None,
     ) -> EdgeSite: ...
     def receive(self, message: bytes, now_ms: int) -> None: ...
+    def receive_etsi(self, message: bytes, now_ms: int) -> None: ...
     @property
     def known(self) -> int: ...
     def plan(self, now_ms: int, fresh: float | None = None) -> list[tuple[int, bytes]]: ...
@@ -592,6 +598,26 @@ def edge_status(
     response: tuple[int, int, str] | None = None,
 ) -> bytes: ...
 def edge_objects(site: int, now_ms: int, sender: int, users: list[_UserTuple]) -> bytes: ...
+def etsi_cam(
+    map: Map,
+    now_ms: int,
+    vehicle: _UserTuple,
+    station_type: int = 5,
+    reference: tuple[float, float, float] | None = None,
+) -> bytes: ...
+def etsi_cpm(
+    map: Map,
+    now_ms: int,
+    sender: int,
+    at: tuple[float, float],
+    users: list[_UserTuple],
+    confidence: float | None = None,
+    reference: tuple[float, float, float] | None = None,
+) -> bytes: ...
+def map_to_mapem(
+    map: Map, intersection: int = 1, reference: tuple[float, float, float] | None = None
+) -> bytes: ...
+def map_from_mapem(message: bytes, reference: tuple[float, float, float] | None = None) -> str: ...
 def edge_waypoints_on_route(
     map: Map,
     route: str,

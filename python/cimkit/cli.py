@@ -103,9 +103,53 @@ def _map_generate(args: argparse.Namespace) -> None:
     print(f"wrote {args.output}: {m!r}")
 
 
+def _reference(text: str | None) -> tuple[float, float, float] | None:
+    """`LAT,LON[,ORIENTATION]` [deg] as a site reference (orientation 0: x points east)."""
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (2, 3):
+        raise CimkitError(f"--reference '{text}' is not LAT,LON[,ORIENTATION] in degrees")
+    return (values[0], values[1], values[2] if len(values) == 3 else 0.0)
+
+
+MAPEM_SUFFIXES = (".mapem", ".uper")
+"""Files `cimkit map import` reads as a MAPEM (UPER), by their suffix."""
+
+
+def _map_export(args: argparse.Namespace) -> None:
+    m = Map.open(args.map)
+    out = args.output or Path(f"{m.name}.mapem")
+    data = m.to_mapem(args.intersection, _reference(args.reference))
+    out.write_bytes(data)
+    print(f"wrote {out}: the MAPEM of {m.name} (intersection {args.intersection}, {len(data)} bytes)")
+
+
+def _map_import_mapem(args: argparse.Namespace) -> None:
+    try:
+        data = args.source.read_bytes()
+    except OSError as e:
+        raise CimkitError(f"{args.source}: cannot read: {e.strerror}") from None
+    m = Map.from_mapem(data, _reference(args.reference))
+    if args.name:
+        spec = json.loads(m.to_json())
+        spec["name"] = args.name
+        m = Map.from_json(json.dumps(spec))
+    out = args.output or Path(f"{m.name}.json")
+    m.save(out)
+    print(f"wrote {out}: {m!r}")
+
+
 def _map_import(args: argparse.Namespace) -> None:
     from cimkit.sumo.network_import import import_network, list_junctions
 
+    if args.source.suffix.lower() in MAPEM_SUFFIXES:
+        return _map_import_mapem(args)
+    if args.reference:
+        raise CimkitError("--reference applies to a MAPEM (.mapem, .uper)")
     if args.list:
         rows = list_junctions(args.source)
         for r in rows:
@@ -347,6 +391,7 @@ def _planner_options(args: argparse.Namespace) -> Any:
         site=getattr(args, "site", None) or 1,
         driver_model=str(args.driver_model) if getattr(args, "driver_model", None) else None,
         closure=not getattr(args, "opt_single_changes", False),
+        v2x=getattr(args, "v2x", None) or "cimkit",
     )
 
 
@@ -474,6 +519,12 @@ def _add_planner_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--endpoint", help="the edge service's zenoh endpoint, for --planner remote / clients")
     p.add_argument(
         "--site", type=int, help="the service's site id, for --planner remote / clients (default 1)"
+    )
+    p.add_argument(
+        "--v2x",
+        choices=("cimkit", "etsi"),
+        help="--planner remote: send cimkit's own messages (default) or the standard's: CPMs for "
+        "the HDVs, CAMs plus cimkit statuses for the CAVs",
     )
     p.add_argument(
         "--driver-model",
@@ -672,14 +723,37 @@ def build_parser() -> argparse.ArgumentParser:
         " (the sumo extra), and writes one unsignalized junction of it as a cimkit map, with a"
         " report of how its conflicts and right of way compare with SUMO's foe matrix.",
     )
-    imp.add_argument("source", type=Path, help=".net.xml[.gz], .osm or .xodr file")
+    imp.add_argument("source", type=Path, help=".net.xml[.gz], .osm, .xodr or .mapem (UPER) file")
     imp.add_argument("--junction", help="SUMO junction id (default: the only unsignalized one)")
     imp.add_argument(
         "--list", action="store_true", help="list the junctions it can take (id, type, arms, streets)"
     )
     imp.add_argument("--name", help="the map's name (default: FILE-JUNCTION)")
     imp.add_argument("-o", "--output", type=Path, help="map file to write (default: NAME.json)")
+    imp.add_argument(
+        "--reference",
+        metavar="LAT,LON[,ORIENTATION]",
+        help="a MAPEM: the map in a tangent plane here (default: the UTM zone of its reference point)",
+    )
     imp.set_defaults(func=_map_import)
+
+    exp = msub.add_parser(
+        "export",
+        help="the junction as a MAPEM (TS 103 301 MAP extended message, UPER)",
+        description="Writes the map as one MAPEM intersection: approach lanes as ingress lanes,"
+        " exit lanes as egress lanes, each route a connection with its maneuver, the minor arms"
+        " yielding; docs/edge.md says how.",
+    )
+    exp.add_argument("--map", default=DEFAULT_MAP, help=map_help)
+    exp.add_argument("--mapem", action="store_true", required=True, help="write a MAPEM (the one format)")
+    exp.add_argument("--intersection", type=int, default=1, help="the MAPEM's intersection id (default 1)")
+    exp.add_argument(
+        "--reference",
+        metavar="LAT,LON[,ORIENTATION]",
+        help="where a map without a georeference lies on the earth [deg]",
+    )
+    exp.add_argument("-o", "--output", type=Path, help="file to write (default: MAPNAME.mapem)")
+    exp.set_defaults(func=_map_export)
 
     gen = msub.add_parser("generate", help="write a parametric junction as a map file")
     gen.add_argument(

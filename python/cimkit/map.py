@@ -168,6 +168,18 @@ class Map:
     def junction(cls, params: JunctionParams) -> Map:
         return cls(_core.Map.junction(params.to_json()))
 
+    @classmethod
+    def from_mapem(cls, message: bytes, reference: tuple[float, float, float] | None = None) -> Map:
+        """A junction from a MAPEM (TS 103 301, UPER; `cimkit_edge::etsi::mapem` says what is
+        read): in a tangent plane at `reference` (latitude, longitude, orientation [deg]), else
+        in the WGS84 UTM zone of its reference point (the map's georeference)."""
+        return cls.from_json(_core.map_from_mapem(message, reference))
+
+    def to_mapem(self, intersection: int = 1, reference: tuple[float, float, float] | None = None) -> bytes:
+        """The junction as a MAPEM of intersection id `intersection`, placed on the earth by the
+        map's georeference (or, for a map without one, at `reference`)."""
+        return _core.map_to_mapem(self._inner, intersection, reference)
+
     def save(self, path: str | Path) -> None:
         Path(path).write_text(self.to_json() + "\n", encoding="utf-8")
 
@@ -178,6 +190,13 @@ class Map:
     @property
     def name(self) -> str:
         return self._inner.name
+
+    @property
+    def georeference(self) -> dict[str, Any] | None:
+        """The projected frame of the map's coordinates (`epsg`, `origin_east`, `origin_north`),
+        if it has one."""
+        g: dict[str, Any] | None = json.loads(self.to_json()).get("georeference")
+        return g
 
     def info(self) -> dict[str, Any]:
         """Arms, lanes, routes (entry, exit, stop line, turn, speed limits), conflicts (pair,

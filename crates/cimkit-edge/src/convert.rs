@@ -23,7 +23,7 @@ pub enum ConvertError {
     Maneuver { vehicle: u32, maneuver_id: u32, what: String },
 }
 
-fn fixed(
+pub(crate) fn fixed(
     field: &'static str,
     value: f64,
     scale: f64,

@@ -1,7 +1,8 @@
 //! cimkit-edge: what travels between a cimkit edge service, the site's perception and its CAVs.
 //! The message module (`asn1/cimkit-edge-v1.asn`, UPER) in Rust (`messages`), its checked codec
 //! (`codec`), and the mapping between messages and the core's environment model and maneuvers
-//! (`convert`). The planners themselves are cimkit-core's; this crate speaks for them.
+//! (`convert`); the standard's CAM, CPM and MAPEM and the site's frame on WGS84 (`etsi`). The
+//! planners themselves are cimkit-core's; this crate speaks for them.
 
 pub mod association;
 pub mod client;

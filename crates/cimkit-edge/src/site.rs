@@ -210,10 +210,10 @@ impl Site {
                 let cam = read_cam(bytes, &frame, now.0)?;
                 if cam.generated_ms > latest_allowed {
                     self.stats.drop("future");
-                } else if self.cams.get(&cam.station_id).is_some_and(|known| cam.generated_ms < known.generated_ms) {
+                } else if self.cams.get(&cam.state.id).is_some_and(|known| cam.generated_ms < known.generated_ms) {
                     self.stats.drop("stale");
                 } else {
-                    self.cams.insert(cam.station_id, cam);
+                    self.cams.insert(cam.state.id, cam);
                 }
             }
             (etsi::PROTOCOL_VERSION, MESSAGE_CPM) => {
@@ -354,7 +354,7 @@ impl Site {
         let fresh_ms = (fresh.max(0.0) * 1e3) as u64;
         let fresh = |t: TimestampMs| now.0.saturating_sub(t.0) <= fresh_ms;
         let mut statuses: Vec<u32> = self.statuses.iter().filter(|(_, (t, _))| fresh(*t)).map(|(&id, _)| id).collect();
-        statuses.extend(self.cams.values().filter(|c| fresh(TimestampMs(c.generated_ms))).map(|c| c.station_id));
+        statuses.extend(self.cams.values().filter(|c| fresh(TimestampMs(c.generated_ms))).map(|c| c.state.id));
         statuses.sort_unstable();
         statuses.dedup();
         let mut objects: Vec<ObjectKey> =
@@ -370,8 +370,9 @@ impl Site {
                     let cav = s.station_type == StationType::ConnectedAutomatedVehicle;
                     let route = if cav { self.route_of(&s) } else { None };
                     let v = em_from_status(&s, route);
-                    // The newer word on where the vehicle is; the status alone says where it goes.
-                    match cam.filter(|c| c.generated_ms > t.0) {
+                    // The newer word on where the vehicle is (a CAM, its state message, on a tie);
+                    // the status alone says where it goes.
+                    match cam.filter(|c| c.generated_ms >= t.0) {
                         Some(c) => (TimestampMs(c.generated_ms), with_cam_state(v, &c)),
                         None => (t, v),
                     }
@@ -467,5 +468,6 @@ impl Site {
 /// A station's environment-model entry with the state its CAM gives (position, heading, speed,
 /// length); whether it is automated and its route stay as they were.
 fn with_cam_state(v: EmVehicle, c: &CamStatus) -> EmVehicle {
-    EmVehicle { x: c.x, y: c.y, heading: c.heading, speed: c.speed, length: c.length, ..v }
+    let s = &c.state;
+    EmVehicle { x: s.x, y: s.y, heading: s.heading, speed: s.speed, length: s.length, ..v }
 }

@@ -3,6 +3,9 @@
 //! vehicle that sends only CAMs, a CAM joined with its vehicle's own status, and garbage (every
 //! truncation, random bytes) refused and counted without a panic; MAPEM out and back in.
 
+mod common;
+use common::{hex, vectors};
+
 use std::cell::RefCell;
 use std::sync::{Arc, OnceLock};
 
@@ -54,10 +57,6 @@ fn car(id: u32, x: f64, y: f64, heading: f64, speed: f64) -> RoadUser {
     RoadUser { id, x, y, heading, speed, length: 4.6, width: 1.8 }
 }
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
 fn examples() -> Vec<(&'static str, Vec<u8>)> {
     let f = frame();
     let users = [car(7, -40.0, -12.5, 0.3, 7.9), car(8, 3.0, 60.0, -1.6, 5.0)];
@@ -80,12 +79,7 @@ fn print_vectors() {
 
 #[test]
 fn cimkits_cam_cpm_and_mapem_match_the_checked_in_test_vectors() {
-    let vectors = include_str!("../asn1/etsi-test-vectors.txt");
-    let expected: Vec<(&str, &str)> = vectors
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-        .map(|l| l.split_once(' ').expect("name hex"))
-        .collect();
+    let expected = vectors(include_str!("../asn1/etsi-test-vectors.txt"));
     assert_eq!(expected.len(), examples().len());
     for ((name, bytes), (vname, vhex)) in examples().into_iter().zip(expected) {
         assert_eq!(name, vname);
@@ -98,7 +92,8 @@ fn a_cam_reads_back_to_the_centimetre_in_the_sites_utm_frame() {
     let f = frame();
     let sent = car(21, 25.0, -15.0, 2.6, 6.25);
     let got = read_cam(&cam_message(&f, &sent, PASSENGER_CAR, NOW).unwrap(), &f, NOW + 40).unwrap();
-    assert_eq!((got.station_id, got.station_type, got.generated_ms), (21, PASSENGER_CAR, NOW));
+    assert_eq!((got.state.id, got.station_type, got.generated_ms), (21, PASSENGER_CAR, NOW));
+    let got = got.state;
     // 1e-7 deg is 1.1 cm of latitude, 0.7 cm of longitude; a heading step is 0.1 deg.
     assert!((got.x - 25.0).abs() < 0.015 && (got.y + 15.0).abs() < 0.015, "{got:?}");
     assert!((got.heading - 2.6).abs() < 0.001 && (got.speed - 6.25).abs() < 0.006, "{got:?}");

@@ -2,6 +2,9 @@
 //! test vector byte for byte, and whatever arrives (garbage, truncated, oversized, another
 //! version, trailing bytes) is refused with its reason, never a panic.
 
+mod common;
+use common::{hex, vectors};
+
 use cimkit_core::edge::{Maneuver, Waypoint as CoreWaypoint};
 use cimkit_core::map::builtin::builtin_map;
 use cimkit_core::map::MapTables;
@@ -109,10 +112,6 @@ fn examples() -> Vec<(&'static str, EdgeMessage)> {
     ]
 }
 
-fn hex(bytes: &[u8]) -> String {
-    bytes.iter().map(|b| format!("{b:02x}")).collect()
-}
-
 /// Prints the test vectors (after a deliberate change of the wire format, with a new protocol
 /// version): `cargo test -p cimkit-edge --test messages -- --ignored --nocapture print_vectors`.
 #[test]
@@ -125,12 +124,7 @@ fn print_vectors() {
 
 #[test]
 fn every_body_round_trips_and_matches_the_checked_in_test_vectors() {
-    let vectors = include_str!("../asn1/test-vectors-v1.txt");
-    let expected: Vec<(&str, &str)> = vectors
-        .lines()
-        .filter(|l| !l.starts_with('#') && !l.trim().is_empty())
-        .map(|l| l.split_once(' ').expect("name hex"))
-        .collect();
+    let expected = vectors(include_str!("../asn1/test-vectors-v1.txt"));
     assert_eq!(expected.len(), examples().len());
     for ((name, message), (vname, vhex)) in examples().into_iter().zip(expected) {
         let bytes = encode(&message).unwrap();

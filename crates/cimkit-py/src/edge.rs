@@ -6,6 +6,7 @@ use pyo3::types::{PyBytes, PyDict};
 
 use cimkit_edge::client::{self, RoadUser};
 use cimkit_edge::convert::{self, Clock};
+use cimkit_edge::etsi::{self, geo::SiteFrame};
 use cimkit_edge::messages::{Answer, ManeuverContent, StationId, TimestampMs, Waypoint, Waypoints};
 use cimkit_edge::site::{Site, SitePlanner};
 
@@ -26,7 +27,8 @@ pub struct PyEdgeSite {
 #[pymethods]
 impl PyEdgeSite {
     #[new]
-    #[pyo3(signature = (site, map, planner, epoch_ms=0, stale_after=1.0, retention=None, future_tolerance=None))]
+    #[pyo3(signature = (site, map, planner, epoch_ms=0, stale_after=1.0, retention=None, future_tolerance=None, reference=None))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         site: u16,
         map: &PyMap,
@@ -35,6 +37,7 @@ impl PyEdgeSite {
         stale_after: f64,
         retention: Option<f64>,
         future_tolerance: Option<f64>,
+        reference: Option<(f64, f64, f64)>,
     ) -> PyResult<Self> {
         let tables = map.tables();
         let planner = match planner {
@@ -46,7 +49,18 @@ impl PyEdgeSite {
         inner.stale_after = stale_after;
         inner.retention = retention.unwrap_or(inner.retention);
         inner.future_tolerance = future_tolerance.unwrap_or(inner.future_tolerance);
+        // Without a frame on the earth the site still reads cimkit's own messages; the
+        // standard's are dropped as `no_site_frame`.
+        inner.frame = match reference {
+            Some(_) => Some(frame(map, reference)?),
+            None => frame(map, None).ok(),
+        };
         Ok(Self { inner })
+    }
+
+    /// Takes one ETSI message (CAM or CPM, UPER) at site time `now_ms` [Unix ms].
+    fn receive_etsi(&mut self, message: &[u8], now_ms: u64) {
+        self.inner.receive_etsi(message, TimestampMs(now_ms));
     }
 
     /// Takes one message off the wire at site time `now_ms` (what cannot be used is counted in
@@ -152,6 +166,82 @@ fn edge_objects<'py>(
     Ok(PyBytes::new(py, &b))
 }
 
+/// The site frame of `map` (its georeference) or of a reference (latitude, longitude,
+/// orientation [deg]).
+fn frame(map: &PyMap, reference: Option<(f64, f64, f64)>) -> PyResult<SiteFrame> {
+    SiteFrame::of_site(map.tables().map.spec.georeference.as_ref(), reference).map_err(PlanError::new_err)
+}
+
+fn etsi_err(e: etsi::EtsiError) -> PyErr {
+    PlanError::new_err(e.to_string())
+}
+
+/// A vehicle's CAM at `now_ms` [Unix ms] (positions in `map`'s frame).
+#[pyfunction]
+#[pyo3(signature = (map, now_ms, vehicle, station_type=5, reference=None))] // 5: etsi::cam::PASSENGER_CAR
+fn etsi_cam<'py>(
+    py: Python<'py>,
+    map: &PyMap,
+    now_ms: u64,
+    vehicle: UserTuple,
+    station_type: u8,
+    reference: Option<(f64, f64, f64)>,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let b =
+        etsi::cam::cam_message(&frame(map, reference)?, &road_user(vehicle), station_type, now_ms).map_err(etsi_err)?;
+    Ok(PyBytes::new(py, &b))
+}
+
+/// A roadside unit's CPM at `now_ms` [Unix ms]: its reference position at site point `at`, the
+/// road users as perceived cars with a 95 % position confidence [m] (None: unavailable).
+#[pyfunction]
+#[pyo3(signature = (map, now_ms, sender, at, users, confidence=None, reference=None))]
+#[allow(clippy::too_many_arguments)]
+fn etsi_cpm<'py>(
+    py: Python<'py>,
+    map: &PyMap,
+    now_ms: u64,
+    sender: u32,
+    at: (f64, f64),
+    users: Vec<UserTuple>,
+    confidence: Option<f64>,
+    reference: Option<(f64, f64, f64)>,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let users: Vec<RoadUser> = users.into_iter().map(road_user).collect();
+    let b =
+        etsi::cpm::cpm_message(&frame(map, reference)?, sender, at, &users, confidence, now_ms).map_err(etsi_err)?;
+    Ok(PyBytes::new(py, &b))
+}
+
+/// The map as a MAPEM of intersection `intersection`.
+#[pyfunction]
+#[pyo3(signature = (map, intersection=1, reference=None))]
+fn map_to_mapem<'py>(
+    py: Python<'py>,
+    map: &PyMap,
+    intersection: u16,
+    reference: Option<(f64, f64, f64)>,
+) -> PyResult<Bound<'py, PyBytes>> {
+    let b =
+        etsi::mapem::map_to_mapem(&map.tables().map.spec, &frame(map, reference)?, intersection).map_err(etsi_err)?;
+    Ok(PyBytes::new(py, &b))
+}
+
+/// A MAPEM as a map file's JSON: in a tangent frame at `reference`, else in the WGS84 UTM zone
+/// of its reference point (the map's georeference).
+#[pyfunction]
+#[pyo3(signature = (message, reference=None))]
+fn map_from_mapem(message: &[u8], reference: Option<(f64, f64, f64)>) -> PyResult<String> {
+    let frame = match reference {
+        Some((lat, lon, orientation)) => {
+            SiteFrame::tangent(lat, lon, orientation).map_err(|e| PlanError::new_err(e.to_string()))?
+        }
+        None => etsi::mapem::default_frame(message).map_err(etsi_err)?,
+    };
+    let spec = etsi::mapem::map_from_mapem(message, &frame).map_err(etsi_err)?;
+    Ok(spec.to_json())
+}
+
 /// (x, y, min_arrival_ms, max_arrival_ms, preceding, following).
 type WaypointOut = (f64, f64, u64, u64, Option<u32>, Option<u32>);
 
@@ -239,6 +329,10 @@ fn edge_key(site: u16, parts: Vec<String>) -> String {
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyEdgeSite>()?;
     m.add_function(wrap_pyfunction!(edge_status, m)?)?;
+    m.add_function(wrap_pyfunction!(etsi_cam, m)?)?;
+    m.add_function(wrap_pyfunction!(etsi_cpm, m)?)?;
+    m.add_function(wrap_pyfunction!(map_to_mapem, m)?)?;
+    m.add_function(wrap_pyfunction!(map_from_mapem, m)?)?;
     m.add_function(wrap_pyfunction!(edge_objects, m)?)?;
     m.add_function(wrap_pyfunction!(edge_read_maneuver, m)?)?;
     m.add_function(wrap_pyfunction!(edge_waypoints_on_route, m)?)?;

@@ -50,6 +50,9 @@ class PlannerOptions:
     closure: bool = True
     """`opt`: candidates also with the closures of their changes (False: one assignment per
     change, cimkit's search until 2026-12-18)."""
+    v2x: str = "cimkit"
+    """`remote`: what the simulator sends the service: `cimkit` (its own module) or `etsi`
+    (CPMs for the HDVs, CAMs and cimkit statuses for the CAVs)."""
 
 
 def _driver_model(o: PlannerOptions) -> Any:
@@ -83,7 +86,7 @@ def _endpoint(planner: str, o: PlannerOptions) -> str:
 def _remote(map_: Map, o: PlannerOptions) -> Planner:
     from cimkit.service.remote import RemotePlanner
 
-    return RemotePlanner(map_, _endpoint("remote", o), o.site)
+    return RemotePlanner(map_, _endpoint("remote", o), o.site, v2x=o.v2x)
 
 
 def _clients(map_: Map, o: PlannerOptions) -> Planner:
@@ -113,6 +116,8 @@ def make_planner(name: str, map_: Map, options: PlannerOptions | None = None) ->
         return None
     if o.margin and name != "opt":
         raise CimkitError(f"a safety margin applies to the opt planner, not to {name}")
+    if o.v2x != "cimkit" and name != "remote":
+        raise CimkitError(f"--v2x {o.v2x} applies to the remote planner, not to {name}")
     return factory(map_, o)
 
 

@@ -25,10 +25,21 @@ class SiteConfig:
     planner: str = "opt"
     realtime: bool = False
     """Plan every period on the wall clock and publish the maneuvers (else: on lock-step queries)."""
+    reference: tuple[float, float, float] | None = None
+    """Where the site's frame lies on the earth for CAMs and CPMs: (latitude, longitude [deg],
+    orientation [deg] of x counter-clockwise from east), a tangent plane; None: the map's
+    georeference (a map without one reads cimkit's own messages only)."""
 
     def __post_init__(self) -> None:
         if not 0 <= self.id <= 65535:
             raise ConfigError(f"site id {self.id} is outside 0..65535")
+        if self.reference is not None:
+            ref = tuple(self.reference)
+            if len(ref) != 3 or not all(isinstance(v, int | float) for v in ref):
+                raise ConfigError(
+                    f"site {self.id}: reference = {list(ref)} is not [latitude, longitude, orientation]"
+                )
+            object.__setattr__(self, "reference", tuple(float(v) for v in ref))
         if self.planner not in PERIODS:
             raise ConfigError(f"site {self.id}: unknown planner '{self.planner}' (opt, rl)")
 
@@ -69,6 +80,13 @@ class Access:
                         ["egress"],
                         [key(s, "status", "*")],
                     ),
+                    allow(f"s{s}-cam-{sid}", ["put"], ["ingress"], [key(s, "etsi", "cam", sid)]),
+                    allow(
+                        f"s{s}-cam-route-{sid}",
+                        ["declare_subscriber"],
+                        ["egress"],
+                        [key(s, "etsi", "cam", "*")],
+                    ),
                     allow(
                         f"s{s}-maneuver-{sid}",
                         ["put", "declare_subscriber"],
@@ -81,12 +99,17 @@ class Access:
             granted = []
             for s in sites:
                 granted += [
-                    allow(f"s{s}-perception-{name}", ["put"], ["ingress"], [key(s, "perception", "*")]),
+                    allow(
+                        f"s{s}-perception-{name}",
+                        ["put"],
+                        ["ingress"],
+                        [key(s, "perception", "*"), key(s, "etsi", "cpm", "*")],
+                    ),
                     allow(
                         f"s{s}-perception-route-{name}",
                         ["declare_subscriber"],
                         ["egress"],
-                        [key(s, "perception", "*")],
+                        [key(s, "perception", "*"), key(s, "etsi", "cpm", "*")],
                     ),
                 ]
             grant(name, granted)
@@ -203,7 +226,7 @@ class ServiceConfig:
     def load(cls, path: str | Path) -> ServiceConfig:
         """A service configuration file (TOML): `[zenoh]` mode, listen (default loopback),
         connect, unauthenticated; `[tls]` ca, cert, key (relative to the file); `[access]`;
-        `[[site]]` id, map, planner, realtime. Problems name the file and the field."""
+        `[[site]]` id, map, planner, realtime, reference. Problems name the file and the field."""
         p = Path(path)
         try:
             raw = tomllib.loads(p.read_text(encoding="utf-8"))

@@ -20,6 +20,11 @@ from cimkit.service.wire import (
     waypoints_on_route,
 )
 
+V2X = ("cimkit", "etsi")
+"""What a lock-step client may send: cimkit's own module, or the ETSI messages (`cimkit_edge::etsi`)."""
+PERCEPTION_AT = (0.0, 0.0)
+"""Where the simulated roadside sensor's CPMs say it stands: the map's origin [m]."""
+
 CYCLE_TIMEOUT = 10.0
 """[s] a lock-step client waits for a cycle's answer before it counts the service as gone."""
 
@@ -33,9 +38,22 @@ class RemotePlanner(PlannerBase):
     name = "remote"
 
     def __init__(
-        self, map_: Map, endpoint: str, site: int = 1, timeout: float = CYCLE_TIMEOUT, tls: Tls | None = None
+        self,
+        map_: Map,
+        endpoint: str,
+        site: int = 1,
+        timeout: float = CYCLE_TIMEOUT,
+        tls: Tls | None = None,
+        v2x: str = "cimkit",
     ) -> None:
-        self.map, self.site, self.timeout = map_, site, timeout
+        if v2x not in V2X:
+            raise CimkitError(f"unknown --v2x '{v2x}' ({', '.join(V2X)})")
+        if v2x == "etsi" and map_.georeference is None:
+            raise CimkitError(
+                f"--v2x etsi needs a map with a georeference (CAMs and CPMs carry WGS84 positions); "
+                f"map '{map_.name}' has none"
+            )
+        self.map, self.site, self.timeout, self.v2x = map_, site, timeout, v2x
         self.reached = False
         self._fresh = True
         self.silent_cycles = 0
@@ -78,10 +96,13 @@ class RemotePlanner(PlannerBase):
     def messages(self, em: EnvironmentModel) -> list[bytes]:
         t_ms = self.site_ms(em.t)
         out, hdvs = [], []
+        etsi = self.v2x == "etsi"
         for k in range(len(em.id)):
             user = road_user(em, k)
             if em.is_cav[k] and em.route[k] >= 0:
                 route = self.map.route_ids[int(em.route[k])]
+                if etsi:  # its state in a CAM; its route (which a CAM cannot carry) in its status
+                    out.append(_core.etsi_cam(self.map._inner, t_ms, user))
                 out.append(
                     _core.edge_status(
                         self.site, t_ms, user, True, route_ahead(self.map, route, float(em.s[k]))
@@ -89,7 +110,10 @@ class RemotePlanner(PlannerBase):
                 )
             else:
                 hdvs.append(user)
-        out.append(_core.edge_objects(self.site, t_ms, PERCEPTION_SENDER, hdvs))
+        if etsi:
+            out.append(_core.etsi_cpm(self.map._inner, t_ms, PERCEPTION_SENDER, PERCEPTION_AT, hdvs))
+        else:
+            out.append(_core.edge_objects(self.site, t_ms, PERCEPTION_SENDER, hdvs))
         return out
 
     def plan(self, em: EnvironmentModel) -> list[Maneuver]:

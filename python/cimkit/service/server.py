@@ -39,7 +39,7 @@ def wall_ms() -> int:
 
 
 def _new_core(s: SiteConfig) -> _core.EdgeSite:
-    return _core.EdgeSite(s.id, Map.open(s.map)._inner, s.planner)
+    return _core.EdgeSite(s.id, Map.open(s.map)._inner, s.planner, reference=s.reference)
 
 
 @dataclass
@@ -168,6 +168,10 @@ class EdgeService:
             with site.lock:
                 site.core.receive(sample.payload.to_bytes(), wall_ms())
 
+        def receive_etsi(sample: Any) -> None:  # a CAM or CPM, UPER without GeoNetworking
+            with site.lock:
+                site.core.receive_etsi(sample.payload.to_bytes(), wall_ms())
+
         def cycle(query: Any) -> None:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             t_ms = query.parameters.get("t_ms")
@@ -202,6 +206,8 @@ class EdgeService:
         self._declared += [
             z.declare_subscriber(key(sid, "status", "*"), receive),
             z.declare_subscriber(key(sid, "perception", "*"), receive),
+            z.declare_subscriber(key(sid, "etsi", "cam", "*"), receive_etsi),
+            z.declare_subscriber(key(sid, "etsi", "cpm", "*"), receive_etsi),
             z.declare_queryable(key(sid, "cycle"), cycle),
             z.declare_queryable(key(sid, "info"), info),
             z.declare_queryable(key(sid, "stats"), stats),

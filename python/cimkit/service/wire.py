@@ -5,6 +5,8 @@ client):
 
 - `cimkit/site/<site>/status/<station>`: a vehicle's status (vehicle -> service);
 - `cimkit/site/<site>/perception/<sender>`: perceived objects (infrastructure -> service);
+- `cimkit/site/<site>/etsi/cam/<station>` and `.../etsi/cpm/<sender>`: the standard's CAMs and
+  CPMs (UPER, no GeoNetworking or BTP header), as an RSU's bridge puts them;
 - `cimkit/site/<site>/maneuver/<station>`: a maneuver for one CAV (service -> vehicle), sent
   every planning period in real-time mode;
 - `cimkit/site/<site>/cycle?t_ms=<t>`: lock-step: a query carrying one cycle's messages

@@ -21,14 +21,9 @@ pub const UNKNOWN_WIDTH: f64 = 1.89;
 /// What a site takes from one CAM, in the site's frame.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CamStatus {
-    pub station_id: u32,
+    /// The station (its id the station id) where it is, its heading, speed and size.
+    pub state: RoadUser,
     pub station_type: u8,
-    pub x: f64,
-    pub y: f64,
-    pub heading: f64,
-    pub speed: f64,
-    pub length: f64,
-    pub width: f64,
     /// When the CAM was made, on the site clock [Unix ms] (from generationDeltaTime, the
     /// TimestampIts modulo 65 536, taken within 32.8 s of the site's `now`).
     pub generated_ms: u64,
@@ -62,14 +57,16 @@ pub fn read_cam(bytes: &[u8], frame: &SiteFrame, now_ms: u64) -> Result<CamStatu
     let e = &r.position_confidence_ellipse;
     let now_its = its_time(now_ms)?;
     Ok(CamStatus {
-        station_id: cam.header.station_id.0,
+        state: RoadUser {
+            id: cam.header.station_id.0,
+            x,
+            y,
+            heading,
+            speed: f64::from(hf.speed.speed_value.0) / 100.0,
+            length: if length < 1023 { f64::from(length) / 10.0 } else { UNKNOWN_LENGTH },
+            width: if width < 62 { f64::from(width) / 10.0 } else { UNKNOWN_WIDTH },
+        },
         station_type: p.basic_container.station_type.0,
-        x,
-        y,
-        heading,
-        speed: f64::from(hf.speed.speed_value.0) / 100.0,
-        length: if length < 1023 { f64::from(length) / 10.0 } else { UNKNOWN_LENGTH },
-        width: if width < 62 { f64::from(width) / 10.0 } else { UNKNOWN_WIDTH },
         generated_ms: site_time(unwrap_delta_time(cam.cam.generation_delta_time.0, now_its)),
         position_confidence: axis(e.semi_major_confidence.0).zip(axis(e.semi_minor_confidence.0)),
     })

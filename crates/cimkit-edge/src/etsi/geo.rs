@@ -48,6 +48,21 @@ impl SiteFrame {
         Ok(SiteFrame::Utm { epsg, zone: zone as u8, south, origin_east, origin_north })
     }
 
+    /// A site's frame: a tangent plane at `reference` (latitude, longitude [deg], orientation
+    /// [deg] of x counter-clockwise from east) where one is given, else the map's georeference.
+    pub fn of_site(
+        georeference: Option<&cimkit_core::map::spec::Georeference>,
+        reference: Option<(f64, f64, f64)>,
+    ) -> Result<Self, String> {
+        match (reference, georeference) {
+            (Some((lat, lon, orientation)), _) => Self::tangent(lat, lon, orientation).map_err(|e| e.to_string()),
+            (None, Some(g)) => Self::from_epsg(g.epsg, g.origin_east, g.origin_north),
+            (None, None) => Err("the map has no georeference: give the site's reference position \
+                (latitude, longitude, orientation)"
+                .into()),
+        }
+    }
+
     /// A tangent frame at `lat`, `lon` [deg], x turned `orientation_deg` counter-clockwise from east.
     pub fn tangent(lat: f64, lon: f64, orientation_deg: f64) -> Result<Self, ConvertError> {
         check(Geodetic { lat, lon })?;

@@ -118,7 +118,8 @@ pub fn site_time(its_ms: u64) -> u64 {
     (its_ms + ITS_EPOCH_UNIX_MS).saturating_sub(LEAP_MS)
 }
 
-/// [m] or [m/s] -> an integer unit, refused outside [lo, hi] (naming the field).
+/// An SI value in the standard's integer unit `per_unit`, refused outside [lo, hi] units
+/// (naming the field).
 fn units(
     field: &'static str,
     v: f64,
@@ -127,20 +128,7 @@ fn units(
     hi: i64,
     unit: &'static str,
 ) -> Result<i64, ConvertError> {
-    if !v.is_finite() {
-        return Err(ConvertError::NonFinite { field, value: v });
-    }
-    let n = (v / per_unit).round() as i64;
-    if !(lo..=hi).contains(&n) {
-        return Err(ConvertError::OutOfRange {
-            field,
-            value: v,
-            min: lo as f64 * per_unit,
-            max: hi as f64 * per_unit,
-            unit,
-        });
-    }
-    Ok(n)
+    crate::convert::fixed(field, v, 1.0 / per_unit, lo as f64 * per_unit, hi as f64 * per_unit, unit)
 }
 
 /// A site-frame heading [rad, counter-clockwise from the site's x] at a point whose true east

@@ -201,6 +201,26 @@ def test_cams_and_cpms_on_the_live_keys_are_read_and_a_malformed_cpm_is_counted(
     assert stats["known"] >= before["known"] + 2, stats
 
 
+def test_a_status_or_cam_for_another_station_on_a_stations_key_is_dropped(service, ulm_lehr):
+    z = session("peer", connect=(service,))
+    try:
+        time.sleep(0.5)
+        before = _stats(z)
+        now = int(time.time() * 1000)
+        me = (43, -60.0, -20.0, 0.3, 8.0, 4.6, 1.8)
+        z.put(key(1, "status", 44), _core.edge_status(1, now, me, True, []))  # 43 on 44's key
+        z.put(key(1, "etsi", "cam", 44), _core.etsi_cam(ulm_lehr._inner, now, me))
+        z.put(key(1, "etsi", "cam", 43), _core.etsi_cam(ulm_lehr._inner, now, me))  # its own: taken
+        deadline, stats = time.time() + 10, before
+        while time.time() < deadline and stats["messages_in"] < before["messages_in"] + 3:
+            time.sleep(0.1)
+            stats = _stats(z)
+    finally:
+        z.close()
+    assert stats["dropped"].get("wrong_station", 0) - before["dropped"].get("wrong_station", 0) == 2, stats
+    assert stats["messages_in"] - before["messages_in"] == 3, stats
+
+
 def test_a_service_file_with_problems_names_them(tmp_path):
     bad = tmp_path / "bad.toml"
     for text, message in [

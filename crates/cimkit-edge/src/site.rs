@@ -189,6 +189,26 @@ impl Site {
         }
     }
 
+    /// `receive` of a message that came on station `station`'s own key: a vehicle status or a
+    /// CAM that speaks for another station is dropped as `wrong_station` (with the service's
+    /// access rules a station may put only on its own key; this keeps it from speaking for
+    /// another station there).
+    pub fn receive_from(&mut self, bytes: &[u8], now: TimestampMs, station: u32) {
+        let claimed = if etsi::is_its_pdu(bytes) {
+            etsi::header(bytes).ok().filter(|h| h.1 == MESSAGE_CAM).map(|h| h.2)
+        } else {
+            match decode(bytes) {
+                Ok(EdgeMessage { body: Body::VehicleStatus(ref s), .. }) => Some(s.station_id.0),
+                _ => None,
+            }
+        };
+        if claimed.is_some_and(|id| id != station) {
+            self.stats.messages_in += 1;
+            return self.stats.drop("wrong_station");
+        }
+        self.receive(bytes, now);
+    }
+
     /// Takes one ETSI message (CAM or CPM, UPER, no GeoNetworking or BTP header) at site time
     /// `now`; what cannot be used is counted and dropped.
     pub fn receive_etsi(&mut self, bytes: &[u8], now: TimestampMs) {

@@ -345,3 +345,16 @@ fn road_users_gone_longer_than_the_retention_are_forgotten() {
 fn at(x: i32, y: i32) -> Position {
     Position { x: Coordinate(x), y: Coordinate(y) }
 }
+
+#[test]
+fn on_its_own_key_a_station_speaks_only_for_itself() {
+    let map = map();
+    let mut site = Site::new(SITE, map.clone(), SitePlanner::opt(map.clone()), CLOCK);
+    let now = TimestampMs(CLOCK.epoch_ms + 10_000);
+    let status = message(now, Body::VehicleStatus(cav_status(5)));
+    site.receive_from(&status, now, 6); // station 6 claiming to be 5
+    assert_eq!(site.stats.dropped.get("wrong_station"), Some(&1), "{:?}", site.stats.dropped);
+    assert_eq!(site.known(), 0);
+    site.receive_from(&status, now, 5);
+    assert_eq!(site.known(), 1, "{:?}", site.stats.dropped);
+}

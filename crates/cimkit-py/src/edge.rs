@@ -65,8 +65,14 @@ impl PyEdgeSite {
 
     /// Takes one message off the wire at site time `now_ms` (what cannot be used is counted in
     /// `stats`; a word stamped beyond `now_ms` plus the future tolerance as `future`).
-    fn receive(&mut self, message: &[u8], now_ms: u64) {
-        self.inner.receive(message, TimestampMs(now_ms));
+    /// With `station` (the station whose own key it came on), a status or CAM that speaks for
+    /// another station is dropped as `wrong_station`.
+    #[pyo3(signature = (message, now_ms, station=None))]
+    fn receive(&mut self, message: &[u8], now_ms: u64, station: Option<u32>) {
+        match station {
+            Some(s) => self.inner.receive_from(message, TimestampMs(now_ms), s),
+            None => self.inner.receive(message, TimestampMs(now_ms)),
+        }
     }
 
     /// How many road users the site holds (heard of within its retention).

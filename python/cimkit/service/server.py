@@ -168,7 +168,15 @@ class EdgeService:
             with site.lock:
                 site.core.receive(sample.payload.to_bytes(), wall_ms())
 
-        def receive_etsi(sample: Any) -> None:  # a CAM or CPM, UPER without GeoNetworking
+        def receive_own(sample: Any) -> None:  # on a station's own key: it speaks for itself only
+            station = str(sample.key_expr).rsplit("/", 1)[-1]
+            with site.lock:
+                if station.isdigit():
+                    site.core.receive(sample.payload.to_bytes(), wall_ms(), int(station))
+                else:
+                    site.core.receive(sample.payload.to_bytes(), wall_ms())
+
+        def receive_etsi(sample: Any) -> None:  # a CPM, UPER without GeoNetworking
             with site.lock:
                 site.core.receive_etsi(sample.payload.to_bytes(), wall_ms())
 
@@ -204,9 +212,9 @@ class EdgeService:
             query.reply(key(sid, "stats"), json.dumps(body, allow_nan=False))
 
         self._declared += [
-            z.declare_subscriber(key(sid, "status", "*"), receive),
+            z.declare_subscriber(key(sid, "status", "*"), receive_own),
             z.declare_subscriber(key(sid, "perception", "*"), receive),
-            z.declare_subscriber(key(sid, "etsi", "cam", "*"), receive_etsi),
+            z.declare_subscriber(key(sid, "etsi", "cam", "*"), receive_own),
             z.declare_subscriber(key(sid, "etsi", "cpm", "*"), receive_etsi),
             z.declare_queryable(key(sid, "cycle"), cycle),
             z.declare_queryable(key(sid, "info"), info),

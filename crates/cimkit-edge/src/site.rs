@@ -195,7 +195,8 @@ impl Site {
     /// another station there).
     pub fn receive_from(&mut self, bytes: &[u8], now: TimestampMs, station: u32) {
         let claimed = if etsi::is_its_pdu(bytes) {
-            etsi::header(bytes).ok().filter(|h| h.1 == MESSAGE_CAM).map(|h| h.2)
+            let pdu = etsi::without_gn_btp(bytes).unwrap_or_default();
+            etsi::header(pdu).ok().filter(|h| h.1 == MESSAGE_CAM).map(|h| h.2)
         } else {
             match decode(bytes) {
                 Ok(EdgeMessage { body: Body::VehicleStatus(ref s), .. }) => Some(s.station_id.0),
@@ -209,11 +210,11 @@ impl Site {
         self.receive(bytes, now);
     }
 
-    /// Takes one ETSI message (CAM or CPM, UPER, no GeoNetworking or BTP header) at site time
-    /// `now`; what cannot be used is counted and dropped.
+    /// Takes one ETSI message (CAM or CPM, UPER, bare or in a GeoNetworking packet with its BTP
+    /// header) at site time `now`; what cannot be used is counted and dropped.
     pub fn receive_etsi(&mut self, bytes: &[u8], now: TimestampMs) {
         self.stats.messages_in += 1;
-        if let Err(e) = self.ingest_etsi(bytes, now) {
+        if let Err(e) = etsi::without_gn_btp(bytes).and_then(|pdu| self.ingest_etsi(pdu, now)) {
             self.stats.drop(e.reason());
         }
     }

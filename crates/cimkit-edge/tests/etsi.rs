@@ -228,12 +228,12 @@ proptest! {
     #![proptest_config(ProptestConfig::with_cases(2_000))]
 
     #[test]
-    fn random_bytes_never_panic(mut bytes in proptest::collection::vec(any::<u8>(), 0..600), kind in 0u8..3) {
-        // Past the header check into each decoder: CAM, CPM or MAPEM.
+    fn random_bytes_never_panic(mut bytes in proptest::collection::vec(any::<u8>(), 0..600), kind in 0u8..4) {
+        // Past the header check into each decoder: CAM, CPM, MAPEM, or a GeoNetworking packet's.
         if bytes.len() >= 2 {
-            bytes[0] = 2;
-            bytes[1] = [2, 14, 5][kind as usize];
+            (bytes[0], bytes[1]) = [(2, 2), (2, 14), (2, 5), (0x11, bytes[1])][kind as usize];
         }
+        let _ = cimkit_edge::etsi::without_gn_btp(&bytes);
         let f = frame();
         let _ = read_cam(&bytes, &f, NOW);
         let _ = read_cpm(&bytes, &f);
@@ -303,4 +303,50 @@ fn a_generated_four_way_junction_round_trips_through_a_mapem() {
     let f = SiteFrame::tangent(52.52, 13.405, 0.0).unwrap();
     let back = round_trip(&map, &f, &f);
     assert_same_junction(&map, &back, (0.0, 0.0));
+}
+
+/// A CAM as a radio hands it on: GeoNetworking basic and common headers, a single-hop broadcast's
+/// extended header (source position vector, media-dependent data) and BTP-B to port 2001
+/// (EN 302 636-4-1, EN 302 636-5-1), written out byte by byte.
+fn in_a_geonetworking_packet(cam: &[u8]) -> Vec<u8> {
+    let payload = (cam.len() + 4) as u16; // BTP-B header and the CAM
+    let mut p = vec![0x11, 0x00, 0x50, 0x01]; // basic: version 1, next common; lifetime; hop limit
+    p.extend([0x20, 0x50, 0x02, 0x00]); // common: next BTP-B; TSB single hop; traffic class; flags
+    p.extend(payload.to_be_bytes());
+    p.extend([0x01, 0x00]); // maximum hop limit, reserved
+    p.extend([0x14, 0x00, 0x00, 0x60, 0xe0, 0x69, 0x57, 0x8d]); // GN address
+    p.extend(542_947_520u32.to_be_bytes()); // timestamp
+    p.extend(484_100_000i32.to_be_bytes()); // latitude [1e-7 deg]
+    p.extend(99_500_000i32.to_be_bytes()); // longitude
+    p.extend([0x02, 0xa8, 0x08, 0x4a]); // accuracy flag + speed, heading
+    p.extend([0x7f, 0x00, 0xb8, 0x00]); // media-dependent data
+    p.extend([0x07, 0xd1, 0x00, 0x00]); // BTP-B: destination port 2001 (CAM), port info
+    p.extend_from_slice(cam);
+    p
+}
+
+#[test]
+fn a_cam_inside_its_geonetworking_and_btp_headers_is_read_as_the_bare_one() {
+    let f = frame();
+    let cam = cam_message(&f, &car(51, -70.0, -22.0, 0.3, 8.0), PASSENGER_CAR, NOW).unwrap();
+    let packet = in_a_geonetworking_packet(&cam);
+    assert_eq!(cimkit_edge::etsi::without_gn_btp(&packet).unwrap(), cam.as_slice());
+    let mut site = site();
+    site.receive_etsi(&packet, TimestampMs(NOW));
+    assert!(site.stats.dropped.is_empty(), "{:?}", site.stats.dropped);
+    assert_eq!(site.environment_model(TimestampMs(NOW)).iter().map(|v| v.id).collect::<Vec<_>>(), [51]);
+    site.receive_etsi(&packet[..20], TimestampMs(NOW)); // cut inside its headers
+    assert_eq!(site.stats.dropped.get("etsi_malformed"), Some(&1), "{:?}", site.stats.dropped);
+}
+
+#[test]
+fn a_packet_on_a_stations_own_key_is_read_through_its_headers_and_checked_for_the_station() {
+    let f = frame();
+    let packet =
+        in_a_geonetworking_packet(&cam_message(&f, &car(52, -70.0, -22.0, 0.3, 8.0), PASSENGER_CAR, NOW).unwrap());
+    let mut site = site();
+    site.receive_from(&packet, TimestampMs(NOW), 53);
+    assert_eq!(site.stats.dropped.get("wrong_station"), Some(&1), "{:?}", site.stats.dropped);
+    site.receive_from(&packet, TimestampMs(NOW), 52);
+    assert_eq!(site.environment_model(TimestampMs(NOW)).len(), 1, "{:?}", site.stats.dropped);
 }

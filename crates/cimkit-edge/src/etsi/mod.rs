@@ -69,10 +69,65 @@ pub fn header(bytes: &[u8]) -> Result<(u8, u8, u32), EtsiError> {
     Ok((h[0], h[1], u32::from_be_bytes([h[2], h[3], h[4], h[5]])))
 }
 
-/// Whether a message off a lock-step frame is an ETSI one: cimkit's own begin with their
-/// version (1), the standard's with the ItsPduHeader's protocolVersion (2) and a CAM or CPM id.
+/// The ITS PDU of a packet as an RSU's radio hands it on: a GeoNetworking packet (its basic
+/// header's version, 1, in the first byte's high nibble) loses its basic, common and extended
+/// headers and its BTP header (EN 302 636-4-1, EN 302 636-5-1); anything else is taken as the
+/// bare PDU. Read here, not with the `geonetworking` crate `c-its-parser` offers: 2,000 random
+/// packets made that one panic (a position vector's speed out of its 15 bits). Secured packets
+/// are refused: their signature is the RSU's to check.
+pub fn without_gn_btp(bytes: &[u8]) -> Result<&[u8], EtsiError> {
+    let Some(&first) = bytes.first() else { return Ok(bytes) };
+    if first >> 4 != GN_BASIC_HEADER_VERSION {
+        return Ok(bytes);
+    }
+    let bad = |reason: String| EtsiError::Malformed { kind: "GeoNetworking packet", reason };
+    match first & 0x0f {
+        1 => {}
+        2 => {
+            return Err(
+                bad("a secured packet (its signature is the RSU's to check, the PDU inside is not read)".into()),
+            )
+        }
+        n => return Err(bad(format!("basic header's next header {n} is not a common header"))),
+    }
+    let common = bytes.get(4..12).ok_or_else(|| bad(format!("{} bytes, cut inside its headers", bytes.len())))?;
+    if !matches!(common[0] >> 4, 1 | 2) {
+        return Err(bad(format!("common header's next header {} is not BTP", common[0] >> 4)));
+    }
+    // The extended header's length by header type and subtype [bytes].
+    let extended = match (common[1] >> 4, common[1] & 0x0f) {
+        (1, _) => 24,     // beacon
+        (2, _) => 48,     // geo-unicast
+        (3 | 4, _) => 44, // geo-anycast, geo-broadcast
+        // single-hop broadcast (source position vector, media-dependent data) and multi-hop
+        // topologically-scoped broadcast (sequence number, reserved, source position vector)
+        (5, _) => 28,
+        (6, 0) => 36, // location service request
+        (6, _) => 48, // location service reply
+        (t, st) => return Err(bad(format!("header type {t}.{st} is not one GeoNetworking defines"))),
+    };
+    let payload = usize::from(u16::from_be_bytes([common[4], common[5]]));
+    let start = 12 + extended;
+    let body = bytes.get(start..start + payload).ok_or_else(|| {
+        bad(format!("payload of {payload} bytes after {start} bytes of headers, {} in all", bytes.len()))
+    })?;
+    body.get(4..).filter(|_| start + payload == bytes.len()).ok_or_else(|| {
+        bad(format!(
+            "BTP header cut off or {} bytes beyond the packet's payload",
+            bytes.len().saturating_sub(start + payload)
+        ))
+    })
+}
+
+/// The GeoNetworking basic header's version (EN 302 636-4-1).
+pub const GN_BASIC_HEADER_VERSION: u8 = 1;
+
+/// Whether a message is an ETSI one: cimkit's own begin with their version (1), the standard's
+/// with the ItsPduHeader's protocolVersion (2) and a CAM or CPM id, or are GeoNetworking packets
+/// (0x1_).
 pub fn is_its_pdu(bytes: &[u8]) -> bool {
-    matches!(header(bytes), Ok((PROTOCOL_VERSION, MESSAGE_CAM | MESSAGE_CPM, _)))
+    bytes.first().is_some_and(|b| b >> 4 == GN_BASIC_HEADER_VERSION)
+        || matches!(header(bytes), Ok((PROTOCOL_VERSION, MESSAGE_CAM | MESSAGE_CPM, _)))
 }
 
 /// Decodes one ETSI type from UPER, refusing trailing garbage (UPER pads to the byte).

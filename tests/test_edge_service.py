@@ -139,7 +139,9 @@ def test_ten_thousand_garbage_messages_are_counted_and_the_service_plans_on(serv
     finally:
         z.close()
     assert sum(stats["dropped"].values()) >= 10_000, stats
-    assert set(stats["dropped"]) <= {"malformed", "unknown_version", "empty", "trailing_bytes"}, stats
+    # (garbage whose first byte reads as a GeoNetworking packet's is refused as one)
+    garbage = {"malformed", "unknown_version", "empty", "trailing_bytes", "etsi_malformed"}
+    assert set(stats["dropped"]) <= garbage, stats
     remote = RemotePlanner(ulm_lehr, service, 1)
     try:
         r = sim.simulate(S.pilot_site(), "full", ulm_lehr, planner=remote)

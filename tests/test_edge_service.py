@@ -180,23 +180,32 @@ def _stats(z) -> dict:
     return json.loads(next(iter(z.get(key(1, "stats"), timeout=5))).ok.payload.to_bytes())
 
 
-def test_cams_and_cpms_on_the_live_keys_are_read_and_a_malformed_cpm_is_counted(service, ulm_lehr):
+def _put_and_count(service: str, puts: list[tuple[str, bytes]]) -> tuple[dict, dict]:
+    """Site 1's counts before and after `puts` (key, payload) on the live keys, once it has
+    taken them all in (or after 10 s)."""
     z = session("peer", connect=(service,))
     try:
-        time.sleep(0.5)
+        time.sleep(0.5)  # let the peers learn each other's interests
         before = _stats(z)
-        now = int(time.time() * 1000)
-        cam = _core.etsi_cam(ulm_lehr._inner, now, (41, -60.0, -20.0, 0.3, 8.0, 4.6, 1.8))
-        cpm = _core.etsi_cpm(ulm_lehr._inner, now, 900, (0.0, 0.0), [(7, 20.0, -10.0, 2.6, 6.0, 4.6, 1.8)])
-        z.put(key(1, "etsi", "cam", 41), cam)
-        z.put(key(1, "etsi", "cpm", 900), cpm)
-        z.put(key(1, "etsi", "cpm", 900), cpm[: len(cpm) // 2])
+        for k, payload in puts:
+            z.put(k, payload)
         deadline, stats = time.time() + 10, before
-        while time.time() < deadline and stats["messages_in"] < before["messages_in"] + 3:
+        while time.time() < deadline and stats["messages_in"] < before["messages_in"] + len(puts):
             time.sleep(0.1)
             stats = _stats(z)
     finally:
         z.close()
+    return before, stats
+
+
+def test_cams_and_cpms_on_the_live_keys_are_read_and_a_malformed_cpm_is_counted(service, ulm_lehr):
+    now = int(time.time() * 1000)
+    cam = _core.etsi_cam(ulm_lehr._inner, now, (41, -60.0, -20.0, 0.3, 8.0, 4.6, 1.8))
+    cpm = _core.etsi_cpm(ulm_lehr._inner, now, 900, (0.0, 0.0), [(7, 20.0, -10.0, 2.6, 6.0, 4.6, 1.8)])
+    cpm_key = key(1, "etsi", "cpm", 900)
+    before, stats = _put_and_count(
+        service, [(key(1, "etsi", "cam", 41), cam), (cpm_key, cpm), (cpm_key, cpm[: len(cpm) // 2])]
+    )
     assert stats["messages_in"] - before["messages_in"] == 3, stats
     dropped = {r: n - before["dropped"].get(r, 0) for r, n in stats["dropped"].items()}
     assert {r: n for r, n in dropped.items() if n} == {"etsi_malformed": 1}, stats
@@ -204,21 +213,17 @@ def test_cams_and_cpms_on_the_live_keys_are_read_and_a_malformed_cpm_is_counted(
 
 
 def test_a_status_or_cam_for_another_station_on_a_stations_key_is_dropped(service, ulm_lehr):
-    z = session("peer", connect=(service,))
-    try:
-        time.sleep(0.5)
-        before = _stats(z)
-        now = int(time.time() * 1000)
-        me = (43, -60.0, -20.0, 0.3, 8.0, 4.6, 1.8)
-        z.put(key(1, "status", 44), _core.edge_status(1, now, me, True, []))  # 43 on 44's key
-        z.put(key(1, "etsi", "cam", 44), _core.etsi_cam(ulm_lehr._inner, now, me))
-        z.put(key(1, "etsi", "cam", 43), _core.etsi_cam(ulm_lehr._inner, now, me))  # its own: taken
-        deadline, stats = time.time() + 10, before
-        while time.time() < deadline and stats["messages_in"] < before["messages_in"] + 3:
-            time.sleep(0.1)
-            stats = _stats(z)
-    finally:
-        z.close()
+    now = int(time.time() * 1000)
+    me = (43, -60.0, -20.0, 0.3, 8.0, 4.6, 1.8)
+    cam = _core.etsi_cam(ulm_lehr._inner, now, me)
+    before, stats = _put_and_count(
+        service,
+        [
+            (key(1, "status", 44), _core.edge_status(1, now, me, True, [])),  # 43 on 44's key
+            (key(1, "etsi", "cam", 44), cam),
+            (key(1, "etsi", "cam", 43), cam),  # its own: taken
+        ],
+    )
     assert stats["dropped"].get("wrong_station", 0) - before["dropped"].get("wrong_station", 0) == 2, stats
     assert stats["messages_in"] - before["messages_in"] == 3, stats
 

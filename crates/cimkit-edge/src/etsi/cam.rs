@@ -6,8 +6,8 @@
 use c_its_parser::standards::cam_1_4_1::cam_pdu_descriptions as pdu;
 use c_its_parser::standards::cdd_1_3_1_1::its_container as cdd;
 
-use super::geo::{Geodetic, SiteFrame};
-use super::{decode, encode, its_time, site_heading, site_time, units, wgs84_heading, EtsiError};
+use super::geo::SiteFrame;
+use super::{decode, encode, geodetic, its_time, lat_lon, site_heading, site_time, units, wgs84_heading, EtsiError};
 use super::{MESSAGE_CAM, PROTOCOL_VERSION};
 use crate::client::RoadUser;
 
@@ -41,10 +41,7 @@ pub fn read_cam(bytes: &[u8], frame: &SiteFrame, now_ms: u64) -> Result<CamStatu
         return Err(unusable("a roadside unit's CAM, not a vehicle's"));
     };
     let r = &p.basic_container.reference_position;
-    if r.latitude.0 == 900_000_001 || r.longitude.0 == 1_800_000_001 {
-        return Err(unusable("reference position unavailable"));
-    }
-    let g = Geodetic { lat: f64::from(r.latitude.0) / 1e7, lon: f64::from(r.longitude.0) / 1e7 };
+    let g = geodetic(r.latitude.0, r.longitude.0).ok_or_else(|| unusable("reference position unavailable"))?;
     let (x, y) = frame.to_site(g)?;
     let (east, _) = frame.east_at(x, y)?;
     let heading = site_heading(hf.heading.heading_value.0, east).ok_or_else(|| unusable("heading unavailable"))?;
@@ -85,13 +82,13 @@ fn unwrap_delta_time(delta: u16, now_its: u64) -> u64 {
 /// centre as the reference position, heading, speed and size; what it does not know
 /// (acceleration, curvature, yaw rate, confidences) marked unavailable.
 pub fn cam_message(frame: &SiteFrame, user: &RoadUser, station_type: u8, now_ms: u64) -> Result<Vec<u8>, EtsiError> {
-    let g = frame.to_geodetic(user.x, user.y)?;
+    let (lat, lon) = lat_lon(frame.to_geodetic(user.x, user.y)?)?;
     let (east, _) = frame.east_at(user.x, user.y)?;
     let basic = pdu::BasicContainer::new(
         cdd::StationType(station_type),
         cdd::ReferencePosition::new(
-            cdd::Latitude(units("latitude", g.lat, 1e-7, -900_000_000, 900_000_000, "deg")? as i32),
-            cdd::Longitude(units("longitude", g.lon, 1e-7, -1_800_000_000, 1_800_000_000, "deg")? as i32),
+            cdd::Latitude(lat),
+            cdd::Longitude(lon),
             cdd::PosConfidenceEllipse::new(
                 cdd::SemiAxisLength(4095),
                 cdd::SemiAxisLength(4095),

@@ -12,8 +12,8 @@ use c_its_parser::standards::cpm_2_1_1::cpm_originating_station_containers::Orig
 use c_its_parser::standards::cpm_2_1_1::cpm_pdu_descriptions as pdu;
 use c_its_parser::standards::cpm_2_1_1::cpm_perceived_object_container::{PerceivedObjectContainer, PerceivedObjects};
 
-use super::geo::{Geodetic, SiteFrame};
-use super::{cartesian_angle, decode, encode, its_time, site_angle, site_time, units, EtsiError};
+use super::geo::SiteFrame;
+use super::{cartesian_angle, decode, encode, geodetic, its_time, lat_lon, site_angle, site_time, units, EtsiError};
 use super::{MESSAGE_CPM, PROTOCOL_VERSION};
 use crate::client::RoadUser;
 use crate::convert::{dimension, heading, position, ConvertError};
@@ -40,10 +40,8 @@ pub fn read_cpm(bytes: &[u8], frame: &SiteFrame) -> Result<CpmReport, EtsiError>
     let cpm: pdu::CollectivePerceptionMessage = decode(KIND, bytes)?;
     let m = &cpm.payload.management_container;
     let r = &m.reference_position;
-    if r.latitude.0 == 900_000_001 || r.longitude.0 == 1_800_000_001 {
-        return Err(EtsiError::Unusable { kind: KIND, what: "reference position unavailable".into() });
-    }
-    let g = Geodetic { lat: f64::from(r.latitude.0) / 1e7, lon: f64::from(r.longitude.0) / 1e7 };
+    let g = geodetic(r.latitude.0, r.longitude.0)
+        .ok_or_else(|| EtsiError::Unusable { kind: KIND, what: "reference position unavailable".into() })?;
     let (x0, y0) = frame.to_site(g)?;
     let (east, scale) = frame.east_at(x0, y0)?;
     let reference_ms = site_time(m.reference_time.0);
@@ -258,8 +256,7 @@ pub fn cpm_message(
             encode("CPM", &PerceivedObjectContainer::new(cdd::CardinalNumber1B(n), PerceivedObjects(objects)))?,
         ),
     ];
-    let lat = units("latitude", g.lat, 1e-7, -900_000_000, 900_000_000, "deg")? as i32;
-    let lon = units("longitude", g.lon, 1e-7, -1_800_000_000, 1_800_000_000, "deg")? as i32;
+    let (lat, lon) = lat_lon(g)?;
     let management = pdu::ManagementContainer::new(
         cdd::TimestampIts(its_time(now_ms)?),
         cdd::ReferencePosition::new(

@@ -24,7 +24,7 @@ use c_its_parser::standards::mapem_2_2_1::mapem_pdu_descriptions::MAPEM;
 use cimkit_core::map::spec::{ArmSpec, Georeference, LaneKind, LaneSpec, MapSpec, Rank, RouteSpec, FORMAT, VERSION};
 
 use super::geo::{Geodetic, SiteFrame};
-use super::{decode, encode, units, EtsiError, MESSAGE_MAPEM, PROTOCOL_VERSION};
+use super::{decode, encode, geodetic, lat_lon, EtsiError, MESSAGE_MAPEM, PROTOCOL_VERSION};
 
 const KIND: &str = "MAPEM";
 /// AllowedManeuvers bits (J2735).
@@ -102,6 +102,7 @@ pub fn map_to_mapem(spec: &MapSpec, frame: &SiteFrame, id: u16) -> Result<Vec<u8
         starts.iter().map(|p| p[1]).sum::<f64>() / starts.len() as f64,
     ];
     let reference = frame.to_geodetic(centre[0], centre[1])?;
+    let (ref_lat, ref_lon) = lat_lon(reference)?;
     let enu = SiteFrame::Tangent { reference, orientation: 0.0 };
     let minor: Vec<&str> = spec.arms.iter().filter(|a| a.rank == Rank::Minor).map(|a| a.id.as_str()).collect();
     let approach_of: HashMap<&str, u8> =
@@ -212,12 +213,7 @@ pub fn map_to_mapem(spec: &MapSpec, frame: &SiteFrame, id: u16) -> Result<Vec<u8
         Some(name(&spec.name)?),
         dsrc::IntersectionReferenceID::new(None, dsrc::IntersectionID(id)),
         dsrc::MsgCount(0),
-        dsrc::Position3D::new(
-            cdd::Latitude(units("latitude", reference.lat, 1e-7, -900_000_000, 900_000_000, "deg")? as i32),
-            cdd::Longitude(units("longitude", reference.lon, 1e-7, -1_800_000_000, 1_800_000_000, "deg")? as i32),
-            None,
-            None,
-        ),
+        dsrc::Position3D::new(cdd::Latitude(ref_lat), cdd::Longitude(ref_lon), None, None),
         Some(dsrc::LaneWidth(default_width.clamp(0, 32767) as u16)),
         None,
         dsrc::LaneList(lanes),
@@ -274,7 +270,8 @@ fn geometry(m: &MAPEM) -> Result<(&dsrc::IntersectionGeometry, Geodetic), EtsiEr
         return Err(unusable(format!("{} intersections; cimkit reads a MAPEM of one", list.len())));
     };
     let p = &g.ref_point;
-    Ok((g, Geodetic { lat: f64::from(p.lat.0) / 1e7, lon: f64::from(p.long.0) / 1e7 }))
+    let at = geodetic(p.lat.0, p.long.0).ok_or_else(|| unusable("reference point unavailable"))?;
+    Ok((g, at))
 }
 
 /// A MAPEM as a cimkit map in `frame` (a UTM frame becomes the map's georeference).
@@ -298,7 +295,8 @@ pub fn map_from_mapem(bytes: &[u8], frame: &SiteFrame) -> Result<MapSpec, EtsiEr
         for node in &nodes.0 {
             match &node.delta {
                 dsrc::NodeOffsetPointXY::node_LatLon(ll) => {
-                    let at = Geodetic { lat: f64::from(ll.lat.0) / 1e7, lon: f64::from(ll.lon.0) / 1e7 };
+                    let at = geodetic(ll.lat.0, ll.lon.0)
+                        .ok_or_else(|| unusable(format!("lane {}: a node's position unavailable", l.lane_id.0)))?;
                     (e, n) = enu.to_site(at)?;
                 }
                 d => {

@@ -186,6 +186,20 @@ fn units(
     crate::convert::fixed(field, v, 1.0 / per_unit, lo as f64 * per_unit, hi as f64 * per_unit, unit)
 }
 
+/// A WGS84 position as the standard's Latitude and Longitude [1e-7 deg].
+fn lat_lon(g: geo::Geodetic) -> Result<(i32, i32), ConvertError> {
+    let lat = units("latitude", g.lat, 1e-7, -900_000_000, 900_000_000, "deg")?;
+    let lon = units("longitude", g.lon, 1e-7, -1_800_000_000, 1_800_000_000, "deg")?;
+    Ok((lat as i32, lon as i32))
+}
+
+/// The standard's Latitude and Longitude [1e-7 deg] as a WGS84 position; None where either is
+/// the standard's "unavailable".
+fn geodetic(lat: i32, lon: i32) -> Option<geo::Geodetic> {
+    (lat != 900_000_001 && lon != 1_800_000_001)
+        .then(|| geo::Geodetic { lat: f64::from(lat) / 1e7, lon: f64::from(lon) / 1e7 })
+}
+
 /// A site-frame heading [rad, counter-clockwise from the site's x] at a point whose true east
 /// lies `east` [rad] from x, as a WGS84 heading [0.1 deg clockwise from true north, 0..3599].
 fn wgs84_heading(h: f64, east: f64) -> Result<u16, ConvertError> {

@@ -187,6 +187,23 @@ pub fn em_from_status(s: &VehicleStatus, route: Option<usize>) -> EmVehicle {
     }
 }
 
+/// The environment model's entry for a station heard of by its CAM: the state the CAM gives, a
+/// connected human-driven vehicle (a CAM says nothing of automation or route; a station's
+/// status, where it has one, does).
+pub fn em_from_cam(c: &crate::etsi::cam::CamStatus) -> EmVehicle {
+    let s = &c.state;
+    EmVehicle {
+        id: s.id,
+        x: s.x,
+        y: s.y,
+        heading: s.heading,
+        speed: s.speed,
+        length: s.length,
+        cav: false,
+        route: None,
+    }
+}
+
 /// The environment model's entry for a perceived object (a human-driven vehicle: no route).
 pub fn em_from_object(o: &PerceivedObject) -> EmVehicle {
     let (vx, vy) = (f64::from(o.velocity_x.0) / 100.0, f64::from(o.velocity_y.0) / 100.0);

@@ -31,7 +31,7 @@ use cimkit_core::rl::policy::Policy;
 
 use crate::association::{Identity, ObjectKey, Sighting, Tracks};
 use crate::codec::{decode, encode, MessageError};
-use crate::convert::{em_from_object, em_from_status, maneuver_message, Clock};
+use crate::convert::{em_from_cam, em_from_object, em_from_status, maneuver_message, Clock};
 use crate::etsi::cam::{read_cam, CamStatus};
 use crate::etsi::cpm::read_cpm;
 use crate::etsi::geo::SiteFrame;
@@ -179,14 +179,7 @@ impl Site {
     /// Takes one message off the wire at site time `now`, cimkit's own or (by its ITS PDU
     /// header) a CAM or CPM; what cannot be used is counted and dropped.
     pub fn receive(&mut self, bytes: &[u8], now: TimestampMs) {
-        if etsi::is_its_pdu(bytes) {
-            return self.receive_etsi(bytes, now);
-        }
-        self.stats.messages_in += 1;
-        match decode(bytes) {
-            Ok(m) => self.ingest(m, now),
-            Err(e) => self.stats.drop(e.reason()),
-        }
+        self.receive_as(bytes, now, None);
     }
 
     /// `receive` of a message that came on station `station`'s own key: a vehicle status or a
@@ -194,33 +187,45 @@ impl Site {
     /// access rules a station may put only on its own key; this keeps it from speaking for
     /// another station there).
     pub fn receive_from(&mut self, bytes: &[u8], now: TimestampMs, station: u32) {
-        let claimed = if etsi::is_its_pdu(bytes) {
-            let pdu = etsi::without_gn_btp(bytes).unwrap_or_default();
-            etsi::header(pdu).ok().filter(|h| h.1 == MESSAGE_CAM).map(|h| h.2)
-        } else {
-            match decode(bytes) {
-                Ok(EdgeMessage { body: Body::VehicleStatus(ref s), .. }) => Some(s.station_id.0),
-                _ => None,
-            }
-        };
-        if claimed.is_some_and(|id| id != station) {
-            self.stats.messages_in += 1;
-            return self.stats.drop("wrong_station");
+        self.receive_as(bytes, now, Some(station));
+    }
+
+    fn receive_as(&mut self, bytes: &[u8], now: TimestampMs, station: Option<u32>) {
+        if etsi::is_its_pdu(bytes) {
+            return self.receive_etsi_as(bytes, now, station);
         }
-        self.receive(bytes, now);
+        self.stats.messages_in += 1;
+        match decode(bytes) {
+            Ok(EdgeMessage { body: Body::VehicleStatus(ref s), .. })
+                if station.is_some_and(|id| id != s.station_id.0) =>
+            {
+                self.stats.drop("wrong_station")
+            }
+            Ok(m) => self.ingest(m, now),
+            Err(e) => self.stats.drop(e.reason()),
+        }
     }
 
     /// Takes one ETSI message (CAM or CPM, UPER, bare or in a GeoNetworking packet with its BTP
     /// header) at site time `now`; what cannot be used is counted and dropped.
     pub fn receive_etsi(&mut self, bytes: &[u8], now: TimestampMs) {
+        self.receive_etsi_as(bytes, now, None);
+    }
+
+    /// `receive_etsi`, a CAM refused as `wrong_station` unless from `station` (where given).
+    fn receive_etsi_as(&mut self, bytes: &[u8], now: TimestampMs, station: Option<u32>) {
         self.stats.messages_in += 1;
-        if let Err(e) = etsi::without_gn_btp(bytes).and_then(|pdu| self.ingest_etsi(pdu, now)) {
+        if let Err(e) = etsi::without_gn_btp(bytes).and_then(|pdu| self.ingest_etsi(pdu, now, station)) {
             self.stats.drop(e.reason());
         }
     }
 
-    fn ingest_etsi(&mut self, bytes: &[u8], now: TimestampMs) -> Result<(), EtsiError> {
-        let (version, message_id, _) = etsi::header(bytes)?;
+    fn ingest_etsi(&mut self, bytes: &[u8], now: TimestampMs, station: Option<u32>) -> Result<(), EtsiError> {
+        let (version, message_id, sender) = etsi::header(bytes)?;
+        if message_id == MESSAGE_CAM && station.is_some_and(|id| id != sender) {
+            self.stats.drop("wrong_station");
+            return Ok(());
+        }
         let Some(frame) = self.frame else {
             self.stats.drop("no_site_frame");
             return Ok(());
@@ -394,23 +399,13 @@ impl Site {
                     // The newer word on where the vehicle is (a CAM, its state message, on a tie);
                     // the status alone says where it goes.
                     match cam.filter(|c| c.generated_ms >= t.0) {
-                        Some(c) => (TimestampMs(c.generated_ms), with_cam_state(v, &c)),
+                        Some(c) => {
+                            (TimestampMs(c.generated_ms), EmVehicle { cav: v.cav, route: v.route, ..em_from_cam(&c) })
+                        }
                         None => (t, v),
                     }
                 }
-                (None, Some(c)) => {
-                    let v = EmVehicle {
-                        id,
-                        x: 0.0,
-                        y: 0.0,
-                        heading: 0.0,
-                        speed: 0.0,
-                        length: 0.0,
-                        cav: false,
-                        route: None,
-                    };
-                    (TimestampMs(c.generated_ms), with_cam_state(v, &c))
-                }
+                (None, Some(c)) => (TimestampMs(c.generated_ms), em_from_cam(&c)),
                 (None, None) => unreachable!("a listed station has a fresh status or CAM"),
             };
             let (vx, vy) = (v.speed * v.heading.cos(), v.speed * v.heading.sin());
@@ -484,11 +479,4 @@ impl Site {
         self.stats.planned(started.elapsed().as_secs_f64());
         out
     }
-}
-
-/// A station's environment-model entry with the state its CAM gives (position, heading, speed,
-/// length); whether it is automated and its route stay as they were.
-fn with_cam_state(v: EmVehicle, c: &CamStatus) -> EmVehicle {
-    let s = &c.state;
-    EmVehicle { x: s.x, y: s.y, heading: s.heading, speed: s.speed, length: s.length, ..v }
 }

@@ -1,13 +1,14 @@
 """The RL policy against its teacher, both without exploration noise, on the same seeded worlds
-(8 worlds of the training layouts, 200-500 vehicles/h, 1,500 steps of 0.1 s): reward per
-CAV-second by term and collisions (docs/rl.md).
+(8 worlds of the training layouts, 200-500 vehicles/h, 1,500 steps of 0.1 s, per seed): reward
+per CAV-second by term and collisions (docs/rl.md).
 
-    .venv/bin/python scripts/rl_vs_teacher.py [policy.safetensors]   # default: the shipped one
+    .venv/bin/python scripts/rl_vs_teacher.py [policy.safetensors] [--seeds 123 456]
+    # default: the shipped policy, seed 123 (none of them is a seed training draws)
 
 The policy runs in the core (`_core.RlPolicy`), as the planner runs it: no PyTorch needed.
 """
 
-import sys
+import argparse
 from collections.abc import Callable
 from typing import Any
 
@@ -20,8 +21,8 @@ from cimkit.rl.env import TrafficVecEnv
 STEPS = 1_500
 
 
-def drive(act: Callable[[TrafficVecEnv, list[Any]], list[np.ndarray]]) -> str:
-    env = TrafficVecEnv(worlds=8, demand=(200.0, 500.0), seed=123)
+def drive(act: Callable[[TrafficVecEnv, list[Any]], list[np.ndarray]], seed: int) -> str:
+    env = TrafficVecEnv(worlds=8, demand=(200.0, 500.0), seed=seed)
     obs, _ = env.reset()
     earned = dict.fromkeys(REWARD_TERMS, 0.0)
     cav_steps = collisions = 0
@@ -43,13 +44,18 @@ def drive(act: Callable[[TrafficVecEnv, list[Any]], list[np.ndarray]]) -> str:
 
 
 def main() -> None:
-    net = load_policy(sys.argv[1] if len(sys.argv) > 1 else None)
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("policy", nargs="?", help="a cimkit-rl-policy file (default: the shipped one)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[123])
+    args = ap.parse_args()
+    net = load_policy(args.policy)
 
     def policy(env: TrafficVecEnv, obs: list[Any]) -> list[np.ndarray]:
         return [net.accelerations(o).astype(np.float64) for o in obs]
 
-    print("teacher:", drive(lambda env, obs: env.teacher_actions()))
-    print("policy: ", drive(policy))
+    for seed in args.seeds:
+        print(f"seed {seed} teacher:", drive(lambda env, obs: env.teacher_actions(), seed))
+        print(f"seed {seed} policy: ", drive(policy, seed))
 
 
 if __name__ == "__main__":

@@ -91,8 +91,10 @@ def test_the_teacher_acts_within_the_shield_and_does_not_crash(ulm_lehr):
     assert all(np.isfinite(o["x"]).all() for o in obs)
 
 
-def test_the_critic_values_every_scene_even_an_empty_one(ulm_lehr):
+def test_the_critic_values_every_vehicle_even_in_a_batch_with_an_empty_scene(ulm_lehr):
     pytest.importorskip("torch_geometric")
+    import torch
+
     from cimkit.rl.nets import make_networks, to_batch
 
     env = E.TrafficVecEnv([ulm_lehr], worlds=2, seed=1)
@@ -102,7 +104,9 @@ def test_the_critic_values_every_scene_even_an_empty_one(ulm_lehr):
     graphs = [obs[0], empty, obs[1]]
     actor, critic = (net() for net in make_networks())
     b = to_batch(graphs)
-    assert critic(b, actor(b)).shape == (3,)
+    q = critic(b, actor(b))
+    assert q.shape == (len(obs[0]["ids"]) + len(obs[1]["ids"]),)
+    assert torch.isfinite(q).all()
 
 
 def test_the_environments_take_the_human_driver_model_and_refuse_an_unknown_one(ulm_lehr):

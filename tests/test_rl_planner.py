@@ -57,6 +57,67 @@ def test_train_rl_writes_a_policy_checkpoints_and_a_learning_curve_and_resumes(t
     assert steps == ["0", "60", "120", "160"], "the resumed run goes on with the held-out curve"
 
 
+def test_each_cav_is_credited_with_its_own_reward_and_its_vertex_in_the_next_graph():
+    from cimkit.rl.training import credit
+
+    o = {"ids": np.array([7, 3, 5]), "is_cav": np.array([True, False, True])}
+    # Vehicle 7 left during the step (rewarded, not in the next graph); 9 arrived.
+    o2 = {"ids": np.array([5, 3, 9]), "reward_ids": np.array([7, 3, 5])}
+    terms = {"speed": np.array([0.1, 0.08, 0.05]), "collision": np.array([0.0, 0.0, -10.0])}
+    r, after, tail = credit(terms, o, o2, ended=False, gamma=0.98)
+    assert np.allclose(r, [0.1, 0.0, -9.95]), "its own terms, not the CAVs' mean; nothing to an HDV"
+    assert after.tolist() == [-1, 1, 0]
+    # The road goes on: the CAV that left drives on at its speed; the one that collided is done.
+    assert np.allclose(tail, [0.1 / 0.02, 0.0, 0.0])
+    r, after, tail = credit(terms, o, o2, ended=True, gamma=0.98)
+    assert after.tolist() == [-1, -1, -1], "no bootstrap into a new episode"
+    assert np.allclose(tail, [5.0, 0.0, 0.0]), "the time limit ends the episode, not the CAV's road"
+
+
+def test_the_critics_warm_start_is_each_cavs_discounted_return_with_the_road_going_on():
+    from cimkit.rl.training import Transition, discounted_returns
+
+    def tr(reward, next_vertex, tail):
+        z = np.zeros(len(reward), np.float32)
+        return Transition(
+            {}, z, np.array(reward, np.float32), {}, np.array(next_vertex), np.array(tail, np.float32), z
+        )
+
+    # Vehicle a (vertex 0, then 1) stays for two steps and leaves in the third; b leaves at once.
+    run = [
+        (0, tr([0.1, 0.2], [1, -1], [0.0, 4.0])),
+        (1, tr([0.3, 0.1], [-1, 0], [9.0, 5.0])),
+        (2, tr([0.5], [-1], [2.0])),
+    ]
+    g = discounted_returns(run, gamma=0.5)
+    assert np.allclose(g[2], [0.5 + 0.5 * 2.0])
+    assert np.allclose(g[1], [0.3 + 0.5 * 9.0, 0.1 + 0.5 * g[2][0]])
+    assert np.allclose(g[0], [0.1 + 0.5 * g[1][1], 0.2 + 0.5 * 4.0])
+    # A skipped step breaks the chain: the tail stands in for what follows.
+    assert np.allclose(discounted_returns([run[0], (5, run[2][1])], 0.5)[0], [0.1, 0.2 + 0.5 * 4.0])
+
+
+def test_the_teachers_weight_falls_to_zero_by_the_given_fraction_of_the_training():
+    from cimkit.rl.training import TD3Config, teacher_weight
+
+    cfg = TD3Config(steps=1000, bc_weight=2.0, bc_until=0.4)
+    assert [teacher_weight(cfg, k) for k in (0, 200, 400, 999)] == [2.0, 1.0, 0.0, 0.0]
+    assert teacher_weight(TD3Config(bc_weight=0.0), 0) == 0.0, "plain TD3 from the cloned start"
+
+
+def test_training_on_a_gpu_where_pytorch_sees_one_and_a_clear_refusal_where_not(tmp_path, ulm_lehr, capsys):
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("torch_geometric")
+    if not torch.cuda.is_available():
+        assert cli.main(["train", "rl", "--quick", "--device", "cuda", "-o", str(tmp_path)]) != 0
+        assert "--device cuda: PyTorch sees no GPU" in capsys.readouterr().err
+        pytest.skip("no GPU here: the refusal is checked, training on one is not")
+    assert cli.main(["train", "rl", "--quick", "--device", "cuda", "-o", str(tmp_path)]) == 0
+    # Written from the GPU, read by the core on the CPU.
+    rl = RlPlanner(ulm_lehr, policy=tmp_path / "policy.safetensors")
+    assert sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr, planner=rl).outcome == "completed"
+
+
 def test_the_rl_planner_plans_in_the_loop_and_never_over_an_hdv(trained, ulm_lehr):
     for sc, traffic in ((S.by_id("pilot-site"), "full"), (S.by_id("rand-045"), "mixed")):
         rl = RlPlanner(ulm_lehr, policy=trained / "policy.safetensors")

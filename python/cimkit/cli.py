@@ -682,7 +682,14 @@ def _train_rl(args: argparse.Namespace) -> None:
     from cimkit.rl.training import TD3Config, train_rl
 
     cfg = TD3Config.quick() if args.quick else TD3Config()
-    overrides = {"steps": args.steps, "worlds": args.worlds, "seed": args.seed}
+    overrides = {
+        "steps": args.steps,
+        "worlds": args.worlds,
+        "seed": args.seed,
+        "bc_weight": args.teacher_weight,
+        "bc_until": args.teacher_until,
+        "device": args.device,
+    }
     cfg = replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
     report = train_rl(args.output, cfg, resume=args.resume)
     print(
@@ -975,6 +982,15 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--steps", type=int, help="environment steps of 0.1 s (all worlds at once)")
     rl.add_argument("--worlds", type=int, help="worlds stepped together")
     rl.add_argument("--seed", type=int)
+    rl.add_argument(
+        "--teacher-weight", type=float, help="behaviour-cloning weight at the start (default 2.5; 0: none)"
+    )
+    rl.add_argument(
+        "--teacher-until",
+        type=float,
+        help="fraction of the steps by which that weight reaches 0 (default 0.5)",
+    )
+    rl.add_argument("--device", help="where the networks learn: cpu (default) or cuda")
     rl.add_argument("--resume", action="store_true", help="continue from OUTPUT/checkpoint.pt")
     rl.set_defaults(func=_train_rl)
 

@@ -1,7 +1,8 @@
 """The RL planner's networks (the paper's section III-D.2), PyTorch Geometric: encoders (MLPs)
 for vertex and edge features, relational graph convolutions and graph attention interleaved for
 message passing, an actor that maps every vertex to an acceleration (used for the CAVs), and a
-critic that aggregates the vertex features, actions included, into one Q-value."""
+critic that gives every vertex, from its features after message passing over the scene with
+everyone's actions and from the scene's pooled features, its own Q-value (the CAVs' credit)."""
 
 from __future__ import annotations
 
@@ -23,6 +24,9 @@ EDGE_HIDDEN = 32
 HEADS = 2
 """Attention heads of the GAT layer (averaged)."""
 ACCEL_MIN, ACCEL_MAX = ACCEL_RANGE
+CAP = NODE_FEATURES.index("cap")
+CAP_SCALE = 3.0
+"""The graph's `cap` feature is the shield's cap over this [m/s^2] (`rl/graph.rs`'s A)."""
 
 
 def _pyg() -> tuple[Any, Any]:
@@ -106,19 +110,25 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
     class Critic(nn.Module):  # type: ignore[misc, name-defined]
         def __init__(self) -> None:
             super().__init__()
-            self.body = Body(len(NODE_FEATURES) + 1)
-            self.head = nn.Sequential(nn.Linear(2 * HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 1))
+            self.body = Body(len(NODE_FEATURES) + 2)
+            self.head = nn.Sequential(nn.Linear(3 * HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 1))
 
         def forward(self, b: Any, action: Any) -> Any:
-            """Q of the whole scene: mean and max of the vertex features after message passing."""
-            a = torch.where(b.cav, action / ACCEL_MAX, torch.zeros_like(action))
-            h = self.body(torch.cat([b.x, a.unsqueeze(-1)], dim=-1), b)
-            # size: graphs without vertices (an empty junction) still get their row.
+            """Q of every vertex (its own return; read for the CAVs): its features after message
+            passing with the CAVs' actions as inputs, beside the scene's mean and max. An action
+            enters as what the shield lets through, min(action, cap), and what it cuts off: above
+            the cap only the shield's penalty changes, and a critic told the raw action alone
+            would have to learn that flat stretch from noise (and the actor drift along it)."""
+            cap = b.x[:, CAP] * CAP_SCALE
+            let_through = torch.minimum(action, cap) / ACCEL_MAX
+            cut_off = torch.relu(action - cap) / ACCEL_MAX
+            a = torch.where(b.cav.unsqueeze(-1), torch.stack([let_through, cut_off], -1), 0.0)
+            h = self.body(torch.cat([b.x, a], dim=-1), b)
             n = b.num_graphs
             pooled = torch.cat(
                 [conv.global_mean_pool(h, b.batch, n), conv.global_max_pool(h, b.batch, n)], dim=-1
             )
-            return self.head(pooled).squeeze(-1)
+            return self.head(torch.cat([h, pooled[b.batch]], dim=-1)).squeeze(-1)
 
     return Actor, Critic
 

@@ -5,11 +5,15 @@ scene graph, in the batched traffic environment. Reads top to bottom:
    towards the limit, within the safety shield's caps); its accelerations are cloned into the
    actor, and the transitions seed the replay buffer;
 1. step all worlds with the actor's accelerations plus exploration noise; store every world's
-   transition (graph, actions, the CAVs' mean reward, next graph, done) in a replay buffer;
+   transition (graph, actions, each CAV's own reward, next graph, where each vehicle is in it) in
+   a replay buffer;
 2. once the buffer has `warmup` transitions, each environment step makes one update: both
-   critics towards r + gamma min(Q1', Q2')(s', pi'(s') + clipped noise); after `critic_warmup`
-   updates, every `policy_delay` updates the actor ascends Q1(s, pi(s)), kept near the teacher's
-   action by a behaviour-cloning term (TD3+BC), and the targets follow by Polyak averaging;
+   critics, one Q-value per CAV, towards r_i + gamma min(Q1', Q2')_i(s', pi'(s') + clipped
+   noise) of the same vehicle in the next graph (r_i alone where it has left or the episode
+   ended); after `critic_warmup` updates, every `policy_delay` updates the actor ascends the
+   CAVs' Q1(s, pi(s)), pulled towards the teacher's action by a behaviour-cloning term whose
+   weight falls linearly to zero by `bc_until` of the training (then plain TD3), and the
+   targets follow by Polyak averaging;
 3. every `log_every` steps a row of the learning curve; every `eval_every` steps and at the end
    the actor without noise on worlds of seeds the training never draws (`held_out`), beside the
    teacher on the same worlds, into `held-out.csv` and `held-out.png`; every `checkpoint_every`
@@ -27,10 +31,11 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
+from cimkit.errors import CimkitError
 from cimkit.rl import REWARD_TERMS
 from cimkit.rl.env import TrafficVecEnv, total_reward
 from cimkit.rl.nets import _pyg, make_networks, to_batch
@@ -60,9 +65,16 @@ class TD3Config:
     lr: float = 3e-4
     actor_lr: float = 1e-4
     policy_delay: int = 2
-    bc_alpha: float = 0.4
-    """TD3+BC (Fujimoto and Gu, 2021): the actor ascends alpha Q / mean |Q| while staying near the
-    teacher's action in the same state; 0: plain TD3."""
+    bc_weight: float = 2.5
+    """The teacher as a warm start (TD3+BC, Fujimoto and Gu, 2021, whose alpha 0.4 this is the
+    inverse of): the actor ascends Q / mean |Q| minus this weight times its squared distance to
+    the teacher's action in the same state, the weight falling linearly to zero by `bc_until`;
+    0: plain TD3 from the cloned start."""
+    bc_until: float = 0.5
+    """Fraction of `steps` at which the teacher's weight has reached zero."""
+    anchor: float = 0.0
+    """Weight of the actor's squared distance to its own target network's action in the same
+    state: a trust region around where the actor has recently been, not the teacher."""
     critic_warmup: int = 2_000
     """Updates of the critics alone before the actor follows them (so that a cloned actor is not
     pulled around by an untrained critic)."""
@@ -87,6 +99,9 @@ class TD3Config:
     threads: int = 1
     """PyTorch threads: the graphs are small, more only contend (and the figures in docs/rl.md
     were measured with one)."""
+    device: str = "cpu"
+    """Where the networks learn (`cuda` where PyTorch sees a GPU); the environment, its worlds
+    and the replay buffer stay on the CPU."""
 
     @classmethod
     def quick(cls) -> TD3Config:
@@ -105,23 +120,82 @@ class TD3Config:
             demo_steps=600,
             clone_updates=800,
             critic_warmup=60,
+            # The critics have had 80 updates: the teacher's pull lasts to the end.
+            bc_until=1.0,
         )
-
-
-def scene_reward(rewards: dict[str, np.ndarray], is_cav: np.ndarray) -> float:
-    """The CAVs' mean total reward (0 without CAVs): one scalar per world for the joint action."""
-    total = total_reward(rewards, REWARD_WEIGHTS)
-    return float(total[is_cav].mean()) if is_cav.any() else 0.0
 
 
 def world_reward(
     rewards: dict[str, list[np.ndarray]], w: int, o: WorldView, o2: WorldView
-) -> tuple[dict[str, np.ndarray], np.ndarray, float]:
-    """World w's step from observation o to o2: its reward terms, which of them are owed to the
-    CAVs that acted in o, and the transition's scalar reward."""
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """World w's step from observation o to o2: its reward terms (per vehicle of o2's
+    `reward_ids`) and which of them are owed to the CAVs that acted in o."""
     terms = {t: rewards[t][w] for t in REWARD_TERMS}
-    paid = np.isin(o2["reward_ids"], o["ids"][o["is_cav"]])
-    return terms, paid, scene_reward(terms, paid)
+    return terms, np.isin(o2["reward_ids"], o["ids"][o["is_cav"]])
+
+
+def credit(
+    terms: dict[str, np.ndarray], o: WorldView, o2: WorldView, ended: bool, gamma: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per vertex of o: its own weighted reward for the step (0 for an HDV), so that each CAV's
+    action is credited with its own outcome; its vertex in o2 (-1: it has left, or the episode
+    ended and o2 is the next one's first graph); and, for those without one, the value of what
+    comes after. The road goes on past the graph: a CAV that has left, or whose episode ended
+    (by the time limit or a collision of others), is valued as driving on at the speed it had,
+    its speed term / (1 - gamma); one that collided, at zero. Valued at zero on leaving, staying
+    in the graph by driving slowly would pay (each step's speed term is positive) - the actor
+    learned exactly that once the teacher's pull was gone (docs/rl.md)."""
+    own = total_reward(terms, REWARD_WEIGHTS)
+    row = {i: k for k, i in enumerate(o2["reward_ids"].tolist())}
+    ids = o["ids"].tolist()
+    k = np.array([row.get(i, -1) if cav else -1 for i, cav in zip(ids, o["is_cav"], strict=True)])
+    paid = k >= 0
+    r, tail = np.zeros(len(ids), np.float32), np.zeros(len(ids), np.float32)
+    r[paid] = own[k[paid]]
+    crashed = terms["collision"][k[paid]] < 0
+    tail[paid] = np.where(crashed, 0.0, terms["speed"][k[paid]] / (1.0 - gamma))
+    after = {} if ended else {i: j for j, i in enumerate(o2["ids"].tolist())}
+    return r, np.array([after.get(i, -1) for i in ids], np.int64), tail
+
+
+class Transition(NamedTuple):
+    """One world's step in the replay buffer, per vertex of `graph` where not said otherwise."""
+
+    graph: WorldView
+    actions: np.ndarray
+    reward: np.ndarray
+    """Each CAV's own (0 for HDVs)."""
+    next_graph: WorldView
+    next_vertex: np.ndarray
+    """The same vehicle's vertex in `next_graph`; -1: none (`credit`)."""
+    tail: np.ndarray
+    """The value of what comes after, where there is no next vertex (`credit`)."""
+    teacher: np.ndarray
+    """The teacher's actions in the same state."""
+
+
+def discounted_returns(run: list[tuple[int, Transition]], gamma: float) -> list[np.ndarray]:
+    """Per transition of one world's consecutive steps, each vertex's discounted return: its own
+    rewards, then the transition's `tail` where it leaves the graph, the episode ends, or the
+    run does (or skips a step)."""
+    out: list[np.ndarray] = []
+    later: np.ndarray | None = None
+    for k in range(len(run) - 1, -1, -1):
+        t, tr = run[k]
+        future = tr.tail.copy()
+        if later is not None and run[k + 1][0] == t + 1:
+            has = tr.next_vertex >= 0
+            future[has] = later[tr.next_vertex[has]]
+        later = (tr.reward + gamma * future).astype(np.float32)
+        out.append(later)
+    return out[::-1]
+
+
+def teacher_weight(cfg: TD3Config, step: int) -> float:
+    """The behaviour-cloning term's weight at `step`: `bc_weight` falling linearly to 0 at
+    `bc_until` of the training."""
+    end = cfg.bc_until * cfg.steps
+    return cfg.bc_weight * max(0.0, 1.0 - step / end) if end > 0 else 0.0
 
 
 Act = Callable[[TrafficVecEnv, list["WorldView"]], list[np.ndarray] | None]
@@ -139,7 +213,7 @@ def held_out(act: Act, cfg: TD3Config) -> dict[str, float]:
         actions = act(env, obs)
         nxt, rewards, _, _, _ = env.step_own_planners() if actions is None else env.step(actions)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
-            terms, paid, _ = world_reward(rewards, w, o, o2)
+            terms, paid = world_reward(rewards, w, o, o2)
             earned += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
             collisions += int((terms["collision"][paid] < 0).sum())
             cav_steps += int(paid.sum())
@@ -161,7 +235,18 @@ BASELINES: dict[str, Act] = {"teacher": teacher_act, "nc": own_planners}
 non-cooperative CAVs (their own planners under the right-of-way rules)."""
 
 
-def actor_act(actor: Any) -> Act:
+def learning_device(name: str) -> Any:
+    """The torch device `name`, refused naming why where PyTorch cannot use it."""
+    torch, _ = _pyg()
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise CimkitError(f"--device {name}: PyTorch sees no GPU here (torch.cuda.is_available() is False)")
+    try:
+        return torch.device(name)
+    except RuntimeError as e:
+        raise CimkitError(f"--device {name}: {e}") from e
+
+
+def actor_act(actor: Any, device: Any = "cpu") -> Act:
     """The actor's accelerations without exploration noise."""
     torch, _ = _pyg()
 
@@ -169,7 +254,7 @@ def actor_act(actor: Any) -> Act:
         if not any(len(o["ids"]) for o in obs):
             return [np.zeros(0) for _ in obs]
         with torch.no_grad():
-            mean = actor(to_batch(obs)).numpy().astype(np.float64)
+            mean = actor(to_batch(obs).to(device)).cpu().numpy().astype(np.float64)
         bounds = np.cumsum([0, *(len(o["ids"]) for o in obs)])
         return [np.clip(mean[a:b], -6.0, 3.0) for a, b in itertools.pairwise(bounds)]
 
@@ -207,11 +292,19 @@ def train_rl(
     out = Path(output)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
+    device = learning_device(cfg.device)
     torch.manual_seed(cfg.seed)
     random.seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
+
+    def graphs(gs: list[Any], actions: list[np.ndarray] | None = None) -> Any:
+        return to_batch(gs, actions).to(device)
+
+    def tensor(a: np.ndarray) -> Any:
+        return torch.from_numpy(a).to(device)
+
     Actor, Critic = make_networks()
-    actor, q1, q2 = Actor(), Critic(), Critic()
+    actor, q1, q2 = (net.to(device) for net in (Actor(), Critic(), Critic()))
     actor_t, q1_t, q2_t = copy.deepcopy(actor), copy.deepcopy(q1), copy.deepcopy(q2)
     opt_actor = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr)
     opt_critic = torch.optim.Adam([*q1.parameters(), *q2.parameters()], lr=cfg.lr)
@@ -223,7 +316,7 @@ def train_rl(
     """On the held-out worlds: the teacher, and the CAVs' own planners (NC)."""
     ckpt = out / "checkpoint.pt"
     if resume and ckpt.exists():
-        state = torch.load(ckpt, weights_only=False)
+        state = torch.load(ckpt, weights_only=False, map_location=device)
         for net, key in (
             (actor, "actor"),
             (q1, "q1"),
@@ -241,19 +334,32 @@ def train_rl(
         progress(f"resumed at step {step} from {ckpt}")
     env = TrafficVecEnv(worlds=cfg.worlds, demand=cfg.demand, seed=cfg.seed + step)
     obs, _ = env.reset()
-    buffer: deque[tuple[Any, ...]] = deque(maxlen=cfg.buffer)
-    counters = ["reward", "cav_steps", "collisions", "speed", "speed_n", "bc", "actor_updates", *REWARD_TERMS]
+    buffer: deque[Transition] = deque(maxlen=cfg.buffer)
+    counters = [
+        "reward",
+        "cav_steps",
+        "collisions",
+        "speed_ratio",
+        "speed_n",
+        "bc",
+        "actor_updates",
+        *REWARD_TERMS,
+    ]
     window = dict.fromkeys(counters, 0.0)
     started, updates = time.perf_counter(), 0
     if step == 0 and cfg.demo_steps:
-        obs, teacher_reward = demonstrate(env, obs, buffer, cfg, actor, progress)
+        obs, teacher_reward = demonstrate(env, obs, buffer, cfg, actor, (q1, q2), progress, graphs)
+        # The targets start where the networks do: the cloned actor, the critics on the
+        # teacher's returns (left at their random start, they would be what TD learns towards).
+        for net, tgt in ((actor, actor_t), (q1, q1_t), (q2, q2_t)):
+            tgt.load_state_dict(net.state_dict())
     for name, act in BASELINES.items():
         if name not in baselines:
             baselines[name] = held_out(act, cfg)
             progress(f"held-out worlds: {name}'s reward {baselines[name]['reward_per_cav_s']:.3f}/s")
 
     def evaluate_actor() -> None:
-        row = {"step": step, **held_out(actor_act(actor), cfg)}
+        row = {"step": step, **held_out(actor_act(actor, device), cfg)}
         evaluations.append(row)
         progress(f"held-out worlds at step {step}: reward {row['reward_per_cav_s']:.3f}/s")
 
@@ -262,7 +368,7 @@ def train_rl(
     while step < cfg.steps:
         # 1. Act in every world and store the transitions.
         with torch.no_grad():
-            mean = actor(to_batch(obs)).numpy() if any(len(o["ids"]) for o in obs) else np.zeros(0)
+            mean = actor(graphs(obs)).cpu().numpy() if any(len(o["ids"]) for o in obs) else np.zeros(0)
         actions, k = [], 0
         for o in obs:
             n = len(o["ids"])
@@ -272,14 +378,15 @@ def train_rl(
         teacher = env.teacher_actions()
         nxt, rewards, _, truncated, _ = env.step(actions)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
-            terms, paid, r = world_reward(rewards, w, o, o2)
+            terms, paid = world_reward(rewards, w, o, o2)
             if len(o["ids"]):
-                buffer.append((o, actions[w].astype(np.float32), r, o2, float(truncated[w]), teacher[w]))
+                r, after, tail = credit(terms, o, o2, bool(truncated[w]), cfg.gamma)
+                buffer.append(Transition(o, actions[w].astype(np.float32), r, o2, after, tail, teacher[w]))
             window["reward"] += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
             window["cav_steps"] += int(paid.sum())
             window["collisions"] += int((terms["collision"] < 0).sum())
             cav = o["is_cav"]
-            window["speed"] += float((o["x"][cav, 0] / np.maximum(o["x"][cav, 4], 0.1)).sum())
+            window["speed_ratio"] += float((o["x"][cav, 0] / np.maximum(o["x"][cav, 4], 0.1)).sum())
             window["speed_n"] += int(cav.sum())
             for t in REWARD_TERMS:
                 window[t] += float(terms[t][paid].sum())
@@ -288,35 +395,52 @@ def train_rl(
         # 2. Learn.
         if len(buffer) >= cfg.warmup:
             batch = random.sample(buffer, cfg.batch)
-            s = to_batch([b[0] for b in batch], [b[1] for b in batch])
-            s2 = to_batch([b[3] for b in batch])
-            r = torch.tensor([b[2] for b in batch], dtype=torch.float32)
-            done = torch.tensor([b[4] for b in batch], dtype=torch.float32)
+            s = graphs([b.graph for b in batch], [b.actions for b in batch])
+            s2 = graphs([b.next_graph for b in batch])
+            r = tensor(np.concatenate([b.reward for b in batch]))
+            # Each vertex's row in the next batch (-1: none, no bootstrap).
+            ptr = s2.ptr.cpu().numpy()
+            after = np.concatenate(
+                [np.where(b.next_vertex >= 0, b.next_vertex + ptr[k], -1) for k, b in enumerate(batch)]
+            )
+            has_next = tensor(after >= 0)
+            tail = tensor(np.concatenate([b.tail for b in batch]))
             with torch.no_grad():
                 a2 = actor_t(s2)
                 a2 = (
                     a2 + (torch.randn_like(a2) * cfg.target_noise).clamp(-cfg.target_clip, cfg.target_clip)
                 ).clamp(-6.0, 3.0)
-                target = r + cfg.gamma * (1.0 - done) * torch.min(q1_t(s2, a2), q2_t(s2, a2))
-            critic_loss = ((q1(s, s.action) - target) ** 2).mean() + ((q2(s, s.action) - target) ** 2).mean()
+                q_next = torch.min(q1_t(s2, a2), q2_t(s2, a2))
+                target = r + cfg.gamma * torch.where(has_next, q_next[tensor(np.maximum(after, 0))], tail)
+            cav = s.cav
+            critic_loss = ((q1(s, s.action) - target)[cav] ** 2).mean() + (
+                (q2(s, s.action) - target)[cav] ** 2
+            ).mean()
             opt_critic.zero_grad()
             critic_loss.backward()
             opt_critic.step()
             updates += 1
             if updates % cfg.policy_delay == 0 and updates > cfg.critic_warmup:
                 pi = actor(s)
-                q = q1(s, pi)
-                actor_loss = -q.mean()
-                if cfg.bc_alpha:
-                    # TD3+BC: the Q term normalised, plus staying near the teacher's action.
-                    near = torch.from_numpy(np.concatenate([b[5] for b in batch]).astype(np.float32))
-                    bc = ((pi - near)[s.cav] ** 2).mean()
-                    actor_loss = -cfg.bc_alpha / q.abs().mean().detach().clamp(min=1e-3) * q.mean() + bc
-                    window["bc"] += float(bc.detach())
-                    window["actor_updates"] += 1
+                q = q1(s, pi)[cav]
+                # The Q term normalised (TD3+BC's scale), plus the teacher's pull while it lasts.
+                actor_loss = -q.mean() / q.abs().mean().detach().clamp(min=1e-3)
+                near = tensor(np.concatenate([b.teacher for b in batch]).astype(np.float32))
+                bc = ((pi - near)[cav] ** 2).mean()
+                if (weight := teacher_weight(cfg, step)) > 0.0:
+                    actor_loss = actor_loss + weight * bc
+                if cfg.anchor:
+                    with torch.no_grad():
+                        recent = actor_t(s)
+                    actor_loss = actor_loss + cfg.anchor * ((pi - recent)[cav] ** 2).mean()
+                window["bc"] += float(bc.detach())
+                window["actor_updates"] += 1
                 opt_actor.zero_grad()
                 actor_loss.backward()
                 opt_actor.step()
+            if updates % cfg.policy_delay == 0:
+                # The critics' targets follow during their warm-up too (towards fixed targets
+                # they would fit a standing guess); the actor's is its copy until it moves.
                 with torch.no_grad():
                     for net, tgt in ((actor, actor_t), (q1, q1_t), (q2, q2_t)):
                         for p, pt in zip(net.parameters(), tgt.parameters(), strict=True):
@@ -328,8 +452,9 @@ def train_rl(
                 "step": step,
                 "reward_per_cav_s": window["reward"] / cs / 0.1,
                 "collisions_per_1000_cav_s": 1000 * window["collisions"] / (cs * 0.1),
-                "mean_speed_ratio": window["speed"] / max(1, window["speed_n"]),
+                "mean_speed_ratio": window["speed_ratio"] / max(1, window["speed_n"]),
                 "teacher_mse": window["bc"] / window["actor_updates"] if window["actor_updates"] else None,
+                "teacher_weight": teacher_weight(cfg, step),
                 **{f"{t}_per_cav_s": window[t] / cs / 0.1 for t in REWARD_TERMS},
                 "seconds": time.perf_counter() - started,
             }
@@ -362,9 +487,10 @@ def train_rl(
                 },
                 ckpt,
             )
-    torch.save({"actor": actor.state_dict(), "config": asdict(cfg), "step": step}, out / "policy.pt")
+    weights = {k: v.cpu() for k, v in actor.state_dict().items()}
+    torch.save({"actor": weights, "config": asdict(cfg), "step": step}, out / "policy.pt")
     # What the planner reads: the actor's weights for the core, no PyTorch needed to plan.
-    write_policy(out / "policy.safetensors", actor.state_dict())
+    write_policy(out / "policy.safetensors", weights)
     (out / "curve.json").write_text(json.dumps(curve) + "\n", encoding="utf-8")
     if curve:
         plot_curve(curve, out / "learning-curve.png", teacher_reward)
@@ -382,36 +508,58 @@ def train_rl(
 def demonstrate(
     env: TrafficVecEnv,
     obs: list[WorldView],
-    buffer: deque[tuple[Any, ...]],
+    buffer: deque[Transition],
     cfg: TD3Config,
     actor: Any,
+    critics: tuple[Any, Any],
     progress: Progress,
+    graphs: Callable[..., Any] = to_batch,
 ) -> tuple[list[WorldView], float]:
     """Step 0: transitions driven by the shielded teacher into the buffer, then behaviour cloning
-    of its actions. Returns the next observations and the teacher's reward per CAV-second."""
+    of its actions into the actor and the teacher's discounted returns into the critics (TD from
+    zero needs about 1 / (1 - gamma) times the targets' lag in updates to carry the speed term's
+    future into Q: 2,000 updates from a random start left Q at -0.03 where the returns average
+    2.8, docs/rl.md). Returns the next observations and the teacher's reward per CAV-second."""
     torch, _ = _pyg()
     earned, cav_steps = 0.0, 0
-    for _ in range(cfg.demo_steps):
+    runs: list[list[tuple[int, Transition]]] = [[] for _ in obs]
+    """Each world's transitions with their step, for the returns."""
+    for t in range(cfg.demo_steps):
         taken = env.teacher_actions()
         nxt, rewards, _, truncated, _ = env.step(taken)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
             if not len(o["ids"]):
                 continue
-            terms, paid, r = world_reward(rewards, w, o, o2)
+            terms, paid = world_reward(rewards, w, o, o2)
             earned += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
             cav_steps += int(paid.sum())
-            buffer.append((o, taken[w].astype(np.float32), r, o2, float(truncated[w]), taken[w]))
+            r, after, tail = credit(terms, o, o2, bool(truncated[w]), cfg.gamma)
+            tr = Transition(o, taken[w].astype(np.float32), r, o2, after, tail, taken[w])
+            buffer.append(tr)
+            runs[w].append((t, tr))
         obs = nxt
+    demos = [tr for run in runs for _, tr in run]
+    returns = [g for run in runs for g in discounted_returns(run, cfg.gamma)]
     opt = torch.optim.Adam(actor.parameters(), lr=1e-3)
-    demos = list(buffer)
-    loss = torch.zeros(())
+    opt_q = torch.optim.Adam([p for q in critics for p in q.parameters()], lr=1e-3)
+    loss, q_loss = torch.zeros(()), torch.zeros(())
     for _ in range(cfg.clone_updates):
-        batch = random.sample(demos, min(cfg.batch, len(demos)))
-        b = to_batch([x[0] for x in batch], [x[1] for x in batch])
+        pick = random.sample(range(len(demos)), min(cfg.batch, len(demos)))
+        b = graphs([demos[k].graph for k in pick], [demos[k].actions for k in pick])
         loss = ((actor(b) - b.action)[b.cav] ** 2).mean()
         opt.zero_grad()
         loss.backward()
         opt.step()
+        g = torch.from_numpy(np.concatenate([returns[k] for k in pick])).to(b.x.device)
+        q_loss = torch.stack([(((q(b, b.action) - g)[b.cav]) ** 2).mean() for q in critics]).mean()
+        opt_q.zero_grad()
+        q_loss.backward()
+        opt_q.step()
+    if demos:
+        progress(
+            f"the critics fitted to the teacher's returns (mean {np.concatenate(returns).mean():.2f}):"
+            f" MSE {float(q_loss):.3f}"
+        )
     reward = earned / max(1, cav_steps) / 0.1
     progress(
         f"demonstrations: {len(demos)} transitions, the teacher's reward {reward:.3f}/s, "

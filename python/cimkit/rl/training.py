@@ -72,9 +72,6 @@ class TD3Config:
     0: plain TD3 from the cloned start."""
     bc_until: float = 0.5
     """Fraction of `steps` at which the teacher's weight has reached zero."""
-    anchor: float = 0.0
-    """Weight of the actor's squared distance to its own target network's action in the same
-    state: a trust region around where the actor has recently been, not the teacher."""
     critic_warmup: int = 2_000
     """Updates of the critics alone before the actor follows them (so that a cloned actor is not
     pulled around by an untrained critic)."""
@@ -429,10 +426,6 @@ def train_rl(
                 bc = ((pi - near)[cav] ** 2).mean()
                 if (weight := teacher_weight(cfg, step)) > 0.0:
                     actor_loss = actor_loss + weight * bc
-                if cfg.anchor:
-                    with torch.no_grad():
-                        recent = actor_t(s)
-                    actor_loss = actor_loss + cfg.anchor * ((pi - recent)[cav] ** 2).mean()
                 window["bc"] += float(bc.detach())
                 window["actor_updates"] += 1
                 opt_actor.zero_grad()

@@ -26,7 +26,10 @@ def read_run(run: Path) -> tuple[list[dict[str, float]], float | None]:
         import torch
 
         cfg = torch.load(run / "policy.pt", weights_only=False)["config"]
-        free = cfg["bc_until"] * cfg["steps"] if cfg.get("bc_weight") else 0.0
+        if not cfg.get("bc_weight"):
+            free = 0.0
+        elif cfg.get("bc_until") is not None:
+            free = cfg["bc_until"] * cfg["steps"]
     return rows, free
 
 

@@ -97,12 +97,13 @@ def test_the_critics_warm_start_is_each_cavs_discounted_return_with_the_road_goi
     assert np.allclose(discounted_returns([run[0], (5, run[2][1])], 0.5)[0], [0.1, 0.2 + 0.5 * 4.0])
 
 
-def test_the_teachers_weight_falls_to_zero_by_the_given_fraction_of_the_training():
+def test_the_teachers_weight_stays_or_falls_to_zero_by_the_given_fraction_of_the_training():
     from cimkit.rl.training import TD3Config, teacher_weight
 
     cfg = TD3Config(steps=1000, bc_weight=2.0, bc_until=0.4)
     assert [teacher_weight(cfg, k) for k in (0, 200, 400, 999)] == [2.0, 1.0, 0.0, 0.0]
     assert teacher_weight(TD3Config(bc_weight=0.0), 0) == 0.0, "plain TD3 from the cloned start"
+    assert teacher_weight(TD3Config(bc_weight=2.5), 11_999) == 2.5, "TD3+BC throughout by default"
 
 
 def test_training_on_a_gpu_where_pytorch_sees_one_and_a_clear_refusal_where_not(tmp_path, ulm_lehr, capsys):

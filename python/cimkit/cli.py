@@ -988,7 +988,7 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument(
         "--teacher-until",
         type=float,
-        help="fraction of the steps by which that weight reaches 0 (default 0.5)",
+        help="fraction of the steps by which that weight falls to 0 (default: it stays)",
     )
     rl.add_argument("--device", help="where the networks learn: cpu (default) or cuda")
     rl.add_argument("--resume", action="store_true", help="continue from OUTPUT/checkpoint.pt")

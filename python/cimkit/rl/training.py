@@ -9,11 +9,11 @@ scene graph, in the batched traffic environment. Reads top to bottom:
    a replay buffer;
 2. once the buffer has `warmup` transitions, each environment step makes one update: both
    critics, one Q-value per CAV, towards r_i + gamma min(Q1', Q2')_i(s', pi'(s') + clipped
-   noise) of the same vehicle in the next graph (r_i alone where it has left or the episode
-   ended); after `critic_warmup` updates, every `policy_delay` updates the actor ascends the
-   CAVs' Q1(s, pi(s)), pulled towards the teacher's action by a behaviour-cloning term whose
-   weight falls linearly to zero by `bc_until` of the training (then plain TD3), and the
-   targets follow by Polyak averaging;
+   noise) of the same vehicle in the next graph (where it has none, r_i plus the value of the
+   road going on, `credit`); after `critic_warmup` updates, every `policy_delay` updates the
+   actor ascends the CAVs' Q1(s, pi(s)), pulled towards the teacher's action by a
+   behaviour-cloning term (TD3+BC) whose weight stays, or falls linearly to zero by `bc_until`
+   of the training (then plain TD3); the targets follow by Polyak averaging;
 3. every `log_every` steps a row of the learning curve; every `eval_every` steps and at the end
    the actor without noise on worlds of seeds the training never draws (`held_out`), beside the
    teacher on the same worlds, into `held-out.csv` and `held-out.png`; every `checkpoint_every`
@@ -68,10 +68,11 @@ class TD3Config:
     bc_weight: float = 2.5
     """The teacher as a warm start (TD3+BC, Fujimoto and Gu, 2021, whose alpha 0.4 this is the
     inverse of): the actor ascends Q / mean |Q| minus this weight times its squared distance to
-    the teacher's action in the same state, the weight falling linearly to zero by `bc_until`;
-    0: plain TD3 from the cloned start."""
-    bc_until: float = 0.5
-    """Fraction of `steps` at which the teacher's weight has reached zero."""
+    the teacher's action in the same state; 0: plain TD3 from the cloned start."""
+    bc_until: float | None = None
+    """Fraction of `steps` by which the teacher's weight falls linearly to zero; None: it stays
+    (TD3+BC throughout). The default, because every run whose weight reached zero ended below
+    the teacher, its CAVs slowing towards a stop within 1,000 steps of it (docs/rl.md)."""
     critic_warmup: int = 2_000
     """Updates of the critics alone before the actor follows them (so that a cloned actor is not
     pulled around by an untrained critic)."""
@@ -117,8 +118,6 @@ class TD3Config:
             demo_steps=600,
             clone_updates=800,
             critic_warmup=60,
-            # The critics have had 80 updates: the teacher's pull lasts to the end.
-            bc_until=1.0,
         )
 
 
@@ -189,8 +188,10 @@ def discounted_returns(run: list[tuple[int, Transition]], gamma: float) -> list[
 
 
 def teacher_weight(cfg: TD3Config, step: int) -> float:
-    """The behaviour-cloning term's weight at `step`: `bc_weight` falling linearly to 0 at
-    `bc_until` of the training."""
+    """The behaviour-cloning term's weight at `step`: `bc_weight`, falling linearly to 0 at
+    `bc_until` of the training where that is given."""
+    if cfg.bc_until is None:
+        return cfg.bc_weight
     end = cfg.bc_until * cfg.steps
     return cfg.bc_weight * max(0.0, 1.0 - step / end) if end > 0 else 0.0
 

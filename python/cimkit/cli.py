@@ -983,7 +983,9 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--worlds", type=int, help="worlds stepped together")
     rl.add_argument("--seed", type=int)
     rl.add_argument(
-        "--teacher-weight", type=float, help="behaviour-cloning weight at the start (default 2.5; 0: none)"
+        "--teacher-weight",
+        type=float,
+        help="weight of the pull towards the teacher (behaviour cloning; default 2.5; 0: none)",
     )
     rl.add_argument(
         "--teacher-until",

@@ -78,11 +78,12 @@ def test_the_teacher_acts_within_the_shield_and_does_not_crash(ulm_lehr):
     obs, _ = env.reset()
     collisions, cut = 0, 0.0
     cap = rl.NODE_FEATURES.index("cap")
+    cap_scale = rl.NODE_SCALES[cap]
     for _ in range(100):
         acts = env.teacher_actions()
         for o, a in zip(obs, acts, strict=True):
             assert len(a) == len(o["ids"]) and (a[~o["is_cav"]] == 0).all()
-            assert (a[o["is_cav"]] <= o["x"][o["is_cav"], cap] * 3.0 + 1e-4).all(), "within the cap"
+            assert (a[o["is_cav"]] <= o["x"][o["is_cav"], cap] * cap_scale + 1e-4).all(), "within the cap"
         obs, rewards, terminated, _, _ = env.step(acts)
         collisions += sum(int(t.sum()) for t in terminated)
         cut += sum(float(r.sum()) for r in rewards["shield"])

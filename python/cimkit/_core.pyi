@@ -25,6 +25,7 @@ __all__ = [
     "MAX_SPAWN_SPEED",
     "MAX_VEHICLES",
     "NODE_FEATURES",
+    "NODE_SCALES",
     "OPT_LATENCY",
     "OPT_PERIOD",
     "PET_CRITICAL",
@@ -452,6 +453,8 @@ class DriverEnv:
 # -- the RL planner and its environment (crates/cimkit-py/src/rl.rs) ------------------------
 
 NODE_FEATURES: list[str]
+NODE_SCALES: list[float]
+"""What each of NODE_FEATURES is divided by in the graph (1: a flag)."""
 EDGE_FEATURES: list[str]
 REWARD_TERMS: list[str]
 EDGE_TYPES: dict[str, int]

@@ -12,7 +12,7 @@ use cimkit_core::envs::{TrafficConfig, TrafficEnv, WorldView, REWARD_TERMS};
 use cimkit_core::map::MapTables;
 use cimkit_core::rl::planner::{Overrides, RlPlanner};
 use cimkit_core::rl::policy::Policy;
-use cimkit_core::rl::{SceneGraph, EDGE_FEATURES, NODE_FEATURES};
+use cimkit_core::rl::{SceneGraph, EDGE_FEATURES, NODE_FEATURES, NODE_SCALES};
 use cimkit_core::sim::HumanDriver;
 
 use cimkit_core::error::QueryError;
@@ -289,6 +289,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyRlPlanner>()?;
     m.add_class::<PyRlPolicy>()?;
     m.add("NODE_FEATURES", NODE_FEATURES.to_vec())?;
+    m.add("NODE_SCALES", NODE_SCALES.to_vec())?;
     m.add("EDGE_FEATURES", EDGE_FEATURES.to_vec())?;
     m.add("REWARD_TERMS", REWARD_TERMS.to_vec())?;
     let edge_types = pyo3::types::PyDict::new(m.py());

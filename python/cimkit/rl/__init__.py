@@ -4,6 +4,6 @@ Gymnasium-style vector API (`TrafficVecEnv`), a single-world Gymnasium environme
 (`TrafficGymEnv`) and a PettingZoo parallel environment (`TrafficParallelEnv`), so that others
 can train their own agents on it (`pip install 'cimkit[rl]'`)."""
 
-from cimkit._core import EDGE_FEATURES, EDGE_TYPES, NODE_FEATURES, REWARD_TERMS
+from cimkit._core import EDGE_FEATURES, EDGE_TYPES, NODE_FEATURES, NODE_SCALES, REWARD_TERMS
 
-__all__ = ["EDGE_FEATURES", "EDGE_TYPES", "NODE_FEATURES", "REWARD_TERMS"]
+__all__ = ["EDGE_FEATURES", "EDGE_TYPES", "NODE_FEATURES", "NODE_SCALES", "REWARD_TERMS"]

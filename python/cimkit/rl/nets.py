@@ -14,7 +14,7 @@ import numpy as np
 
 from cimkit._core import ACCEL_RANGE
 from cimkit.errors import CimkitError
-from cimkit.rl import EDGE_FEATURES, NODE_FEATURES
+from cimkit.rl import EDGE_FEATURES, NODE_FEATURES, NODE_SCALES
 
 if TYPE_CHECKING:
     from cimkit._core import SceneGraph
@@ -25,8 +25,8 @@ HEADS = 2
 """Attention heads of the GAT layer (averaged)."""
 ACCEL_MIN, ACCEL_MAX = ACCEL_RANGE
 CAP = NODE_FEATURES.index("cap")
-CAP_SCALE = 3.0
-"""The graph's `cap` feature is the shield's cap over this [m/s^2] (`rl/graph.rs`'s A)."""
+CAP_SCALE = NODE_SCALES[CAP]
+"""The graph's `cap` feature is the shield's cap over this [m/s^2]."""
 
 
 def _pyg() -> tuple[Any, Any]:

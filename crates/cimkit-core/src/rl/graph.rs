@@ -49,6 +49,9 @@ pub const CROSSING: u8 = 1;
 const D: f64 = 50.0;
 const V: f64 = 10.0;
 const A: f64 = 3.0;
+/// What each of NODE_FEATURES is divided by (1: a flag), for learners that need the physical
+/// value back (the critic reads the shield's cap in m/s^2).
+pub const NODE_SCALES: [f64; NODE_FEATURES.len()] = [V, A, D, D, V, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 5.0, D, D, V, 1.0, A];
 
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SceneGraph {
@@ -124,26 +127,28 @@ pub fn scene_graph(
         let route = map.map.route(v.route);
         let table = &map.tables[v.route];
         let known = v.routes.count_ones() == 1;
-        let turn = |t: Turn| (known && route.turn == t) as u8 as f32;
-        g.x.push([
-            (st.v[i] / V) as f32,
-            (accel[i] / A) as f32,
-            (-st.s[i] / D) as f32,
-            ((route.exit_s - st.s[i]) / D) as f32,
-            (table.speed_limit[table.index(st.s[i])] / V) as f32,
-            v.cav as u8 as f32,
-            known as u8 as f32,
+        let turn = |t: Turn| (known && route.turn == t) as u8 as f64;
+        let flag = |b: bool| b as u8 as f64;
+        let raw = [
+            st.v[i],
+            accel[i],
+            -st.s[i],
+            route.exit_s - st.s[i],
+            table.speed_limit[table.index(st.s[i])],
+            flag(v.cav),
+            flag(known),
             turn(Turn::FollowMainRoad),
             turn(Turn::Straight),
             turn(Turn::Left),
             turn(Turn::Right),
-            (v.length / 5.0) as f32,
-            ((index.wait(i) - st.s[i]) / D) as f32,
-            (shield.views[i].lead.map_or(OBSTACLE_RANGE, |l| l.gap.min(OBSTACLE_RANGE)) / D) as f32,
-            (shield.views[i].lead.map_or(st.v[i], |l| l.v) / V) as f32,
-            shield.views[i].held_by.is_some() as u8 as f32,
-            (shield.caps[i] / A) as f32,
-        ]);
+            v.length,
+            index.wait(i) - st.s[i],
+            shield.views[i].lead.map_or(OBSTACLE_RANGE, |l| l.gap.min(OBSTACLE_RANGE)),
+            shield.views[i].lead.map_or(st.v[i], |l| l.v),
+            flag(shield.views[i].held_by.is_some()),
+            shield.caps[i],
+        ];
+        g.x.push(std::array::from_fn(|k| (raw[k] / NODE_SCALES[k]) as f32));
     }
     let bearing = |i: usize, j: usize| {
         let ((xi, yi, hi), (xj, yj, _)) = (pose[i], pose[j]);

@@ -7,4 +7,4 @@ pub mod planner;
 pub mod policy;
 pub mod shield;
 
-pub use graph::{scene_graph, SceneGraph, ShieldView, CROSSING, EDGE_FEATURES, NODE_FEATURES, SAME_LANE};
+pub use graph::{scene_graph, SceneGraph, ShieldView, CROSSING, EDGE_FEATURES, NODE_FEATURES, NODE_SCALES, SAME_LANE};

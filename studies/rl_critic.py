@@ -17,7 +17,7 @@ import numpy as np
 from cimkit.rl import NODE_FEATURES
 from cimkit.rl.env import TrafficVecEnv, default_layouts
 from cimkit.rl.nets import make_networks, to_batch
-from cimkit.rl.training import TD3Config, Transition, credit, discounted_returns, world_reward
+from cimkit.rl.training import TD3Config, Transition, discounted_returns, record
 
 
 def main() -> None:
@@ -55,10 +55,10 @@ def main() -> None:
                 judged.append((w, t, cav, q.detach().numpy()[cav], grad.numpy()[cav]))
         nxt, rewards, _, truncated, _ = env.step(taken)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
-            if len(o["ids"]):
-                terms, _ = world_reward(rewards, w, o, o2)
-                r, after, tail = credit(terms, o, o2, bool(truncated[w]), cfg.gamma)
-                runs[w].append((t, Transition(o, taken[w], r, o2, after, tail, taken[w])))
+            if (
+                tr := record(rewards, w, o, o2, bool(truncated[w]), taken[w], taken[w], cfg.gamma)
+            ) is not None:
+                runs[w].append((t, tr))
         obs = nxt
     returns = {
         w: dict(zip((t for t, _ in run), discounted_returns(run, cfg.gamma), strict=True))

@@ -97,30 +97,6 @@ def test_the_critics_warm_start_is_each_cavs_discounted_return_with_the_road_goi
     assert np.allclose(discounted_returns([run[0], (5, run[2][1])], 0.5)[0], [0.1, 0.2 + 0.5 * 4.0])
 
 
-def test_n_step_transitions_follow_each_vehicle_through_the_graphs_and_fold_in_the_road_going_on():
-    from cimkit.rl.training import Transition, n_step
-
-    def tr(reward, next_vertex, tail, graph):
-        z = np.zeros(len(reward), np.float32)
-        return Transition(
-            {"g": graph},
-            z,
-            np.array(reward, np.float32),
-            {"g": graph + 1},
-            np.array(next_vertex),
-            np.array(tail, np.float32),
-            z,
-        )
-
-    # a: vertex 0, then 1, then 0; b: vertex 1, then 0, leaves in the second step.
-    window = [tr([0.1, 0.2], [1, 0], [0, 0], 0), tr([0.3, 0.4], [-1, 0], [6.0, 0], 1), tr([0.5], [0], [0], 2)]
-    one = n_step(window, gamma=0.5)
-    assert one.graph == {"g": 0} and one.next_graph == {"g": 3}, "from the first graph to the last's next"
-    assert np.allclose(one.reward, [0.1 + 0.5 * 0.4 + 0.25 * 0.5, 0.2 + 0.5 * 0.3 + 0.25 * 6.0])
-    assert one.next_vertex.tolist() == [0, -1], "a bootstraps where it is then; b left on the way"
-    assert np.allclose(one.tail, 0.0), "b's road going on is in its reward"
-
-
 def test_the_teachers_weight_stays_or_falls_to_zero_by_the_given_fraction_of_the_training():
     from cimkit.rl.training import TD3Config, teacher_weight
 

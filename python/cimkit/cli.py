@@ -688,7 +688,6 @@ def _train_rl(args: argparse.Namespace) -> None:
         "seed": args.seed,
         "bc_weight": args.teacher_weight,
         "bc_until": args.teacher_until,
-        "n_step": args.n_step,
         "device": args.device,
     }
     cfg = replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
@@ -992,9 +991,6 @@ def build_parser() -> argparse.ArgumentParser:
         "--teacher-until",
         type=float,
         help="fraction of the steps by which that weight falls to 0 (default: it stays)",
-    )
-    rl.add_argument(
-        "--n-step", type=int, help="own rewards summed before the critics bootstrap (default 1: one-step TD3)"
     )
     rl.add_argument("--device", help="where the networks learn: cpu (default) or cuda")
     rl.add_argument("--resume", action="store_true", help="continue from OUTPUT/checkpoint.pt")

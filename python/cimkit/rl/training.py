@@ -10,9 +10,8 @@ scene graph, in the batched traffic environment. Reads top to bottom:
 2. once the buffer has `warmup` transitions, each environment step makes one update: both
    critics, one Q-value per CAV, towards r_i + gamma min(Q1', Q2')_i(s', pi'(s') + clipped
    noise) of the same vehicle in the next graph (where it has none, r_i plus the value of the
-   road going on, `credit`); with `n_step` > 1, towards the CAV's next n own rewards and
-   gamma^n times the targets n graphs on (`n_step`); after `critic_warmup` updates, every
-   `policy_delay` updates the actor ascends the CAVs' Q1(s, pi(s)), pulled towards the teacher's action by a
+   road going on, `credit`); after `critic_warmup` updates, every `policy_delay` updates the
+   actor ascends the CAVs' Q1(s, pi(s)), pulled towards the teacher's action by a
    behaviour-cloning term (TD3+BC) whose weight stays, or falls linearly to zero by `bc_until`
    of the training (then plain TD3); the targets follow by Polyak averaging;
 3. every `log_every` steps a row of the learning curve; every `eval_every` steps and at the end
@@ -62,10 +61,6 @@ class TD3Config:
     warmup: int = 500
     batch: int = 64
     gamma: float = 0.98
-    n_step: int = 1
-    """Rewards summed before the critics bootstrap: each CAV's next `n_step` own rewards, then
-    gamma^n_step times the target critics at the same vehicle's vertex `n_step` graphs on (or the
-    road going on where it left before). 1: one-step TD3."""
     tau: float = 0.005
     lr: float = 3e-4
     actor_lr: float = 1e-4
@@ -191,34 +186,6 @@ def record(
     terms, _ = world_reward(rewards, w, o, o2)
     r, after, tail = credit(terms, o, o2, ended, gamma)
     return Transition(o, actions.astype(np.float32), r, o2, after, tail, teacher)
-
-
-def n_step(window: list[Transition], gamma: float) -> Transition:
-    """Consecutive one-step transitions of one world as one: per vertex of the first graph, the
-    vehicle's discounted own rewards along the window, followed through each next graph; its
-    vertex in the last next graph to bootstrap from (with gamma^len(window)), or, where it left
-    or its episode ended on the way, -1 with the road going on folded into the reward (tail 0)."""
-    first = window[0]
-    n = len(first.actions)
-    at = np.arange(n)
-    alive = np.ones(n, bool)
-    reward = np.zeros(n, np.float64)
-    disc = 1.0
-    for tr in window:
-        reward[alive] += disc * tr.reward[at[alive]]
-        nxt = np.full(n, -1, np.int64)
-        nxt[alive] = tr.next_vertex[at[alive]]
-        ends = alive & (nxt < 0)
-        reward[ends] += disc * gamma * tr.tail[at[ends]]
-        alive &= nxt >= 0
-        at = np.where(alive, nxt, 0)
-        disc *= gamma
-    return first._replace(
-        reward=reward.astype(np.float32),
-        next_graph=window[-1].next_graph,
-        next_vertex=np.where(alive, at, -1),
-        tail=np.zeros(n, np.float32),
-    )
 
 
 def discounted_returns(run: list[tuple[int, Transition]], gamma: float) -> list[np.ndarray]:
@@ -384,17 +351,6 @@ def train_rl(
     env = TrafficVecEnv(worlds=cfg.worlds, demand=cfg.demand, seed=cfg.seed + step)
     obs, _ = env.reset()
     buffer: deque[Transition] = deque(maxlen=cfg.buffer)
-    pending: list[deque[Transition]] = [deque(maxlen=cfg.n_step) for _ in range(cfg.worlds)]
-    """Each world's last one-step transitions, composed into one once there are `n_step`."""
-
-    def store(w: int, tr: Transition | None) -> None:
-        if tr is None:  # an empty world: the window starts again
-            pending[w].clear()
-            return
-        pending[w].append(tr)
-        if len(pending[w]) == cfg.n_step:
-            buffer.append(n_step(list(pending[w]), cfg.gamma) if cfg.n_step > 1 else tr)
-
     counters = [
         "reward",
         "cav_steps",
@@ -408,7 +364,7 @@ def train_rl(
     window = dict.fromkeys(counters, 0.0)
     started, updates = time.perf_counter(), 0
     if step == 0 and cfg.demo_steps:
-        obs, teacher_reward = demonstrate(env, obs, store, cfg, actor, (q1, q2), progress, graphs)
+        obs, teacher_reward = demonstrate(env, obs, buffer, cfg, actor, (q1, q2), progress, graphs)
         # The targets start where the networks do: the cloned actor, the critics on the
         # teacher's returns (left at their random start, they would be what TD learns towards).
         for net, tgt in ((actor, actor_t), (q1, q1_t), (q2, q2_t)):
@@ -438,7 +394,9 @@ def train_rl(
         teacher = env.teacher_actions()
         nxt, rewards, _, truncated, _ = env.step(actions)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
-            store(w, record(rewards, w, o, o2, bool(truncated[w]), actions[w], teacher[w], cfg.gamma))
+            tr = record(rewards, w, o, o2, bool(truncated[w]), actions[w], teacher[w], cfg.gamma)
+            if tr is not None:
+                buffer.append(tr)
             terms, paid = world_reward(rewards, w, o, o2)
             window["reward"] += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
             window["cav_steps"] += int(paid.sum())
@@ -469,8 +427,7 @@ def train_rl(
                     a2 + (torch.randn_like(a2) * cfg.target_noise).clamp(-cfg.target_clip, cfg.target_clip)
                 ).clamp(-6.0, 3.0)
                 q_next = torch.min(q1_t(s2, a2), q2_t(s2, a2))
-                bootstrap = torch.where(has_next, q_next[tensor(np.maximum(after, 0))], tail)
-                target = r + cfg.gamma**cfg.n_step * bootstrap
+                target = r + cfg.gamma * torch.where(has_next, q_next[tensor(np.maximum(after, 0))], tail)
             cav = s.cav
             critic_loss = ((q1(s, s.action) - target)[cav] ** 2).mean() + (
                 (q2(s, s.action) - target)[cav] ** 2
@@ -563,19 +520,18 @@ def train_rl(
 def demonstrate(
     env: TrafficVecEnv,
     obs: list[WorldView],
-    store: Callable[[int, Transition | None], None],
+    buffer: deque[Transition],
     cfg: TD3Config,
     actor: Any,
     critics: tuple[Any, Any],
     progress: Progress,
     graphs: Callable[..., Any] = to_batch,
 ) -> tuple[list[WorldView], float]:
-    """Step 0: transitions driven by the shielded teacher into the buffer (through `store`), then
-    behaviour cloning of its actions into the actor and the teacher's discounted returns into the
-    critics (TD from zero needs about 1 / (1 - gamma) times the targets' lag in updates to carry
-    the speed term's future into Q: 2,000 updates from a random start left Q at -0.03 where the
-    returns average 2.8, docs/rl.md). Returns the next observations and the teacher's reward per
-    CAV-second."""
+    """Step 0: transitions driven by the shielded teacher into the buffer, then behaviour cloning
+    of its actions into the actor and the teacher's discounted returns into the critics (TD from
+    zero needs about 1 / (1 - gamma) times the targets' lag in updates to carry the speed term's
+    future into Q: 2,000 updates from a random start left Q at -0.03 where the returns average
+    2.8, docs/rl.md). Returns the next observations and the teacher's reward per CAV-second."""
     torch, _ = _pyg()
     earned, cav_steps = 0.0, 0
     runs: list[list[tuple[int, Transition]]] = [[] for _ in obs]
@@ -585,9 +541,9 @@ def demonstrate(
         nxt, rewards, _, truncated, _ = env.step(taken)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
             tr = record(rewards, w, o, o2, bool(truncated[w]), taken[w], taken[w], cfg.gamma)
-            store(w, tr)
             if tr is None:
                 continue
+            buffer.append(tr)
             terms, paid = world_reward(rewards, w, o, o2)
             earned += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
             cav_steps += int(paid.sum())

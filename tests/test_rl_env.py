@@ -122,6 +122,26 @@ def test_the_environments_take_the_human_driver_model_and_refuse_an_unknown_one(
     assert gym_env.vec.human_driver == "gap-acceptance"
 
 
+def test_the_node_scales_give_the_features_back_in_metres_and_metres_per_second(ulm_lehr):
+    env = E.TrafficVecEnv([ulm_lehr], worlds=1, demand=(500.0, 500.0), seed=5)
+    obs, _ = env.reset()
+    for _ in range(40):
+        before = obs[0]
+        obs, *_ = env.step([env.teacher_actions()[0]])
+    f = {name: k for k, name in enumerate(rl.NODE_FEATURES)}
+    scale = np.array(rl.NODE_SCALES, np.float32)
+    now, then = obs[0]["x"] * scale, before["x"] * scale
+    limits = np.abs(now[:, f["v_max"], None] - np.array([8.33, 11.11])).min(axis=1)
+    assert (limits < 0.01).all(), "the junction's speed limits (30 and 40 km/h)"
+    row = {i: k for k, i in enumerate(before["ids"].tolist())}
+    both = [(k, row[i]) for k, i in enumerate(obs[0]["ids"].tolist()) if i in row]
+    assert len(both) >= 3
+    a, b = (np.array(x) for x in zip(*both, strict=True))
+    # Over the 0.1 s step each vehicle moves by its mean speed times the step.
+    travelled = then[b, f["d_entry"]] - now[a, f["d_entry"]]
+    np.testing.assert_allclose(travelled, 0.05 * (then[b, f["speed"]] + now[a, f["speed"]]), atol=1e-3)
+
+
 def test_the_flat_observation_has_the_nearest_vehicles_first_and_a_presence_column(ulm_lehr):
     env = E.TrafficVecEnv([ulm_lehr], worlds=1, demand=(700.0, 700.0), seed=5)
     obs, _ = env.reset()

@@ -25,7 +25,7 @@ from cimkit import _core
 from cimkit._core import ACCEL_RANGE, MAX_VEHICLES
 from cimkit.errors import CimkitError
 from cimkit.map import Map
-from cimkit.rl import EDGE_FEATURES, NODE_FEATURES, REWARD_TERMS
+from cimkit.rl import EDGE_FEATURES, NODE_FEATURES, NODE_SCALES, REWARD_TERMS
 
 Graph: TypeAlias = "_core.WorldView"
 StepResult = tuple[
@@ -146,7 +146,7 @@ the position relative to the junction's centre in 50 m and the heading; the scen
 features (`NODE_FEATURES`, already scaled)."""
 FLAT_VEHICLES = 32
 """Rows of the flat observation by default: the scene's vehicles nearest to the junction."""
-POSITION_SCALE = 50.0
+POSITION_SCALE = NODE_SCALES[NODE_FEATURES.index("d_entry")]
 """[m] per unit of the flat observation's x and y (the node features' distance scale)."""
 
 

@@ -17,7 +17,7 @@ import numpy as np
 from cimkit.rl import NODE_FEATURES
 from cimkit.rl.env import TrafficVecEnv, default_layouts
 from cimkit.rl.nets import make_networks, to_batch
-from cimkit.rl.training import TD3Config, Transition, discounted_returns, record
+from cimkit.rl.training import TD3Config, Transition, discounted_returns, record, world_reward
 
 
 def main() -> None:
@@ -55,9 +55,9 @@ def main() -> None:
                 judged.append((w, t, cav, q.detach().numpy()[cav], grad.numpy()[cav]))
         nxt, rewards, _, truncated, _ = env.step(taken)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
-            if (
-                tr := record(rewards, w, o, o2, bool(truncated[w]), taken[w], taken[w], cfg.gamma)
-            ) is not None:
+            terms, _ = world_reward(rewards, w, o, o2)
+            tr = record(terms, o, o2, bool(truncated[w]), taken[w], taken[w], cfg.gamma)
+            if tr is not None:
                 runs[w].append((t, tr))
         obs = nxt
     returns = {

@@ -171,8 +171,7 @@ class Transition(NamedTuple):
 
 
 def record(
-    rewards: dict[str, list[np.ndarray]],
-    w: int,
+    terms: dict[str, np.ndarray],
     o: WorldView,
     o2: WorldView,
     ended: bool,
@@ -180,10 +179,10 @@ def record(
     teacher: np.ndarray,
     gamma: float,
 ) -> Transition | None:
-    """World w's step from o to o2 as a one-step transition (None where o had no vehicle)."""
+    """A world's step from o to o2 with its reward terms (`world_reward`) as a transition (None
+    where o had no vehicle)."""
     if not len(o["ids"]):
         return None
-    terms, _ = world_reward(rewards, w, o, o2)
     r, after, tail = credit(terms, o, o2, ended, gamma)
     return Transition(o, actions.astype(np.float32), r, o2, after, tail, teacher)
 
@@ -394,10 +393,10 @@ def train_rl(
         teacher = env.teacher_actions()
         nxt, rewards, _, truncated, _ = env.step(actions)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
-            tr = record(rewards, w, o, o2, bool(truncated[w]), actions[w], teacher[w], cfg.gamma)
+            terms, paid = world_reward(rewards, w, o, o2)
+            tr = record(terms, o, o2, bool(truncated[w]), actions[w], teacher[w], cfg.gamma)
             if tr is not None:
                 buffer.append(tr)
-            terms, paid = world_reward(rewards, w, o, o2)
             window["reward"] += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
             window["cav_steps"] += int(paid.sum())
             window["collisions"] += int((terms["collision"] < 0).sum())
@@ -540,11 +539,11 @@ def demonstrate(
         taken = env.teacher_actions()
         nxt, rewards, _, truncated, _ = env.step(taken)
         for w, (o, o2) in enumerate(zip(obs, nxt, strict=True)):
-            tr = record(rewards, w, o, o2, bool(truncated[w]), taken[w], taken[w], cfg.gamma)
+            terms, paid = world_reward(rewards, w, o, o2)
+            tr = record(terms, o, o2, bool(truncated[w]), taken[w], taken[w], cfg.gamma)
             if tr is None:
                 continue
             buffer.append(tr)
-            terms, paid = world_reward(rewards, w, o, o2)
             earned += float(total_reward(terms, REWARD_WEIGHTS)[paid].sum())
             cav_steps += int(paid.sum())
             runs[w].append((t, tr))

@@ -56,7 +56,7 @@ def main() -> None:
         a.plot(steps, policy, "o-", ms=3, color="tab:blue", label="policy")
         a.plot([steps[0], steps[-1]], [teacher, teacher], "--", color="tab:gray", label="teacher")
         a.plot([steps[0], steps[-1]], [nc, nc], ":", color="tab:orange", label="NC CAVs")
-        if free:
+        if free is not None:
             a.axvline(free, color="tab:green", lw=0.8, label="teacher's weight 0")
         a.set_title(run.name, fontsize=9)
         a.set_xlabel("environment step")

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from cimkit.errors import CimkitError
-from cimkit.rl import REWARD_TERMS
+from cimkit.rl import NODE_FEATURES, REWARD_TERMS
 from cimkit.rl.env import TrafficVecEnv, total_reward
 from cimkit.rl.nets import _pyg, make_networks, to_batch
 from cimkit.rl.policy_file import write_policy
@@ -47,6 +47,8 @@ if TYPE_CHECKING:
 Progress = Callable[[str], None]
 
 REWARD_WEIGHTS = {"speed": 1.0, "smoothness": 1.0, "collision": 1.0, "stop": 1.0, "shield": 1.0}
+SPEED, V_MAX = NODE_FEATURES.index("speed"), NODE_FEATURES.index("v_max")
+"""The node features the curve's mean v / v_max reads (both in the same scale)."""
 
 
 @dataclass(frozen=True)
@@ -401,7 +403,7 @@ def train_rl(
             window["cav_steps"] += int(paid.sum())
             window["collisions"] += int((terms["collision"] < 0).sum())
             cav = o["is_cav"]
-            window["speed_ratio"] += float((o["x"][cav, 0] / np.maximum(o["x"][cav, 4], 0.1)).sum())
+            window["speed_ratio"] += float((o["x"][cav, SPEED] / np.maximum(o["x"][cav, V_MAX], 0.1)).sum())
             window["speed_n"] += int(cav.sum())
             for t in REWARD_TERMS:
                 window[t] += float(terms[t][paid].sum())

@@ -10,6 +10,10 @@ pub const HARD_BRAKE: f64 = 6.0;
 pub const ZONE_MARGIN: f64 = 0.5;
 /// Below this speed a vehicle counts as standing where it is, for the right of way [m/s].
 pub const HOLDING_SPEED: f64 = 0.1;
+/// Once a driver has taken a gap in front of a prioritized vehicle, it gives it up (while it can
+/// still stop) only when it would clear their zone less than this before the other arrives [s]:
+/// below its safety time, so that it does not waver from one step to the next.
+pub const KEPT_GAP_MARGIN: f64 = 0.5;
 pub use crate::map::conflict::ZONE_PAD;
 
 /// A conflict zone as the interaction rules use it: the map's, padded by ZONE_PAD on both ends.

@@ -343,7 +343,7 @@ mod tests {
             ("W_to_E", -30.0, false),
             ("W_to_N", -52.0, true),
             ("E_to_N", -60.0, true),
-            ("N_to_W", -45.0, false),
+            ("N_to_W", -40.0, false),
         ];
         let vehicles = at
             .iter()

@@ -145,6 +145,33 @@ mod tests {
     }
 
     #[test]
+    fn a_cav_held_up_after_taking_a_gap_before_an_hdv_gives_it_up_while_it_can_stop() {
+        // nu took the gap in front of the HDV on the main road, then stood 3 m before the zone
+        // (held for someone else). With the HDV 15 m out at 8 m/s the gap has closed: it waits.
+        // With the HDV 60 m out it still has the gap and keeps it.
+        let map = MapTables::new(builtin_map("ulm-lehr").unwrap());
+        let r = |id: &str| map.map.routes.iter().position(|x| x.id == id).unwrap();
+        let (ew, ne) = (r("E_to_W"), r("N_to_E"));
+        let c = &map.map.conflicts[map.conflict[ew][ne].unwrap()];
+        let (z_ew, z_ne) = (c.zone_on(ew).unwrap()[0], c.zone_on(ne).unwrap()[0]);
+        let veh = |id, route, s, v, cav| SceneVehicle { id, cav, route, routes: 1 << route, s, v, length: 4.6 };
+        for (hdv_out, keeps) in [(15.0, false), (60.0, true)] {
+            let scene = Scene {
+                t: 0.0,
+                vehicles: vec![veh(0, ne, z_ne - hdv_out, 8.0, false), veh(1, ew, z_ew - 3.0, 0.0, true)],
+            };
+            let index = SceneIndex::new(&map, &scene);
+            let mut st = SceneState::new(&map, &scene);
+            st.committed[1] |= 1 << 0;
+            let mut views = Vec::new();
+            let rule = GapPolicy::Rule { margin: 1.0, arrival_gap: 0.0 };
+            caps(&map, &scene, &index, &mut st, rule, &mut views, 0.1);
+            assert_eq!(st.committed[1] & 1 != 0, keeps, "HDV {hdv_out} m out: {views:?}");
+            assert_eq!(views[1].held_by, (!keeps).then_some(0), "HDV {hdv_out} m out: {views:?}");
+        }
+    }
+
+    #[test]
     fn the_cap_keeps_room_to_stop_behind_the_leader_and_to_the_speed_profile() {
         let map = MapTables::new(builtin_map("ulm-lehr").unwrap());
         let limit = map.ref_speed[0][map.tables[0].index(-100.0)];

@@ -9,8 +9,10 @@
 //! - otherwise the static rule: if i must yield, it decides whether it goes before j: an HDV by
 //!   the gap model, a CAV towards an HDV as the simulator's CAVs do (it clears its zone a safety
 //!   time before j can arrive); a CAV towards a CAV waits (their order is for the planner to
-//!   assign). A "go" within `COMMIT_RANGE` of the zone is kept (who has decided does not
-//!   hesitate), and so is being too close to stop. Waiting happens at the wait point (the stop line on a minor road);
+//!   assign). An HDV's "go" within `COMMIT_RANGE` of the zone is kept (who has decided does
+//!   not hesitate); a CAV judges its gap again, with the simulator's smaller margins, while it
+//!   can still stop; being too close to stop is kept by both. Waiting happens at the wait point
+//!   (the stop line on a minor road);
 //! - nobody enters a zone that a conflicting vehicle occupies, when it can still stop.
 //!
 //! A vehicle whose route is unknown (an HDV still on its approach) takes part in the conflicts of
@@ -20,7 +22,7 @@ use crate::driver::{acc_observation, gap_observation, AccObservation, GapObserva
 use crate::map::conflict::ConflictKind;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
-use crate::rules::{can_stop, padded, travel_time, wait_point, HOLDING_SPEED, ZONE_MARGIN};
+use crate::rules::{can_stop, padded, travel_time, wait_point, HOLDING_SPEED, KEPT_GAP_MARGIN, ZONE_MARGIN};
 
 /// The time a CAV keeps between clearing a zone and a prioritized vehicle arriving (the
 /// simulator's `CavParams::safety_time`) [s].
@@ -28,6 +30,9 @@ pub const CAV_SAFETY_TIME: f64 = 1.0;
 /// The least time between a CAV's arrival at a zone and a prioritized vehicle's for the CAV to
 /// take the gap (the simulator's `CavParams::arrival_gap`) [s].
 pub const CAV_ARRIVAL_GAP: f64 = 5.0;
+/// Below this lead at the zone a CAV gives up a gap it took, while it can still stop (the
+/// simulator's `CavParams::abort_gap`) [s].
+pub const CAV_ABORT_GAP: f64 = 3.0;
 
 /// A decision to go before a prioritized vehicle is kept once the vehicle is this close to its
 /// zone [m] (the range gap decisions are learned in, `gap_data.DECISION_RANGE`).
@@ -474,13 +479,15 @@ pub fn interact_noting_clashes(
                     continue; // committed: too close to stop
                 }
                 if !(forced || by_claim) {
-                    if st.committed[i] & (1u64 << j) != 0 {
-                        continue;
-                    }
-                    let policy = if vi_.cav {
-                        GapPolicy::Rule { margin: CAV_SAFETY_TIME, arrival_gap: CAV_ARRIVAL_GAP }
-                    } else {
-                        gap
+                    let taken = st.committed[i] & (1u64 << j) != 0;
+                    // A CAV judges a gap it took again while it can still stop, as the
+                    // simulator's CAVs do (one held up after taking it must not go on a gap
+                    // that closed meanwhile); a human who has decided does not hesitate.
+                    let policy = match (vi_.cav, taken) {
+                        (false, true) => continue,
+                        (false, false) => gap,
+                        (true, false) => GapPolicy::Rule { margin: CAV_SAFETY_TIME, arrival_gap: CAV_ARRIVAL_GAP },
+                        (true, true) => GapPolicy::Rule { margin: KEPT_GAP_MARGIN, arrival_gap: CAV_ABORT_GAP },
                     };
                     let goes = match policy {
                         GapPolicy::Model(mlp) => {
@@ -506,6 +513,7 @@ pub fn interact_noting_clashes(
                         }
                         continue;
                     }
+                    st.committed[i] &= !(1u64 << j);
                 }
                 keep(stop_at - si, 0.0, Some(j));
             }

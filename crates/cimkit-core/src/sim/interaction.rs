@@ -21,7 +21,9 @@ use super::params::VehicleKind;
 use super::state::Vehicles;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
-use crate::rules::{can_stop, travel_time, turning_off_ahead, wait_point, HOLDING_SPEED, ZONE_MARGIN, ZONE_PAD};
+use crate::rules::{
+    can_stop, travel_time, turning_off_ahead, wait_point, HOLDING_SPEED, KEPT_GAP_MARGIN, ZONE_MARGIN, ZONE_PAD,
+};
 // A bit set's members, lowest first (the scene's route sets are bit sets too).
 use crate::scene::routes_of;
 
@@ -361,7 +363,7 @@ pub fn perceive(
             let limit_i = map.tables[ri].speed_limit[map.tables[ri].index(zi[1])];
             let t_clear_i =
                 place.time(i, ci, side_i, Memo::OwnClear, || travel_time(zi[1] - si, vi, judge.accel, limit_i));
-            let margin = if was_accepted { 0.5 } else { judge.safety_time };
+            let margin = if was_accepted { KEPT_GAP_MARGIN } else { judge.safety_time };
             // j gone before we can get there (we speed up as we would).
             let t_arrive_i =
                 place.time(i, ci, side_i, Memo::OwnArrival, || travel_time(zi[0] - si, vi, judge.accel, limit_i));

@@ -207,22 +207,24 @@ fn the_rl_planner_counts_how_often_the_shield_overrode_the_policy_and_why() {
 fn the_shielded_teacher_drives_continuous_traffic_without_collisions() {
     // The teacher presses on towards the limit; only the shield's caps keep it from hitting
     // anyone: leaders, siblings turning off, vehicles in a zone, zones claimed by other CAVs, HDVs
-    // with the right of way.
-    let mut env = TrafficEnv::new(vec![ulm_lehr()], 4, TrafficConfig::default(), 3).unwrap();
-    env.observe();
+    // with the right of way (and a gap taken before one given up when the CAV is held up after).
     let (mut cav_steps, mut hits, mut speed) = (0usize, 0usize, 0.0);
-    for _ in 0..600 {
-        let views = env.step(&env.teacher_actions()).unwrap();
-        for v in &views {
-            for (k, &cav) in v.cav.iter().enumerate().filter(|_| !v.done) {
-                cav_steps += cav as usize;
-                hits += (v.reward[2][k] < 0.0) as usize;
-                speed += v.reward[0][k];
+    for seed in [3, 11, 12, 13] {
+        let mut env = TrafficEnv::new(vec![ulm_lehr()], 4, TrafficConfig::default(), seed).unwrap();
+        env.observe();
+        for _ in 0..600 {
+            let views = env.step(&env.teacher_actions()).unwrap();
+            for v in &views {
+                for (k, &cav) in v.cav.iter().enumerate().filter(|_| !v.done) {
+                    cav_steps += cav as usize;
+                    hits += (v.reward[2][k] < 0.0) as usize;
+                    speed += v.reward[0][k];
+                }
             }
         }
     }
     let cav_seconds = cav_steps as f64 * 0.1;
-    assert!(cav_seconds > 1000.0, "{cav_seconds}");
-    assert!(1000.0 * hits as f64 / cav_seconds < 3.0, "{hits} collisions in {cav_seconds} CAV-s");
+    assert!(cav_seconds > 4000.0, "{cav_seconds}");
+    assert_eq!(hits, 0, "{hits} collisions in {cav_seconds} CAV-s");
     assert!(speed / cav_seconds > 0.6, "mean v / v_max {}", speed / cav_seconds);
 }

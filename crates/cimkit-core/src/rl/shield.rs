@@ -99,9 +99,13 @@ mod tests {
     use crate::map::builtin::builtin_map;
     use crate::scene::SceneVehicle;
 
-    /// nu (E->W, which yields to N->E here) near its crossing with N->E; the other vehicle on
-    /// N->E (the main road), 15 m from the zone at 8 m/s. Returns (views, caps) after two shield steps.
-    fn meet(nu_to_zone: f64, nu_speed: f64, other_is_cav: bool) -> (Vec<View>, Vec<f64>) {
+    /// One side of the meeting: distance to the zone [m], speed [m/s], CAV or not.
+    type Side = (f64, f64, bool);
+
+    /// nu (vehicle 1, a CAV on E->W, which yields to N->E here) near its crossing with N->E, and
+    /// vehicle 0 on N->E (the main road); `taken` (i, j): i has claimed the zone or taken the gap
+    /// before j. Returns (views, caps, commitments) after `steps` shield steps.
+    fn meeting(other: Side, nu: (f64, f64), taken: &[(usize, usize)], steps: usize) -> (Vec<View>, Vec<f64>, Vec<u64>) {
         let map = MapTables::new(builtin_map("ulm-lehr").unwrap());
         let r = |id: &str| map.map.routes.iter().position(|x| x.id == id).unwrap();
         let (ew, ne) = (r("E_to_W"), r("N_to_E"));
@@ -110,14 +114,24 @@ mod tests {
         let veh = |id, route, s, v, cav| SceneVehicle { id, cav, route, routes: 1 << route, s, v, length: 4.6 };
         let scene = Scene {
             t: 0.0,
-            vehicles: vec![veh(0, ne, z_ne - 15.0, 8.0, other_is_cav), veh(1, ew, z_ew - nu_to_zone, nu_speed, true)],
+            vehicles: vec![veh(0, ne, z_ne - other.0, other.1, other.2), veh(1, ew, z_ew - nu.0, nu.1, true)],
         };
         let index = SceneIndex::new(&map, &scene);
         let mut st = SceneState::new(&map, &scene);
-        let mut views = Vec::new();
+        for &(a, b) in taken {
+            st.committed[a] |= 1 << b;
+        }
+        let (mut views, mut out) = (Vec::new(), Vec::new());
         let rule = GapPolicy::Rule { margin: 1.0, arrival_gap: 0.0 };
-        caps(&map, &scene, &index, &mut st, rule, &mut views, 0.1);
-        let caps = caps(&map, &scene, &index, &mut st, rule, &mut views, 0.1);
+        for _ in 0..steps {
+            out = caps(&map, &scene, &index, &mut st, rule, &mut views, 0.1);
+        }
+        (views, out, st.committed)
+    }
+
+    /// The other vehicle 15 m from the zone at 8 m/s; two shield steps.
+    fn meet(nu_to_zone: f64, nu_speed: f64, other_is_cav: bool) -> (Vec<View>, Vec<f64>) {
+        let (views, caps, _) = meeting((15.0, 8.0, other_is_cav), (nu_to_zone, nu_speed), &[], 2);
         (views, caps)
     }
 
@@ -149,26 +163,23 @@ mod tests {
         // nu took the gap in front of the HDV on the main road, then stood 3 m before the zone
         // (held for someone else). With the HDV 15 m out at 8 m/s the gap has closed: it waits.
         // With the HDV 60 m out it still has the gap and keeps it.
-        let map = MapTables::new(builtin_map("ulm-lehr").unwrap());
-        let r = |id: &str| map.map.routes.iter().position(|x| x.id == id).unwrap();
-        let (ew, ne) = (r("E_to_W"), r("N_to_E"));
-        let c = &map.map.conflicts[map.conflict[ew][ne].unwrap()];
-        let (z_ew, z_ne) = (c.zone_on(ew).unwrap()[0], c.zone_on(ne).unwrap()[0]);
-        let veh = |id, route, s, v, cav| SceneVehicle { id, cav, route, routes: 1 << route, s, v, length: 4.6 };
         for (hdv_out, keeps) in [(15.0, false), (60.0, true)] {
-            let scene = Scene {
-                t: 0.0,
-                vehicles: vec![veh(0, ne, z_ne - hdv_out, 8.0, false), veh(1, ew, z_ew - 3.0, 0.0, true)],
-            };
-            let index = SceneIndex::new(&map, &scene);
-            let mut st = SceneState::new(&map, &scene);
-            st.committed[1] |= 1 << 0;
-            let mut views = Vec::new();
-            let rule = GapPolicy::Rule { margin: 1.0, arrival_gap: 0.0 };
-            caps(&map, &scene, &index, &mut st, rule, &mut views, 0.1);
-            assert_eq!(st.committed[1] & 1 != 0, keeps, "HDV {hdv_out} m out: {views:?}");
+            let (views, _, taken) = meeting((hdv_out, 8.0, false), (3.0, 0.0), &[(1, 0)], 1);
+            assert_eq!(taken[1] & 1 != 0, keeps, "HDV {hdv_out} m out: {views:?}");
             assert_eq!(views[1].held_by, (!keeps).then_some(0), "HDV {hdv_out} m out: {views:?}");
         }
+    }
+
+    #[test]
+    fn a_cav_that_can_no_longer_stop_for_a_claim_takes_the_zone_from_one_that_still_can() {
+        // The main-road CAV claimed the zone; nu, 1 m out at 6 m/s, can no longer stop for it,
+        // while the claimer, 15 m out at 8 m/s, still can: it waits for nu instead of both going.
+        let (views, _, taken) = meeting((15.0, 8.0, true), (1.0, 6.0), &[(0, 1)], 2);
+        assert_eq!((taken[0] & 2, taken[1] & 1), (0, 1), "{taken:?}");
+        assert_eq!(views[0].held_by, Some(1), "{views:?}");
+        // Where the claimer can no longer stop either, the claim stays its own.
+        let (_, _, taken) = meeting((3.0, 8.0, true), (1.0, 6.0), &[(0, 1)], 1);
+        assert_eq!(taken[0] & 2, 2, "{taken:?}");
     }
 
     #[test]

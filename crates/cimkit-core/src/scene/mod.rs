@@ -77,8 +77,9 @@ pub enum CavOrder {
     /// assign (the optimization-based planner's prediction).
     Assigned,
     /// The first to claim the zone goes, the other waits until it is through: a CAV claims it
-    /// when it can no longer stop before the zone braking at `CLAIM_DECEL` (the RL planner's
-    /// safety shield, which leaves the order to the policy's speeds).
+    /// when it can no longer stop before the zone braking at `CLAIM_DECEL`, and one held for a
+    /// claim that can no longer stop at all takes it over while the claimer still can (the RL
+    /// planner's safety shield, which leaves the order to the policy's speeds).
     Claimed,
 }
 
@@ -476,6 +477,12 @@ pub fn interact_noting_clashes(
                 }
                 let stop_at = if stoppable(wait) { wait } else { zi[0] - ZONE_MARGIN };
                 if !stoppable(stop_at) {
+                    if by_claim && can_stop(sj, st.v[j], zj[0] - ZONE_MARGIN) {
+                        // Held for j's claim, i can no longer stop: j, which still can, waits
+                        // for i instead (else both go).
+                        st.committed[j] &= !(1u64 << i);
+                        st.committed[i] |= 1u64 << j;
+                    }
                     continue; // committed: too close to stop
                 }
                 if !(forced || by_claim) {

@@ -2,16 +2,16 @@
 seeded worlds of `scripts/rl_vs_teacher.py` (8 worlds of the training layouts, 200-500
 vehicles/h, 1,500 steps of 0.1 s per seed), each with the vehicle it hit and how (docs/rl.md):
 
-    .venv/bin/python studies/rl_collisions.py [policy.safetensors] [--seeds 123 456 789 1011] [--trace]
+    .venv/bin/python studies/rl_collisions.py [policy.safetensors] [--seeds 123 456 789 1011] [--trace [S]]
 
 The partner is the nearest vehicle in the view before the step (the step that collides may end
 the episode, whose next view is then the new one's first). A collision is a rear-end one where
 the two head the same way (within 30 degrees), the partner ahead or behind; else it is at a
 crossing or merge. The last columns: which of the two was inside the junction (past its entry,
 before its exit), and the CAV's shield cap and acceleration before the step. `--trace` adds the
-two vehicles' last 2 s before it, step by step: speed, distance to the junction entry, whether
-the shield held each for another and its cap, and which of the two had claimed their zone (or
-taken the gap in front of the other).
+two vehicles' last 2 s before it (`--trace 10`: 10 s, to find where a gap was taken), step by
+step: speed, distance to the junction entry, whether the shield held each for another and its
+cap, and which of the two had claimed their zone (or taken the gap in front of the other).
 """
 
 import argparse
@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from cimkit._core import WorldView
 
 STEPS = 1_500
-TRACE_STEPS = 20
+TRACE_SECONDS = 2.0
 F = {name: k for k, name in enumerate(NODE_FEATURES)}
 E = {name: k for k, name in enumerate(EDGE_FEATURES)}
 
@@ -81,13 +81,14 @@ def trace(history: deque[tuple[int, "WorldView"]], a: int, b: int) -> list[str]:
 
 
 def drive(
-    act: Callable[[TrafficVecEnv, list[Any]], list[np.ndarray]], seed: int, with_trace: bool = False
+    act: Callable[[TrafficVecEnv, list[Any]], list[np.ndarray]], seed: int, trace_seconds: float = 0.0
 ) -> list[tuple[str, str]]:
     """Every collision of a CAV on the seed's worlds: how it happened (`how`) and its line."""
     env = TrafficVecEnv(worlds=8, demand=(200.0, 500.0), seed=seed)
     obs, _ = env.reset()
     found = []
-    history: list[deque[tuple[int, WorldView]]] = [deque(maxlen=TRACE_STEPS) for _ in obs]
+    keep = max(1, round(10 * trace_seconds))
+    history: list[deque[tuple[int, WorldView]]] = [deque(maxlen=keep) for _ in obs]
     for t in range(STEPS):
         for w, o in enumerate(obs):
             history[w].append((t, o))
@@ -106,7 +107,7 @@ def drive(
                     f"inside: CAV {inside(o, k)}, partner {inside(o, j)}; "
                     f"cap {feature(o, 'cap', k):+.1f}, accel {actions[w][k]:+.1f} m/s^2"
                 )
-                if with_trace:
+                if trace_seconds > 0:
                     line += "\n" + "\n".join(trace(history[w], int(cid), int(o["ids"][j])))
                 found.append((kind, line))
         obs = nxt
@@ -117,7 +118,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("policy", nargs="?", help="a cimkit-rl-policy file (default: the shipped one)")
     ap.add_argument("--seeds", type=int, nargs="+", default=[123, 456, 789, 1011])
-    ap.add_argument("--trace", action="store_true", help="each collision's last 2 s, step by step")
+    ap.add_argument(
+        "--trace",
+        type=float,
+        nargs="?",
+        const=TRACE_SECONDS,
+        default=0.0,
+        metavar="S",
+        help="each collision's last S seconds (2 when not given), step by step",
+    )
     args = ap.parse_args()
     net = load_policy(args.policy)
 

@@ -183,6 +183,19 @@ def test_the_shipped_policy_lets_nu1_and_nu2_cross_first_over_varied_timings(ulm
     assert first >= 5, first
 
 
+def test_a_reversed_order_is_encoded_before_those_the_right_of_way_gives_anyway(ulm_lehr):
+    # Steady demand at 900 veh/h ended in a circle of waits with the E->W CAV's two follower
+    # slots spent on pairs the right of way orders the same way (docs/studies.md): the reversed
+    # pair fell back to the rule. With the reversed orders first, the run completes.
+    from cimkit.demand import Demand, demand_scenario, run_config
+
+    demand = Demand()
+    scenario = demand_scenario(ulm_lehr, demand, "demand-900-0")
+    config = run_config(sim.SimConfig(), demand)
+    r = sim.simulate(scenario, "full", ulm_lehr, planner=RlPlanner(ulm_lehr), config=config)
+    assert r.outcome == "completed" and not r.collisions, r.outcome
+
+
 def test_each_planning_run_says_how_often_the_shield_overrode_the_policy_and_why(ulm_lehr):
     from cimkit.planners.rl import OVERRIDE_REASONS
 

@@ -4,7 +4,8 @@
 //! shield's caps as in training (`rl::shield`),
 //! while the HDVs drive by the driver model, and where the rolled-out
 //! trajectories cross the conflict zones becomes the maneuver: for two CAVs that meet, the one
-//! predicted through first is prioritized. A CAV gets the entry waypoint only if it has a
+//! predicted through first is prioritized (orders against the static right of way first, where
+//! a CAV's waypoints cannot hold them all). A CAV gets the entry waypoint only if it has a
 //! preceding vehicle, and the exit waypoint as in the paper (`edge::derive`). Pairs
 //! with an HDV are never encoded (no CAV is given priority over an HDV), and assignments that
 //! break a dependency rule are left out.
@@ -208,8 +209,9 @@ impl RlPlanner {
         let when = |k: usize, x: f64| {
             r.s.iter().position(|row| row[k].is_nan() || row[k] > x).map_or(f64::INFINITY, |p| p as f64 * STEP)
         };
-        let mut p: Vec<(usize, usize)> = Vec::new();
-        let mut order = Vec::new();
+        // Every pair the rollout orders: a through within the rollout before b gets there (b not
+        // there yet at the start).
+        let mut ordered = Vec::new();
         for a in 0..vs.len() {
             for b in 0..vs.len() {
                 if a == b || !(vs[a].cav && vs[b].cav) {
@@ -218,15 +220,25 @@ impl RlPlanner {
                 let Some(o) = PairOrder::of(map, &r.scene, a, b) else { continue };
                 let mark_b = o.b_mark();
                 let (leave_a, reach_b) = (when(a, o.a_through()), when(b, mark_b));
-                // a through within the rollout before b gets there (b not there yet at the start).
                 if vs[b].s < mark_b && leave_a.is_finite() && leave_a <= reach_b {
-                    let mut q = p.clone();
-                    q.push((a, b));
-                    if check_structure(map, &r.scene, &q).is_ok() {
-                        p = q;
-                        order.push((leave_a, reach_b));
-                    }
+                    let a_yields =
+                        map.map.conflicts[map.conflict[vs[a].route][vs[b].route].unwrap()].yielding == vs[a].route;
+                    ordered.push((!a_yields, (a, b), (leave_a, reach_b)));
                 }
+            }
+        }
+        // The orders against the static rule first: a waypoint holds one preceding and one
+        // following vehicle, so a CAV has room for two of each, and a pair left out falls back
+        // to the rule; spent on pairs the rule orders the same way anyway, a reversed one was
+        // dropped and the simulated CAVs waited for each other in a circle (docs/studies.md).
+        ordered.sort_by_key(|o| o.0);
+        let (mut p, mut order): (Vec<(usize, usize)>, Vec<(f64, f64)>) = (Vec::new(), Vec::new());
+        for (_, pair, times) in ordered {
+            p.push(pair);
+            if check_structure(map, &r.scene, &p).is_ok() {
+                order.push(times);
+            } else {
+                p.pop();
             }
         }
         let constraints = derive(map, &r.scene, &p, &order, horizon, 0.0);

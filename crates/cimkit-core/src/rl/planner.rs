@@ -232,7 +232,8 @@ impl RlPlanner {
         // to the rule; spent on pairs the rule orders the same way anyway, a reversed one was
         // dropped and the simulated CAVs waited for each other in a circle (docs/studies.md).
         ordered.sort_by_key(|o| o.0);
-        let (mut p, mut order): (Vec<(usize, usize)>, Vec<(f64, f64)>) = (Vec::new(), Vec::new());
+        let mut p: Vec<(usize, usize)> = Vec::new();
+        let mut order: Vec<(f64, f64)> = Vec::new();
         for (_, pair, times) in ordered {
             p.push(pair);
             if check_structure(map, &r.scene, &p).is_ok() {

@@ -221,9 +221,8 @@ impl RlPlanner {
                 let mark_b = o.b_mark();
                 let (leave_a, reach_b) = (when(a, o.a_through()), when(b, mark_b));
                 if vs[b].s < mark_b && leave_a.is_finite() && leave_a <= reach_b {
-                    let a_yields =
-                        map.map.conflicts[map.conflict[vs[a].route][vs[b].route].unwrap()].yielding == vs[a].route;
-                    ordered.push((!a_yields, (a, b), (leave_a, reach_b)));
+                    let rule_agrees = !map.pair_zone(vs[a].route, vs[b].route).is_some_and(|z| z.we_yield);
+                    ordered.push((rule_agrees, (a, b), (leave_a, reach_b)));
                 }
             }
         }

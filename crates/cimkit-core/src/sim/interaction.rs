@@ -342,8 +342,20 @@ pub fn perceive(
                 continue;
             }
             // One lane, no overtaking: a vehicle queued behind one that lets us go first
-            // cannot reach that vehicle's zone before it, so on that route it waits for us too.
-            let queued = |k: &Option<usize>| k.is_some_and(|k| routes[k] == rc && ss[k] > sj && ss[k] < zj[0]);
+            // cannot reach that vehicle's zone before it, so on that route it waits for us too;
+            // so does one behind a sibling that lets us go, still on the path of the route j may
+            // take or sticking into it, where the sibling's own zone with us begins before it
+            // is clear of that path (waiting for us, it cannot get out of j's way).
+            let queued = |k: &Option<usize>| {
+                k.is_some_and(|k| {
+                    let rk = routes[k];
+                    let waits_in_the_way = || {
+                        turning_off_ahead(map, rc, rk, sj, ss[k], at[k].slot)
+                            && map.pair_zone(rk, ri).is_some_and(|z| z.ours[0] <= map.diverge_clear[rk][rc])
+                    };
+                    map.on_route(rc, rk, at[k]).is_some_and(|sk| sk > sj && sk < zj[0]) || waits_in_the_way()
+                })
+            };
             if !follows_j && goes_before.iter().any(queued) {
                 continue;
             }

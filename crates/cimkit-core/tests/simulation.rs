@@ -125,6 +125,29 @@ fn overlapping_boxes_are_recorded_as_a_collision_and_the_run_goes_on() {
 }
 
 #[test]
+fn a_vehicle_standing_in_a_zones_padding_waits_there_for_the_one_it_yields_to() {
+    // A left turner from the east has crept 0.7 m into the padding of its zone with N->E, short
+    // of the zone itself (E->W's padded zone begins at 5.1 m, the geometric one at 6.1 m). It
+    // counted itself as committed (more than 1 m past where it would have stopped) or, the
+    // oncoming car once inside, as inside too, and went beside it (demand-1500-3, rand-116).
+    let map = ulm_lehr();
+    for kind in [VehicleKind::Hdv, VehicleKind::Cav] {
+        let standing = VehicleSpawn { speed: 0.0, ..spawn(&map, 0, "E_to_W", 5.8, kind) };
+        let w = run(map.clone(), vec![standing, spawn(&map, 1, "N_to_E", -25.0, kind)]);
+        assert!(
+            !w.events.iter().any(|e| matches!(e.kind, EventKind::Collision { .. })),
+            "{kind:?}: the turner went beside the oncoming car"
+        );
+        // The turner does not reach the zone itself before the oncoming car has passed it.
+        let (turner, oncoming) = (rows(&w, 0), rows(&w, 1));
+        let entered = turner.iter().find(|&&k| w.record.s[k] >= 6.12).map(|&k| w.record.t[k]).unwrap();
+        let passed = oncoming.iter().find(|&&k| w.record.s[k] >= 15.47).map(|&k| w.record.t[k]).unwrap();
+        assert!(entered > passed, "{kind:?}: in the zone at {entered} s, the oncoming car through at {passed} s");
+        assert_eq!(w.outcome, Outcome::Completed);
+    }
+}
+
+#[test]
 fn same_scenario_and_seed_give_bit_identical_runs_and_another_seed_another_driver() {
     let map = ulm_lehr();
     let spawns =

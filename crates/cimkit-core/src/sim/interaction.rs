@@ -332,9 +332,16 @@ pub fn perceive(
             let t_clear_j = |place: &mut Placement| {
                 place.time(j, ci, side_j, Memo::OtherClears, || map.time_to(rc, sj, vs[j], zj[1]))
             };
+            // Where a vehicle that has crept into the padding still stops short of the zone itself.
+            let in_padding = zi[0] + ZONE_PAD - ZONE_MARGIN;
             if j_inside {
                 if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
                     holds.push((zi[0] - ZONE_MARGIN, t_clear_j(place) + after));
+                } else if i_yields && si < zi[0] + ZONE_PAD && stoppable(in_padding) {
+                    // In the padding, short of the geometric zone, behind one it lets go first: it
+                    // does not occupy the zone either (as `holds_short` above), so it waits there;
+                    // taken as inside, it went beside the vehicle it yields to.
+                    holds.push((in_padding, t_clear_j(place) + after));
                 }
                 continue;
             }
@@ -360,8 +367,9 @@ pub fn perceive(
                 continue;
             }
             // It waits at its wait point while it can still stop there; just past it, before the
-            // zone itself; else it is committed.
-            let stop_at = if stoppable(wait_point) { wait_point } else { zi[0] - ZONE_MARGIN };
+            // padded zone; crept into the padding, before the geometric zone; else it is
+            // committed (a car standing 1 m into the padding took itself as committed and went).
+            let stop_at = [wait_point, zi[0] - ZONE_MARGIN].into_iter().find(|&x| stoppable(x)).unwrap_or(in_padding);
             let was_accepted = memory.accepted.contains(&id_j);
             if !stoppable(stop_at) && was_accepted {
                 still_accepted.push(id_j);

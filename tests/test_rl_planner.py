@@ -200,6 +200,14 @@ def test_a_reversed_order_is_encoded_before_those_the_right_of_way_gives_anyway(
     _steady_demand_completes(ulm_lehr, "demand-900-0")
 
 
+def test_a_cav_with_more_reversed_orders_than_slots_gets_the_soonest(ulm_lehr):
+    # demand-1200-4 stood in a circle: the first N->E CAV's two preceding slots held W->N and
+    # W->E CAVs further out, so its order after the E->W CAV inside the junction (the one the
+    # rollout realised soonest) fell back to the rule: the E->W CAV yielded to it, it waited for
+    # the W->N one, and that one for the E->W queue.
+    _steady_demand_completes(ulm_lehr, "demand-1200-4")
+
+
 def test_a_cav_let_go_first_does_not_yield_to_one_stuck_behind_a_sibling_that_waits_for_it(ulm_lehr):
     # demand-1200-3 stood in a circle: an N->E CAV inside the junction let an E->W one go first;
     # an N->W CAV behind it (still stuck behind it where their paths part) was taken by the E->W

@@ -230,7 +230,9 @@ impl RlPlanner {
         // following vehicle, so a CAV has room for two of each, and a pair left out falls back
         // to the rule; spent on pairs the rule orders the same way anyway, a reversed one was
         // dropped and the simulated CAVs waited for each other in a circle (docs/studies.md).
-        ordered.sort_by_key(|o| o.0);
+        // Among those, the soonest realised first: they are what the CAVs act on before the
+        // next plan, and one left out for a later one left the CAVs in a circle too.
+        ordered.sort_by(|x, y| x.0.cmp(&y.0).then(x.2 .0.total_cmp(&y.2 .0)));
         let mut p: Vec<(usize, usize)> = Vec::new();
         let mut order: Vec<(f64, f64)> = Vec::new();
         for (_, pair, times) in ordered {

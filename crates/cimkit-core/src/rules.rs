@@ -10,6 +10,8 @@ pub const HARD_BRAKE: f64 = 6.0;
 pub const ZONE_MARGIN: f64 = 0.5;
 /// Below this speed a vehicle counts as standing where it is, for the right of way [m/s].
 pub const HOLDING_SPEED: f64 = 0.1;
+/// Below this speed a vehicle creeps: it can hold where it is, even a little past its stop point [m/s].
+pub const CREEPING_SPEED: f64 = 1.0;
 /// Once a driver has taken a gap in front of a prioritized vehicle, it gives it up (while it can
 /// still stop) only when it would clear their zone less than this before the other arrives [s]:
 /// below its safety time, so that it does not waver from one step to the next.
@@ -45,7 +47,7 @@ pub fn travel_time(d: f64, v: f64, a: f64, v_cap: f64) -> f64 {
 #[inline]
 pub fn can_stop(s: f64, v: f64, stop_s: f64) -> bool {
     let d = stop_s - s;
-    (d > 0.0 && v * v <= 2.0 * HARD_BRAKE * d) || (v < 1.0 && d > -1.0)
+    (d > 0.0 && v * v <= 2.0 * HARD_BRAKE * d) || (v < CREEPING_SPEED && d > -1.0)
 }
 
 /// Where a vehicle of `length` on route r waits when it must yield: its stop line on a minor

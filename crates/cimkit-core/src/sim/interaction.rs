@@ -22,7 +22,8 @@ use super::state::Vehicles;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
 use crate::rules::{
-    can_stop, travel_time, turning_off_ahead, wait_point, HOLDING_SPEED, KEPT_GAP_MARGIN, ZONE_MARGIN, ZONE_PAD,
+    can_stop, travel_time, turning_off_ahead, wait_point, CREEPING_SPEED, HOLDING_SPEED, KEPT_GAP_MARGIN, ZONE_MARGIN,
+    ZONE_PAD,
 };
 // A bit set's members, lowest first (the scene's route sets are bit sets too).
 use crate::scene::routes_of;
@@ -332,12 +333,15 @@ pub fn perceive(
             let t_clear_j = |place: &mut Placement| {
                 place.time(j, ci, side_j, Memo::OtherClears, || map.time_to(rc, sj, vs[j], zj[1]))
             };
-            // Where a vehicle that has crept into the padding still stops short of the zone itself.
-            let in_padding = zi[0] + ZONE_PAD - ZONE_MARGIN;
+            // Where a vehicle creeping in the padding, short of the zone itself, waits (one that
+            // drives on there is committed: braking it to a stand inside the junction stalled
+            // the queues behind it).
+            let in_padding = (zi[0] + ZONE_PAD - ZONE_MARGIN).max(si);
+            let creeping_in_padding = vi < CREEPING_SPEED && si < zi[0] + ZONE_PAD;
             if j_inside {
                 if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
                     holds.push((zi[0] - ZONE_MARGIN, t_clear_j(place) + after));
-                } else if i_yields && si < zi[0] + ZONE_PAD && stoppable(in_padding) {
+                } else if i_yields && creeping_in_padding {
                     // In the padding, short of the geometric zone, behind one it lets go first: it
                     // does not occupy the zone either (as `holds_short` above), so it waits there;
                     // taken as inside, it went beside the vehicle it yields to.
@@ -367,9 +371,10 @@ pub fn perceive(
                 continue;
             }
             // It waits at its wait point while it can still stop there; just past it, before the
-            // padded zone; crept into the padding, before the geometric zone; else it is
-            // committed (a car standing 1 m into the padding took itself as committed and went).
-            let stop_at = [wait_point, zi[0] - ZONE_MARGIN].into_iter().find(|&x| stoppable(x)).unwrap_or(in_padding);
+            // padded zone; crept into the padding, before the geometric zone (a car standing 1 m
+            // into the padding took itself as committed and went); else it is committed.
+            let fallback = if creeping_in_padding { in_padding } else { zi[0] - ZONE_MARGIN };
+            let stop_at = [wait_point, zi[0] - ZONE_MARGIN].into_iter().find(|&x| stoppable(x)).unwrap_or(fallback);
             let was_accepted = memory.accepted.contains(&id_j);
             if !stoppable(stop_at) && was_accepted {
                 still_accepted.push(id_j);

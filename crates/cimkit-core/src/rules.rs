@@ -23,6 +23,25 @@ pub fn padded(z: [f64; 2]) -> [f64; 2] {
     [z[0] - ZONE_PAD, z[1] + ZONE_PAD]
 }
 
+/// Whether a vehicle at `s` with speed `v` stands in the padding of a zone that begins at `z0`
+/// (padded), short of the geometric zone: waiting there for one it lets go first, it does not
+/// occupy the zone (waiting for it would wait for ever: it waits for the other).
+#[inline]
+pub fn stands_in_padding(s: f64, v: f64, z0: f64) -> bool {
+    v < HOLDING_SPEED && s < z0 + ZONE_PAD
+}
+
+/// Where a vehicle at `s` creeping (below CREEPING_SPEED) in the padding of a zone that begins
+/// at `z0` (padded), short of the geometric zone, waits for one it lets go first: ZONE_MARGIN
+/// before the geometric zone (`can_stop` lets a creeping one hold a little past it); None where
+/// it is not creeping there. One that drives on into the padding is committed: braking it to a
+/// stand inside the junction stalled the queues behind it; one taken as committed or inside
+/// while creeping went beside the vehicle it yields to.
+#[inline]
+pub fn padding_hold(s: f64, v: f64, z0: f64) -> Option<f64> {
+    (v < CREEPING_SPEED && s < z0 + ZONE_PAD).then_some(z0 + ZONE_PAD - ZONE_MARGIN)
+}
+
 /// Time to cover `d` metres from speed `v` with acceleration `a` up to `v_cap` [s].
 #[inline]
 pub fn travel_time(d: f64, v: f64, a: f64, v_cap: f64) -> f64 {

@@ -236,3 +236,27 @@ fn predictions_that_reuse_a_memo_are_exactly_those_without() {
         assert_eq!(&predictor.predict(&sc, p, false), shared, "{p:?}");
     }
 }
+
+#[test]
+fn the_prediction_keeps_a_vehicle_standing_in_a_zones_padding_waiting_as_the_simulator_does() {
+    // The simulator's twin (tests/simulation.rs): a left turner from the east stands 0.7 m into
+    // the padding of its zone with N->E, short of the zone itself (padded from 5.1 m, geometric
+    // from 6.1 m). The prediction took it as committed, or the oncoming car once inside as
+    // inside too, and sent it beside that car. Oncoming inside its padded zone (from 6.07 m), or
+    // arriving (a CAV then yields as the rules say; an HDV's gap is MLP_gap's to judge).
+    let map = ulm_lehr();
+    let model = DriverModel::builtin();
+    let predictor = Predictor::new(&map, &model);
+    for (cav, oncoming_s) in [(false, 6.5), (true, 6.5), (true, -12.0)] {
+        let sc = scene(&map, &[("E_to_W", 5.8, 0.0, cav), ("N_to_E", oncoming_s, 8.0, cav)]);
+        let p = predictor.predict(&sc, &[], true);
+        assert!(p.violation.is_none(), "cav {cav}, oncoming at {oncoming_s} m: {p:?}");
+        let tr = p.trajectories.unwrap();
+        let entered = (0..tr.steps).find(|&k| tr.s[2 * k] >= 6.12).expect("the turner goes");
+        let passed = (0..tr.steps).find(|&k| tr.s[2 * k + 1] >= 15.47).expect("the oncoming car passes");
+        assert!(
+            entered > passed,
+            "cav {cav}, oncoming at {oncoming_s} m: in the zone at step {entered}, the oncoming car through at {passed}"
+        );
+    }
+}

@@ -3,6 +3,7 @@
 
 use crate::driver::DriverModel;
 use crate::map::MapTables;
+use crate::rules::HOLDING_SPEED;
 use crate::scene::{
     first_answered, interact_noting_clashes, normalised, Assignment, Assignments, CavOrder, GapPolicy, PairOrder,
     Rules, Scene, SceneIndex, SceneState, View,
@@ -53,6 +54,11 @@ pub const SAFETY_ENGAGE: f64 = 2.0;
 /// driver model that brakes late once would otherwise void a whole candidate.
 fn safety_bound(a: f64, v: f64, lead: Option<crate::driver::Lead>, accel_min: f64) -> f64 {
     let Some(l) = lead else { return a };
+    if l.gap <= 0.0 && l.v < HOLDING_SPEED {
+        // At (or crept past) a stop point: it stands. The learned model creeps on at a stand
+        // (about 0.5 m/s^2 whatever the gap), and a creeping vehicle past its stop point goes.
+        return a.min(-v / STEP).max(accel_min);
+    }
     let closing = v - l.v;
     if closing <= 0.0 {
         return a;

@@ -22,7 +22,10 @@ use crate::driver::{acc_observation, gap_observation, AccObservation, GapObserva
 use crate::map::conflict::ConflictKind;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
-use crate::rules::{can_stop, padded, travel_time, wait_point, HOLDING_SPEED, KEPT_GAP_MARGIN, ZONE_MARGIN};
+use crate::rules::{
+    can_stop, padded, padding_hold, stands_in_padding, travel_time, wait_point, HOLDING_SPEED, KEPT_GAP_MARGIN,
+    ZONE_MARGIN,
+};
 
 /// The time a CAV keeps between clearing a zone and a prioritized vehicle arriving (the
 /// simulator's `CavParams::safety_time`) [s].
@@ -444,22 +447,32 @@ pub fn interact_noting_clashes(
                 if si > zi[1] || sj > zj[1] + held_after {
                     continue; // one of us is through
                 }
-                let j_inside = sj >= zj[0];
-                if pc.kind == ConflictKind::Merging && j_inside && zj[1] - sj < zi[1] - si {
-                    keep((zi[1] - si) - (zj[1] - sj) - half, st.v[j], None);
-                    continue;
-                }
                 let static_yield = pc.i_yields && !assignments.contains(&(i, j));
                 // Between CAVs the order is the planner's to assign: without an assignment, the
                 // prediction does not count on a CAV taking a gap in front of another.
                 let forced = assignments.contains(&(j, i)) || (static_yield && vi_.cav && vj_.cav);
+                let by_claim = cav_order == CavOrder::Claimed && vi_.cav && vj_.cav;
+                // The simulator's rules (`sim::interaction`): one standing in the padding that must
+                // let us go first is not inside, and one creeping there waits for the one it lets
+                // go first. The RL shield still takes the first as inside (a driver who has taken
+                // its gap goes: two collisions in its test otherwise), and CAVs' claims settle who
+                // goes between CAVs.
+                let i_yields = by_claim || forced || static_yield;
+                let shield = cav_order == CavOrder::Claimed;
+                let j_inside = sj >= zj[0] && (i_yields || shield || !stands_in_padding(sj, st.v[j], zj[0]));
+                if pc.kind == ConflictKind::Merging && j_inside && zj[1] - sj < zi[1] - si {
+                    keep((zi[1] - si) - (zj[1] - sj) - half, st.v[j], None);
+                    continue;
+                }
+                let in_padding = padding_hold(si, vi, zi[0]).filter(|_| !by_claim);
                 if j_inside {
                     if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
                         keep(zi[0] - ZONE_MARGIN - si, 0.0, Some(j));
+                    } else if let Some(hold) = in_padding.filter(|_| i_yields) {
+                        keep(hold - si, 0.0, Some(j));
                     }
                     continue;
                 }
-                let by_claim = cav_order == CavOrder::Claimed && vi_.cav && vj_.cav;
                 if by_claim {
                     if st.committed[i] & (1u64 << j) != 0 {
                         continue; // ours
@@ -475,7 +488,10 @@ pub fn interact_noting_clashes(
                 } else if !(forced || static_yield) {
                     continue;
                 }
-                let stop_at = if stoppable(wait) { wait } else { zi[0] - ZONE_MARGIN };
+                let stop_at = [wait, zi[0] - ZONE_MARGIN]
+                    .into_iter()
+                    .find(|&x| stoppable(x))
+                    .unwrap_or(in_padding.unwrap_or(zi[0] - ZONE_MARGIN));
                 if !stoppable(stop_at) {
                     if by_claim && can_stop(sj, st.v[j], zj[0] - ZONE_MARGIN) {
                         // Held for j's claim, i can no longer stop: j, which still can, waits

@@ -22,8 +22,8 @@ use super::state::Vehicles;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
 use crate::rules::{
-    can_stop, travel_time, turning_off_ahead, wait_point, CREEPING_SPEED, HOLDING_SPEED, KEPT_GAP_MARGIN, ZONE_MARGIN,
-    ZONE_PAD,
+    can_stop, padding_hold, stands_in_padding, travel_time, turning_off_ahead, wait_point, HOLDING_SPEED,
+    KEPT_GAP_MARGIN, ZONE_MARGIN,
 };
 // A bit set's members, lowest first (the scene's route sets are bit sets too).
 use crate::scene::routes_of;
@@ -308,23 +308,20 @@ pub fn perceive(
             }
             let id_j = ids[j];
             let follows_j = judge.must_follow.contains(&Some(id_j));
-            // A vehicle standing in the padding, short of the geometric zone, that must let us go
-            // first does not occupy the zone: waiting for it would wait for ever (it waits for us).
-            let holds_short = vs[j] < HOLDING_SPEED && sj < zj[0] + ZONE_PAD && !pz.we_yield && !follows_j;
-            let j_inside = sj >= zj[0] && !holds_short;
-            if pz.merging && j_inside && zj[1] - sj < zi[1] - si {
-                // j joins first: follow it by distance to the join.
-                out.push(Obstacle::vehicle((zi[1] - si) - (zj[1] - sj) - half, vs[j]));
-                continue;
-            }
-            let static_yield = pz.we_yield;
             let i_yields = if follows_j {
                 true
             } else if judge.goes_before.contains(&Some(id_j)) {
                 false
             } else {
-                static_yield
+                pz.we_yield
             };
+            // One standing in the padding that must let us go first is not inside (it waits for us).
+            let j_inside = sj >= zj[0] && (i_yields || !stands_in_padding(sj, vs[j], zj[0]));
+            if pz.merging && j_inside && zj[1] - sj < zi[1] - si {
+                // j joins first: follow it by distance to the join.
+                out.push(Obstacle::vehicle((zi[1] - si) - (zj[1] - sj) - half, vs[j]));
+                continue;
+            }
             // How long after j has left i still keeps off the zone.
             let after = if follows_j { judge.follow_time } else { judge.safety_time };
             let (side_j, side_i) = (!pz.ours_is_a, pz.ours_is_a);
@@ -333,19 +330,13 @@ pub fn perceive(
             let t_clear_j = |place: &mut Placement| {
                 place.time(j, ci, side_j, Memo::OtherClears, || map.time_to(rc, sj, vs[j], zj[1]))
             };
-            // Where a vehicle creeping in the padding, short of the zone itself, waits (one that
-            // drives on there is committed: braking it to a stand inside the junction stalled
-            // the queues behind it).
-            let in_padding = (zi[0] + ZONE_PAD - ZONE_MARGIN).max(si);
-            let creeping_in_padding = vi < CREEPING_SPEED && si < zi[0] + ZONE_PAD;
+            // Past the hold point, it holds where it is (the stop point is never behind it).
+            let in_padding = padding_hold(si, vi, zi[0]).map(|hold| hold.max(si));
             if j_inside {
                 if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
                     holds.push((zi[0] - ZONE_MARGIN, t_clear_j(place) + after));
-                } else if i_yields && creeping_in_padding {
-                    // In the padding, short of the geometric zone, behind one it lets go first: it
-                    // does not occupy the zone either (as `holds_short` above), so it waits there;
-                    // taken as inside, it went beside the vehicle it yields to.
-                    holds.push((in_padding, t_clear_j(place) + after));
+                } else if let Some(hold) = in_padding.filter(|_| i_yields) {
+                    holds.push((hold, t_clear_j(place) + after));
                 }
                 continue;
             }
@@ -373,7 +364,7 @@ pub fn perceive(
             // It waits at its wait point while it can still stop there; just past it, before the
             // padded zone; crept into the padding, before the geometric zone (a car standing 1 m
             // into the padding took itself as committed and went); else it is committed.
-            let fallback = if creeping_in_padding { in_padding } else { zi[0] - ZONE_MARGIN };
+            let fallback = in_padding.unwrap_or(zi[0] - ZONE_MARGIN);
             let stop_at = [wait_point, zi[0] - ZONE_MARGIN].into_iter().find(|&x| stoppable(x)).unwrap_or(fallback);
             let was_accepted = memory.accepted.contains(&id_j);
             if !stoppable(stop_at) && was_accepted {

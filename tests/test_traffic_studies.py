@@ -71,12 +71,39 @@ def test_a_continuous_run_measures_delay_throughput_and_unserved_vehicles():
     assert light["standstill"] is None and heavy["standstill"] is None, "the queue still crawls"
 
 
-def test_a_gridlock_is_reported_as_a_standstill():
-    """Mixed NC traffic at 1,200 veh/h, seed 1: three vehicles in the junction each yield to
-    another from about t = 140 s (docs/studies.md); the run says when everything stopped."""
+def test_a_circle_of_waits_under_steady_demand_is_broken_by_one_of_its_drivers():
+    """Mixed NC traffic at 1,200 veh/h, seed 1, stood in a circle of four from t = 234 s
+    (docs/studies.md): a W->N car inside its crossing zones yielded at its merge to an E->N car
+    queued behind a left turner, which waited for an N->E car, which waited for the W->N car.
+    The yielding driver with the smallest id on such a circle now goes (sim/interaction.rs)."""
     row = evaluation._Worker(evaluation.EvalConfig()).run(("mixed", "none", "demand-1200-1"))
-    assert row["standstill"] is not None and 100 < row["standstill"] < 390
-    assert row["flow_served"].count(False) > 10
+    assert row["standstill"] is None and all(row["flow_served"]), row["standstill"]
+    assert row["collisions"] == 0
+
+
+class _HoldAtTheEntry(edge.PlannerBase):
+    """Tells every CAV not to enter the junction before t = 10,000 s."""
+
+    name, period, latency = "hold", 0.2, 0.0
+
+    def plan(self, em: edge.EnvironmentModel) -> list[edge.Maneuver]:
+        return [
+            edge.Maneuver(int(v), int(v), 0, (edge.Waypoint(0.0, 1e4, 1e4 + 1.0),))
+            for v, cav in zip(em.id, em.is_cav, strict=True)
+            if cav
+        ]
+
+
+def test_a_run_in_which_everything_stopped_is_reported_as_a_standstill(ulm_lehr):
+    from cimkit.demand import STANDSTILL, demand_metrics, free_flow_times, run_config
+
+    demand = Demand(duration=60.0, warmup=0.0, drain=60.0)
+    sc = demand_scenario(ulm_lehr, demand, "demand-600-0")
+    r = simulate(sc, "full", ulm_lehr, _HoldAtTheEntry(), run_config(SimConfig(), demand))
+    free = free_flow_times(ulm_lehr, lambda s, traffic: simulate(s, traffic, ulm_lehr))
+    row = demand_metrics(r, sc, ulm_lehr, free)
+    assert row["standstill"] is not None and r.t_end - row["standstill"] >= STANDSTILL
+    assert not any(row["flow_served"]), "no CAV entered"
 
 
 class _Seen(edge.PlannerBase):

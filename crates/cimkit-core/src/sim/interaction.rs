@@ -81,9 +81,19 @@ pub struct YieldMemory {
     pub accepted: Vec<u32>,
     /// Whether the vehicle is held at a stop point this step (for impatience).
     pub waiting: bool,
+    /// Whom it waits for this step (read by the others next step, `breaks_circle`).
+    waits: Vec<Wait>,
     scratch: Vec<u32>,
     holds: Vec<(f64, f64)>,
     visit: Vec<u64>,
+}
+
+/// One vehicle another waits for: a leader, a vehicle in a zone they share, or one it yields to
+/// (`yields`: the only kind of wait a driver may give up, see `breaks_circle`).
+#[derive(Debug, Clone, Copy)]
+struct Wait {
+    id: u32,
+    yields: bool,
 }
 
 /// Per-step view of where each vehicle is on its route's lanes, and a memo of the times each
@@ -97,6 +107,8 @@ pub struct Placement {
     memo: Vec<[f64; 4]>,
     conflicts: usize,
     relevant: Relevant,
+    /// [vehicle]: whom it waited for last step.
+    waits: Vec<Vec<Wait>>,
     /// Look at every vehicle, as before the relevance sets (tests compare the two).
     #[cfg(test)]
     pub(crate) everyone: bool,
@@ -220,6 +232,46 @@ impl Placement {
         self.relevant.refresh(map, veh, &self.at);
     }
 
+    /// Last step's waits of every vehicle (`memory` by vehicle index), for `breaks_circle`.
+    pub fn load_waits(&mut self, memory: &[YieldMemory]) {
+        self.waits.resize_with(memory.len(), Vec::new);
+        for (w, m) in self.waits.iter_mut().zip(memory) {
+            w.clear();
+            w.extend_from_slice(&m.waits);
+        }
+    }
+
+    /// Whether i, about to wait for the standing j, is the one to break a circle of waits that
+    /// leads from j back to i, every vehicle on it standing: each held by the next (its leader,
+    /// one inside their zone, one it yields to), none of them will move before i does (a W->N
+    /// car inside its crossing zones yielding at its merge to an E->N car queued behind a left
+    /// turner, which waits for an N->E car, which waits for the W->N car in its zone: the
+    /// gridlock of demand-1200-1). Of the vehicles on the circle that wait by yielding, the one
+    /// with the smallest id gives its yield up, so that exactly one goes, as drivers would settle
+    /// it between them.
+    fn breaks_circle(&self, ids: &[u32], vs: &[f64], i: usize, j: usize) -> bool {
+        const DEPTH: usize = 8;
+        let mut stack = vec![(j, ids[i], 1)];
+        let mut seen = vec![j];
+        while let Some((k, least, depth)) = stack.pop() {
+            for w in self.waits.get(k).into_iter().flatten() {
+                let least = if w.yields { least.min(ids[k]) } else { least };
+                let Some(next) = ids.iter().position(|&id| id == w.id) else { continue };
+                if next == i {
+                    if least == ids[i] {
+                        return true;
+                    }
+                    continue;
+                }
+                if vs[next] < HOLDING_SPEED && depth < DEPTH && !seen.contains(&next) {
+                    seen.push(next);
+                    stack.push((next, least, depth + 1));
+                }
+            }
+        }
+        false
+    }
+
     /// The memoised time `what` of vehicle k at conflict ci on route r (one of its two).
     #[inline]
     fn time(&mut self, k: usize, ci: usize, side_a: bool, what: Memo, compute: impl FnOnce() -> f64) -> f64 {
@@ -250,6 +302,8 @@ pub fn perceive(
     holds.clear();
     let mut still_accepted = std::mem::take(&mut memory.scratch);
     still_accepted.clear();
+    let mut waits = std::mem::take(&mut memory.waits);
+    waits.clear();
     let stoppable = |stop_s: f64| can_stop(si, vi, stop_s);
     let wait_point = wait_point(map, ri, li);
     // Slices of one length, so that the pair loop below runs without bounds checks.
@@ -282,12 +336,14 @@ pub fn perceive(
         if let Some(sj) = map.on_route(ri, rj, at[j]) {
             if sj > si {
                 out.push(Obstacle::vehicle(sj - si - half, vs[j]));
+                waits.push(Wait { id: ids[j], yields: false });
             }
             continue; // on our path: a leader or behind us, never a conflict
         }
         // A sibling that turned off our path but may still stick into it.
         if turning_off_ahead(map, ri, rj, si, ss[j], at[j].slot) {
             out.push(Obstacle::vehicle(ss[j] - si - half, vs[j]));
+            waits.push(Wait { id: ids[j], yields: false });
             continue;
         }
         if occluded {
@@ -320,6 +376,7 @@ pub fn perceive(
             if pz.merging && j_inside && zj[1] - sj < zi[1] - si {
                 // j joins first: follow it by distance to the join.
                 out.push(Obstacle::vehicle((zi[1] - si) - (zj[1] - sj) - half, vs[j]));
+                waits.push(Wait { id: id_j, yields: false });
                 continue;
             }
             // How long after j has left i still keeps off the zone.
@@ -335,8 +392,10 @@ pub fn perceive(
             if j_inside {
                 if si < zi[0] && stoppable(zi[0] - ZONE_MARGIN) {
                     holds.push((zi[0] - ZONE_MARGIN, t_clear_j(place) + after));
+                    waits.push(Wait { id: id_j, yields: false });
                 } else if let Some(hold) = in_padding.filter(|_| i_yields) {
                     holds.push((hold, t_clear_j(place) + after));
+                    waits.push(Wait { id: id_j, yields: false });
                 }
                 continue;
             }
@@ -397,12 +456,18 @@ pub fn perceive(
             if ahead_ok {
                 still_accepted.push(id_j);
             } else if !behind_ok && stoppable(stop_at) {
-                holds.push((stop_at, t_clear_j + after));
+                if vs[j] < HOLDING_SPEED && place.breaks_circle(ids, vs, i, j) {
+                    still_accepted.push(id_j); // taken as a gap: it goes, and keeps going
+                } else {
+                    holds.push((stop_at, t_clear_j + after));
+                    waits.push(Wait { id: id_j, yields: true });
+                }
             }
         }
     }
     place.at = at;
     memory.visit = visit;
+    memory.waits = waits;
     memory.scratch = std::mem::replace(&mut memory.accepted, still_accepted);
     memory.waiting = !holds.is_empty();
     // One stop point per place, holding as long as its longest reason.

@@ -109,6 +109,8 @@ pub struct Placement {
     relevant: Relevant,
     /// [vehicle]: whom it waited for last step.
     waits: Vec<Vec<Wait>>,
+    /// [vehicle id]: its index this step (u32::MAX: none).
+    index_of: Vec<u32>,
     /// Look at every vehicle, as before the relevance sets (tests compare the two).
     #[cfg(test)]
     pub(crate) everyone: bool,
@@ -233,11 +235,19 @@ impl Placement {
     }
 
     /// Last step's waits of every vehicle (`memory` by vehicle index), for `breaks_circle`.
-    pub fn load_waits(&mut self, memory: &[YieldMemory]) {
+    pub fn load_waits(&mut self, veh: &Vehicles, memory: &[YieldMemory]) {
         self.waits.resize_with(memory.len(), Vec::new);
         for (w, m) in self.waits.iter_mut().zip(memory) {
             w.clear();
             w.extend_from_slice(&m.waits);
+        }
+        self.index_of.clear();
+        for (k, &id) in veh.id.iter().enumerate() {
+            let id = id as usize;
+            if id >= self.index_of.len() {
+                self.index_of.resize(id + 1, u32::MAX);
+            }
+            self.index_of[id] = k as u32;
         }
     }
 
@@ -256,7 +266,10 @@ impl Placement {
         while let Some((k, least, depth)) = stack.pop() {
             for w in self.waits.get(k).into_iter().flatten() {
                 let least = if w.yields { least.min(ids[k]) } else { least };
-                let Some(next) = ids.iter().position(|&id| id == w.id) else { continue };
+                let next = self.index_of.get(w.id as usize).map_or(usize::MAX, |&x| x as usize);
+                if next >= ids.len() {
+                    continue; // left since
+                }
                 if next == i {
                     if least == ids[i] {
                         return true;
@@ -304,6 +317,13 @@ pub fn perceive(
     still_accepted.clear();
     let mut waits = std::mem::take(&mut memory.waits);
     waits.clear();
+    // (gap, id) of the nearest vehicle it follows: the one it waits for, if it waits behind one.
+    let mut nearest: Option<(f64, u32)> = None;
+    let mut follow = |gap: f64, id: u32| {
+        if nearest.is_none_or(|(g, _)| gap < g) {
+            nearest = Some((gap, id));
+        }
+    };
     let stoppable = |stop_s: f64| can_stop(si, vi, stop_s);
     let wait_point = wait_point(map, ri, li);
     // Slices of one length, so that the pair loop below runs without bounds checks.
@@ -336,14 +356,14 @@ pub fn perceive(
         if let Some(sj) = map.on_route(ri, rj, at[j]) {
             if sj > si {
                 out.push(Obstacle::vehicle(sj - si - half, vs[j]));
-                waits.push(Wait { id: ids[j], yields: false });
+                follow(sj - si - half, ids[j]);
             }
             continue; // on our path: a leader or behind us, never a conflict
         }
         // A sibling that turned off our path but may still stick into it.
         if turning_off_ahead(map, ri, rj, si, ss[j], at[j].slot) {
             out.push(Obstacle::vehicle(ss[j] - si - half, vs[j]));
-            waits.push(Wait { id: ids[j], yields: false });
+            follow(ss[j] - si - half, ids[j]);
             continue;
         }
         if occluded {
@@ -376,7 +396,7 @@ pub fn perceive(
             if pz.merging && j_inside && zj[1] - sj < zi[1] - si {
                 // j joins first: follow it by distance to the join.
                 out.push(Obstacle::vehicle((zi[1] - si) - (zj[1] - sj) - half, vs[j]));
-                waits.push(Wait { id: id_j, yields: false });
+                follow((zi[1] - si) - (zj[1] - sj) - half, id_j);
                 continue;
             }
             // How long after j has left i still keeps off the zone.
@@ -467,6 +487,7 @@ pub fn perceive(
     }
     place.at = at;
     memory.visit = visit;
+    waits.extend(nearest.map(|(_, id)| Wait { id, yields: false }));
     memory.waits = waits;
     memory.scratch = std::mem::replace(&mut memory.accepted, still_accepted);
     memory.waiting = !holds.is_empty();

@@ -407,7 +407,7 @@ impl World {
         let n = self.vehicles.len();
         let mut place = std::mem::take(&mut self.placement);
         place.refresh(&self.map, &self.vehicles);
-        place.load_waits(&self.memory);
+        place.load_waits(&self.vehicles, &self.memory);
         let (mut accel, mut steer) = std::mem::take(&mut self.controls);
         accel.clear();
         accel.resize(n, 0.0);

@@ -178,3 +178,17 @@ def test_a_reversal_comes_with_the_assignments_the_queue_behind_needs(ulm_lehr):
     sim.simulate(scenario, "full", ulm_lehr, planner=few)
     assert few.stats()["capped"] > 0 and all(c["candidates"] <= 3 for c in few.cycles)
     assert OptPlanner(ulm_lehr).stats() == {"cycles": 0, "cooperative": 0, "capped": 0}
+
+
+def test_an_order_neither_cav_realises_in_the_horizon_is_not_kept(ulm_lehr):
+    # demand-1500-3 (fully automated) stood still from t = 315 s: an N->W CAV inside its zone
+    # was told to let an E->W CAV go first that was queued behind E->W CAVs waiting for the N->W
+    # one. The prediction saw neither through in its 15 s and counted that as the order kept, so
+    # the window slid 15 s on every cycle (rollout.rs, `Prediction::is_valid`).
+    from cimkit.demand import Demand, demand_scenario, run_config
+
+    demand = Demand()
+    scenario = demand_scenario(ulm_lehr, demand, "demand-1500-3")
+    config = run_config(sim.SimConfig(), demand)
+    r = sim.simulate(scenario, "full", ulm_lehr, OptPlanner(ulm_lehr), config=config)
+    assert r.outcome == "completed" and not r.collisions, r.outcome

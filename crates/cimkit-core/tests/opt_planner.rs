@@ -86,7 +86,8 @@ fn a_candidate_whose_prioritized_vehicle_cannot_be_let_go_first_is_invalid() {
     let sc = scene(&map, &[("E_to_W", -10.0, 6.0, true), ("N_to_E", 5.0, 8.0, true)]);
     let reversed = judge(&map, &sc, vec![(0, 1)]);
     assert!(refusal(&reversed).contains("violation") || refusal(&reversed).contains("order"), "{reversed:?}");
-    assert!(judge(&map, &sc, vec![]).invalid.is_none());
+    let free = judge(&map, &sc, vec![]);
+    assert!(free.invalid.is_none(), "{free:?}");
 }
 
 #[test]

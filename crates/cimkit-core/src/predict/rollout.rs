@@ -38,9 +38,13 @@ pub struct Prediction {
 
 impl Prediction {
     /// Free of violations, and every assignment's order holds with `margin` seconds between the
-    /// prioritized vehicle leaving and the other entering (the paper's planner: 0).
+    /// prioritized vehicle leaving and the other entering (the paper's planner: 0), the
+    /// prioritized one through within the horizon: an order neither vehicle realises is not kept
+    /// (one that held a CAV inside the junction for a CAV queued behind the cars waiting for it
+    /// slid its window 15 s on every cycle, demand-1500-3).
     pub fn is_valid(&self, margin: f64) -> bool {
-        self.violation.is_none() && self.order.iter().all(|&(leave_a, enter_b)| leave_a + margin <= enter_b)
+        self.violation.is_none()
+            && self.order.iter().all(|&(leave_a, enter_b)| leave_a.is_finite() && leave_a + margin <= enter_b)
     }
 }
 

@@ -488,6 +488,10 @@ pub fn perceive(
     place.at = at;
     memory.visit = visit;
     waits.extend(nearest.map(|(_, id)| Wait { id, yields: false }));
+    // A CAV's maneuver holds it at its waypoints for the vehicles it must follow (its own
+    // planner keeps the windows, which no yield of ours can give up: demand-1500-3, opt, stood in
+    // a circle through such a wait).
+    waits.extend(judge.must_follow.iter().flatten().map(|&id| Wait { id, yields: false }));
     memory.waits = waits;
     memory.scratch = std::mem::replace(&mut memory.accepted, still_accepted);
     memory.waiting = !holds.is_empty();

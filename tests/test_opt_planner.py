@@ -3,7 +3,7 @@ fully automated and mixed traffic, and the command line."""
 
 import numpy as np
 import pytest
-from planner_checks import entry_and_exit
+from planner_checks import entry_and_exit, steady_demand_completes
 
 from cimkit import cli, edge, metrics
 from cimkit import scenarios as S
@@ -185,10 +185,4 @@ def test_an_order_neither_cav_realises_in_the_horizon_is_not_kept(ulm_lehr):
     # was told to let an E->W CAV go first that was queued behind E->W CAVs waiting for the N->W
     # one. The prediction saw neither through in its 15 s and counted that as the order kept, so
     # the window slid 15 s on every cycle (rollout.rs, `Prediction::is_valid`).
-    from cimkit.demand import Demand, demand_scenario, run_config
-
-    demand = Demand()
-    scenario = demand_scenario(ulm_lehr, demand, "demand-1500-3")
-    config = run_config(sim.SimConfig(), demand)
-    r = sim.simulate(scenario, "full", ulm_lehr, OptPlanner(ulm_lehr), config=config)
-    assert r.outcome == "completed" and not r.collisions, r.outcome
+    steady_demand_completes(ulm_lehr, "demand-1500-3", OptPlanner(ulm_lehr))

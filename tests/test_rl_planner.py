@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pytest
-from planner_checks import entry_and_exit
+from planner_checks import entry_and_exit, steady_demand_completes
 
 from cimkit import cli, edge, metrics
 from cimkit import scenarios as S
@@ -183,21 +183,11 @@ def test_the_shipped_policy_lets_nu1_and_nu2_cross_first_over_varied_timings(ulm
     assert first >= 5, first
 
 
-def _steady_demand_completes(ulm_lehr, scenario_id: str) -> None:
-    from cimkit.demand import Demand, demand_scenario, run_config
-
-    demand = Demand()
-    scenario = demand_scenario(ulm_lehr, demand, scenario_id)
-    config = run_config(sim.SimConfig(), demand)
-    r = sim.simulate(scenario, "full", ulm_lehr, planner=RlPlanner(ulm_lehr), config=config)
-    assert r.outcome == "completed" and not r.collisions, (scenario_id, r.outcome)
-
-
 def test_a_reversed_order_is_encoded_before_those_the_right_of_way_gives_anyway(ulm_lehr):
     # Steady demand at 900 veh/h ended in a circle of waits with the E->W CAV's two follower
     # slots spent on pairs the right of way orders the same way (docs/studies.md): the reversed
     # pair fell back to the rule. With the reversed orders first, the run completes.
-    _steady_demand_completes(ulm_lehr, "demand-900-0")
+    steady_demand_completes(ulm_lehr, "demand-900-0", RlPlanner(ulm_lehr))
 
 
 def test_a_cav_with_more_reversed_orders_than_slots_gets_the_soonest(ulm_lehr):
@@ -205,14 +195,14 @@ def test_a_cav_with_more_reversed_orders_than_slots_gets_the_soonest(ulm_lehr):
     # W->E CAVs further out, so its order after the E->W CAV inside the junction (the one the
     # rollout realised soonest) fell back to the rule: the E->W CAV yielded to it, it waited for
     # the W->N one, and that one for the E->W queue.
-    _steady_demand_completes(ulm_lehr, "demand-1200-4")
+    steady_demand_completes(ulm_lehr, "demand-1200-4", RlPlanner(ulm_lehr))
 
 
 def test_a_cav_let_go_first_does_not_yield_to_one_stuck_behind_a_sibling_that_waits_for_it(ulm_lehr):
     # demand-1200-3 stood in a circle: an N->E CAV inside the junction let an E->W one go first;
     # an N->W CAV behind it (still stuck behind it where their paths part) was taken by the E->W
     # one as a possible N->W it must yield to. It cannot come before the N->E one moves.
-    _steady_demand_completes(ulm_lehr, "demand-1200-3")
+    steady_demand_completes(ulm_lehr, "demand-1200-3", RlPlanner(ulm_lehr))
 
 
 def test_each_planning_run_says_how_often_the_shield_overrode_the_policy_and_why(ulm_lehr):

@@ -457,7 +457,7 @@ pub fn interact_noting_clashes(
                 // go first. The RL shield still takes the first as inside (a driver who has taken
                 // its gap goes: two collisions in its test otherwise), and CAVs' claims settle who
                 // goes between CAVs.
-                let i_yields = by_claim || forced || static_yield;
+                let i_yields = forced || static_yield;
                 let shield = cav_order == CavOrder::Claimed;
                 let j_inside = sj >= zj[0] && (i_yields || shield || !stands_in_padding(sj, st.v[j], zj[0]));
                 if pc.kind == ConflictKind::Merging && j_inside && zj[1] - sj < zi[1] - si {
@@ -485,7 +485,7 @@ pub fn interact_noting_clashes(
                         continue; // unclaimed: free to go on
                     }
                     // j claimed it first: wait for j (below).
-                } else if !(forced || static_yield) {
+                } else if !i_yields {
                     continue;
                 }
                 let stop_at = [wait, zi[0] - ZONE_MARGIN]

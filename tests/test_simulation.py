@@ -184,6 +184,28 @@ def test_a_cav_honours_a_maneuver_time_window(ulm_lehr):
     assert held.collisions == []
 
 
+class TwoReleasesAtTheEntry(edge.PlannerBase):
+    """Two waypoints at CAV 2's junction entry, one per zone, released at 6 s and at 12 s (as
+    the RL planner sends them when two vehicles precede it there)."""
+
+    name, period, latency = "two-releases", 0.2, 0.05
+
+    def plan(self, em):
+        if 2 not in em.id:
+            return []
+        early, late = edge.Waypoint(s=0.0, t_min=6.0, t_max=30.0), edge.Waypoint(s=0.5, t_min=12.0, t_max=30.0)
+        return [edge.Maneuver(2, 1, 0, (early, late))]
+
+
+def test_a_cav_holds_for_the_latest_of_the_waypoints_at_one_point(ulm_lehr):
+    # Held to the first release only, it passed the point before the second's and dropped the
+    # maneuver as infeasible (rand-116 with 0.1 s of perception latency: then a collision).
+    r = sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr, planner=TwoReleasesAtTheEntry())
+    assert not [e for e in r.events if e[2] == "maneuver_infeasible"]
+    assert entry_times(r, ulm_lehr)[2] >= 12.0 - 0.2
+    assert r.collisions == []
+
+
 class Bogus(edge.PlannerBase):
     name, period, latency = "bogus", 1.0, 0.0
 

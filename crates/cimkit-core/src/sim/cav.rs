@@ -19,6 +19,8 @@ const PHANTOM_FACTORS: [f64; 3] = [1.0, 0.7, 0.45];
 const RELEASE_OFFSETS: [f64; 5] = [0.0, 0.5, 1.0, 1.5, 2.5];
 /// The release offsets at which a phantom leader passes a waypoint before its t_min [s].
 const PHANTOM_OFFSETS: [f64; 3] = [0.0, 0.5, 1.0];
+/// [m] Waypoints closer than this ahead of the one held for are held for together.
+const SAME_POINT: f64 = 1.0;
 /// Time over which the speed at the end of the horizon still counts as progress [s].
 const TERMINAL_LOOKAHEAD: f64 = 3.0;
 
@@ -206,8 +208,12 @@ impl CavState {
             }));
         }
         if let Some(w) = waypoints.iter().find(|w| w.t_min > t) {
+            // Waypoints at the same point (one per zone, a preceding vehicle each) release at
+            // the latest of their times: held to the first's, the CAV passed the point before
+            // the second's and dropped the maneuver (rand-116, docs/simulation.md).
+            let release = waypoints.iter().filter(|x| x.s - w.s < SAME_POINT).fold(w.t_min, |r, x| r.max(x.t_min));
             let hold =
-                |off: f64, vp: f64| Candidate { factor: 1.0, phantom: None, hold: Some((w.s, w.t_min - off, vp)) };
+                |off: f64, vp: f64| Candidate { factor: 1.0, phantom: None, hold: Some((w.s, release - off, vp)) };
             candidates.extend(RELEASE_OFFSETS.iter().map(|&off| hold(off, 0.0)));
             let v_slot = self.profile[table.index(w.s)];
             for off in PHANTOM_OFFSETS {

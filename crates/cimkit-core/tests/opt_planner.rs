@@ -261,3 +261,28 @@ fn the_prediction_keeps_a_vehicle_standing_in_a_zones_padding_waiting_as_the_sim
         );
     }
 }
+
+#[test]
+fn the_prediction_keeps_a_vehicle_standing_behind_a_standing_leader() {
+    // A left turner from the east stands at its stop point for the oncoming N->E car; the one
+    // behind it stands 1.5 m back. MLP_acc creeps on from a stand whatever the gap, and closed
+    // it to -0.03 m (touching) while the leader waited 6 s; the simulator's drivers keep it.
+    let map = ulm_lehr();
+    let model = DriverModel::builtin();
+    let predictor = Predictor::new(&map, &model);
+    for cav in [false, true] {
+        let (lead_s, gap) = (4.6, 1.5);
+        let sc = scene(
+            &map,
+            &[("E_to_W", lead_s, 0.0, cav), ("E_to_W", lead_s - 4.6 - gap, 0.0, cav), ("N_to_E", -30.0, 8.0, cav)],
+        );
+        let p = predictor.predict(&sc, &[], true);
+        assert!(p.violation.is_none(), "cav {cav}: {p:?}");
+        let tr = p.trajectories.unwrap();
+        let n = 3;
+        let waiting = (0..tr.steps).take_while(|&k| tr.s[n * k] < lead_s + 0.1).count();
+        assert!(waiting > 20, "cav {cav}: the leader waits for the oncoming car ({waiting} steps)");
+        let closest = (0..waiting).map(|k| tr.s[n * k] - tr.s[n * k + 1] - 4.6).fold(f64::INFINITY, f64::min);
+        assert!(closest >= 0.9, "cav {cav}: the follower crept to {closest:.2} m behind the standing leader");
+    }
+}

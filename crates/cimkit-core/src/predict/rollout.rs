@@ -58,9 +58,11 @@ pub const SAFETY_ENGAGE: f64 = 2.0;
 /// driver model that brakes late once would otherwise void a whole candidate.
 fn safety_bound(a: f64, v: f64, lead: Option<crate::driver::Lead>, accel_min: f64) -> f64 {
     let Some(l) = lead else { return a };
-    if l.gap <= 0.0 && l.v < HOLDING_SPEED {
-        // At (or crept past) a stop point: it stands. The learned model creeps on at a stand
-        // (about 0.5 m/s^2 whatever the gap), and a creeping vehicle past its stop point goes.
+    if l.gap <= SAFETY_MARGIN && l.v < HOLDING_SPEED {
+        // Within the margin of a standing leader or stop point (or crept past it): it stands.
+        // The learned model creeps on at a stand (about 0.5 m/s^2 whatever the gap): past its
+        // stop point a creeping vehicle goes, and behind a standing leader it closed the bumper
+        // gap, an overlap that voided a candidate where the maneuver answered for it.
         return a.min(-v / STEP).max(accel_min);
     }
     let closing = v - l.v;

@@ -63,6 +63,22 @@ def test_train_rl_writes_a_policy_checkpoints_and_a_learning_curve_and_resumes(t
     assert steps == ["0", "60", "120", "160"], "the resumed run goes on with the held-out curve"
 
 
+def test_training_without_a_teacher_starts_from_a_random_actor_with_no_teacher_term(tmp_path, capsys):
+    pytest.importorskip("torch_geometric")
+    run = ["train", "rl", "--quick", "--no-teacher", "--log-gradients", "-o", str(tmp_path)]
+    assert cli.main(run) == 0
+    out = capsys.readouterr().out
+    assert "demonstrations" not in out, "no teacher's demonstrations in the replay"
+    curve = json.loads((tmp_path / "curve.json").read_text())
+    assert curve[-1]["actor_step"] > 0, "the actor learns"
+    assert not any(row.get("grad_teacher") for row in curve), "the teacher is in no loss"
+    # The teacher is still drawn beside the policy on the held-out worlds.
+    assert "teacher_reward_per_cav_s" in (tmp_path / "held-out.csv").read_text().splitlines()[0]
+    both = ["train", "rl", "--quick", "--no-teacher", "--teacher-until", "0.5", "-o", str(tmp_path / "x")]
+    assert cli.main(both) != 0
+    assert "--no-teacher has no teacher term" in capsys.readouterr().err
+
+
 def test_each_cav_is_credited_with_its_own_reward_and_its_vertex_in_the_next_graph():
     from cimkit.rl.training import credit
 

@@ -193,7 +193,8 @@ class TwoReleasesAtTheEntry(edge.PlannerBase):
     def plan(self, em):
         if 2 not in em.id:
             return []
-        early, late = edge.Waypoint(s=0.0, t_min=6.0, t_max=30.0), edge.Waypoint(s=0.5, t_min=12.0, t_max=30.0)
+        early = edge.Waypoint(s=0.0, t_min=6.0, t_max=30.0)
+        late = edge.Waypoint(s=0.5, t_min=12.0, t_max=30.0)
         return [edge.Maneuver(2, 1, 0, (early, late))]
 
 

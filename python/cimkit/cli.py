@@ -682,6 +682,10 @@ def _train_rl(args: argparse.Namespace) -> None:
     from cimkit.rl.training import TD3Config, train_rl
 
     cfg = TD3Config.quick() if args.quick else TD3Config()
+    if args.no_teacher:
+        if args.teacher_weight or args.teacher_until is not None:
+            raise CimkitError("--no-teacher has no teacher term: drop --teacher-weight / --teacher-until")
+        cfg = cfg.without_teacher()
     overrides = {
         "steps": args.steps,
         "worlds": args.worlds,
@@ -992,6 +996,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--teacher-until",
         type=float,
         help="fraction of the steps by which that weight falls to 0 (default: it stays)",
+    )
+    rl.add_argument(
+        "--no-teacher",
+        action="store_true",
+        help="TD3 from a random actor: no demonstrations, no cloning, no teacher term",
     )
     rl.add_argument("--device", help="where the networks learn: cpu (default) or cuda")
     rl.add_argument(

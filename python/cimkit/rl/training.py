@@ -29,7 +29,7 @@ import random
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
@@ -129,6 +129,13 @@ class TD3Config:
             clone_updates=800,
             critic_warmup=60,
         )
+
+    def without_teacher(self) -> TD3Config:
+        """TD3 from a randomly initialised actor: no demonstrations, no cloning, no teacher term
+        in any loss (the teacher is only a line of the held-out curve). It learns without the fall
+        of the warm-started runs whose pull ends, and in 12,000 steps ends below the teacher
+        (docs/rl.md)."""
+        return replace(self, demo_steps=0, clone_updates=0, bc_weight=0.0, bc_until=None)
 
 
 def world_reward(

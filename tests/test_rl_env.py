@@ -110,6 +110,51 @@ def test_the_critic_values_every_vehicle_even_in_a_batch_with_an_empty_scene(ulm
     assert torch.isfinite(q).all()
 
 
+def test_the_actors_gradient_passes_the_shields_cap_only_where_asked(ulm_lehr):
+    """Above the cap the shield lets the cap through whatever the action: the critic's value is
+    flat there but for the cut, and only the straight-through pass tells the actor the slope of
+    what is let through."""
+    pytest.importorskip("torch_geometric")
+    import torch
+
+    from cimkit.rl.nets import CAP, CAP_SCALE, make_networks, to_batch
+
+    env = E.TrafficVecEnv([ulm_lehr], worlds=1, seed=1)
+    obs, _ = env.reset()
+    torch.manual_seed(0)
+    _, critic = (net() for net in make_networks())
+    b = to_batch(obs)
+    cap = b.x[:, CAP] * CAP_SCALE
+    for offset, passes in ((0.5, True), (-0.5, False)):  # above the cap, below it
+        grads = []
+        for straight in (False, True):
+            action = (cap + offset).clone().requires_grad_(True)
+            q = critic(b, action, straight_through=straight)
+            (g,) = torch.autograd.grad(q[b.cav].sum(), action)
+            grads.append((q.detach(), g[b.cav]))
+        (q0, g0), (q1, g1) = grads
+        assert torch.equal(q0, q1)
+        assert (not torch.allclose(g0, g1)) is passes
+
+
+def test_the_actors_pull_to_the_cap_counts_only_what_the_shield_would_cut_of_the_cavs(ulm_lehr):
+    pytest.importorskip("torch_geometric")
+    import torch
+
+    from cimkit.rl.nets import CAP, CAP_SCALE, to_batch
+    from cimkit.rl.training import over_the_cap
+
+    env = E.TrafficVecEnv([ulm_lehr], worlds=1, seed=1)
+    obs, _ = env.reset()
+    b = to_batch(obs)
+    assert b.cav.any() and not b.cav.all(), "a scene of CAVs and HDVs"
+    cap = b.x[:, CAP] * CAP_SCALE
+    assert float(over_the_cap(cap - 0.5, b)) == 0.0
+    # HDVs far above "their" cap do not count: only what the shield cuts of a CAV's action.
+    pi = torch.where(b.cav, cap + 0.5, cap + 9.0)
+    assert float(over_the_cap(pi, b)) == pytest.approx(0.25)
+
+
 def test_the_environments_take_the_human_driver_model_and_refuse_an_unknown_one(ulm_lehr):
     for human in ("gap-acceptance", "predictive"):
         env = E.TrafficVecEnv([ulm_lehr], worlds=1, episode=2.0, seed=3, human_driver=human)

@@ -74,6 +74,10 @@ def test_training_without_a_teacher_starts_from_a_random_actor_with_no_teacher_t
     assert not any(row.get("grad_teacher") for row in curve), "the teacher is in no loss"
     # The teacher is still drawn beside the policy on the held-out worlds.
     assert "teacher_reward_per_cav_s" in (tmp_path / "held-out.csv").read_text().splitlines()[0]
+    from cimkit.rl.training import TD3Config
+
+    free = TD3Config().without_teacher()
+    assert free.straight_through and free.shield_pull > 0, "its actor learns below the shield's cap"
     both = ["train", "rl", "--quick", "--no-teacher", "--teacher-until", "0.5", "-o", str(tmp_path / "x")]
     assert cli.main(both) != 0
     assert "--no-teacher has no teacher term" in capsys.readouterr().err

@@ -113,14 +113,21 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
             self.body = Body(len(NODE_FEATURES) + 2)
             self.head = nn.Sequential(nn.Linear(3 * HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 1))
 
-        def forward(self, b: Any, action: Any) -> Any:
+        def forward(self, b: Any, action: Any, straight_through: bool = False) -> Any:
             """Q of every vertex (its own return; read for the CAVs): its features after message
             passing with the CAVs' actions as inputs, beside the scene's mean and max. An action
             enters as what the shield lets through, min(action, cap), and what it cuts off: above
             the cap only the shield's penalty changes, and a critic told the raw action alone
-            would have to learn that flat stretch from noise (and the actor drift along it)."""
+            would have to learn that flat stretch from noise (and the actor drift along it).
+            `straight_through`: for the actor's gradient, min(action, cap) passes the gradient
+            on above the cap too, so that an actor cut by the shield still learns whether less
+            than the cap would be better (otherwise it only feels the small shield penalty, and
+            rides the cap: docs/rl.md)."""
             cap = b.x[:, CAP] * CAP_SCALE
-            let_through = torch.minimum(action, cap) / ACCEL_MAX
+            shielded = torch.minimum(action, cap)
+            if straight_through:
+                shielded = shielded.detach() + action - action.detach()
+            let_through = shielded / ACCEL_MAX
             cut_off = torch.relu(action - cap) / ACCEL_MAX
             a = torch.where(b.cav.unsqueeze(-1), torch.stack([let_through, cut_off], -1), 0.0)
             h = self.body(torch.cat([b.x, a], dim=-1), b)

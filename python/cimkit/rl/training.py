@@ -38,7 +38,7 @@ import numpy as np
 from cimkit.errors import CimkitError
 from cimkit.rl import NODE_FEATURES, REWARD_TERMS
 from cimkit.rl.env import TrafficVecEnv, total_reward
-from cimkit.rl.nets import _pyg, make_networks, to_batch
+from cimkit.rl.nets import CAP, CAP_SCALE, _pyg, make_networks, to_batch
 from cimkit.rl.policy_file import write_policy
 
 if TYPE_CHECKING:
@@ -98,6 +98,14 @@ class TD3Config:
     """The held-out worlds' seed (plus `seed`): the training's worlds are drawn from `seed` plus
     the step it starts or resumes at, far below."""
     checkpoint_every: int = 2_000
+    straight_through: bool = False
+    """The actor's gradient passes the shield's cap as if it were not there (`Critic.forward`):
+    an actor above the cap learns whether less than the cap would be better."""
+    shield_pull: float = 0.0
+    """Weight (beside the normalised Q term) of the actor's squared excess over the shield's cap
+    (`over_the_cap`): keeps the actor at or below the cap, where the critic's slope is the
+    action's effect, rather than above it, where the critic is flat but for the small shield
+    penalty and a teacher-free actor rides the cap (docs/rl.md)."""
     log_gradients: bool = False
     """Also log, per curve row, the mean norm over the actor's weights of each term's gradient
     (the critic's Q term and the teacher's pull as weighted) and of each actor update: where the
@@ -134,8 +142,17 @@ class TD3Config:
         """TD3 from a randomly initialised actor: no demonstrations, no cloning, no teacher term
         in any loss (the teacher is only a line of the held-out curve). It learns without the fall
         of the warm-started runs whose pull ends, and in 12,000 steps ends below the teacher
-        (docs/rl.md)."""
-        return replace(self, demo_steps=0, clone_updates=0, bc_weight=0.0, bc_until=None)
+        (docs/rl.md). Its actor learns below the shield's cap (`straight_through`,
+        `shield_pull`): without them it rode the cap, 65 % of its actions cut."""
+        return replace(
+            self,
+            demo_steps=0,
+            clone_updates=0,
+            bc_weight=0.0,
+            bc_until=None,
+            straight_through=True,
+            shield_pull=1.0,
+        )
 
 
 def world_reward(
@@ -219,6 +236,14 @@ def discounted_returns(run: list[tuple[int, Transition]], gamma: float) -> list[
         later = (tr.reward + gamma * future).astype(np.float32)
         out.append(later)
     return out[::-1]
+
+
+def over_the_cap(pi: Any, batch: Any) -> Any:
+    """The CAVs' mean squared excess of the actor's accelerations over the shield's caps
+    [(m/s^2)^2]: what the shield would cut."""
+    torch, _ = _pyg()
+    cap = batch.x[:, CAP] * CAP_SCALE
+    return (torch.relu(pi - cap)[batch.cav] ** 2).mean()
 
 
 def teacher_free_from(cfg: TD3Config) -> float | None:
@@ -479,9 +504,11 @@ def train_rl(
             updates += 1
             if updates % cfg.policy_delay == 0 and updates > cfg.critic_warmup:
                 pi = actor(s)
-                q = q1(s, pi)[cav]
+                q = q1(s, pi, straight_through=cfg.straight_through)[cav]
                 # The Q term normalised (TD3+BC's scale), plus the teacher's pull while it lasts.
                 actor_loss = -q.mean() / q.abs().mean().detach().clamp(min=1e-3)
+                if cfg.shield_pull:
+                    actor_loss = actor_loss + cfg.shield_pull * over_the_cap(pi, s)
                 near = tensor(np.concatenate([b.teacher for b in batch]).astype(np.float32))
                 bc = ((pi - near)[cav] ** 2).mean()
                 weight = teacher_weight(cfg, step)

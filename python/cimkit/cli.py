@@ -1000,7 +1000,8 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument(
         "--no-teacher",
         action="store_true",
-        help="TD3 from a random actor: no demonstrations, no cloning, no teacher term",
+        help="TD3 from a random actor: no demonstrations, no cloning, no teacher term; "
+        "its actor learns below the safety shield's cap",
     )
     rl.add_argument("--device", help="where the networks learn: cpu (default) or cuda")
     rl.add_argument(

@@ -13,7 +13,9 @@ scene graph, in the batched traffic environment. Reads top to bottom:
    road going on, `credit`); after `critic_warmup` updates, every `policy_delay` updates the
    actor ascends the CAVs' Q1(s, pi(s)), pulled towards the teacher's action by a
    behaviour-cloning term (TD3+BC) whose weight stays, or falls linearly to zero by `bc_until`
-   of the training (then plain TD3); the targets follow by Polyak averaging;
+   of the training (then plain TD3); without a teacher, the actor's gradient passes the
+   shield's cap and a pull keeps it below (`straight_through`, `shield_pull`); the targets
+   follow by Polyak averaging;
 3. every `log_every` steps a row of the learning curve; every `eval_every` steps and at the end
    the actor without noise on worlds of seeds the training never draws (`held_out`), beside the
    teacher on the same worlds, into `held-out.csv` and `held-out.png`; every `checkpoint_every`

@@ -117,14 +117,14 @@ def test_the_actors_gradient_passes_the_shields_cap_only_where_asked(ulm_lehr):
     pytest.importorskip("torch_geometric")
     import torch
 
-    from cimkit.rl.nets import CAP, CAP_SCALE, make_networks, to_batch
+    from cimkit.rl.nets import make_networks, shield_caps, to_batch
 
     env = E.TrafficVecEnv([ulm_lehr], worlds=1, seed=1)
     obs, _ = env.reset()
     torch.manual_seed(0)
     _, critic = (net() for net in make_networks())
     b = to_batch(obs)
-    cap = b.x[:, CAP] * CAP_SCALE
+    cap = shield_caps(b)
     for offset, passes in ((0.5, True), (-0.5, False)):  # above the cap, below it
         grads = []
         for straight in (False, True):
@@ -141,14 +141,14 @@ def test_the_actors_pull_to_the_cap_counts_only_what_the_shield_would_cut_of_the
     pytest.importorskip("torch_geometric")
     import torch
 
-    from cimkit.rl.nets import CAP, CAP_SCALE, to_batch
+    from cimkit.rl.nets import shield_caps, to_batch
     from cimkit.rl.training import over_the_cap
 
     env = E.TrafficVecEnv([ulm_lehr], worlds=1, seed=1)
     obs, _ = env.reset()
     b = to_batch(obs)
     assert b.cav.any() and not b.cav.all(), "a scene of CAVs and HDVs"
-    cap = b.x[:, CAP] * CAP_SCALE
+    cap = shield_caps(b)
     assert float(over_the_cap(cap - 0.5, b)) == 0.0
     # HDVs far above "their" cap do not count: only what the shield cuts of a CAV's action.
     pi = torch.where(b.cav, cap + 0.5, cap + 9.0)

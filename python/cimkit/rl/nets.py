@@ -68,6 +68,11 @@ def one_graph(g: SceneGraph) -> Any:
     )
 
 
+def shield_caps(b: Any) -> Any:
+    """Each vertex's shield cap [m/s^2], read back from the batch's `cap` feature."""
+    return b.x[:, CAP] * CAP_SCALE
+
+
 def make_networks(extra_node_inputs: int = 0) -> Any:
     torch, pyg = _pyg()
     nn = torch.nn
@@ -123,7 +128,7 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
             on above the cap too, so that an actor cut by the shield still learns whether less
             than the cap would be better (otherwise it only feels the small shield penalty, and
             rides the cap: docs/rl.md)."""
-            cap = b.x[:, CAP] * CAP_SCALE
+            cap = shield_caps(b)
             shielded = torch.minimum(action, cap)
             if straight_through:
                 shielded = shielded.detach() + action - action.detach()
@@ -140,4 +145,4 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
     return Actor, Critic
 
 
-__all__ = ["EDGE_HIDDEN", "HEADS", "HIDDEN", "make_networks", "one_graph", "to_batch"]
+__all__ = ["EDGE_HIDDEN", "HEADS", "HIDDEN", "make_networks", "one_graph", "shield_caps", "to_batch"]

@@ -40,7 +40,7 @@ import numpy as np
 from cimkit.errors import CimkitError
 from cimkit.rl import NODE_FEATURES, REWARD_TERMS
 from cimkit.rl.env import TrafficVecEnv, total_reward
-from cimkit.rl.nets import CAP, CAP_SCALE, _pyg, make_networks, to_batch
+from cimkit.rl.nets import _pyg, make_networks, shield_caps, to_batch
 from cimkit.rl.policy_file import write_policy
 
 if TYPE_CHECKING:
@@ -244,8 +244,7 @@ def over_the_cap(pi: Any, batch: Any) -> Any:
     """The CAVs' mean squared excess of the actor's accelerations over the shield's caps
     [(m/s^2)^2]: what the shield would cut."""
     torch, _ = _pyg()
-    cap = batch.x[:, CAP] * CAP_SCALE
-    return (torch.relu(pi - cap)[batch.cav] ** 2).mean()
+    return (torch.relu(pi - shield_caps(batch))[batch.cav] ** 2).mean()
 
 
 def teacher_free_from(cfg: TD3Config) -> float | None:

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from planner_checks import entry_and_exit, steady_demand_completes
 
-from cimkit import cli, edge, metrics
+from cimkit import _core, cli, edge, metrics
 from cimkit import scenarios as S
 from cimkit import simulation as sim
 from cimkit.planners.rl import RlPlanner
@@ -78,6 +78,9 @@ def test_training_without_a_teacher_starts_from_a_random_actor_with_no_teacher_t
 
     free = TD3Config().without_teacher()
     assert free.straight_through and free.shield_pull > 0, "its actor learns below the shield's cap"
+    assert free.speed_governor == 0.5 and TD3Config().speed_governor is None
+    governed = _core.RlPolicy.from_file(tmp_path / "policy.safetensors")
+    assert governed.speed_governor == 0.5, "the policy file carries the actor's governor to the core"
     both = ["train", "rl", "--quick", "--no-teacher", "--teacher-until", "0.5", "-o", str(tmp_path / "x")]
     assert cli.main(both) != 0
     assert "--no-teacher has no teacher term" in capsys.readouterr().err

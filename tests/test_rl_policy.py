@@ -43,12 +43,16 @@ def test_the_cores_forward_pass_equals_pytorchs_on_recorded_graphs(tmp_path, ulm
     torch.manual_seed(0)
     fresh = make_networks()[0]()  # untrained weights exercise every layer, not only the trained regime
     path = policy_file.write_policy(tmp_path / "fresh.safetensors", fresh.state_dict())
+    governed = make_networks()[0](speed_governor=0.5)
+    governed.load_state_dict(fresh.state_dict())
+    governed_path = policy_file.write_policy(tmp_path / "governed.safetensors", governed.state_dict(), 0.5)
     for actor, policy in (
         (
             policy_file.load_actor(policy_file.shipped(tmp_path / "shipped.safetensors")),
             _core.RlPolicy.builtin(),
         ),
         (fresh.eval(), _core.RlPolicy.from_file(path)),
+        (policy_file.load_actor(governed_path), _core.RlPolicy.from_file(governed_path)),
     ):
         with torch.inference_mode():
             for g in graphs:
@@ -109,3 +113,32 @@ def test_a_policy_file_for_another_graph_or_format_is_refused_naming_why(tmp_pat
 
     with pytest.raises(errors.ModelError, match="a PyTorch checkpoint"):
         load_policy(tmp_path / "policy.pt")
+
+
+def test_a_governed_policy_asks_for_no_more_than_reaching_the_speed_limit(tmp_path, ulm_lehr):
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("torch_geometric")
+    from cimkit.rl.nets import make_networks
+
+    torch.manual_seed(1)
+    raw = make_networks()[0]()
+    path = policy_file.write_policy(tmp_path / "raw.safetensors", raw.state_dict())
+    governed_path = policy_file.write_policy(tmp_path / "governed.safetensors", raw.state_dict(), 0.5)
+    plain, governed = _core.RlPolicy.from_file(path), _core.RlPolicy.from_file(governed_path)
+    assert plain.speed_governor is None and governed.speed_governor == 0.5
+    speed, v_max = (_core.NODE_FEATURES.index(f) for f in ("speed", "v_max"))
+    bound_held = bound_binding = 0
+    rng = np.random.default_rng(0)
+    for g in recorded_graphs(ulm_lehr, "rand-045", "full"):
+        # Speeds around the limit, so that the governor binds for some vertices and not others.
+        x = g["x"].copy()
+        limit = x[:, v_max] * _core.NODE_SCALES[v_max]
+        x[:, speed] = limit * rng.uniform(0.9, 1.05, len(x)) / _core.NODE_SCALES[speed]
+        g = {**g, "x": x}
+        x = x.astype(np.float64)
+        bound = (x[:, v_max] * _core.NODE_SCALES[v_max] - x[:, speed] * _core.NODE_SCALES[speed]) / 0.5
+        a, b = plain.accelerations(g), governed.accelerations(g)
+        np.testing.assert_allclose(b, np.minimum(a, bound), atol=1e-5)
+        bound_held += int((a <= bound).sum())
+        bound_binding += int((a > bound + 1e-3).sum())
+    assert bound_held and bound_binding, "both sides of the governor were exercised"

@@ -521,6 +521,9 @@ class RlPolicy:
     def accelerations(self, graph: GraphArrays) -> _F32Array: ...
     @property
     def accel_range(self) -> tuple[float, float]: ...
+    @property
+    def speed_governor(self) -> float | None:
+        """tau [s] of the speed governor min(accel, (v_max - v) / tau); None: none."""
 
 @type_check_only
 class ShieldOverrides(TypedDict):

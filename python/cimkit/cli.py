@@ -1001,7 +1001,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--no-teacher",
         action="store_true",
         help="TD3 from a random actor: no demonstrations, no cloning, no teacher term; "
-        "its actor learns below the safety shield's cap",
+        "its actor learns below the safety shield's cap and keeps to the speed limit (a governor)",
     )
     rl.add_argument("--device", help="where the networks learn: cpu (default) or cuda")
     rl.add_argument(

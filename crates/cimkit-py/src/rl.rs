@@ -202,6 +202,12 @@ impl PyRlPolicy {
     fn accel_range(&self) -> (f64, f64) {
         (self.inner.accel_range[0], self.inner.accel_range[1])
     }
+
+    /// tau [s] of the speed governor min(accel, (v_max - v) / tau); None: none.
+    #[getter]
+    fn speed_governor(&self) -> Option<f64> {
+        self.inner.speed_governor
+    }
 }
 
 /// The RL planner: `plan` runs the whole rollout with the policy in the core; `begin`, then

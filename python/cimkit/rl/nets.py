@@ -26,6 +26,7 @@ HEADS = 2
 ACCEL_MIN, ACCEL_MAX = ACCEL_RANGE
 CAP = NODE_FEATURES.index("cap")
 CAP_SCALE = NODE_SCALES[CAP]
+SPEED, V_MAX = NODE_FEATURES.index("speed"), NODE_FEATURES.index("v_max")
 """The graph's `cap` feature is the shield's cap over this [m/s^2]."""
 
 
@@ -97,8 +98,11 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
             return torch.relu(self.rgcn2(h, b.edge_index, b.edge_type)) + h
 
     class Actor(nn.Module):  # type: ignore[misc, name-defined]
-        def __init__(self) -> None:
+        def __init__(self, speed_governor: float | None = None) -> None:
+            """`speed_governor` tau [s]: the acceleration is at most (v_max - v) / tau, what
+            reaches the speed limit within tau (None: no governor)."""
             super().__init__()
+            self.speed_governor = speed_governor
             self.body = Body(len(NODE_FEATURES))
             self.head = nn.Sequential(nn.Linear(HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 1))
             # Start near zero acceleration rather than the range's middle (-1.5 m/s^2).
@@ -110,7 +114,14 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
         def forward(self, b: Any) -> Any:
             """An acceleration per vertex [m/s^2], in [ACCEL_MIN, ACCEL_MAX]."""
             u = torch.tanh(self.head(self.body(b.x, b)).squeeze(-1))
-            return ACCEL_MIN + (u + 1.0) * 0.5 * (ACCEL_MAX - ACCEL_MIN)
+            a = ACCEL_MIN + (u + 1.0) * 0.5 * (ACCEL_MAX - ACCEL_MIN)
+            if self.speed_governor is None:
+                return a
+            v, v_max = b.x[:, SPEED] * NODE_SCALES[SPEED], b.x[:, V_MAX] * NODE_SCALES[V_MAX]
+            governed = torch.minimum(a, (v_max - v) / self.speed_governor)
+            # The gradient passes the governor as the critic's passes the shield's cap: above
+            # it the actor still learns whether less would be better.
+            return governed.detach() + a - a.detach()
 
     class Critic(nn.Module):  # type: ignore[misc, name-defined]
         def __init__(self) -> None:

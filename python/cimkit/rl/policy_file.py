@@ -1,6 +1,7 @@
 """The trained policy's file: `cimkit-rl-policy` v1, safetensors (a JSON header, then the raw
 little-endian tensors) whose metadata names the format, the architecture, its sizes, the input
-features and the acceleration range. The core reads it (`_core.RlPolicy`, checked on load);
+features, the acceleration range and, where the actor has one, its speed governor's tau
+(`speed_governor`, seconds). The core reads it (`_core.RlPolicy`, checked on load);
 PyTorch is needed only to train, not to plan. Written with numpy alone, so that a file can be
 made from any trainer's weights."""
 
@@ -22,9 +23,13 @@ VERSION = "1"
 ARCHITECTURE = "encoders+rgcn+gat+rgcn"
 
 
-def metadata(hidden: int, edge_hidden: int, heads: int) -> dict[str, str]:
+def metadata(
+    hidden: int, edge_hidden: int, heads: int, speed_governor: float | None = None
+) -> dict[str, str]:
     """The file's metadata for the network of `cimkit.rl.nets` with these sizes."""
+    governor = {} if speed_governor is None else {"speed_governor": repr(float(speed_governor))}
     return {
+        **governor,
         "format": FORMAT,
         "version": VERSION,
         "architecture": ARCHITECTURE,
@@ -59,14 +64,17 @@ def write_safetensors(
     return p
 
 
-def write_policy(path: str | Path, actor_state: Mapping[str, object]) -> Path:
-    """The actor of `cimkit.rl.nets.make_networks` (its `state_dict()`) as a policy file."""
+def write_policy(
+    path: str | Path, actor_state: Mapping[str, object], speed_governor: float | None = None
+) -> Path:
+    """The actor of `cimkit.rl.nets.make_networks` (its `state_dict()`, and its
+    `speed_governor`) as a policy file."""
     from cimkit.rl.nets import EDGE_HIDDEN, HEADS, HIDDEN
 
     tensors = {
         k: np.asarray(v.detach().cpu().numpy() if hasattr(v, "detach") else v) for k, v in actor_state.items()
     }
-    return write_safetensors(path, tensors, metadata(HIDDEN, EDGE_HIDDEN, HEADS))
+    return write_safetensors(path, tensors, metadata(HIDDEN, EDGE_HIDDEN, HEADS, speed_governor))
 
 
 def shipped(path: str | Path) -> Path:
@@ -97,8 +105,9 @@ def load_actor(path: str | Path) -> object:
 
     from cimkit.rl.nets import make_networks
 
-    tensors, _ = read_safetensors(path)
-    actor = make_networks()[0]()
+    tensors, meta = read_safetensors(path)
+    governor = meta.get("speed_governor")
+    actor = make_networks()[0](None if governor is None else float(governor))
     actor.load_state_dict({k: torch.from_numpy(v) for k, v in tensors.items()})
     actor.eval()
     return actor

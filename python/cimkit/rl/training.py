@@ -14,7 +14,8 @@ scene graph, in the batched traffic environment. Reads top to bottom:
    actor ascends the CAVs' Q1(s, pi(s)), pulled towards the teacher's action by a
    behaviour-cloning term (TD3+BC) whose weight stays, or falls linearly to zero by `bc_until`
    of the training (then plain TD3); without a teacher, the actor's gradient passes the
-   shield's cap and a pull keeps it below (`straight_through`, `shield_pull`); the targets
+   shield's cap, a pull keeps it below (`straight_through`, `shield_pull`) and a governor to
+   the speed limit (`speed_governor`); the targets
    follow by Polyak averaging;
 3. every `log_every` steps a row of the learning curve; every `eval_every` steps and at the end
    the actor without noise on worlds of seeds the training never draws (`held_out`), beside the
@@ -108,6 +109,11 @@ class TD3Config:
     (`over_the_cap`): keeps the actor at or below the cap, where the critic's slope is the
     action's effect, rather than above it, where the critic is flat but for the small shield
     penalty and a teacher-free actor rides the cap (docs/rl.md)."""
+    speed_governor: float | None = None
+    """tau [s] of the actor's speed governor: its acceleration at most (v_max - v) / tau
+    (`cimkit.rl.nets`; written into the policy file, applied by the core too). None: none. The
+    teacher-free actor otherwise spends 44 % of its time between 1 and 1.05 times the limit,
+    where the shield lets it drive and the speed term falls (docs/rl.md)."""
     log_gradients: bool = False
     """Also log, per curve row, the mean norm over the actor's weights of each term's gradient
     (the critic's Q term and the teacher's pull as weighted) and of each actor update: where the
@@ -143,9 +149,10 @@ class TD3Config:
     def without_teacher(self) -> TD3Config:
         """TD3 from a randomly initialised actor: no demonstrations, no cloning, no teacher term
         in any loss (the teacher is only a line of the held-out curve). It learns without the fall
-        of the warm-started runs whose pull ends, and in 12,000 steps ends below the teacher
-        (docs/rl.md). Its actor learns below the shield's cap (`straight_through`,
-        `shield_pull`): without them it rode the cap, 65 % of its actions cut."""
+        of the warm-started runs whose pull ends. Its actor learns below the shield's cap
+        (`straight_through`, `shield_pull`; without them it rode the cap, 65 % of its actions
+        cut) and keeps to the speed limit (`speed_governor`): so, in 12,000 steps, three of four
+        seeds end above the teacher (docs/rl.md)."""
         return replace(
             self,
             demo_steps=0,
@@ -154,6 +161,7 @@ class TD3Config:
             bc_until=None,
             straight_through=True,
             shield_pull=1.0,
+            speed_governor=0.5,
         )
 
 
@@ -381,7 +389,7 @@ def train_rl(
         return torch.from_numpy(a).to(device)
 
     Actor, Critic = make_networks()
-    actor, q1, q2 = (net.to(device) for net in (Actor(), Critic(), Critic()))
+    actor, q1, q2 = (net.to(device) for net in (Actor(cfg.speed_governor), Critic(), Critic()))
     actor_t, q1_t, q2_t = copy.deepcopy(actor), copy.deepcopy(q1), copy.deepcopy(q2)
     opt_actor = torch.optim.Adam(actor.parameters(), lr=cfg.actor_lr)
     opt_critic = torch.optim.Adam([*q1.parameters(), *q2.parameters()], lr=cfg.lr)
@@ -588,7 +596,7 @@ def train_rl(
     weights = {k: v.cpu() for k, v in actor.state_dict().items()}
     torch.save({"actor": weights, "config": asdict(cfg), "step": step}, out / "policy.pt")
     # What the planner reads: the actor's weights for the core, no PyTorch needed to plan.
-    write_policy(out / "policy.safetensors", weights)
+    write_policy(out / "policy.safetensors", weights, cfg.speed_governor)
     (out / "curve.json").write_text(json.dumps(curve) + "\n", encoding="utf-8")
     if curve:
         plot_curve(curve, out / "learning-curve.png", teacher_reward)

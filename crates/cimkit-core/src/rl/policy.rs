@@ -10,16 +10,19 @@
 //! - GAT (2 heads, averaged, edge features, self loops whose feature is the mean of the vertex's
 //!   incoming ones): alpha_ij = softmax_j leaky_relu(a_s . W x_j + a_d . W x_i + a_e . W_e e_ji),
 //!   out_i = mean over heads of sum_j alpha_ij W x_j, + b; h <- relu(out) + h;
-//! - head: accel = lo + (tanh(W4 relu(W3 h + b3) + b4) + 1) (hi - lo) / 2.
+//! - head: accel = lo + (tanh(W4 relu(W3 h + b3) + b4) + 1) (hi - lo) / 2;
+//! - where the file names a speed governor tau: accel <- min(accel, (v_max - v) / tau), so that
+//!   the policy never asks for more than reaching the speed limit within tau (docs/rl.md).
 //!
 //! File format `cimkit-rl-policy` v1: safetensors, its metadata naming the format, version,
-//! architecture, sizes, input features (checked against the core's) and acceleration range.
+//! architecture, sizes, input features (checked against the core's), acceleration range and,
+//! optionally, the speed governor's `speed_governor` tau [s].
 
 use std::collections::HashMap;
 
 use safetensors::{Dtype, SafeTensors};
 
-use super::graph::{SceneGraph, EDGE_FEATURES, NODE_FEATURES};
+use super::graph::{SceneGraph, EDGE_FEATURES, NODE_FEATURES, NODE_SCALES};
 use crate::error::Error;
 
 pub const FORMAT: &str = "cimkit-rl-policy";
@@ -28,6 +31,9 @@ pub const ARCHITECTURE: &str = "encoders+rgcn+gat+rgcn";
 /// Relations of the scene graph's edges (`SAME_LANE`, `CROSSING`).
 pub const RELATIONS: usize = 2;
 const LEAKY_SLOPE: f32 = 0.2;
+/// The vertex features the speed governor reads (positions in NODE_FEATURES, checked in a test).
+const SPEED: usize = 0;
+const V_MAX: usize = 4;
 /// The shipped policy's file, embedded in the library.
 pub const BUILTIN: &[u8] = include_bytes!("../../models/rl-policy.safetensors");
 
@@ -244,6 +250,8 @@ pub struct Policy {
     head2: Linear,
     /// The range the head's tanh is mapped onto [m/s^2].
     pub accel_range: [f64; 2],
+    /// tau [s] of the speed governor min(accel, (v_max - v) / tau); None: no governor.
+    pub speed_governor: Option<f64>,
 }
 
 /// The tensors of a file by name, as f32, with their shapes.
@@ -307,6 +315,16 @@ impl Policy {
         if !(lo.is_finite() && hi.is_finite() && lo < 0.0 && hi > 0.0) {
             return Err(model_error(format!("accel range [{lo}, {hi}] must bracket 0")));
         }
+        let speed_governor = match meta.get("speed_governor") {
+            None => None,
+            Some(_) => {
+                let tau = metadata_number(&meta, "speed_governor")?;
+                if !(tau.is_finite() && tau > 0.0) {
+                    return Err(model_error(format!("speed_governor {tau} s is not a positive time")));
+                }
+                Some(tau)
+            }
+        };
         let file = SafeTensors::deserialize(bytes).map_err(|e| model_error(format!("not a safetensors file: {e}")))?;
         let mut tensors = HashMap::new();
         for (name, view) in file.tensors() {
@@ -369,6 +387,7 @@ impl Policy {
             head1: linear("head.0.weight", Some("head.0.bias"), hd, hd)?,
             head2: linear("head.2.weight", Some("head.2.bias"), 1, hd)?,
             accel_range: [lo, hi],
+            speed_governor,
         })
     }
 
@@ -402,6 +421,42 @@ impl Policy {
         let mut z = self.head1.forward(&h);
         relu(&mut z);
         let [lo, hi] = self.accel_range.map(|v| v as f32);
-        self.head2.forward(&z).into_iter().map(|u| lo + (u.tanh() + 1.0) * 0.5 * (hi - lo)).collect()
+        let mut a: Vec<f32> =
+            self.head2.forward(&z).into_iter().map(|u| lo + (u.tanh() + 1.0) * 0.5 * (hi - lo)).collect();
+        if let Some(tau) = self.speed_governor {
+            for (a, x) in a.iter_mut().zip(&g.x) {
+                let (v, v_max) = (x[SPEED] * NODE_SCALES[SPEED] as f32, x[V_MAX] * NODE_SCALES[V_MAX] as f32);
+                *a = a.min((v_max - v) / tau as f32);
+            }
+        }
+        a
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_governor_reads_the_speed_and_the_limit() {
+        assert_eq!((NODE_FEATURES[SPEED], NODE_FEATURES[V_MAX]), ("speed", "v_max"));
+    }
+
+    #[test]
+    fn the_shipped_policy_has_no_governor_and_a_bad_one_is_refused() {
+        assert_eq!(Policy::builtin().speed_governor, None);
+        let (n, rest) = BUILTIN.split_at(8);
+        let size = u64::from_le_bytes(n.try_into().unwrap()) as usize;
+        let mut header: serde_json::Value = serde_json::from_slice(&rest[..size]).unwrap();
+        for (tau, ok) in [("0.5", true), ("0", false), ("-1", false), ("soon", false)] {
+            header["__metadata__"]["speed_governor"] = tau.into();
+            let mut raw = serde_json::to_vec(&header).unwrap();
+            raw.resize(raw.len().next_multiple_of(8), b' ');
+            let file = [&(raw.len() as u64).to_le_bytes()[..], &raw, &rest[size..]].concat();
+            match Policy::from_safetensors(&file) {
+                Ok(p) => assert!(ok && p.speed_governor == Some(0.5), "{tau}"),
+                Err(e) => assert!(!ok && e.to_string().contains("speed_governor"), "{tau}: {e}"),
+            }
+        }
     }
 }

@@ -26,8 +26,9 @@ HEADS = 2
 ACCEL_MIN, ACCEL_MAX = ACCEL_RANGE
 CAP = NODE_FEATURES.index("cap")
 CAP_SCALE = NODE_SCALES[CAP]
-SPEED, V_MAX = NODE_FEATURES.index("speed"), NODE_FEATURES.index("v_max")
 """The graph's `cap` feature is the shield's cap over this [m/s^2]."""
+SPEED, V_MAX = NODE_FEATURES.index("speed"), NODE_FEATURES.index("v_max")
+"""The features the actor's speed governor reads."""
 
 
 def _pyg() -> tuple[Any, Any]:

@@ -28,7 +28,8 @@ CAP = NODE_FEATURES.index("cap")
 CAP_SCALE = NODE_SCALES[CAP]
 """The graph's `cap` feature is the shield's cap over this [m/s^2]."""
 SPEED, V_MAX = NODE_FEATURES.index("speed"), NODE_FEATURES.index("v_max")
-"""The features the actor's speed governor reads."""
+"""The features the actor's speed governor reads (and the training curve's mean v / v_max;
+both in the same scale)."""
 
 
 def _pyg() -> tuple[Any, Any]:
@@ -75,6 +76,13 @@ def shield_caps(b: Any) -> Any:
     return b.x[:, CAP] * CAP_SCALE
 
 
+def limit_straight_through(applied: Any, raw: Any) -> Any:
+    """`applied` (a limit of `raw`: the shield's cap, the speed governor) whose gradient is
+    `raw`'s, as if the limit were not there: above it the actor still learns whether less would
+    be better, instead of feeling nothing and riding the limit (docs/rl.md)."""
+    return applied.detach() + raw - raw.detach()
+
+
 def make_networks(extra_node_inputs: int = 0) -> Any:
     torch, pyg = _pyg()
     nn = torch.nn
@@ -119,10 +127,7 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
             if self.speed_governor is None:
                 return a
             v, v_max = b.x[:, SPEED] * NODE_SCALES[SPEED], b.x[:, V_MAX] * NODE_SCALES[V_MAX]
-            governed = torch.minimum(a, (v_max - v) / self.speed_governor)
-            # The gradient passes the governor as the critic's passes the shield's cap: above
-            # it the actor still learns whether less would be better.
-            return governed.detach() + a - a.detach()
+            return limit_straight_through(torch.minimum(a, (v_max - v) / self.speed_governor), a)
 
     class Critic(nn.Module):  # type: ignore[misc, name-defined]
         def __init__(self) -> None:
@@ -143,7 +148,7 @@ def make_networks(extra_node_inputs: int = 0) -> Any:
             cap = shield_caps(b)
             shielded = torch.minimum(action, cap)
             if straight_through:
-                shielded = shielded.detach() + action - action.detach()
+                shielded = limit_straight_through(shielded, action)
             let_through = shielded / ACCEL_MAX
             cut_off = torch.relu(action - cap) / ACCEL_MAX
             a = torch.where(b.cav.unsqueeze(-1), torch.stack([let_through, cut_off], -1), 0.0)

@@ -39,9 +39,9 @@ from typing import TYPE_CHECKING, Any, NamedTuple
 import numpy as np
 
 from cimkit.errors import CimkitError
-from cimkit.rl import NODE_FEATURES, REWARD_TERMS
+from cimkit.rl import REWARD_TERMS
 from cimkit.rl.env import TrafficVecEnv, total_reward
-from cimkit.rl.nets import _pyg, make_networks, shield_caps, to_batch
+from cimkit.rl.nets import SPEED, V_MAX, _pyg, make_networks, shield_caps, to_batch
 from cimkit.rl.policy_file import write_policy
 
 if TYPE_CHECKING:
@@ -50,8 +50,6 @@ if TYPE_CHECKING:
 Progress = Callable[[str], None]
 
 REWARD_WEIGHTS = {"speed": 1.0, "smoothness": 1.0, "collision": 1.0, "stop": 1.0, "shield": 1.0}
-SPEED, V_MAX = NODE_FEATURES.index("speed"), NODE_FEATURES.index("v_max")
-"""The node features the curve's mean v / v_max reads (both in the same scale)."""
 GRADIENT_COUNTERS = ("grad_q", "grad_teacher", "actor_step")
 """The curve's columns with `TD3Config.log_gradients`: per actor update, the norms of the Q
 term's and the teacher term's gradients and of the update itself, over all the actor's weights."""

@@ -443,19 +443,33 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_policy_has_no_governor_and_a_bad_one_is_refused() {
-        assert_eq!(Policy::builtin().speed_governor, None);
+    fn the_shipped_policy_is_governed_and_a_bad_governor_is_refused() {
+        // The shipped policy is the teacher-free trainer's, governed at 0.5 s (docs/rl.md).
+        assert_eq!(Policy::builtin().speed_governor, Some(0.5));
         let (n, rest) = BUILTIN.split_at(8);
         let size = u64::from_le_bytes(n.try_into().unwrap()) as usize;
         let mut header: serde_json::Value = serde_json::from_slice(&rest[..size]).unwrap();
-        for (tau, ok) in [("0.5", true), ("0", false), ("-1", false), ("soon", false)] {
-            header["__metadata__"]["speed_governor"] = tau.into();
+        // Without the key there is no governor; a bad one is refused by name.
+        let cases = [
+            (Some("1"), Ok(Some(1.0))),
+            (None, Ok(None)),
+            (Some("0"), Err(())),
+            (Some("-1"), Err(())),
+            (Some("soon"), Err(())),
+        ];
+        for (tau, expected) in cases {
+            let meta = header["__metadata__"].as_object_mut().unwrap();
+            match tau {
+                Some(t) => meta.insert("speed_governor".into(), t.into()),
+                None => meta.remove("speed_governor"),
+            };
             let mut raw = serde_json::to_vec(&header).unwrap();
             raw.resize(raw.len().next_multiple_of(8), b' ');
             let file = [&(raw.len() as u64).to_le_bytes()[..], &raw, &rest[size..]].concat();
-            match Policy::from_safetensors(&file) {
-                Ok(p) => assert!(ok && p.speed_governor == Some(0.5), "{tau}"),
-                Err(e) => assert!(!ok && e.to_string().contains("speed_governor"), "{tau}: {e}"),
+            match (Policy::from_safetensors(&file), expected) {
+                (Ok(p), Ok(want)) => assert_eq!(p.speed_governor, want, "{tau:?}"),
+                (Err(e), Err(())) => assert!(e.to_string().contains("speed_governor"), "{tau:?}: {e}"),
+                (got, want) => panic!("{tau:?}: {:?} where {want:?} was expected", got.map(|p| p.speed_governor)),
             }
         }
     }

@@ -11,7 +11,7 @@
 use crate::driver::Lead;
 use crate::map::MapTables;
 use crate::rules::{turning_off_ahead, HARD_BRAKE};
-use crate::scene::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, View};
+use crate::scene::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, View, DEAD_TIME};
 
 /// [m/s^2] The braking the cap keeps in reserve.
 pub const SHIELD_DECEL: f64 = 3.0;
@@ -19,9 +19,6 @@ pub const SHIELD_DECEL: f64 = 3.0;
 pub const SHIELD_TAU: f64 = 0.5;
 /// [m] Left free before a stop point or the leader's rear.
 pub const STOP_MARGIN: f64 = 2.0;
-/// [s] Before a commanded acceleration reaches the wheels (the CAVs' `CavParams::dead_time`,
-/// rounded up).
-pub const DEAD_TIME: f64 = 0.2;
 /// The reference speed profile as the shield enforces it.
 pub const SPEED_TOLERANCE: f64 = 1.05;
 pub const ACCEL_MAX: f64 = crate::driver::ACCEL_RANGE[1];
@@ -146,6 +143,28 @@ mod tests {
         // 30 m out at 5 m/s nu has claimed nothing and nobody is held: the speeds decide.
         let (views, _) = meet(30.0, 5.0, true);
         assert!(views.iter().all(|v| v.held_by.is_none()), "{views:?}");
+    }
+
+    #[test]
+    fn a_cav_claims_the_zone_once_it_could_stop_only_braking_harder_after_the_dead_time() {
+        // How far out nu first claims (bisected) at two speeds: the claim distance grows by the
+        // dead time's drive as well as the braking distance at CLAIM_DECEL (without the dead time
+        // two CAVs creeping up to a zone could both pass their last stop point first).
+        let claimed_from = |v: f64| {
+            let (mut near, mut far) = (0.0, 30.0);
+            for _ in 0..16 {
+                let out = 0.5 * (near + far);
+                if meeting((60.0, 8.0, true), (out, v), &[], 1).2[1] & 1 != 0 {
+                    near = out;
+                } else {
+                    far = out;
+                }
+            }
+            near
+        };
+        let (slow, fast) = (claimed_from(4.0), claimed_from(8.0));
+        let expected = (8.0 - 4.0) * DEAD_TIME + (64.0 - 16.0) / (2.0 * crate::scene::CLAIM_DECEL);
+        assert!((fast - slow - expected).abs() < 0.01, "{slow} {fast} {expected}");
     }
 
     #[test]

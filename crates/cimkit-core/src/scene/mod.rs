@@ -80,14 +80,18 @@ pub enum CavOrder {
     /// assign (the optimization-based planner's prediction).
     Assigned,
     /// The first to claim the zone goes, the other waits until it is through: a CAV claims it
-    /// when it can no longer stop before the zone braking at `CLAIM_DECEL`, and one held for a
-    /// claim that can no longer stop at all takes it over while the claimer still can (the RL
-    /// planner's safety shield, which leaves the order to the policy's speeds).
+    /// when it can no longer stop before the zone braking at `CLAIM_DECEL` after the CAVs'
+    /// dead time (`DEAD_TIME`), and one held for a claim that can no longer stop at all takes it
+    /// over while the claimer still can (the RL planner's safety shield, which leaves the order
+    /// to the policy's speeds).
     Claimed,
 }
 
 /// [m/s^2] A CAV that could only stop before a zone braking harder than this has claimed it.
 pub const CLAIM_DECEL: f64 = 3.0;
+/// [s] Before a commanded acceleration reaches the wheels (the CAVs' `CavParams::dead_time`,
+/// rounded up): the RL shield's claims and caps count it.
+pub const DEAD_TIME: f64 = 0.2;
 
 /// Who has priority over whom: (prioritized, yielding), vehicle indices into the scene.
 pub type Assignment = (usize, usize);
@@ -479,7 +483,9 @@ pub fn interact_noting_clashes(
                     }
                     if st.committed[j] & (1u64 << i) == 0 {
                         let d = zi[0] - ZONE_MARGIN - si;
-                        if d <= 0.0 || vi * vi > 2.0 * CLAIM_DECEL * d {
+                        // The dead time counts: without it two CAVs creeping up to a zone could
+                        // both pass the point where they can stop before either claimed.
+                        if d <= 0.0 || vi * DEAD_TIME + vi * vi / (2.0 * CLAIM_DECEL) > d {
                             st.committed[i] |= 1u64 << j;
                         }
                         continue; // unclaimed: free to go on

@@ -11,10 +11,13 @@
 use crate::driver::Lead;
 use crate::map::MapTables;
 use crate::rules::{turning_off_ahead, HARD_BRAKE};
-use crate::scene::{interact, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, View, DEAD_TIME};
+use crate::scene::{
+    interact, stopping_room, CavOrder, GapPolicy, Rules, Scene, SceneIndex, SceneState, View, CLAIM_DECEL, DEAD_TIME,
+};
 
-/// [m/s^2] The braking the cap keeps in reserve.
-pub const SHIELD_DECEL: f64 = 3.0;
+/// [m/s^2] The braking the cap keeps in reserve (the claims' too, and the order in which the
+/// views' obstacles bind, `scene::stopping_room`).
+pub const SHIELD_DECEL: f64 = CLAIM_DECEL;
 /// [s] How fast the cap pulls the speed down to the safe one.
 pub const SHIELD_TAU: f64 = 0.5;
 /// [m] Left free before a stop point or the leader's rear.
@@ -50,20 +53,19 @@ pub fn caps(
             if !st.active[i] {
                 return 0.0;
             }
-            let mut lead = views[i].lead;
             // A vehicle that turned off our approach still sticks into our path for a while
-            // (as the simulator's drivers see it, `sim::interaction::perceive`).
+            // (as the simulator's drivers see it, `sim::interaction::perceive`): a leader too,
+            // where it binds more than the view's obstacle.
             for j in 0..vs.len() {
                 let (ri, rj, sj) = (vs[i].route, vs[j].route, st.s[j]);
                 if st.active[j] && turning_off_ahead(map, ri, rj, st.s[i], sj, map.map.route(rj).lane_slot(sj)) {
                     let gap = sj - st.s[i] - 0.5 * (vs[i].length + vs[j].length);
-                    if lead.is_none_or(|l| gap < l.gap) {
-                        lead = Some(Lead { gap, v: st.v[j] });
+                    if views[i].lead.is_none_or(|l| stopping_room(gap, st.v[j]) < stopping_room(l.gap, l.v)) {
+                        views[i] = View { lead: Some(Lead { gap, v: st.v[j] }), held_by: None };
                     }
                 }
             }
-            views[i].lead = lead;
-            cap(map, vs[i].route, st.s[i], st.v[i], lead, period)
+            cap(map, vs[i].route, st.s[i], st.v[i], views[i].lead, period)
         })
         .collect()
 }
@@ -94,7 +96,7 @@ pub fn teacher(map: &MapTables, route: usize, s: f64, v: f64, cap: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::map::builtin::builtin_map;
-    use crate::scene::SceneVehicle;
+    use crate::scene::{SceneVehicle, CLAIM_RANGE};
 
     /// One side of the meeting: distance to the zone [m], speed [m/s], CAV or not.
     type Side = (f64, f64, bool);
@@ -146,7 +148,7 @@ mod tests {
     }
 
     #[test]
-    fn a_cav_claims_the_zone_once_it_could_stop_only_braking_harder_after_the_dead_time() {
+    fn a_cav_claims_the_zone_once_it_could_stop_only_braking_harder_after_the_dead_time_or_moves_off_at_it() {
         // How far out nu first claims (bisected) at two speeds: the claim distance grows by the
         // dead time's drive as well as the braking distance at CLAIM_DECEL (without the dead time
         // two CAVs creeping up to a zone could both pass their last stop point first).
@@ -163,8 +165,40 @@ mod tests {
             near
         };
         let (slow, fast) = (claimed_from(4.0), claimed_from(8.0));
-        let expected = (8.0 - 4.0) * DEAD_TIME + (64.0 - 16.0) / (2.0 * crate::scene::CLAIM_DECEL);
+        let expected = (8.0 - 4.0) * DEAD_TIME + (64.0 - 16.0) / (2.0 * CLAIM_DECEL);
         assert!((fast - slow - expected).abs() < 0.01, "{slow} {fast} {expected}");
+        // Standing, it claims only past its stop point; moving off, within CLAIM_RANGE of it
+        // (two CAVs released together there would otherwise both creep on).
+        let (standing, moving_off) = (claimed_from(0.0), claimed_from(0.2));
+        assert!((moving_off - standing - CLAIM_RANGE).abs() < 0.01, "{standing} {moving_off}");
+    }
+
+    #[test]
+    fn a_stop_point_behind_a_leader_binds_the_cap_where_it_leaves_less_room() {
+        // nu (1), 12 m before its crossing with N->E at 10 m/s, is held for the main-road CAV's
+        // claim (0); its leader (2) drives 10 m ahead at 10 m/s. The leader is nearer, but the stop
+        // point leaves less room to stop: the cap brakes for the stop point (the collisions of
+        // docs/rl.md, where the leader turned off and the stop point was left too late).
+        let map = MapTables::new(builtin_map("ulm-lehr").unwrap());
+        let r = |id: &str| map.map.routes.iter().position(|x| x.id == id).unwrap();
+        let (ew, ne) = (r("E_to_W"), r("N_to_E"));
+        let c = &map.map.conflicts[map.conflict[ew][ne].unwrap()];
+        let (z_ew, z_ne) = (c.zone_on(ew).unwrap()[0], c.zone_on(ne).unwrap()[0]);
+        let veh = |id, route, s, v| SceneVehicle { id, cav: true, route, routes: 1 << route, s, v, length: 4.6 };
+        let scene = Scene {
+            t: 0.0,
+            vehicles: vec![veh(0, ne, z_ne - 15.0, 8.0), veh(1, ew, z_ew - 12.0, 10.0), veh(2, ew, z_ew - 2.0, 10.0)],
+        };
+        let index = SceneIndex::new(&map, &scene);
+        let mut st = SceneState::new(&map, &scene);
+        st.committed[0] |= 1 << 1;
+        let mut views = Vec::new();
+        let rule = GapPolicy::Rule { margin: 1.0, arrival_gap: 0.0 };
+        let out = caps(&map, &scene, &index, &mut st, rule, &mut views, 0.1);
+        let stop = views[1].lead.unwrap();
+        assert_eq!((views[1].held_by, stop.v), (Some(0), 0.0), "{views:?}");
+        let behind_the_leader = cap(&map, ew, z_ew - 12.0, 10.0, Some(Lead { gap: 10.0 - 4.6, v: 10.0 }), 0.1);
+        assert!(out[1] < behind_the_leader - 1.0, "{} against {behind_the_leader}", out[1]);
     }
 
     #[test]

@@ -81,17 +81,28 @@ pub enum CavOrder {
     Assigned,
     /// The first to claim the zone goes, the other waits until it is through: a CAV claims it
     /// when it can no longer stop before the zone braking at `CLAIM_DECEL` after the CAVs'
-    /// dead time (`DEAD_TIME`), and one held for a claim that can no longer stop at all takes it
-    /// over while the claimer still can (the RL planner's safety shield, which leaves the order
-    /// to the policy's speeds).
+    /// dead time (`DEAD_TIME`) or moves within `CLAIM_RANGE` of its stop point, and one held for
+    /// a claim that can no longer stop at all takes it over while the claimer still can (the RL
+    /// planner's safety shield, which leaves the order to the policy's speeds).
     Claimed,
 }
 
 /// [m/s^2] A CAV that could only stop before a zone braking harder than this has claimed it.
 pub const CLAIM_DECEL: f64 = 3.0;
+/// [m] A CAV that moves this close to its stop point before a zone has claimed the zone, however
+/// slowly (the RL shield's cap keeps it `rl::shield::STOP_MARGIN` short of that point).
+pub const CLAIM_RANGE: f64 = 2.0;
 /// [s] Before a commanded acceleration reaches the wheels (the CAVs' `CavParams::dead_time`,
 /// rounded up): the RL shield's claims and caps count it.
 pub const DEAD_TIME: f64 = 0.2;
+
+/// [m] How much room an obstacle `gap` ahead that moves at `v` leaves to stop behind it, both
+/// braking at `CLAIM_DECEL` (the RL shield's cap keeps that braking in reserve): the smaller, the
+/// lower the cap it sets.
+#[inline]
+pub fn stopping_room(gap: f64, v: f64) -> f64 {
+    gap + v * v / (2.0 * CLAIM_DECEL)
+}
 
 /// Who has priority over whom: (prioritized, yielding), vehicle indices into the scene.
 pub type Assignment = (usize, usize);
@@ -419,8 +430,11 @@ pub fn interact_noting_clashes(
         let stoppable = |stop_s: f64| can_stop(si, vi, stop_s);
         let wait = index.wait[i];
         let mut view = View::default();
+        // The prediction's drivers heed the nearest obstacle; the RL shield's cap the most binding
+        // one, so that a leader moving ahead does not hide a stop point behind it.
+        let binding = |gap: f64, v: f64| if cav_order == CavOrder::Claimed { stopping_room(gap, v) } else { gap };
         let mut keep = |gap: f64, v: f64, by: Option<usize>| {
-            if view.lead.is_none_or(|l| gap < l.gap) {
+            if view.lead.is_none_or(|l| binding(gap, v) < binding(l.gap, l.v)) {
                 view = View { lead: Some(Lead { gap, v }), held_by: by };
             }
         };
@@ -483,9 +497,12 @@ pub fn interact_noting_clashes(
                     }
                     if st.committed[j] & (1u64 << i) == 0 {
                         let d = zi[0] - ZONE_MARGIN - si;
-                        // The dead time counts: without it two CAVs creeping up to a zone could
-                        // both pass the point where they can stop before either claimed.
-                        if d <= 0.0 || vi * DEAD_TIME + vi * vi / (2.0 * CLAIM_DECEL) > d {
+                        // The dead time counts, and one that starts to move from just before its
+                        // stop point claims at once: else two CAVs released there together (the
+                        // shield holds them STOP_MARGIN short) both creep past the point where
+                        // either could still stop for the other's claim.
+                        let starts_at_the_zone = d < CLAIM_RANGE && vi >= HOLDING_SPEED;
+                        if d <= 0.0 || starts_at_the_zone || vi * DEAD_TIME + vi * vi / (2.0 * CLAIM_DECEL) > d {
                             st.committed[i] |= 1u64 << j;
                         }
                         continue; // unclaimed: free to go on

@@ -71,15 +71,15 @@ pub fn caps(
 }
 
 /// The highest acceleration for one action period of a vehicle at `s` with speed `v` on `route`,
-/// with `lead` the nearest of leader and stop point.
+/// with `lead` the most binding of leader and stop point.
 pub fn cap(map: &MapTables, route: usize, s: f64, v: f64, lead: Option<Lead>, period: f64) -> f64 {
     let b = SHIELD_DECEL;
     // The reference profile keeps to the limits and slows for curves ahead in time.
     let mut v_safe = map.ref_speed[route][map.tables[route].index(s)] * SPEED_TOLERANCE;
     if let Some(l) = lead {
-        // Stop behind it even if it brakes at b too; what the next period and the dead time drive
-        // is gone.
-        let room = l.gap - STOP_MARGIN - v * (period + DEAD_TIME) + l.v * l.v / (2.0 * b);
+        // Stop behind it even if it brakes at b too (the room by which the views rank their
+        // obstacles); what the next period and the dead time drive is gone.
+        let room = stopping_room(l.gap - STOP_MARGIN - v * (period + DEAD_TIME), l.v);
         v_safe = v_safe.min((2.0 * b * room.max(0.0)).sqrt());
     }
     ((v_safe - v) / SHIELD_TAU).clamp(-HARD_BRAKE, ACCEL_MAX)

@@ -4,7 +4,7 @@ varied timings, and a sample of the paper's scenarios in fully automated and mix
 against NC (the whole 480 are in docs/rl.md)."""
 
 import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pytest
@@ -27,7 +27,8 @@ def nu1_and_nu2_first(r: sim.SimResult, ulm_lehr) -> bool:
 def trained(tmp_path_factory):
     pytest.importorskip("torch_geometric")
     out = tmp_path_factory.mktemp("rl")
-    assert cli.main(["train", "rl", "--quick", "-o", str(out)]) == 0
+    # The teacher's warm start: a policy that drives after a minute's run.
+    assert cli.main(["train", "rl", "--quick", "--teacher", "-o", str(out)]) == 0
     return out
 
 
@@ -51,7 +52,8 @@ def test_train_rl_writes_a_policy_checkpoints_and_a_learning_curve_and_resumes(t
     curve = json.loads((trained / "curve.json").read_text())
     assert curve[-1]["step"] == 120 and {"speed_per_cav_s", "collision_per_cav_s"} <= set(curve[-1])
     assert "grad_q" not in curve[-1], "the gradients are logged only when asked"
-    resumed = ["train", "rl", "--quick", "--resume", "--steps", "160", "--log-gradients", "-o", str(trained)]
+    resumed = ["train", "rl", "--quick", "--teacher", "--resume", "--steps", "160", "--log-gradients"]
+    resumed += ["-o", str(trained)]
     assert cli.main(resumed) == 0
     assert "resumed at step 120" in capsys.readouterr().out
     last = json.loads((trained / "curve.json").read_text())[-1]
@@ -63,9 +65,9 @@ def test_train_rl_writes_a_policy_checkpoints_and_a_learning_curve_and_resumes(t
     assert steps == ["0", "60", "120", "160"], "the resumed run goes on with the held-out curve"
 
 
-def test_training_without_a_teacher_starts_from_a_random_actor_with_no_teacher_term(tmp_path, capsys):
+def test_training_by_default_starts_from_a_random_actor_with_no_teacher_term(tmp_path, capsys):
     pytest.importorskip("torch_geometric")
-    run = ["train", "rl", "--quick", "--no-teacher", "--log-gradients", "-o", str(tmp_path)]
+    run = ["train", "rl", "--quick", "--log-gradients", "-o", str(tmp_path)]
     assert cli.main(run) == 0
     out = capsys.readouterr().out
     assert "demonstrations" not in out, "no teacher's demonstrations in the replay"
@@ -84,6 +86,19 @@ def test_training_without_a_teacher_starts_from_a_random_actor_with_no_teacher_t
     both = ["train", "rl", "--quick", "--no-teacher", "--teacher-until", "0.5", "-o", str(tmp_path / "x")]
     assert cli.main(both) != 0
     assert "--no-teacher has no teacher term" in capsys.readouterr().err
+
+
+def test_the_teacher_is_asked_for_by_its_flag_or_one_of_its_weights():
+    from cimkit.rl.training import TD3Config
+
+    def config(*flags: str) -> TD3Config:
+        return cli.rl_training_config(cli.build_parser().parse_args(["train", "rl", *flags]))
+
+    assert config() == config("--no-teacher") == TD3Config().without_teacher(), "the shipped policy's"
+    assert config("--teacher") == TD3Config()
+    assert config("--teacher-weight", "0") == replace(TD3Config(), bc_weight=0.0), "a cloned start"
+    assert config("--quick", "--teacher-until", "0.5") == replace(TD3Config.quick(), bc_until=0.5)
+    assert config("--quick", "--seed", "3") == replace(TD3Config.quick().without_teacher(), seed=3)
 
 
 def test_each_cav_is_credited_with_its_own_reward_and_its_vertex_in_the_next_graph():
@@ -145,7 +160,7 @@ def test_training_on_a_gpu_where_pytorch_sees_one_and_a_clear_refusal_where_not(
         assert cli.main(["train", "rl", "--quick", "--device", "cuda", "-o", str(tmp_path)]) != 0
         assert "--device cuda: PyTorch sees no GPU" in capsys.readouterr().err
         pytest.skip("no GPU here: the refusal is checked, training on one is not")
-    assert cli.main(["train", "rl", "--quick", "--device", "cuda", "-o", str(tmp_path)]) == 0
+    assert cli.main(["train", "rl", "--quick", "--teacher", "--device", "cuda", "-o", str(tmp_path)]) == 0
     # Written from the GPU, read by the core on the CPU.
     rl = RlPlanner(ulm_lehr, policy=tmp_path / "policy.safetensors")
     assert sim.simulate(S.by_id("pilot-site"), "full", ulm_lehr, planner=rl).outcome == "completed"

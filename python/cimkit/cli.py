@@ -10,13 +10,16 @@ import sys
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from cimkit import __version__
 from cimkit.errors import CimkitError, MapError
 from cimkit.map import DEFAULT_MAP, Arm, JunctionParams, Map
+
+if TYPE_CHECKING:
+    from cimkit.rl.training import TD3Config
 
 
 def _map_info(args: argparse.Namespace) -> None:
@@ -678,13 +681,19 @@ def _train_driver_model(args: argparse.Namespace) -> None:
     print(f"wrote {args.output}/driver-model.json ({report['seconds']:.0f} s)")
 
 
-def _train_rl(args: argparse.Namespace) -> None:
-    from cimkit.rl.training import TD3Config, train_rl
+def rl_training_config(args: argparse.Namespace) -> TD3Config:
+    """`cimkit train rl`'s arguments as a TD3Config."""
+    from cimkit.rl.training import TD3Config
 
+    # The shipped policy is learned from a random actor (docs/rl.md); the teacher's warm start
+    # (demonstrations, cloning, TD3+BC) is asked for by --teacher or one of its weights.
     cfg = TD3Config.quick() if args.quick else TD3Config()
-    if args.no_teacher:
-        if args.teacher_weight or args.teacher_until is not None:
-            raise CimkitError("--no-teacher has no teacher term: drop --teacher-weight / --teacher-until")
+    teacher = args.teacher or args.teacher_weight is not None or args.teacher_until is not None
+    if args.no_teacher and teacher:
+        raise CimkitError(
+            "--no-teacher has no teacher term: drop --teacher / --teacher-weight / --teacher-until"
+        )
+    if not teacher:
         cfg = cfg.without_teacher()
     overrides = {
         "steps": args.steps,
@@ -695,8 +704,13 @@ def _train_rl(args: argparse.Namespace) -> None:
         "device": args.device,
         "log_gradients": args.log_gradients or None,
     }
-    cfg = replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
-    report = train_rl(args.output, cfg, resume=args.resume)
+    return replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
+
+
+def _train_rl(args: argparse.Namespace) -> None:
+    from cimkit.rl.training import train_rl
+
+    report = train_rl(args.output, rl_training_config(args), resume=args.resume)
     print(
         f"wrote {args.output}/policy.safetensors (and the PyTorch actor policy.pt)"
         f" after {report['step']} steps ({report['updates']} updates this run)"
@@ -988,20 +1002,27 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--worlds", type=int, help="worlds stepped together")
     rl.add_argument("--seed", type=int)
     rl.add_argument(
+        "--teacher",
+        action="store_true",
+        help="warm-start from the rule-based teacher: its demonstrations in the replay, cloned "
+        "into the actor, and a pull towards it (TD3+BC); without it (the default, the shipped "
+        "policy) TD3 starts from a random actor, learns below the safety shield's cap and keeps "
+        "to the speed limit (a governor)",
+    )
+    rl.add_argument(
         "--teacher-weight",
         type=float,
-        help="weight of the pull towards the teacher (behaviour cloning; default 2.5; 0: none)",
+        help="with the teacher: weight of the pull towards it (default 2.5; 0: cloned start only)",
     )
     rl.add_argument(
         "--teacher-until",
         type=float,
-        help="fraction of the steps by which that weight falls to 0 (default: it stays)",
+        help="with the teacher: fraction of the steps by which that weight falls to 0 (default: it stays)",
     )
     rl.add_argument(
         "--no-teacher",
         action="store_true",
-        help="TD3 from a random actor: no demonstrations, no cloning, no teacher term; "
-        "its actor learns below the safety shield's cap and keeps to the speed limit (a governor)",
+        help="the default, said explicitly: no demonstrations, no cloning, no teacher term",
     )
     rl.add_argument("--device", help="where the networks learn: cpu (default) or cuda")
     rl.add_argument(

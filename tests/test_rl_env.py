@@ -92,6 +92,24 @@ def test_the_teacher_acts_within_the_shield_and_does_not_crash(ulm_lehr):
     assert all(np.isfinite(o["x"]).all() for o in obs)
 
 
+def test_the_shield_breaks_a_circle_of_claims_that_once_stood_for_good():
+    # The held-out worlds of training seed 2: in world 3 three CAVs, each held for another's
+    # claim, stood from 12 s to the episode's end (the teacher then earned 0.367 per CAV-second
+    # there, 0.625 with the circle broken; docs/rl.md).
+    env = E.TrafficVecEnv(worlds=4, demand=(200.0, 500.0), seed=1_000_002)
+    obs, _ = env.reset()
+    speed = rl.NODE_FEATURES.index("speed")
+    standing: dict[int, int] = {}
+    longest = 0
+    for _ in range(450):
+        obs, *_ = env.step(env.teacher_actions())
+        o = obs[3]
+        slow = o["ids"][o["is_cav"] & (o["x"][:, speed] * rl.NODE_SCALES[speed] < 0.1)]
+        standing = {int(i): standing.get(int(i), 0) + 1 for i in slow}
+        longest = max([longest, *standing.values()])
+    assert longest * 0.1 < 15.0, f"a CAV stood {longest * 0.1:.1f} s"
+
+
 def test_the_critic_values_every_vehicle_even_in_a_batch_with_an_empty_scene(ulm_lehr):
     pytest.importorskip("torch_geometric")
     import torch

@@ -566,4 +566,45 @@ pub fn interact_noting_clashes(
         }
         *out_i = view;
     }
+    if cav_order == CavOrder::Claimed {
+        break_circles_of_claims(scene, index, st, out);
+    }
+}
+
+/// Standing CAVs each held for the next one's claim, the last for the first's, would stand for
+/// good (a circle of claims). The one with the smallest id among those whose claimer has not
+/// reached their zone takes the claim over from it: it goes, the others stay held (the
+/// simulator's drivers break their circles of waits by the smallest id too).
+fn break_circles_of_claims(scene: &Scene, index: &SceneIndex, st: &mut SceneState, views: &[View]) {
+    // held[i]: the CAV whose claim i stands for, where that one stands too.
+    let held: Vec<Option<usize>> = (0..views.len())
+        .map(|i| {
+            let j = views[i].held_by?;
+            let cavs = scene.vehicles[i].cav && scene.vehicles[j].cav;
+            let claimed = st.committed[j] & (1u64 << i) != 0;
+            (cavs && claimed && st.v[i] < HOLDING_SPEED && st.v[j] < HOLDING_SPEED).then_some(j)
+        })
+        .collect();
+    for first in (0..held.len()).filter(|&i| held[i].is_some()) {
+        let mut circle = vec![first];
+        while let Some(next) = held[*circle.last().unwrap()] {
+            if circle.contains(&next) {
+                break; // back at `first`, or in a circle `first` only leads into
+            }
+            circle.push(next);
+        }
+        let closed = circle.len() > 1 && held[*circle.last().unwrap()] == Some(first);
+        if !closed || circle.iter().any(|&i| i < first) {
+            continue; // no circle through `first`, or one found already from its smallest index
+        }
+        let outside = |i: usize, j: usize| index.conflicts(i, j).iter().all(|pc| st.s[j] < pc.zj_padded[0]);
+        let taker = circle
+            .iter()
+            .filter_map(|&i| held[i].filter(|&j| outside(i, j)).map(|j| (scene.vehicles[i].id, i, j)))
+            .min();
+        if let Some((_, i, j)) = taker {
+            st.committed[j] &= !(1u64 << i);
+            st.committed[i] |= 1u64 << j;
+        }
+    }
 }

@@ -65,8 +65,14 @@ pub fn travel_time(d: f64, v: f64, a: f64, v_cap: f64) -> f64 {
 /// HARD_BRAKE). A car creeping just past the point can hold where it is.
 #[inline]
 pub fn can_stop(s: f64, v: f64, stop_s: f64) -> bool {
+    can_stop_braking(s, v, stop_s, HARD_BRAKE)
+}
+
+/// `can_stop` braking at most `decel` [m/s^2].
+#[inline]
+pub fn can_stop_braking(s: f64, v: f64, stop_s: f64, decel: f64) -> bool {
     let d = stop_s - s;
-    (d > 0.0 && v * v <= 2.0 * HARD_BRAKE * d) || (v < CREEPING_SPEED && d > -1.0)
+    (d > 0.0 && v * v <= 2.0 * decel * d) || (v < CREEPING_SPEED && d > -1.0)
 }
 
 /// Where a vehicle of `length` on route r waits when it must yield: its stop line on a minor

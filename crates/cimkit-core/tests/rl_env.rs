@@ -165,6 +165,47 @@ fn the_rl_planner_turns_a_rollout_into_maneuvers() {
 }
 
 #[test]
+fn the_rl_planner_keeps_an_order_its_favoured_cav_can_no_longer_stop_for() {
+    use cimkit_core::driver::DriverModel;
+    use cimkit_core::edge::{EmVehicle, Maneuver};
+    use cimkit_core::rl::planner::RlPlanner;
+    use cimkit_core::scene::CLAIM_DECEL;
+
+    let map = ulm_lehr();
+    let (we, ne) = (route(&map, "W_to_E"), route(&map, "N_to_E"));
+    let at = |r: usize, id: u32, s: f64, speed: f64| {
+        let (x, y, heading) = map.tables[r].pose(s);
+        EmVehicle { id, x, y, heading, speed, length: 4.6, cav: true, route: Some(r) }
+    };
+    let rollout = |planner: &mut RlPlanner, em: &[EmVehicle], t: f64, accel: [f64; 2]| -> Vec<Maneuver> {
+        planner.begin(em, t).unwrap();
+        for _ in 0..80 {
+            planner.step(&accel).unwrap();
+        }
+        planner.finish().unwrap()
+    };
+    let preceding = |ms: &[Maneuver], id: u32| -> Vec<u32> {
+        ms.iter().filter(|m| m.vehicle == id).flat_map(|m| m.preceding().collect::<Vec<_>>()).collect()
+    };
+    // First plan: nu_2 (W->E, minor) goes first, nu_3 (N->E) waits for it.
+    let mut planner = RlPlanner::new(map.clone(), DriverModel::builtin());
+    let first = rollout(&mut planner, &[at(we, 1, -30.0, 8.0), at(ne, 2, -30.0, 8.0)], 10.0, [2.0, -2.0]);
+    assert_eq!(preceding(&first, 2), vec![1]);
+    // Now nu_2 is 6 m before its stop at 7 m/s: it could stop braking at 6 m/s^2 (as the rollout's
+    // policy does) but not as a CAV claims a zone; nu_3, listed first, 7 m before its stop at
+    // 8 m/s, claims the zone too, and in a fresh rollout the first listed wins the claim.
+    let pz = map.pair_zone(we, ne).unwrap();
+    let stop = pz.ours[0] - 0.5;
+    const { assert!(7.0 * 7.0 > 2.0 * CLAIM_DECEL * 6.0 && 7.0 * 7.0 < 2.0 * 6.0 * 6.0) };
+    let now = [at(ne, 2, pz.theirs[0] - 0.5 - 7.0, 8.0), at(we, 1, stop - 6.0, 7.0)];
+    let kept = rollout(&mut planner, &now, 12.0, [2.0, -6.0]);
+    assert_eq!((preceding(&kept, 2), preceding(&kept, 1)), (vec![1], vec![]), "{kept:?}");
+    // Without that earlier order the rollout's is encoded: nu_2 waits for nu_3.
+    let fresh = rollout(&mut RlPlanner::new(map.clone(), DriverModel::builtin()), &now, 12.0, [2.0, -6.0]);
+    assert_eq!(preceding(&fresh, 1), vec![2], "{fresh:?}");
+}
+
+#[test]
 fn the_rl_planner_counts_how_often_the_shield_overrode_the_policy_and_why() {
     use cimkit_core::driver::DriverModel;
     use cimkit_core::edge::EmVehicle;

@@ -7,20 +7,22 @@
 //! predicted through first is prioritized (orders against the static right of way first, where
 //! a CAV's waypoints cannot hold them all). A CAV gets the entry waypoint only if it has a
 //! preceding vehicle, and the exit waypoint as in the paper (`edge::derive`). Pairs
-//! with an HDV are never encoded (no CAV is given priority over an HDV), and assignments that
-//! break a dependency rule are left out.
+//! with an HDV are never encoded (no CAV is given priority over an HDV), assignments that
+//! break a dependency rule are left out, and the last plan's whose favoured CAV can no longer
+//! stop before their zone stay.
 
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use super::graph::{scene_graph, SceneGraph, ShieldView};
 use super::policy::Policy;
 use super::shield;
 use crate::driver::DriverModel;
-use crate::edge::dependency::check_structure;
+use crate::edge::dependency::{check_structure, held, pair_zones};
 use crate::edge::{associate, derive, EmVehicle, Issuer, Maneuver};
 use crate::error::Error;
 use crate::map::MapTables;
-use crate::scene::{GapPolicy, PairOrder, Scene, SceneIndex, SceneState, View};
+use crate::scene::{GapPolicy, PairOrder, Scene, SceneIndex, SceneState, View, CLAIM_DECEL};
 
 pub const STEP: f64 = 0.1;
 /// [s] between planning runs (the paper's 2 s).
@@ -42,6 +44,8 @@ struct Run {
     /// s of every vehicle at every step so far (NaN once gone).
     s: Vec<Vec<f64>>,
     overrides: Overrides,
+    /// The last plan's assignments that stay (`edge::dependency::held`), as scene indices.
+    kept: Vec<(usize, usize)>,
 }
 
 /// How often the safety shield overrode the policy in one planning run, and why: of the CAVs'
@@ -93,11 +97,13 @@ pub struct RlPlanner {
     model: DriverModel,
     issuer: Issuer,
     run: Option<Run>,
+    /// The last plan's assignments as (prioritized id, yielding id).
+    previous: Vec<(u32, u32)>,
 }
 
 impl RlPlanner {
     pub fn new(map: Arc<MapTables>, model: DriverModel) -> Self {
-        Self { map, model, issuer: Issuer::default(), run: None }
+        Self { map, model, issuer: Issuer::default(), run: None, previous: Vec::new() }
     }
 
     /// Starts a rollout from the environment model at time t.
@@ -105,13 +111,41 @@ impl RlPlanner {
         let scene = associate(&self.map, em, t)?;
         let index = SceneIndex::new(&self.map, &scene);
         let mut st = SceneState::new(&self.map, &scene);
+        let kept = self.kept(&scene);
+        // The rollout starts from the claims those stand for: a fresh rollout's claims go by
+        // index where two CAVs are both too close to stop, and the one the last plan let go first
+        // lost (docs/rl.md, demand-900-0).
+        for &(a, b) in &kept {
+            st.committed[a] |= 1u64 << b;
+        }
         let n = scene.vehicles.len();
         let s = vec![st.s.clone()];
         let mut views = Vec::new();
         let caps =
             shield::caps(&self.map, &scene, &index, &mut st, GapPolicy::Model(&self.model.gap), &mut views, STEP);
-        self.run = Some(Run { scene, index, st, accel: vec![0.0; n], views, caps, s, overrides: Overrides::default() });
+        let overrides = Overrides::default();
+        self.run = Some(Run { scene, index, st, accel: vec![0.0; n], views, caps, s, overrides, kept });
         Ok(())
+    }
+
+    /// The last plan's assignments whose favoured CAV can no longer stop before their zone
+    /// braking as a CAV claims a zone (`scene::CLAIM_DECEL`, the simulated CAVs' own bound): they
+    /// stay, as in the opt planner. The rollout's policy brakes up to the driver model's 6 m/s^2,
+    /// and reversed, the CAV could not meet its maneuver, went on by the rules, and met the one
+    /// then told to go first in the zone.
+    fn kept(&self, scene: &Scene) -> Vec<(usize, usize)> {
+        let vs = &scene.vehicles;
+        let index: HashMap<u32, usize> = vs.iter().enumerate().map(|(i, v)| (v.id, i)).collect();
+        let previous: Vec<(usize, usize)> =
+            self.previous.iter().filter_map(|(a, b)| Some((*index.get(a)?, *index.get(b)?))).collect();
+        let open = |i: usize, j: usize| {
+            vs[i].cav
+                && vs[j].cav
+                && pair_zones(&self.map, scene, i, j).is_some_and(|(zi, zj)| vs[i].s <= zi[1] && vs[j].s <= zj[1])
+        };
+        let pairs: Vec<(usize, usize)> =
+            (0..vs.len()).flat_map(|i| (i + 1..vs.len()).map(move |j| (i, j))).filter(|&(i, j)| open(i, j)).collect();
+        held(&self.map, scene, &previous, &pairs, CLAIM_DECEL)
     }
 
     fn run(&self) -> Result<&Run, Error> {
@@ -209,29 +243,31 @@ impl RlPlanner {
         let when = |k: usize, x: f64| {
             r.s.iter().position(|row| row[k].is_nan() || row[k] > x).map_or(f64::INFINITY, |p| p as f64 * STEP)
         };
+        let kept = &r.kept;
         // Every pair the rollout orders: a through within the rollout before b gets there (b not
-        // there yet at the start).
+        // there yet at the start), unless it reverses a kept one; and the kept ones.
         let mut ordered = Vec::new();
         for a in 0..vs.len() {
             for b in 0..vs.len() {
-                if a == b || !(vs[a].cav && vs[b].cav) {
+                if a == b || !(vs[a].cav && vs[b].cav) || kept.contains(&(b, a)) {
                     continue;
                 }
                 let Some(o) = PairOrder::of(map, &r.scene, a, b) else { continue };
                 let mark_b = o.b_mark();
                 let (leave_a, reach_b) = (when(a, o.a_through()), when(b, mark_b));
-                if vs[b].s < mark_b && leave_a.is_finite() && leave_a <= reach_b {
+                let is_kept = kept.contains(&(a, b));
+                if is_kept || (vs[b].s < mark_b && leave_a.is_finite() && leave_a <= reach_b) {
                     let rule_agrees = !map.pair_zone(vs[a].route, vs[b].route).is_some_and(|z| z.we_yield);
-                    ordered.push((rule_agrees, (a, b), (leave_a, reach_b)));
+                    ordered.push(((!is_kept, rule_agrees), (a, b), (leave_a, reach_b)));
                 }
             }
         }
-        // The orders against the static rule first: a waypoint holds one preceding and one
-        // following vehicle, so a CAV has room for two of each, and a pair left out falls back
-        // to the rule; spent on pairs the rule orders the same way anyway, a reversed one was
-        // dropped and the simulated CAVs waited for each other in a circle (docs/studies.md).
-        // Among those, the soonest realised first: they are what the CAVs act on before the
-        // next plan, and one left out for a later one left the CAVs in a circle too.
+        // The kept ones first, then the orders against the static rule: a waypoint holds one
+        // preceding and one following vehicle, so a CAV has room for two of each, and a pair
+        // left out falls back to the rule; spent on pairs the rule orders the same way anyway, a
+        // reversed one was dropped and the simulated CAVs waited for each other in a circle
+        // (docs/studies.md). Among those, the soonest realised first: they are what the CAVs act
+        // on before the next plan, and one left out for a later one left the CAVs in a circle too.
         ordered.sort_by(|x, y| x.0.cmp(&y.0).then(x.2 .0.total_cmp(&y.2 .0)));
         let mut p: Vec<(usize, usize)> = Vec::new();
         let mut order: Vec<(f64, f64)> = Vec::new();
@@ -243,6 +279,7 @@ impl RlPlanner {
                 p.pop();
             }
         }
+        self.previous = p.iter().map(|&(a, b)| (vs[a].id, vs[b].id)).collect();
         let constraints = derive(map, &r.scene, &p, &order, horizon, 0.0);
         Ok(self.issuer.issue(&r.scene, constraints))
     }

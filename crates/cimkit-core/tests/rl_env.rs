@@ -165,7 +165,7 @@ fn the_rl_planner_turns_a_rollout_into_maneuvers() {
 }
 
 #[test]
-fn the_rl_planner_keeps_an_order_its_favoured_cav_can_no_longer_stop_for() {
+fn the_rl_planner_lets_a_cav_that_can_no_longer_stop_go_first() {
     use cimkit_core::driver::DriverModel;
     use cimkit_core::edge::{EmVehicle, Maneuver};
     use cimkit_core::rl::planner::RlPlanner;
@@ -203,6 +203,11 @@ fn the_rl_planner_keeps_an_order_its_favoured_cav_can_no_longer_stop_for() {
     // Without that earlier order the rollout's is encoded: nu_2 waits for nu_3.
     let fresh = rollout(&mut RlPlanner::new(map.clone(), DriverModel::builtin()), &now, 12.0, [2.0, -6.0]);
     assert_eq!(preceding(&fresh, 1), vec![2], "{fresh:?}");
+    // With nu_3 12 m before its stop it still claims the zone in the rollout, and wins the claim,
+    // but it can stop as a CAV does: nu_2 goes first, last plan or not.
+    let later = [at(ne, 2, pz.theirs[0] - 0.5 - 12.0, 8.0), now[1]];
+    let first = rollout(&mut RlPlanner::new(map.clone(), DriverModel::builtin()), &later, 12.0, [2.0, -6.0]);
+    assert_eq!((preceding(&first, 2), preceding(&first, 1)), (vec![1], vec![]), "{first:?}");
 }
 
 #[test]

@@ -12,14 +12,10 @@
 //!    waypoints, each with one preceding and one following vehicle).
 //! 5. `no_wait_for_hdv`: in the prediction the prioritized CAV is never held for an HDV (its gap,
 //!    or a zone the HDV occupies on any route it may take) before it has left the zone.
-//!
-//! And one rule both planners keep from cycle to cycle: `held`, the previous list's assignments
-//! that must stay.
 
 use crate::map::MapTables;
 use crate::predict::Prediction;
-use crate::rules::{can_stop_braking, padded, ZONE_MARGIN};
-use crate::scene::{Assignment, Assignments, PairOrder, Scene};
+use crate::scene::{Assignments, PairOrder, Scene};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Rule {
@@ -45,30 +41,6 @@ impl Rule {
 /// The zones of a and b's routes at their conflict, if they conflict: (on a, on b).
 pub fn pair_zones(map: &MapTables, scene: &Scene, a: usize, b: usize) -> Option<([f64; 2], [f64; 2])> {
     PairOrder::of(map, scene, a, b).map(|o| (o.za, o.zb))
-}
-
-/// The assignments of the previous list, of those still open (`pairs`, i < j), whose favoured CAV
-/// can no longer stop before their zone braking at most `decel` [m/s^2]: they stay. Without its
-/// maneuver such a CAV falls back on the rules: the opt planner's prediction, knowing every CAV's
-/// route, reads that as going on anyway, while the CAV itself, not knowing the others' routes,
-/// yields inside the junction (docs/evaluation.md, enum-041); reversed by the RL planner, it could
-/// not meet its new maneuver and went on while the other was told to go first (docs/rl.md).
-pub fn held(
-    map: &MapTables,
-    scene: &Scene,
-    previous: &[Assignment],
-    pairs: &[Assignment],
-    decel: f64,
-) -> Vec<Assignment> {
-    let open = |&(a, b): &Assignment| pairs.contains(&(a.min(b), a.max(b)));
-    let cannot_stop = |&(a, b): &Assignment| {
-        let va = &scene.vehicles[a];
-        pair_zones(map, scene, a, b).is_some_and(|(za, _)| {
-            let stop = padded(za)[0] - ZONE_MARGIN;
-            va.s < stop && !can_stop_braking(va.s, va.v, stop, decel)
-        })
-    };
-    previous.iter().copied().filter(|p| open(p) && cannot_stop(p)).collect()
 }
 
 /// Whether `j` drives ahead of `i` on i's path, and where on i's route.

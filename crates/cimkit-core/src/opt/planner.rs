@@ -5,14 +5,12 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use super::search::{best, candidates, conflicting_cav_pairs, judge_all, MAX_CANDIDATES};
+use super::search::{best, candidates, conflicting_cav_pairs, held, judge_all, MAX_CANDIDATES};
 use crate::driver::DriverModel;
-use crate::edge::dependency::held;
 use crate::edge::{associate, derive, EmVehicle, Issuer, Maneuver};
 use crate::error::Error;
 use crate::map::MapTables;
 use crate::predict::{Predictor, HORIZON, STEP};
-use crate::rules::HARD_BRAKE;
 use crate::scene::Scene;
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -108,7 +106,7 @@ impl OptPlanner {
         let pairs = conflicting_cav_pairs(&predictor, &scene);
         let previous: Vec<(usize, usize)> =
             self.previous.iter().filter_map(|(a, b)| Some((*index.get(a)?, *index.get(b)?))).collect();
-        let kept = held(&self.map, &scene, &previous, &pairs, HARD_BRAKE);
+        let kept = held(&self.map, &scene, &previous, &pairs);
         let closure = self.config.closure.then_some((&*self.map, &scene));
         let (cands, capped) = candidates(closure, &previous, &pairs, &kept, self.config.max_candidates);
         let judged = judge_all(&predictor, &scene, cands);

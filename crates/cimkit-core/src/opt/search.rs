@@ -6,6 +6,7 @@
 use crate::edge::dependency::{check_prediction, check_structure, pair_zones, Rule};
 use crate::map::MapTables;
 use crate::predict::{Prediction, Predictor};
+use crate::rules::{can_stop, padded, ZONE_MARGIN};
 use crate::scene::{normalised, Assignment, Scene};
 
 /// The paper's limit on candidates per cycle.
@@ -37,6 +38,23 @@ pub fn conflicting_cav_pairs(predictor: &Predictor<'_>, scene: &Scene) -> Vec<As
 /// The assignments of `previous` whose pair is among the open `pairs` (i < j).
 fn still_open(previous: &[Assignment], pairs: &[Assignment]) -> Vec<Assignment> {
     previous.iter().copied().filter(|&(a, b)| pairs.contains(&(a.min(b), a.max(b)))).collect()
+}
+
+/// The assignments of the previous list whose favoured CAV can no longer stop before their zone:
+/// they stay. Without its maneuver such a CAV falls back on the rules, which the prediction,
+/// knowing every CAV's route, reads as going on anyway, while the CAV itself, not knowing the
+/// others' routes, yields inside the junction (docs/evaluation.md, enum-041).
+pub fn held(map: &MapTables, scene: &Scene, previous: &[Assignment], pairs: &[Assignment]) -> Vec<Assignment> {
+    still_open(previous, pairs)
+        .into_iter()
+        .filter(|&(a, b)| {
+            let va = &scene.vehicles[a];
+            pair_zones(map, scene, a, b).is_some_and(|(za, _)| {
+                let stop = padded(za)[0] - ZONE_MARGIN;
+                va.s < stop && !can_stop(va.s, va.v, stop)
+            })
+        })
+        .collect()
 }
 
 /// Whether vehicle `c` is queued behind `b`: where `b` is lies on `c`'s route, ahead of `c`.
@@ -199,8 +217,6 @@ pub fn best(judged: &[Judged]) -> Option<&Judged> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::edge::dependency::held;
-    use crate::rules::HARD_BRAKE;
     use crate::scene::SceneVehicle;
 
     fn ulm_lehr() -> MapTables {
@@ -287,10 +303,10 @@ mod tests {
         let pairs = [(0, 1)];
         // E->W, favoured over N->E, 40 m out at 8 m/s: it could still stop; 1 m past the
         // entry (4 m before the padded zone) it could not.
-        assert!(held(&map, &scene_at(-40.0), &[(0, 1)], &pairs, HARD_BRAKE).is_empty());
-        assert_eq!(held(&map, &scene_at(1.0), &[(0, 1)], &pairs, HARD_BRAKE), vec![(0, 1)]);
+        assert!(held(&map, &scene_at(-40.0), &[(0, 1)], &pairs).is_empty());
+        assert_eq!(held(&map, &scene_at(1.0), &[(0, 1)], &pairs), vec![(0, 1)]);
         // Only assignments of the previous list, and only while their pair is open.
-        assert!(held(&map, &scene_at(1.0), &[], &pairs, HARD_BRAKE).is_empty());
-        assert!(held(&map, &scene_at(1.0), &[(0, 1)], &[], HARD_BRAKE).is_empty());
+        assert!(held(&map, &scene_at(1.0), &[], &pairs).is_empty());
+        assert!(held(&map, &scene_at(1.0), &[(0, 1)], &[]).is_empty());
     }
 }

@@ -8,8 +8,8 @@
 //! a CAV's waypoints cannot hold them all). A CAV gets the entry waypoint only if it has a
 //! preceding vehicle, and the exit waypoint as in the paper (`edge::derive`). Pairs
 //! with an HDV are never encoded (no CAV is given priority over an HDV), assignments that
-//! break a dependency rule are left out, and the last plan's whose favoured CAV can no longer
-//! stop before their zone stay.
+//! break a dependency rule are left out; a CAV that can no longer stop before a zone goes through
+//! it first.
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -18,10 +18,11 @@ use super::graph::{scene_graph, SceneGraph, ShieldView};
 use super::policy::Policy;
 use super::shield;
 use crate::driver::DriverModel;
-use crate::edge::dependency::{check_structure, held, pair_zones};
+use crate::edge::dependency::{check_structure, pair_zones};
 use crate::edge::{associate, derive, EmVehicle, Issuer, Maneuver};
 use crate::error::Error;
 use crate::map::MapTables;
+use crate::rules::{can_stop_braking, padded, ZONE_MARGIN};
 use crate::scene::{GapPolicy, PairOrder, Scene, SceneIndex, SceneState, View, CLAIM_DECEL};
 
 pub const STEP: f64 = 0.1;
@@ -44,7 +45,7 @@ struct Run {
     /// s of every vehicle at every step so far (NaN once gone).
     s: Vec<Vec<f64>>,
     overrides: Overrides,
-    /// The last plan's assignments that stay (`edge::dependency::held`), as scene indices.
+    /// The orders that stand before the rollout (`RlPlanner::kept`), as scene indices.
     kept: Vec<(usize, usize)>,
 }
 
@@ -112,9 +113,7 @@ impl RlPlanner {
         let index = SceneIndex::new(&self.map, &scene);
         let mut st = SceneState::new(&self.map, &scene);
         let kept = self.kept(&scene);
-        // The rollout starts from the claims those stand for: a fresh rollout's claims go by
-        // index where two CAVs are both too close to stop, and the one the last plan let go first
-        // lost (docs/rl.md, demand-900-0).
+        // The rollout starts from the claims those stand for.
         for &(a, b) in &kept {
             st.committed[a] |= 1u64 << b;
         }
@@ -128,24 +127,38 @@ impl RlPlanner {
         Ok(())
     }
 
-    /// The last plan's assignments whose favoured CAV can no longer stop before their zone
-    /// braking as a CAV claims a zone (`scene::CLAIM_DECEL`, the simulated CAVs' own bound): they
-    /// stay, as in the opt planner. The rollout's policy brakes up to the driver model's 6 m/s^2,
-    /// and reversed, the CAV could not meet its maneuver, went on by the rules, and met the one
-    /// then told to go first in the zone.
+    /// The orders that stand before the rollout: a CAV that can no longer stop before a zone
+    /// braking as a CAV claims one (`scene::CLAIM_DECEL`, the simulated CAVs' own bound) goes
+    /// through it before one that still can, and between two that cannot, the last plan's order
+    /// stays (as the opt planner's `held`). The rollout's policy brakes up to the driver model's
+    /// 6 m/s^2 and its claims go by index where two CAVs are both too close to stop: it ordered
+    /// such a CAV after another, which the CAV could not meet; it went on by the rules and met
+    /// the other in the zone (docs/rl.md, demand-900-0).
     fn kept(&self, scene: &Scene) -> Vec<(usize, usize)> {
         let vs = &scene.vehicles;
         let index: HashMap<u32, usize> = vs.iter().enumerate().map(|(i, v)| (v.id, i)).collect();
         let previous: Vec<(usize, usize)> =
             self.previous.iter().filter_map(|(a, b)| Some((*index.get(a)?, *index.get(b)?))).collect();
-        let open = |i: usize, j: usize| {
-            vs[i].cav
-                && vs[j].cav
-                && pair_zones(&self.map, scene, i, j).is_some_and(|(zi, zj)| vs[i].s <= zi[1] && vs[j].s <= zj[1])
-        };
-        let pairs: Vec<(usize, usize)> =
-            (0..vs.len()).flat_map(|i| (i + 1..vs.len()).map(move |j| (i, j))).filter(|&(i, j)| open(i, j)).collect();
-        held(&self.map, scene, &previous, &pairs, CLAIM_DECEL)
+        let mut out = Vec::new();
+        for i in (0..vs.len()).filter(|&i| vs[i].cav) {
+            for j in (i + 1..vs.len()).filter(|&j| vs[j].cav) {
+                let Some((zi, zj)) = pair_zones(&self.map, scene, i, j) else { continue };
+                if vs[i].s > zi[1] || vs[j].s > zj[1] {
+                    continue; // one is through
+                }
+                let committed = |k: usize, z: [f64; 2]| {
+                    let stop = padded(z)[0] - ZONE_MARGIN;
+                    vs[k].s < stop && !can_stop_braking(vs[k].s, vs[k].v, stop, CLAIM_DECEL)
+                };
+                match (committed(i, zi), committed(j, zj)) {
+                    (true, false) => out.push((i, j)),
+                    (false, true) => out.push((j, i)),
+                    (true, true) => out.extend(previous.iter().copied().filter(|&p| p == (i, j) || p == (j, i))),
+                    (false, false) => {}
+                }
+            }
+        }
+        out
     }
 
     fn run(&self) -> Result<&Run, Error> {

@@ -205,6 +205,28 @@ def test_the_node_scales_give_the_features_back_in_metres_and_metres_per_second(
     np.testing.assert_allclose(travelled, 0.05 * (then[b, f["speed"]] + now[a, f["speed"]]), atol=1e-3)
 
 
+def test_platoon_episodes_start_as_the_papers_scenarios_with_the_arrivals_after(ulm_lehr):
+    f = {name: k for k, name in enumerate(rl.NODE_FEATURES)}
+    scale = np.array(rl.NODE_SCALES, np.float32)
+    env = E.TrafficVecEnv([ulm_lehr], worlds=8, platoons=1.0, seed=3)
+    obs, _ = env.reset()
+    for o in obs:
+        x = o["x"] * scale
+        assert 2 <= len(x) <= 8
+        # 65 m before the entry, then every 15 m, at 8 m/s: no gaps.
+        slots = sorted({round(float(d)) for d in x[:, f["d_entry"]]})
+        assert slots == [65, 80, 95, 110][: len(slots)], slots
+        np.testing.assert_allclose(x[:, f["speed"]], 8.0, atol=1e-6)
+    first = [set(o["ids"].tolist()) for o in obs]
+    for _ in range(140):
+        obs, *_ = env.step(env.teacher_actions())
+    assert all(set(o["ids"].tolist()) <= ids for o, ids in zip(obs, first, strict=True)), (
+        "no arrival before 15 s"
+    )
+    continuous = E.TrafficVecEnv([ulm_lehr], worlds=8, seed=3)
+    assert all(len(o["x"]) == 3 for o in continuous.reset()[0]), "continuous: one per approach at t = 0"
+
+
 def test_the_flat_observation_has_the_nearest_vehicles_first_and_a_presence_column(ulm_lehr):
     env = E.TrafficVecEnv([ulm_lehr], worlds=1, demand=(700.0, 700.0), seed=5)
     obs, _ = env.reset()

@@ -703,6 +703,7 @@ def rl_training_config(args: argparse.Namespace) -> TD3Config:
         "bc_until": args.teacher_until,
         "device": args.device,
         "log_gradients": args.log_gradients or None,
+        "platoons": args.platoons,
     }
     return replace(cfg, **{k: v for k, v in overrides.items() if v is not None})
 
@@ -1001,6 +1002,12 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_argument("--steps", type=int, help="environment steps of 0.1 s (all worlds at once)")
     rl.add_argument("--worlds", type=int, help="worlds stepped together")
     rl.add_argument("--seed", type=int)
+    rl.add_argument(
+        "--platoons",
+        type=float,
+        help="share of training episodes that start as the paper's scenarios, a platoon on each "
+        "approach with no gaps (default 0: continuous traffic only)",
+    )
     rl.add_argument(
         "--teacher",
         action="store_true",

@@ -71,7 +71,7 @@ pub struct PyTrafficEnv {
 #[pymethods]
 impl PyTrafficEnv {
     #[new]
-    #[pyo3(signature = (maps, worlds, demand=(200.0, 700.0), cav_share=(0.5, 1.0), episode=60.0, action_period=0.1, seed=0, human_driver=None))]
+    #[pyo3(signature = (maps, worlds, demand=(200.0, 700.0), cav_share=(0.5, 1.0), episode=60.0, action_period=0.1, seed=0, human_driver=None, platoons=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         maps: Vec<PyRef<'_, PyMap>>,
@@ -82,6 +82,7 @@ impl PyTrafficEnv {
         action_period: f64,
         seed: u64,
         human_driver: Option<&str>,
+        platoons: f64,
     ) -> PyResult<Self> {
         let human_driver = human_driver.map_or(Ok(HumanDriver::default()), HumanDriver::parse).map_err(to_py)?;
         let config = TrafficConfig {
@@ -90,6 +91,7 @@ impl PyTrafficEnv {
             episode,
             action_period,
             human_driver,
+            platoons,
         };
         TrafficEnv::new(maps.iter().map(|m| m.tables()).collect(), worlds, config, seed)
             .map(|inner| Self { inner })

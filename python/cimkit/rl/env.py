@@ -47,7 +47,8 @@ def default_layouts() -> list[Map]:
 class TrafficVecEnv:
     """`worlds` simulated junctions stepped together: continuous random traffic at a demand and
     CAV share drawn per episode, on the given layouts (default: Ulm-Lehr and three generated),
-    with human drivers of the model `human_driver`."""
+    with human drivers of the model `human_driver`; a share `platoons` of the episodes starts
+    with the paper's platoons (no gaps), the arrivals after."""
 
     def __init__(
         self,
@@ -59,8 +60,10 @@ class TrafficVecEnv:
         action_period: float = 0.1,
         seed: int = 0,
         human_driver: str | None = None,
+        platoons: float = 0.0,
     ) -> None:
         self.maps = list(maps) if maps is not None else default_layouts()
+        self.platoons = platoons
         self.human_driver = human_driver
         """The human drivers' model (`cimkit._core.HUMAN_DRIVERS`; None: the default)."""
         self.demand, self.cav_share = demand, cav_share
@@ -79,6 +82,7 @@ class TrafficVecEnv:
             action_period=self.action_period,
             seed=seed,
             human_driver=self.human_driver,
+            platoons=self.platoons,
         )
 
     def reset(self, seed: int | None = None) -> tuple[list[Graph], dict[str, Any]]:

@@ -63,6 +63,10 @@ class TD3Config:
     demand: tuple[float, float] = (200.0, 500.0)
     """[vehicles/h per approach] drawn per episode; above about 500 the shield's rules and the
     simulator's HDVs can lock each other in a full junction (docs/rl.md)."""
+    platoons: float = 0.0
+    """Share of the training episodes that start as the paper's scenarios: a platoon on each
+    approach, no gaps (`cimkit._core` `TrafficEnv`, `PLATOON`), where letting the minor road go
+    first pays most; the held-out worlds stay continuous traffic. 0: none (the shipped policy's)."""
     buffer: int = 100_000
     warmup: int = 500
     batch: int = 64
@@ -420,7 +424,7 @@ def train_rl(
         teacher_reward = state.get("teacher_reward")
         evaluations, baselines = state.get("evaluations", []), state.get("baselines", {})
         progress(f"resumed at step {step} from {ckpt}")
-    env = TrafficVecEnv(worlds=cfg.worlds, demand=cfg.demand, seed=cfg.seed + step)
+    env = TrafficVecEnv(worlds=cfg.worlds, demand=cfg.demand, seed=cfg.seed + step, platoons=cfg.platoons)
     obs, _ = env.reset()
     buffer: deque[Transition] = deque(maxlen=cfg.buffer)
     counters = [

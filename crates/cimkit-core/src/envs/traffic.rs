@@ -1,5 +1,6 @@
 //! The multi-agent training environment of the RL planner over the simulator's world: continuous
-//! traffic (Poisson arrivals per approach at a demand drawn per episode, the first at t = 0), mixed traffic at a CAV
+//! traffic (Poisson arrivals per approach at a demand drawn per episode, the first at t = 0; on
+//! request a share of episodes starting with the paper's platoons), mixed traffic at a CAV
 //! share drawn per episode, HDVs driven by the simulator's HDV model, several junction layouts.
 //! One joint action: a longitudinal acceleration for every CAV, capped by the safety shield
 //! (`rl::shield`) and commanded to the CAV's vehicle model (which still tracks its path with dead
@@ -40,7 +41,17 @@ pub struct TrafficConfig {
     pub action_period: f64,
     /// How the human drivers decide at the junction.
     pub human_driver: HumanDriver,
+    /// Share of episodes that start as the paper's scenarios do (`PLATOON`): a platoon on each
+    /// approach, no gaps, the arrivals only after PLATOON_ARRIVALS. 0 (the default): none, and
+    /// no draw for it, so the episodes are those of before.
+    pub platoons: f64,
 }
+
+/// A platoon episode's start, as the paper's random scenarios: 0-4 vehicles per approach, 2-8 in
+/// all, the first 65 m before the entry and the next every 15 m, at 8 m/s (docs/evaluation.md).
+pub const PLATOON: (usize, usize, f64, f64, f64) = (4, 8, 65.0, 15.0, 8.0);
+/// [s] when a platoon episode's arrivals begin.
+pub const PLATOON_ARRIVALS: f64 = 15.0;
 
 impl Default for TrafficConfig {
     fn default() -> Self {
@@ -50,6 +61,7 @@ impl Default for TrafficConfig {
             episode: 60.0,
             action_period: 0.1,
             human_driver: HumanDriver::default(),
+            platoons: 0.0,
         }
     }
 }
@@ -115,7 +127,8 @@ impl TrafficEnv {
         if !(config.demand[0] >= 0.0
             && config.demand[0] <= config.demand[1]
             && config.cav_share[0] >= 0.0
-            && config.cav_share[1] <= 1.0)
+            && config.cav_share[1] <= 1.0
+            && (0.0..=1.0).contains(&config.platoons))
         {
             return Err(Error::Config(format!("invalid traffic config {config:?}")));
         }
@@ -145,14 +158,39 @@ impl TrafficEnv {
         let c = self.config;
         let demand = self.rng.range(c.demand[0], c.demand[1]);
         let share = self.rng.range(c.cav_share[0], c.cav_share[1]);
+        let platoon = c.platoons > 0.0 && self.rng.uniform() < c.platoons;
         let mut spawns = Vec::new();
         let mut approaches: Vec<usize> = m.map.routes.iter().map(|r| r.lanes[0]).collect();
         approaches.sort_unstable();
         approaches.dedup();
+        let routes_of = |lane: usize| -> Vec<usize> {
+            (0..m.map.routes.len()).filter(|&r| m.map.routes[r].lanes[0] == lane).collect()
+        };
+        if platoon {
+            let (per_approach, most, first, spacing, speed) = PLATOON;
+            let counts = loop {
+                let counts: Vec<usize> =
+                    approaches.iter().map(|_| (self.rng.next_u64() % (per_approach as u64 + 1)) as usize).collect();
+                if (2..=most).contains(&counts.iter().sum()) {
+                    break counts;
+                }
+            };
+            for (&lane, &count) in approaches.iter().zip(&counts) {
+                let routes = routes_of(lane);
+                for slot in 0..count {
+                    let r = routes[(self.rng.next_u64() % routes.len() as u64) as usize];
+                    let kind = if self.rng.uniform() < share { VehicleKind::Cav } else { VehicleKind::Hdv };
+                    let s = -(first + slot as f64 * spacing);
+                    if s >= m.map.routes[r].s_min + 5.0 {
+                        spawns.push(VehicleSpawn { id: spawns.len() as u32, route: r, s, speed, kind, t_spawn: 0.0 });
+                    }
+                }
+            }
+        }
         for lane in approaches {
-            let routes: Vec<usize> = (0..m.map.routes.len()).filter(|&r| m.map.routes[r].lanes[0] == lane).collect();
+            let routes = routes_of(lane);
             // The first arrival at t = 0, so that no episode starts (and ends) empty.
-            let mut t = 0.0;
+            let mut t = if platoon { PLATOON_ARRIVALS } else { 0.0 };
             while t < c.episode {
                 let r = routes[(self.rng.next_u64() % routes.len() as u64) as usize];
                 let kind = if self.rng.uniform() < share { VehicleKind::Cav } else { VehicleKind::Hdv };

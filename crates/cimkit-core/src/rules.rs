@@ -75,6 +75,15 @@ pub fn can_stop_braking(s: f64, v: f64, stop_s: f64, decel: f64) -> bool {
     (d > 0.0 && v * v <= 2.0 * decel * d) || (v < CREEPING_SPEED && d > -1.0)
 }
 
+/// Whether a vehicle at `s` with speed `v`, still short of its stop point before the zone `z`
+/// (geometric, on its route), can no longer stop there braking at most `decel` [m/s^2]: it is
+/// committed to the zone (the planners keep such a vehicle's order).
+#[inline]
+pub fn committed_to_zone(s: f64, v: f64, z: [f64; 2], decel: f64) -> bool {
+    let stop = padded(z)[0] - ZONE_MARGIN;
+    s < stop && !can_stop_braking(s, v, stop, decel)
+}
+
 /// Where a vehicle of `length` on route r waits when it must yield: its stop line on a minor
 /// road, just before its first conflict zone on the main road.
 #[inline]

@@ -47,9 +47,22 @@ pub struct TrafficConfig {
     pub platoons: f64,
 }
 
-/// A platoon episode's start, as the paper's random scenarios: 0-4 vehicles per approach, 2-8 in
-/// all, the first 65 m before the entry and the next every 15 m, at 8 m/s (docs/evaluation.md).
-pub const PLATOON: (usize, usize, f64, f64, f64) = (4, 8, 65.0, 15.0, 8.0);
+/// How a platoon episode starts (the paper's random scenarios, docs/evaluation.md).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlatoonStart {
+    /// Vehicles per approach, 0 to this many; in all, 2 to `most`.
+    pub per_approach: usize,
+    pub most: usize,
+    /// [m] before the entry: the first slot, then one every `spacing`.
+    pub first: f64,
+    pub spacing: f64,
+    /// [m/s]
+    pub speed: f64,
+}
+
+/// 0-4 vehicles per approach, 2-8 in all, the first 65 m before the entry and the next every
+/// 15 m, at 8 m/s.
+pub const PLATOON: PlatoonStart = PlatoonStart { per_approach: 4, most: 8, first: 65.0, spacing: 15.0, speed: 8.0 };
 /// [s] when a platoon episode's arrivals begin.
 pub const PLATOON_ARRIVALS: f64 = 15.0;
 
@@ -167,7 +180,7 @@ impl TrafficEnv {
             (0..m.map.routes.len()).filter(|&r| m.map.routes[r].lanes[0] == lane).collect()
         };
         if platoon {
-            let (per_approach, most, first, spacing, speed) = PLATOON;
+            let PlatoonStart { per_approach, most, first, spacing, speed } = PLATOON;
             let counts = loop {
                 let counts: Vec<usize> =
                     approaches.iter().map(|_| (self.rng.next_u64() % (per_approach as u64 + 1)) as usize).collect();

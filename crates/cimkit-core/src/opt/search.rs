@@ -6,7 +6,7 @@
 use crate::edge::dependency::{check_prediction, check_structure, pair_zones, Rule};
 use crate::map::MapTables;
 use crate::predict::{Prediction, Predictor};
-use crate::rules::{can_stop, padded, ZONE_MARGIN};
+use crate::rules::{committed_to_zone, HARD_BRAKE};
 use crate::scene::{normalised, Assignment, Scene};
 
 /// The paper's limit on candidates per cycle.
@@ -49,10 +49,7 @@ pub fn held(map: &MapTables, scene: &Scene, previous: &[Assignment], pairs: &[As
         .into_iter()
         .filter(|&(a, b)| {
             let va = &scene.vehicles[a];
-            pair_zones(map, scene, a, b).is_some_and(|(za, _)| {
-                let stop = padded(za)[0] - ZONE_MARGIN;
-                va.s < stop && !can_stop(va.s, va.v, stop)
-            })
+            pair_zones(map, scene, a, b).is_some_and(|(za, _)| committed_to_zone(va.s, va.v, za, HARD_BRAKE))
         })
         .collect()
 }

@@ -22,7 +22,7 @@ use crate::edge::dependency::{check_structure, pair_zones};
 use crate::edge::{associate, derive, EmVehicle, Issuer, Maneuver};
 use crate::error::Error;
 use crate::map::MapTables;
-use crate::rules::{can_stop_braking, padded, ZONE_MARGIN};
+use crate::rules::committed_to_zone;
 use crate::scene::{GapPolicy, PairOrder, Scene, SceneIndex, SceneState, View, CLAIM_DECEL};
 
 pub const STEP: f64 = 0.1;
@@ -146,10 +146,7 @@ impl RlPlanner {
                 if vs[i].s > zi[1] || vs[j].s > zj[1] {
                     continue; // one is through
                 }
-                let committed = |k: usize, z: [f64; 2]| {
-                    let stop = padded(z)[0] - ZONE_MARGIN;
-                    vs[k].s < stop && !can_stop_braking(vs[k].s, vs[k].v, stop, CLAIM_DECEL)
-                };
+                let committed = |k: usize, z: [f64; 2]| committed_to_zone(vs[k].s, vs[k].v, z, CLAIM_DECEL);
                 match (committed(i, zi), committed(j, zj)) {
                     (true, false) => out.push((i, j)),
                     (false, true) => out.push((j, i)),

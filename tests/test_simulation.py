@@ -207,6 +207,42 @@ def test_a_cav_holds_for_the_latest_of_the_waypoints_at_one_point(ulm_lehr):
     assert r.collisions == []
 
 
+class ReversedTooLate(edge.PlannerBase):
+    """CAV 1 (E->W) waits for CAV 0 (N->E) until CAV 0 is `switch` m from its entry, then is told
+    to go first; CAV 0 is told nothing and keeps its right of way (a maneuver late or dropped)."""
+
+    name, period, latency = "reversed-too-late", 0.1, 0.0
+
+    def __init__(self, switch: float):
+        self.switch = switch
+
+    def plan(self, em):
+        ids = [int(i) for i in em.id]
+        if not {0, 1} <= set(ids):
+            return []
+        late = em.s[ids.index(0)] >= self.switch
+        wp = edge.Waypoint(s=30.0, t_min=0.0, t_max=60.0, **({"following": 0} if late else {"preceding": 0}))
+        return [edge.Maneuver(1, 1, 0, (wp,))]
+
+
+@pytest.mark.parametrize("switch", [-8.0, -6.0, -4.0])
+def test_a_cav_given_priority_waits_for_one_that_can_no_longer_stop(ulm_lehr, switch):
+    # demand-900-0 (RL, 2026-12-25): CAV 38, 0.3 m past its entry at 6.6 m/s, could not stop for
+    # the plan that reversed its order with CAV 37, which started into their zone from 1.1 m/s.
+    # Told to go first only then, CAV 1 used to collide here at each switch.
+    sc = S.Scenario(
+        "reversed-too-late",
+        (
+            S.VehicleSpawn(0, "N_to_E", 0, -90.0, 8.0, S.VehicleKind.CAV),
+            S.VehicleSpawn(1, "E_to_W", 0, -65.0, 8.0, S.VehicleKind.CAV),
+        ),
+    )
+    r = sim.simulate(sc, "full", ulm_lehr, planner=ReversedTooLate(switch))
+    assert r.collisions == [] and r.outcome == "completed"
+    exits = {v: r.reached(v, ulm_lehr.route(r.route_of(v)).exit_s) for v in (0, 1)}
+    assert exits[0] < exits[1], ("CAV 0, which could not stop, is through first", exits)
+
+
 class Bogus(edge.PlannerBase):
     name, period, latency = "bogus", 1.0, 0.0
 

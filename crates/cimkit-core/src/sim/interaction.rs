@@ -387,7 +387,9 @@ pub fn perceive(
             let i_yields = if follows_j {
                 true
             } else if judge.goes_before.contains(&Some(id_j)) {
-                false
+                // Our maneuver lets us go first, but not before one that can no longer stop for
+                // us (its maneuver late or dropped, or it never had one): we yield to it as to any other.
+                sj < zj[0] && !can_stop(sj, vs[j], zj[0] - ZONE_MARGIN)
             } else {
                 pz.we_yield
             };

@@ -65,6 +65,9 @@ pub struct PlatoonStart {
 pub const PLATOON: PlatoonStart = PlatoonStart { per_approach: 4, most: 8, first: 65.0, spacing: 15.0, speed: 8.0 };
 /// [s] when a platoon episode's arrivals begin.
 pub const PLATOON_ARRIVALS: f64 = 15.0;
+/// [m] past a route's start where a training vehicle spawns at the earliest: beyond the 3 m
+/// within which the simulator refuses a spawn (`sim::state::SPAWN_MARGIN`), with 2 m to spare.
+const ROUTE_START_ROOM: f64 = 5.0;
 
 impl Default for TrafficConfig {
     fn default() -> Self {
@@ -194,7 +197,7 @@ impl TrafficEnv {
                     let r = routes[(self.rng.next_u64() % routes.len() as u64) as usize];
                     let kind = if self.rng.uniform() < share { VehicleKind::Cav } else { VehicleKind::Hdv };
                     let s = -(first + slot as f64 * spacing);
-                    if s >= m.map.routes[r].s_min + 5.0 {
+                    if s >= m.map.routes[r].s_min + ROUTE_START_ROOM {
                         spawns.push(VehicleSpawn { id: spawns.len() as u32, route: r, s, speed, kind, t_spawn: 0.0 });
                     }
                 }
@@ -207,7 +210,7 @@ impl TrafficEnv {
             while t < c.episode {
                 let r = routes[(self.rng.next_u64() % routes.len() as u64) as usize];
                 let kind = if self.rng.uniform() < share { VehicleKind::Cav } else { VehicleKind::Hdv };
-                let s = (m.map.routes[r].s_min + 5.0).max(-120.0);
+                let s = (m.map.routes[r].s_min + ROUTE_START_ROOM).max(-120.0);
                 spawns.push(VehicleSpawn { id: spawns.len() as u32, route: r, s, speed: 8.0, kind, t_spawn: t });
                 t += -(1.0 - self.rng.uniform()).ln() * 3600.0 / demand.max(1.0);
             }

@@ -675,8 +675,11 @@ def test_sites_on_three_service_processes_behind_two_routers_reach_vehicles_thro
     finally:
         for p in procs:
             p.terminate()
+        # Five processes close their sessions at once (each within CLOSE_TIMEOUT, 5 s); on two
+        # busy cores (the other pytest worker, a training beside it) a router once needed more
+        # than 10 s to get the CPU for it.
         for p in procs:
-            p.wait(timeout=10)
+            p.wait(timeout=30)
 
 
 def test_a_router_with_the_sites_certificates_is_mutual_tls_on_every_link(tmp_path, ulm_lehr):

@@ -243,6 +243,34 @@ def test_a_cav_given_priority_waits_for_one_that_can_no_longer_stop(ulm_lehr, sw
     assert exits[0] < exits[1], ("CAV 0, which could not stop, is through first", exits)
 
 
+class OnlyOneKnows(edge.PlannerBase):
+    """Tells CAV 1 (E->W) to go before CAV 0 (N->W) from the start; CAV 0 is told nothing (its
+    maneuver lost) and keeps its right of way."""
+
+    name, period, latency = "only-one-knows", 0.2, 0.0
+
+    def plan(self, em):
+        if 1 not in [int(i) for i in em.id]:
+            return []
+        return [edge.Maneuver(1, 1, 0, (edge.Waypoint(s=30.0, t_min=0.0, t_max=60.0, following=0),))]
+
+
+def test_a_cav_given_priority_yields_to_one_that_is_not_stopping_for_it(ulm_lehr):
+    # Both 65 m out at 8 m/s: CAV 0 does not brake for CAV 1 and collided with it at 9.2 s while
+    # CAV 1 yielded only to one that could no longer stop at all.
+    sc = S.Scenario(
+        "only-one-knows",
+        (
+            S.VehicleSpawn(0, "N_to_W", 0, -65.0, 8.0, S.VehicleKind.CAV),
+            S.VehicleSpawn(1, "E_to_W", 0, -65.0, 8.0, S.VehicleKind.CAV),
+        ),
+    )
+    r = sim.simulate(sc, "full", ulm_lehr, planner=OnlyOneKnows())
+    assert r.collisions == [] and r.outcome == "completed"
+    exits = {v: r.reached(v, ulm_lehr.route(r.route_of(v)).exit_s) for v in (0, 1)}
+    assert exits[0] < exits[1], ("CAV 0, which did not stop for CAV 1, is through first", exits)
+
+
 class Bogus(edge.PlannerBase):
     name, period, latency = "bogus", 1.0, 0.0
 

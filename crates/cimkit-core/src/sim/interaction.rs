@@ -22,8 +22,8 @@ use super::state::Vehicles;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
 use crate::rules::{
-    can_stop, padding_hold, stands_in_padding, travel_time, turning_off_ahead, wait_point, HOLDING_SPEED,
-    KEPT_GAP_MARGIN, ZONE_MARGIN,
+    can_stop, can_stop_braking, padding_hold, stands_in_padding, travel_time, turning_off_ahead, wait_point,
+    HOLDING_SPEED, KEPT_GAP_MARGIN, ZONE_MARGIN,
 };
 // A bit set's members, lowest first (the scene's route sets are bit sets too).
 use crate::scene::routes_of;
@@ -73,6 +73,9 @@ pub struct GapJudgement {
     /// Vehicles it must let go first / it goes before, by maneuver (CAVs only).
     pub must_follow: [Option<u32>; 2],
     pub goes_before: [Option<u32>; 2],
+    /// CAVs: the hardest braking a CAV plans with [m/s^2]; one of `goes_before` that could stop
+    /// before their zone only braking harder is not stopping for us.
+    pub planned_braking: f64,
 }
 
 /// Per-vehicle memory of accepted gaps, so a decision is not dropped for a hair.
@@ -387,9 +390,15 @@ pub fn perceive(
             let i_yields = if follows_j {
                 true
             } else if judge.goes_before.contains(&Some(id_j)) {
-                // Our maneuver lets us go first, but not before one that can no longer stop for
-                // us (its maneuver late or dropped, or it never had one): we yield to it as to any other.
-                sj < zj[0] && !can_stop(sj, vs[j], zj[0] - ZONE_MARGIN)
+                // Our maneuver lets us go first, but not before one that is not stopping for us
+                // (its maneuver late or dropped, or it never had one): one that can no longer
+                // stop, or could only braking harder than a CAV plans while it brakes less than
+                // half that. We yield to it as to any other.
+                let stop = zj[0] - ZONE_MARGIN;
+                let not_braking = accels[j] > -0.5 * judge.planned_braking;
+                sj < zj[0]
+                    && (!can_stop(sj, vs[j], stop)
+                        || (not_braking && !can_stop_braking(sj, vs[j], stop, judge.planned_braking)))
             } else {
                 pz.we_yield
             };

@@ -427,6 +427,7 @@ impl World {
                     abort_gap: 0.0,
                     must_follow: [None; 2],
                     goes_before: [None; 2],
+                    planned_braking: 0.0,
                 },
                 Model::Cav(c) => {
                     let (mut pre, mut fol) = ([None; 2], [None; 2]);
@@ -447,6 +448,7 @@ impl World {
                         abort_gap: cav_params.abort_gap,
                         must_follow: pre,
                         goes_before: fol,
+                        planned_braking: -cav_params.accel_min,
                     }
                 }
             };

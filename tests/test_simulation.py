@@ -207,6 +207,16 @@ def test_a_cav_holds_for_the_latest_of_the_waypoints_at_one_point(ulm_lehr):
     assert r.collisions == []
 
 
+def two_vehicles(
+    first: tuple[str, float, S.VehicleKind], second: tuple[str, float, S.VehicleKind]
+) -> S.Scenario:
+    """Vehicles 0 and 1 at 8 m/s, each given as (route, s, kind)."""
+    spawns = tuple(
+        S.VehicleSpawn(i, route, 0, s, 8.0, kind) for i, (route, s, kind) in enumerate((first, second))
+    )
+    return S.Scenario("two-vehicles", spawns)
+
+
 class ReversedTooLate(edge.PlannerBase):
     """CAV 1 (E->W) waits for CAV 0 (N->E) until CAV 0 is `switch` m from its entry, then is told
     to go first; CAV 0 is told nothing and keeps its right of way (a maneuver late or dropped)."""
@@ -230,13 +240,7 @@ def test_a_cav_given_priority_waits_for_one_that_can_no_longer_stop(ulm_lehr, sw
     # demand-900-0 (RL, 2026-12-25): CAV 38, 0.3 m past its entry at 6.6 m/s, could not stop for
     # the plan that reversed its order with CAV 37, which started into their zone from 1.1 m/s.
     # Told to go first only then, CAV 1 used to collide here at each switch.
-    sc = S.Scenario(
-        "reversed-too-late",
-        (
-            S.VehicleSpawn(0, "N_to_E", 0, -90.0, 8.0, S.VehicleKind.CAV),
-            S.VehicleSpawn(1, "E_to_W", 0, -65.0, 8.0, S.VehicleKind.CAV),
-        ),
-    )
+    sc = two_vehicles(("N_to_E", -90.0, S.VehicleKind.CAV), ("E_to_W", -65.0, S.VehicleKind.CAV))
     r = sim.simulate(sc, "full", ulm_lehr, planner=ReversedTooLate(switch))
     assert r.collisions == [] and r.outcome == "completed"
     exits = {v: r.reached(v, ulm_lehr.route(r.route_of(v)).exit_s) for v in (0, 1)}
@@ -258,13 +262,7 @@ class OnlyOneKnows(edge.PlannerBase):
 def test_a_cav_given_priority_yields_to_one_that_is_not_stopping_for_it(ulm_lehr):
     # Both 65 m out at 8 m/s: CAV 0 does not brake for CAV 1 and collided with it at 9.2 s while
     # CAV 1 yielded only to one that could no longer stop at all.
-    sc = S.Scenario(
-        "only-one-knows",
-        (
-            S.VehicleSpawn(0, "N_to_W", 0, -65.0, 8.0, S.VehicleKind.CAV),
-            S.VehicleSpawn(1, "E_to_W", 0, -65.0, 8.0, S.VehicleKind.CAV),
-        ),
-    )
+    sc = two_vehicles(("N_to_W", -65.0, S.VehicleKind.CAV), ("E_to_W", -65.0, S.VehicleKind.CAV))
     r = sim.simulate(sc, "full", ulm_lehr, planner=OnlyOneKnows())
     assert r.collisions == [] and r.outcome == "completed"
     exits = {v: r.reached(v, ulm_lehr.route(r.route_of(v)).exit_s) for v in (0, 1)}
@@ -300,13 +298,7 @@ class GreedyOverHdv(edge.PlannerBase):
 
 
 def test_a_maneuver_giving_a_cav_priority_over_an_hdv_is_refused(ulm_lehr):
-    sc = S.Scenario(
-        "x",
-        (
-            S.VehicleSpawn(0, "W_to_N", 0, -65.0, 8.0, S.VehicleKind.CAV),
-            S.VehicleSpawn(1, "N_to_E", 0, -65.0, 8.0, S.VehicleKind.HDV),
-        ),
-    )
+    sc = two_vehicles(("W_to_N", -65.0, S.VehicleKind.CAV), ("N_to_E", -65.0, S.VehicleKind.HDV))
     r = sim.simulate(sc, "mixed", ulm_lehr, planner=GreedyOverHdv())
     assert any("may not take priority over HDV" in e[4] for e in r.events if e[2] == "maneuver_rejected")
 

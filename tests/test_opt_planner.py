@@ -186,3 +186,21 @@ def test_an_order_neither_cav_realises_in_the_horizon_is_not_kept(ulm_lehr):
     # one. The prediction saw neither through in its 15 s and counted that as the order kept, so
     # the window slid 15 s on every cycle (rollout.rs, `Prediction::is_valid`).
     steady_demand_completes(ulm_lehr, "demand-1500-3", OptPlanner(ulm_lehr))
+
+
+def test_the_change_the_prediction_turns_down_can_be_taken_to_judge_it(ulm_lehr):
+    """enum-000 (E->N and W->N merging): reversing their order gains less than its 1 s cost in
+    the prediction, so opt keeps NC's order; `always_change` (the experiment of
+    studies/opt_ceiling.py) takes the change anyway, and the simulator shows what it costs."""
+    scenario = S.by_id("enum-000")
+    runs = {
+        name: sim.simulate(scenario, "full", ulm_lehr, planner=planner)
+        for name, planner in (
+            ("none", None),
+            ("opt", OptPlanner(ulm_lehr)),
+            ("always", OptPlanner(ulm_lehr, always_change=True)),
+        )
+    }
+    orders = {k: metrics.crossing_order(metrics.efficiency(r, ulm_lehr)) for k, r in runs.items()}
+    assert all(r.collisions == [] for r in runs.values())
+    assert orders["opt"] == orders["none"] != orders["always"], orders

@@ -426,6 +426,7 @@ class OptPlanner:
         dt: float = 0.1,
         margin: float = 0.0,
         closure: bool = True,
+        always_change: bool = False,
     ) -> OptPlanner: ...
     def plan(self, em: EmArrays, t: float) -> list[_ManeuverTuple]: ...
     @property

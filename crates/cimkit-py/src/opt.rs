@@ -172,7 +172,8 @@ pub struct PyOptPlanner {
 #[pymethods]
 impl PyOptPlanner {
     #[new]
-    #[pyo3(signature = (map, model=None, max_candidates=100, horizon=15.0, dt=0.1, margin=0.0, closure=true))]
+    #[pyo3(signature = (map, model=None, max_candidates=100, horizon=15.0, dt=0.1, margin=0.0, closure=true, always_change=false))]
+    #[allow(clippy::too_many_arguments)] // the Python keywords, one each
     fn new(
         map: &PyMap,
         model: Option<&PyDriverModel>,
@@ -181,8 +182,9 @@ impl PyOptPlanner {
         dt: f64,
         margin: f64,
         closure: bool,
+        always_change: bool,
     ) -> PyResult<Self> {
-        let config = OptConfig { max_candidates, horizon, dt, margin, closure };
+        let config = OptConfig { max_candidates, horizon, dt, margin, closure, always_change };
         OptPlanner::new(map.tables(), model_or_builtin(model), config)
             .map(|inner| Self { inner, map: map.tables() })
             .map_err(to_py)

@@ -29,11 +29,16 @@ class OptPlanner(PlannerBase):
         max_candidates: int = 100,
         margin: float = 0.0,
         closure: bool = True,
+        always_change: bool = False,
     ) -> None:
         """`margin` [s]: the safety margin kept between a prioritized CAV leaving a conflict zone
-        and the CAV it goes before entering it (the paper's planner: 0, a PET of 0 s)."""
+        and the CAV it goes before entering it (the paper's planner: 0, a PET of 0 s).
+        `always_change`: an experiment, not the paper's planner: each cycle takes the most
+        efficient valid change of the prediction however much it costs (`studies/opt_ceiling.py`)."""
         self.period, self.latency, self.margin = period, latency, margin
-        self._core = _core.OptPlanner(map_._inner, model, max_candidates, margin=margin, closure=closure)
+        self._core = _core.OptPlanner(
+            map_._inner, model, max_candidates, margin=margin, closure=closure, always_change=always_change
+        )
         self.cycles: list[dict[str, Any]] = []
         """What each cycle did: candidates built (and whether the limit left some out), valid ones,
         the chosen assignments (ids)."""

@@ -5,7 +5,7 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use super::search::{best, candidates, conflicting_cav_pairs, held, judge_all, MAX_CANDIDATES};
+use super::search::{best, best_change, candidates, conflicting_cav_pairs, held, judge_all, MAX_CANDIDATES};
 use crate::driver::DriverModel;
 use crate::edge::{associate, derive, EmVehicle, Issuer, Maneuver};
 use crate::error::Error;
@@ -25,6 +25,10 @@ pub struct OptConfig {
     /// Candidates also with the closures of their changes (`search::closure`); false: one
     /// assignment per change, cimkit's search until 2026-12-18 (kept for the ablation).
     pub closure: bool,
+    /// An experiment, not the paper's planner (`studies/opt_ceiling.py`): each cycle takes the
+    /// most efficient valid candidate that changes the prediction, however much it costs, where
+    /// one is valid, so that the simulator can judge a change the prediction turned down.
+    pub always_change: bool,
 }
 
 /// The largest safety margin accepted [s].
@@ -38,7 +42,14 @@ pub const LATENCY: f64 = 0.05;
 
 impl Default for OptConfig {
     fn default() -> Self {
-        Self { max_candidates: MAX_CANDIDATES, horizon: HORIZON, dt: STEP, margin: 0.0, closure: true }
+        Self {
+            max_candidates: MAX_CANDIDATES,
+            horizon: HORIZON,
+            dt: STEP,
+            margin: 0.0,
+            closure: true,
+            always_change: false,
+        }
     }
 }
 
@@ -113,7 +124,7 @@ impl OptPlanner {
         let ids = |p: &[(usize, usize)]| -> Vec<(u32, u32)> {
             p.iter().map(|&(a, b)| (scene.vehicles[a].id, scene.vehicles[b].id)).collect()
         };
-        let chosen = best(&judged);
+        let chosen = if self.config.always_change { best_change(&judged) } else { None }.or_else(|| best(&judged));
         self.last = CycleReport {
             t,
             vehicles: scene.vehicles.len(),

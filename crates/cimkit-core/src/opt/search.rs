@@ -211,6 +211,16 @@ pub fn best(judged: &[Judged]) -> Option<&Judged> {
     Some(if top.efficiency > bar { top } else { prev })
 }
 
+/// The most efficient valid candidate that changes the empty list's prediction (its efficiency
+/// before the cost differs), whatever it costs; none without a valid empty list to compare with.
+pub fn best_change(judged: &[Judged]) -> Option<&Judged> {
+    let empty = judged.iter().find(|j| j.assignments.is_empty() && j.invalid.is_none())?.efficiency;
+    let changes = |j: &&Judged| {
+        j.invalid.is_none() && (j.efficiency + ASSIGNMENT_COST * j.assignments.len() as f64 - empty).abs() > 1e-9
+    };
+    judged.iter().filter(changes).max_by(|a, b| a.efficiency.total_cmp(&b.efficiency))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -305,5 +315,27 @@ mod tests {
         // Only assignments of the previous list, and only while their pair is open.
         assert!(held(&map, &scene_at(1.0), &[], &pairs).is_empty());
         assert!(held(&map, &scene_at(1.0), &[(0, 1)], &[]).is_empty());
+    }
+
+    #[test]
+    fn the_best_change_is_taken_at_a_loss_and_never_a_confirmation() {
+        let j = |assignments: Vec<Assignment>, efficiency: f64, invalid: Option<&str>| Judged {
+            assignments,
+            efficiency,
+            invalid: invalid.map(str::to_string),
+            prediction: None,
+        };
+        // The empty list 50 s; (0, 1) confirms its prediction (49 s is 50 s less its cost),
+        // (1, 0) loses 2 s before its cost, (0, 2) was refused.
+        let judged = vec![
+            j(vec![], 50.0, None),
+            j(vec![(0, 1)], 49.0, None),
+            j(vec![(1, 0)], 47.0, None),
+            j(vec![(0, 2)], 60.0, Some("violation")),
+        ];
+        assert!(best(&judged).unwrap().assignments.is_empty());
+        assert_eq!(best_change(&judged).unwrap().assignments, vec![(1, 0)]);
+        assert!(best_change(&judged[..2]).is_none());
+        assert!(best_change(&judged[1..]).is_none(), "no valid empty list to compare with");
     }
 }

@@ -23,7 +23,7 @@ import pyarrow.parquet as pq
 
 from cimkit import Map, simulation
 from cimkit import scenarios as S
-from cimkit.metrics import SEGMENT_AFTER, SEGMENT_BEFORE, STOP_SPEED
+from cimkit.metrics import STOP_SPEED, on_segment
 from cimkit.planners import make_planner
 
 
@@ -47,8 +47,7 @@ def stands(rows: dict[tuple[str, str, str], dict[str, Any]], ids: list[str]) -> 
         r = simulation.simulate(S.by_id(s), "mixed", m, make_planner("opt", m))
         for v in new:
             d, route = r.of(v), m.route(r.route_of(v))
-            inside = (d["s"] >= route.entry_s - SEGMENT_BEFORE) & (d["s"] <= route.exit_s + SEGMENT_AFTER)
-            k = inside & (d["speed"] < STOP_SPEED)
+            k = on_segment(d["s"], route) & (d["speed"] < STOP_SPEED)
             seconds = float(np.count_nonzero(k) * simulation.DT)
             found.append((s, v, seconds, float(route.entry_s - d["s"][k][0])))
     for s, v, seconds, at in found:

@@ -51,6 +51,8 @@ def test_efficiency_of_a_lone_cav_matches_its_trajectory(ulm_lehr):
     assert e.duration == pytest.approx(t1 - t0)
     assert e.avg_speed == pytest.approx((exit_s + 75.0) / (t1 - t0))
     assert (e.road, e.kind, e.stopped) == ("minor", "cav", False)
+    segment = M.on_segment(d["s"], ulm_lehr.route("W_to_E"))
+    assert e.min_speed == pytest.approx(d["speed"][segment].min()) and e.min_speed > M.STOP_SPEED
 
 
 def test_crossing_order_follows_the_right_of_way(ulm_lehr):
@@ -59,6 +61,9 @@ def test_crossing_order_follows_the_right_of_way(ulm_lehr):
     )
     effs = M.efficiency(sim.simulate(sc, "full", ulm_lehr), ulm_lehr)
     assert M.crossing_order(effs) == (1, 0)
+    # The minor-road car slows for the main road without stopping: its lowest speed says how far.
+    yields, goes = sorted(effs, key=lambda e: e.vehicle)
+    assert M.STOP_SPEED < yields.min_speed < goes.min_speed - 2.0 and not yields.stopped
 
 
 def test_pet_of_the_crossing_is_the_gap_between_leaving_and_entering(ulm_lehr):

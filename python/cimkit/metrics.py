@@ -36,7 +36,7 @@ from cimkit._core import (
     TTC_CRITICAL,
     TTC_OVERLAPPING,
 )
-from cimkit.map import Map
+from cimkit.map import Map, Route
 from cimkit.simulation import SimResult
 
 if TYPE_CHECKING:
@@ -107,10 +107,19 @@ class VehicleEfficiency:
     duration: float
     """Time to traverse the evaluation segment [s]."""
     stopped: bool
+    """Whether `min_speed` is below `STOP_SPEED`."""
+    min_speed: float
+    """Its lowest speed over the segment [m/s]: a stop by another threshold (studies/stop_threshold.py)."""
     avg_speed: float
     """[m/s]"""
     t_entry: float
     """When it entered the intersection [s]."""
+
+
+def on_segment(s: FloatArray, route: Route) -> npt.NDArray[np.bool_]:
+    """Which of a vehicle's arc lengths along `route` lie on its evaluation segment."""
+    mask: npt.NDArray[np.bool_] = (s >= route.entry_s - SEGMENT_BEFORE) & (s <= route.exit_s + SEGMENT_AFTER)
+    return mask
 
 
 def efficiency(result: SimResult, map_: Map) -> list[VehicleEfficiency]:
@@ -127,7 +136,7 @@ def efficiency(result: SimResult, map_: Map) -> list[VehicleEfficiency]:
         if s[0] > start or s[-1] < end:
             continue
         t0, t1, te = (float(np.interp(x, s, t)) for x in (start, end, r.entry_s))
-        inside = (s >= start) & (s <= end)
+        min_speed = float(d["speed"][on_segment(s, r)].min())
         out.append(
             VehicleEfficiency(
                 vehicle=v,
@@ -135,7 +144,8 @@ def efficiency(result: SimResult, map_: Map) -> list[VehicleEfficiency]:
                 road=ranks[r.from_arm],
                 kind="cav" if d["is_cav"][0] else "hdv",
                 duration=t1 - t0,
-                stopped=bool((d["speed"][inside] < STOP_SPEED).any()),
+                stopped=min_speed < STOP_SPEED,
+                min_speed=min_speed,
                 avg_speed=(end - start) / (t1 - t0),
                 t_entry=te,
             )
@@ -183,5 +193,6 @@ __all__ = [
     "crossing_order",
     "efficiency",
     "median_and_share",
+    "on_segment",
     "ttc_2d",
 ]

@@ -3,10 +3,12 @@ CAV credited with (1 - SHARE) of its own reward plus SHARE of the mean reward of
 paid that step, so that a CAV that slows to let another go first is credited some of what the
 other and the queue behind it gain: `--group world`, every CAV of its world; `--group local`,
 the vehicles it shares a crossing edge with and those queued behind them (same-lane edges, leader
-to follower), itself not included. `--platoons` as `cimkit train rl`'s. The trainer's `credit`
-is wrapped here, not changed: the option was measured and not kept.
+to follower), itself not included. `--platoons` as `cimkit train rl`'s; `--gamma`, the discount
+per 0.1 s step (the trainer's 0.98). The trainer's `credit` is wrapped here, not changed: the
+option was measured and not kept.
 
     .venv/bin/python studies/rl_team_share.py SHARE SEED OUTPUT [--group world|local] [--platoons P]
+        [--gamma G]
 """
 
 from __future__ import annotations
@@ -75,9 +77,12 @@ def main() -> None:
     ap.add_argument("output", type=Path)
     ap.add_argument("--group", choices=("world", "local"), default="world")
     ap.add_argument("--platoons", type=float, default=0.0)
+    ap.add_argument("--gamma", type=float, default=training.TD3Config.gamma)
     args = ap.parse_args()
     training.credit = team_credit(args.share, args.group)
-    cfg = replace(training.TD3Config().without_teacher(), seed=args.seed, platoons=args.platoons)
+    cfg = replace(
+        training.TD3Config().without_teacher(), seed=args.seed, platoons=args.platoons, gamma=args.gamma
+    )
     training.train_rl(args.output, cfg)
 
 

@@ -30,7 +30,8 @@ def local_groups(o: Any) -> list[set[int]]:
     """Per vertex: the vertices it shares a crossing edge with, and those queued behind them."""
     n = len(o["ids"])
     src, dst = o["edge_index"]
-    crossing, behind = [set() for _ in range(n)], [set() for _ in range(n)]
+    crossing: list[set[int]] = [set() for _ in range(n)]
+    behind: list[set[int]] = [set() for _ in range(n)]
     for a, b, kind in zip(src.tolist(), dst.tolist(), o["edge_type"].tolist(), strict=True):
         if kind == EDGE_TYPES["crossing"]:
             crossing[a].add(b)

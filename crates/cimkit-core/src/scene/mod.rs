@@ -23,8 +23,8 @@ use crate::map::conflict::ConflictKind;
 use crate::map::route::LanePosition;
 use crate::map::MapTables;
 use crate::rules::{
-    can_stop, padded, padding_hold, stands_in_padding, travel_time, wait_point, HOLDING_SPEED, KEPT_GAP_MARGIN,
-    ZONE_MARGIN,
+    can_stop, padded, padding_hold, stands_in_padding, travel_time, turning_off_ahead, wait_point, HOLDING_SPEED,
+    KEPT_GAP_MARGIN, ZONE_MARGIN,
 };
 
 /// The time a CAV keeps between clearing a zone and a prioritized vehicle arriving (the
@@ -454,6 +454,11 @@ pub fn interact_noting_clashes(
                         c.push((i, j));
                     }
                     continue; // on our path: a leader or behind us, never a conflict
+                }
+                // A sibling that turned off our approach still sticks into our path until it has
+                // cleared the diverge, as the simulator's drivers see it (`sim::interaction`).
+                if turning_off_ahead(map, vi_.route, vj_.route, si, sj, st.at[j].slot) {
+                    keep(sj - si - half, st.v[j], None);
                 }
             }
             let held_after = if assignments.contains(&(j, i)) { st.v[j] * pet_margin } else { 0.0 };

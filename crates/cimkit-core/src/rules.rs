@@ -16,7 +16,7 @@ pub const CREEPING_SPEED: f64 = 1.0;
 /// still stop) only when it would clear their zone less than this before the other arrives [s]:
 /// below its safety time, so that it does not waver from one step to the next.
 pub const KEPT_GAP_MARGIN: f64 = 0.5;
-pub use crate::map::conflict::ZONE_PAD;
+pub use crate::map::conflict::{CONFLICT_SAMPLE_STEP, ZONE_PAD};
 
 /// A conflict zone as the interaction rules use it: the map's, padded by ZONE_PAD on both ends.
 pub fn padded(z: [f64; 2]) -> [f64; 2] {
@@ -25,10 +25,13 @@ pub fn padded(z: [f64; 2]) -> [f64; 2] {
 
 /// Whether a vehicle at `s` with speed `v` stands in the padding of a zone that begins at `z0`
 /// (padded), short of the geometric zone: waiting there for one it lets go first, it does not
-/// occupy the zone (waiting for it would wait for ever: it waits for the other).
+/// occupy the zone (waiting for it would wait for ever: it waits for the other). The geometric
+/// zone begins somewhere within one sample step before its sampled start, so one standing closer
+/// than that may already reach into the other's path and occupies the zone (demand-1200-7, Opt:
+/// a CAV that crept to a stand 0.02 m short of it was hit by the car it waited for).
 #[inline]
 pub fn stands_in_padding(s: f64, v: f64, z0: f64) -> bool {
-    v < HOLDING_SPEED && s < z0 + ZONE_PAD
+    v < HOLDING_SPEED && s < z0 + ZONE_PAD - CONFLICT_SAMPLE_STEP
 }
 
 /// Where a vehicle at `s` creeping (below CREEPING_SPEED) in the padding of a zone that begins
@@ -116,5 +119,15 @@ mod tests {
         // Accelerate to the cap (1 s, 1 m), then cruise 9 m at 2 m/s.
         assert!((travel_time(10.0, 0.0, 2.0, 2.0) - 5.5).abs() < 1e-12);
         assert_eq!(travel_time(5.0, 0.0, 0.0, 5.0), f64::INFINITY);
+    }
+
+    #[test]
+    fn one_standing_within_a_sample_step_of_the_zone_occupies_it() {
+        let z0 = 10.0; // padded start: the sampled geometric zone begins at 11 m
+        assert!(stands_in_padding(10.5, 0.0, z0));
+        assert!(stands_in_padding(z0 + ZONE_PAD - CONFLICT_SAMPLE_STEP - 0.01, 0.0, z0));
+        // 0.02 m short of the sampled start (demand-1200-7): it may reach into the other path.
+        assert!(!stands_in_padding(z0 + ZONE_PAD - 0.02, 0.0, z0));
+        assert!(!stands_in_padding(10.5, 0.5, z0)); // rolling, it is on its way in
     }
 }

@@ -286,3 +286,27 @@ fn the_prediction_keeps_a_vehicle_standing_behind_a_standing_leader() {
         assert!(closest >= 0.9, "cav {cav}: the follower crept to {closest:.2} m behind the standing leader");
     }
 }
+
+#[test]
+fn the_prediction_keeps_a_car_behind_a_sibling_turned_off_ahead_as_the_simulator_does() {
+    // rand-117: a left turner from the east stands at its wait point 4.6 m past the entry,
+    // turned off onto its own lane but still in the way of the E->N car behind it until it has
+    // cleared the diverge. The simulator's drivers and the RL shield hold that car behind it
+    // (`rules::turning_off_ahead`); the prediction let it pass, and so misjudged the order.
+    let map = ulm_lehr();
+    let model = DriverModel::builtin();
+    let predictor = Predictor::new(&map, &model);
+    let (turner, behind) = (route(&map, "E_to_W"), route(&map, "E_to_N"));
+    let clear = map.diverge_clear[turner][behind];
+    for cav in [false, true] {
+        let sc = scene(&map, &[("E_to_W", 4.6, 0.0, cav), ("E_to_N", -12.0, 6.0, cav), ("N_to_E", -25.0, 8.0, cav)]);
+        let p = predictor.predict(&sc, &[], true);
+        assert!(p.violation.is_none(), "cav {cav}: {p:?}");
+        let tr = p.trajectories.unwrap();
+        let n = 3;
+        let waiting = (0..tr.steps).take_while(|&k| tr.s[n * k] <= clear).count();
+        assert!(waiting > 10, "cav {cav}: the turner waits for the oncoming car ({waiting} steps)");
+        let furthest = (0..waiting).map(|k| tr.s[n * k + 1] - tr.s[n * k]).fold(f64::NEG_INFINITY, f64::max);
+        assert!(furthest < -4.6, "cav {cav}: the car behind came to {furthest:.2} m of the turner, past it");
+    }
+}

@@ -24,7 +24,7 @@ import pyarrow.parquet as pq
 
 from cimkit import Map, simulation
 from cimkit import scenarios as S
-from cimkit.metrics import crossing_order, efficiency
+from cimkit.metrics import efficiency, efficiency_columns
 from cimkit.planners.opt import OptPlanner
 
 
@@ -43,16 +43,7 @@ def forced(task: tuple[str, str]) -> dict[str, Any]:
     traffic, scenario_id = task
     m = Map.builtin()
     r = simulation.simulate(S.by_id(scenario_id), traffic, m, OptPlanner(m, always_change=True))
-    effs = efficiency(r, m)
-    return {
-        "scenario": scenario_id,
-        "order": list(crossing_order(effs)),
-        "vehicle": [e.vehicle for e in effs],
-        "duration": [e.duration for e in effs],
-        "stopped": [e.stopped for e in effs],
-        "road": [e.road for e in effs],
-        "collisions": len(r.collisions),
-    }
+    return {"scenario": scenario_id, **efficiency_columns(efficiency(r, m)), "collisions": len(r.collisions)}
 
 
 def main() -> None:

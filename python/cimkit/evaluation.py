@@ -31,7 +31,7 @@ from cimkit import __version__
 from cimkit.demand import Demand, demand_metrics, demand_scenario, free_flow_times, is_demand, run_config
 from cimkit.errors import CimkitError
 from cimkit.map import DEFAULT_MAP, Map
-from cimkit.metrics import CRITICALITY_WINDOWS, criticality, crossing_order, efficiency
+from cimkit.metrics import CRITICALITY_WINDOWS, criticality, efficiency, efficiency_columns
 from cimkit.planners import PLANNERS, PlannerOptions, opened_planner
 from cimkit.scenarios import SCENARIO_SET_VERSION, SlotLayout, Traffic, by_id, check_traffic, paper_set
 from cimkit.simulation import SimConfig, SimResult, simulate
@@ -221,14 +221,7 @@ class _Worker:
                 n_vehicles=len(scenario.vehicles),
                 collisions=len(r.collisions),
                 collided=[list(c) for c in r.collisions],
-                order=list(crossing_order(effs)),
-                vehicle=[e.vehicle for e in effs],
-                route=[e.route for e in effs],
-                road=[e.road for e in effs],
-                kind=[e.kind for e in effs],
-                duration=[e.duration for e in effs],
-                stopped=[e.stopped for e in effs],
-                avg_speed=[e.avg_speed for e in effs],
+                **efficiency_columns(effs),
                 maneuvers=sum(1 for e in r.events if e[2] == "maneuver_received"),
                 **extra,
             )

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -158,6 +158,21 @@ def crossing_order(effs: Sequence[VehicleEfficiency]) -> tuple[int, ...]:
     return tuple(e.vehicle for e in sorted(effs, key=lambda e: (e.t_entry, e.vehicle)))
 
 
+def efficiency_columns(effs: Sequence[VehicleEfficiency]) -> dict[str, list[Any]]:
+    """A run's crossing order and its vehicles' efficiency, one list per field in the vehicles'
+    order: the columns of an evaluation row (`cimkit.evaluation`, studies/opt_ceiling.py)."""
+    return {
+        "order": list(crossing_order(effs)),
+        "vehicle": [e.vehicle for e in effs],
+        "route": [e.route for e in effs],
+        "road": [e.road for e in effs],
+        "kind": [e.kind for e in effs],
+        "duration": [e.duration for e in effs],
+        "stopped": [e.stopped for e in effs],
+        "avg_speed": [e.avg_speed for e in effs],
+    }
+
+
 CRITICALITY_WINDOWS = ("segments", "run")
 """Where criticality is measured: the vehicles' evaluation segments (the paper's, the default) or
 every step of the run."""
@@ -192,6 +207,7 @@ __all__ = [
     "criticality",
     "crossing_order",
     "efficiency",
+    "efficiency_columns",
     "median_and_share",
     "on_segment",
     "ttc_2d",

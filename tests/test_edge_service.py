@@ -719,3 +719,22 @@ def test_a_router_with_the_sites_certificates_is_mutual_tls_on_every_link(tmp_pa
         proc.terminate()
         proc.wait(timeout=10)
         router.close()
+
+
+def test_a_cav_client_ends_only_the_maneuver_a_withdrawal_names():
+    """A planner sends a withdrawal in several cycles (`edge::issuer::WITHDRAWAL_CYCLES`): one of
+    an old maneuver arriving after a new one must not end the new one."""
+    from cimkit.service.client import ReceivedManeuver, held_after
+
+    wp = ((1.0, 2.0, 1000, 9000, 2, None),)
+
+    def m(mid: int, uid: int, waypoints: tuple = wp) -> ReceivedManeuver:
+        return ReceivedManeuver(mid, uid, (1, 2), waypoints, 0)
+
+    held = held_after(None, m(7, 0), ends=False)
+    assert held == m(7, 0)
+    assert held_after(held, m(7, 1, ()), ends=True) is None, "its withdrawal ends it"
+    new = held_after(None, m(8, 0), ends=False)
+    assert held_after(new, m(7, 2, ()), ends=True) == new, "the old one's withdrawal, sent again"
+    assert held_after(m(8, 3), m(8, 2), ends=False) == m(8, 3), "an older revision arriving late"
+    assert held_after(new, m(8, 1), ends=False) == m(8, 1)

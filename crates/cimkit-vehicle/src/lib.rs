@@ -97,7 +97,8 @@ struct State {
 
 impl State {
     /// Takes one message off the maneuver key: a newer revision replaces the held one, a
-    /// termination or withdrawal ends it, an older revision arriving late is ignored.
+    /// termination or withdrawal ends it, an older revision arriving late is ignored, and so is
+    /// the end of a maneuver it no longer holds (a planner sends a withdrawal in several cycles).
     fn receive(&mut self, station: u32, bytes: &[u8]) {
         let m: ManeuverMessage = match read_maneuver(bytes) {
             Ok(m) => m,
@@ -112,6 +113,10 @@ impl State {
         self.heard_ms = Some(self.now_ms);
         let (id, update) = (m.maneuver_id.0, m.update_id.0);
         if self.current.as_ref().is_some_and(|old| old.maneuver_id == id && old.update_id > update) {
+            return;
+        }
+        let ends = !matches!(&m.content, ManeuverContent::Waypoints(w) if !w.0.is_empty());
+        if ends && self.current.as_ref().is_some_and(|old| old.maneuver_id != id) {
             return;
         }
         self.current = match &m.content {
@@ -232,5 +237,53 @@ impl VehicleClient {
     /// Messages on this station's maneuver key that could not be read.
     pub fn dropped(&self) -> u64 {
         self.state().dropped
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use cimkit_edge::codec::encode;
+    use cimkit_edge::messages::{
+        Body, Coordinate, EdgeMessage, ManeuverId, Position, ProtocolVersion, SiteId, StationId, TimestampMs, Waypoint,
+        Waypoints, PROTOCOL_VERSION,
+    };
+
+    fn message(id: u32, update: u32, waypoints: usize) -> Vec<u8> {
+        let w = Waypoint {
+            position: Position { x: Coordinate(100), y: Coordinate(200) },
+            min_arrival: TimestampMs(1_000),
+            max_arrival: TimestampMs(9_000),
+            preceding: Some(StationId(2)),
+            following: None,
+        };
+        let m = ManeuverMessage {
+            target_station: StationId(1),
+            maneuver_id: ManeuverId(id),
+            update_id: ManeuverId(update),
+            participants: vec![StationId(1), StationId(2)],
+            content: ManeuverContent::Waypoints(Waypoints(vec![w; waypoints])),
+        };
+        let body = Body::Maneuver(m);
+        encode(&EdgeMessage {
+            version: ProtocolVersion(PROTOCOL_VERSION),
+            site: SiteId(1),
+            timestamp: TimestampMs(0),
+            body,
+        })
+        .unwrap()
+    }
+
+    #[test]
+    fn a_withdrawal_ends_only_the_maneuver_it_names() {
+        let mut st = State::default();
+        st.receive(1, &message(7, 0, 1));
+        st.receive(1, &message(7, 1, 0)); // withdrawn
+        assert!(st.current.is_none());
+        st.receive(1, &message(8, 0, 1)); // a new maneuver
+        st.receive(1, &message(7, 2, 0)); // the withdrawal of 7 sent again
+        assert_eq!(st.current.as_ref().map(|m| m.maneuver_id), Some(8), "the new maneuver stays");
+        st.receive(1, &message(8, 1, 0));
+        assert!(st.current.is_none(), "its own withdrawal ends it");
     }
 }

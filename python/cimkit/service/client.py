@@ -35,6 +35,20 @@ class ReceivedManeuver:
     received_ms: int
 
 
+def held_after(
+    old: ReceivedManeuver | None, message: ReceivedManeuver, ends: bool
+) -> ReceivedManeuver | None:
+    """The maneuver a CAV holds after `message` (`ends`: a withdrawal or termination): a newer
+    revision replaces the held one, an end ends it, an older revision arriving late is ignored,
+    and so is the end of a maneuver it no longer holds (a planner sends a withdrawal in several
+    cycles), as the Rust vehicle client and the simulator's CAVs do."""
+    if old is not None and old.maneuver_id == message.maneuver_id and old.update_id > message.update_id:
+        return old
+    if ends:
+        return None if old is None or old.maneuver_id == message.maneuver_id else old
+    return message
+
+
 class Client:
     def __init__(
         self,
@@ -71,15 +85,10 @@ class Client:
         if target != self.station:
             return
         now = int(self._clock_ms())
+        message = ReceivedManeuver(mid, uid, tuple(participants), tuple(waypoints), now)
         with self._lock:
             self._heard_ms = now
-            old = self._current
-            if old is not None and old.maneuver_id == mid and old.update_id > uid:
-                return  # an older revision arriving late
-            ended = termination is not None or not waypoints
-            self._current = (
-                None if ended else ReceivedManeuver(mid, uid, tuple(participants), tuple(waypoints), now)
-            )
+            self._current = held_after(self._current, message, termination is not None or not waypoints)
 
     def publish(
         self,

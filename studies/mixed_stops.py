@@ -4,7 +4,10 @@ evaluation's rows, the mixed scenarios in which either planner deviates from NC'
 grouped by which one does, with the share of minor-road vehicles that stop, CAVs and HDVs apart.
 `--stands` runs again each scenario where opt deviates and lists the minor-road HDVs that stop
 with opt and not in NC: how long they stand (below the stop speed, inside the evaluation
-segment) and where the stand begins.
+segment) and where the stand begins; and whether opt's prediction sees the stop coming: the
+scene of the cycle that first chose assignments predicted with and without them
+(`_core.predict_scene`, every vehicle on its real route, where the planner assumes an HDV's
+most conflicting one), the HDV's lowest predicted speed.
 
     .venv/bin/python studies/mixed_stops.py RESULTS [--stands]
 
@@ -21,10 +24,50 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
-from cimkit import Map, simulation
+from cimkit import Map, _core, simulation
 from cimkit import scenarios as S
 from cimkit.metrics import STOP_SPEED, on_segment
-from cimkit.planners import make_planner
+from cimkit.planners.opt import OptPlanner
+from cimkit.simulation import SimResult
+
+
+def scene_at(r: SimResult, t: float) -> _core.SceneArrays:
+    """Every vehicle of a run at its first recorded step at or after t, on its real route."""
+    vs = []
+    for v in r.vehicles:
+        d = r.of(v)
+        k = int(np.searchsorted(d["t"], t - 1e-9))
+        if k < len(d["t"]):
+            vs.append(
+                (
+                    v,
+                    int(d["route"][k]),
+                    float(d["s"][k]),
+                    float(d["speed"][k]),
+                    float(d["length"][k]),
+                    bool(d["is_cav"][k]),
+                )
+            )
+    return {
+        "id": np.array([x[0] for x in vs], dtype=np.uint32),
+        "route": np.array([x[1] for x in vs], dtype=np.uint32),
+        "s": np.array([x[2] for x in vs]),
+        "speed": np.array([x[3] for x in vs]),
+        "length": np.array([x[4] for x in vs]),
+        "is_cav": np.array([x[5] for x in vs]),
+    }
+
+
+def predicted_low(
+    m: Map, scene: _core.SceneArrays, chosen: list[tuple[int, int]], v: int
+) -> tuple[float, float]:
+    """Vehicle v's lowest predicted speed [m/s] with the chosen assignments (ids) and without."""
+    ids = [int(i) for i in scene["id"]]
+    index = [(ids.index(a), ids.index(b)) for a, b in chosen]
+    low = [
+        float(_core.predict_scene(m._inner, scene, p)["speed"][:, ids.index(v)].min()) for p in (index, [])
+    ]
+    return low[0], low[1]
 
 
 def stands(rows: dict[tuple[str, str, str], dict[str, Any]], ids: list[str]) -> None:
@@ -44,14 +87,30 @@ def stands(rows: dict[tuple[str, str, str], dict[str, Any]], ids: list[str]) -> 
         ]
         if not new:
             continue
-        r = simulation.simulate(S.by_id(s), "mixed", m, make_planner("opt", m))
+        planner = OptPlanner(m)
+        r = simulation.simulate(S.by_id(s), "mixed", m, planner)
+        first = next(c for c in planner.cycles if c["chosen"])
+        scene = scene_at(r, first["t"])
         for v in new:
             d, route = r.of(v), m.route(r.route_of(v))
             k = on_segment(d["s"], route) & (d["speed"] < STOP_SPEED)
             seconds = float(np.count_nonzero(k) * simulation.DT)
-            found.append((s, v, seconds, float(route.entry_s - d["s"][k][0])))
-    for s, v, seconds, at in found:
-        print(f"  {s} HDV {v}: stands {seconds:.2f} s from {at:.1f} m before the entry")
+            found.append(
+                (
+                    s,
+                    v,
+                    seconds,
+                    float(route.entry_s - d["s"][k][0]),
+                    predicted_low(m, scene, first["chosen"], v),
+                )
+            )
+    for s, v, seconds, at, (low, low_nc) in found:
+        print(
+            f"  {s} HDV {v}: stands {seconds:.2f} s from {at:.1f} m before the entry;"
+            f" predicted lowest speed {low:.2f} m/s with the assignments, {low_nc:.2f} m/s without"
+        )
+    foreseen = sum(1 for f in found if f[4][0] < STOP_SPEED)
+    print(f"the prediction with the assignments sees {foreseen} of these {len(found)} stops")
     if found:
         median = np.median([f[2] for f in found])
         print(f"{len(found)} minor-road HDVs stop with opt and not in NC, a median {median:.2f} s")

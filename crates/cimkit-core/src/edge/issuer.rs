@@ -26,7 +26,7 @@ pub const WITHDRAWAL_CYCLES: u32 = 5;
 #[derive(Debug, Clone)]
 pub struct Issuer {
     issued: HashMap<u32, Issued>,
-    /// Withdrawn maneuvers still to be sent again: (maneuver id, last update id, sends left).
+    /// Withdrawn maneuvers still to be sent: (maneuver id, last update id sent, sends left).
     withdrawn: HashMap<u32, (u32, u32, u32)>,
     next: u32,
 }
@@ -43,11 +43,21 @@ impl Issuer {
     pub fn issue(&mut self, scene: &Scene, constraints: Vec<Constraints>) -> Vec<Maneuver> {
         let mut out = Vec::new();
         let constrained: Vec<u32> = constraints.iter().map(|c| c.vehicle).collect();
-        // Withdraw what no longer holds, from CAVs still in the scene, and send the withdrawals
-        // of the last cycles again (until a CAV gets a new maneuver or leaves).
+        // Withdraw what no longer holds, from CAVs still in the scene; each withdrawal goes out
+        // in WITHDRAWAL_CYCLES cycles, this one first, until the CAV gets a new maneuver or leaves.
         let present: Vec<u32> = scene.vehicles.iter().map(|v| v.id).collect();
+        let withdrawn = &mut self.withdrawn;
+        self.issued.retain(|vehicle, m| {
+            if constrained.contains(vehicle) {
+                return true;
+            }
+            if present.contains(vehicle) {
+                withdrawn.insert(*vehicle, (m.maneuver_id, m.update_id, WITHDRAWAL_CYCLES));
+            }
+            false
+        });
         self.withdrawn.retain(|vehicle, (maneuver_id, update_id, left)| {
-            if constrained.contains(vehicle) || !present.contains(vehicle) || *left == 0 {
+            if constrained.contains(vehicle) || !present.contains(vehicle) {
                 return false;
             }
             *update_id += 1;
@@ -58,23 +68,7 @@ impl Issuer {
                 update_id: *update_id,
                 waypoints: Vec::new(),
             });
-            true
-        });
-        let withdrawn = &mut self.withdrawn;
-        self.issued.retain(|vehicle, m| {
-            if constrained.contains(vehicle) {
-                return true;
-            }
-            if present.contains(vehicle) {
-                out.push(Maneuver {
-                    vehicle: *vehicle,
-                    maneuver_id: m.maneuver_id,
-                    update_id: m.update_id + 1,
-                    waypoints: Vec::new(),
-                });
-                withdrawn.insert(*vehicle, (m.maneuver_id, m.update_id + 1, WITHDRAWAL_CYCLES - 1));
-            }
-            false
+            *left > 0
         });
         for c in constraints {
             let signature = (c.preceding.clone(), c.following.clone());

@@ -33,28 +33,16 @@ from cimkit.simulation import SimResult
 
 def scene_at(r: SimResult, t: float) -> _core.SceneArrays:
     """Every vehicle of a run at its first recorded step at or after t, on its real route."""
-    vs = []
-    for v in r.vehicles:
-        d = r.of(v)
-        k = int(np.searchsorted(d["t"], t - 1e-9))
-        if k < len(d["t"]):
-            vs.append(
-                (
-                    v,
-                    int(d["route"][k]),
-                    float(d["s"][k]),
-                    float(d["speed"][k]),
-                    float(d["length"][k]),
-                    bool(d["is_cav"][k]),
-                )
-            )
+    at = [(v, d, int(np.searchsorted(d["t"], t - 1e-9))) for v in r.vehicles for d in [r.of(v)]]
+    at = [(v, d, k) for v, d, k in at if k < len(d["t"])]
+    column = {f: np.array([d[f][k] for _, d, k in at]) for f in ("route", "s", "speed", "length", "is_cav")}
     return {
-        "id": np.array([x[0] for x in vs], dtype=np.uint32),
-        "route": np.array([x[1] for x in vs], dtype=np.uint32),
-        "s": np.array([x[2] for x in vs]),
-        "speed": np.array([x[3] for x in vs]),
-        "length": np.array([x[4] for x in vs]),
-        "is_cav": np.array([x[5] for x in vs]),
+        "id": np.array([v for v, _, _ in at], dtype=np.uint32),
+        "route": column["route"].astype(np.uint32),
+        "s": column["s"],
+        "speed": column["speed"],
+        "length": column["length"],
+        "is_cav": column["is_cav"].astype(bool),
     }
 
 
@@ -64,10 +52,10 @@ def predicted_low(
     """Vehicle v's lowest predicted speed [m/s] with the chosen assignments (ids) and without."""
     ids = [int(i) for i in scene["id"]]
     index = [(ids.index(a), ids.index(b)) for a, b in chosen]
-    low = [
+    with_them, without = (
         float(_core.predict_scene(m._inner, scene, p)["speed"][:, ids.index(v)].min()) for p in (index, [])
-    ]
-    return low[0], low[1]
+    )
+    return with_them, without
 
 
 def stands(rows: dict[tuple[str, str, str], dict[str, Any]], ids: list[str]) -> None:
